@@ -1,0 +1,1 @@
+"""Adapters that plug the domain's ports into the world (simulators, logs, transports)."""

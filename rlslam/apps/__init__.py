@@ -1,0 +1,1 @@
+"""Command-line applications that wire adapters to the domain."""

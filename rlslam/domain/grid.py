@@ -1,0 +1,304 @@
+"""Log-odds occupancy grid that grows as the robot explores.
+
+Cells hold log-odds as int8 in steps of `LOGODDS_STEP` (0.1): a quarter of the
+memory of float32, so 50 particle maps stay in cache, and the per-cell entropy
+becomes a 256-entry table lookup. Row index is y, column index is x; `origin` is
+the world position [m] of the lower-left corner of cell [0, 0].
+
+Beam conventions (ROS REP 117): a finite range marks the cells up to the end point
+free and the end cell occupied; `+inf` (no return) marks free space up to
+`max_free_range` and no hit; `-inf` (too close) changes nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Final
+
+import msgspec
+import numba as nb
+import numpy as np
+import numpy.typing as npt
+
+LOGODDS_STEP: Final = 0.1  # log-odds per int8 unit
+_LOG2: Final = math.log(2.0)
+_CHUNK: Final = 32  # the grid grows in multiples of this many cells per side
+
+
+class GridConfig(msgspec.Struct, frozen=True, kw_only=True):
+    """How scans update the map (paper Table 2 where it gives a value)."""
+
+    resolution: float = 0.05
+    """Cell size [m]."""
+    occupied_threshold: float = 0.65
+    """A cell is occupied when p(occ) >= this, free when p(occ) <= 1 - this."""
+    hit_logodds: float = 0.9
+    """Log-odds added to the end cell of a beam (one hit makes a cell occupied)."""
+    miss_logodds: float = -0.7
+    """Log-odds added to each cell a beam passes (one pass makes a cell free)."""
+    clamp_logodds: float = 5.0
+    """Log-odds are clamped to [-clamp, clamp] so the map stays able to change."""
+    max_free_range: float = 12.0
+    """No-return beams, and beams longer than this, mark free space up to here [m]."""
+
+    def __post_init__(self) -> None:
+        if self.resolution <= 0:
+            raise ValueError(f"GridConfig.resolution must be > 0, got {self.resolution}")
+        if not 0.5 < self.occupied_threshold < 1:
+            raise ValueError(
+                f"GridConfig.occupied_threshold must be in (0.5, 1), got {self.occupied_threshold}"
+            )
+        if not 0 < self.clamp_logodds <= 12.7:
+            raise ValueError(f"GridConfig.clamp_logodds must be in (0, 12.7], got {self.clamp_logodds}")
+
+    def units(self) -> tuple[int, int, int, int]:
+        """(hit, miss, clamp, occupied threshold) in int8 log-odds units."""
+        thr = math.log(self.occupied_threshold / (1 - self.occupied_threshold))
+        return (
+            round(self.hit_logodds / LOGODDS_STEP),
+            round(self.miss_logodds / LOGODDS_STEP),
+            round(self.clamp_logodds / LOGODDS_STEP),
+            math.ceil(thr / LOGODDS_STEP - 1e-9),
+        )
+
+
+def _entropy_table() -> npt.NDArray[np.float64]:
+    """Binary entropy [nats] of each int8 log-odds value, indexed by value + 128."""
+    l = np.arange(-128, 128) * LOGODDS_STEP
+    p = 1.0 / (1.0 + np.exp(-l))
+    return -(p * np.log(p) + (1 - p) * np.log1p(-p))
+
+
+ENTROPY_TABLE: Final = _entropy_table()
+
+
+@nb.njit(cache=True, nogil=True)
+def _trace(
+    cells: npt.NDArray[np.int8],
+    x0: float,
+    y0: float,
+    x1: float,
+    y1: float,
+    hit: bool,
+    inv_res: float,
+    miss: int,
+    hit_units: int,
+    clamp: int,
+) -> None:
+    """Update the cells on the segment (x0,y0)-(x1,y1), given in cell units (Bresenham)."""
+    h, w = cells.shape
+    cx, cy = int(math.floor(x0)), int(math.floor(y0))
+    ex, ey = int(math.floor(x1)), int(math.floor(y1))
+    dx, dy = abs(ex - cx), -abs(ey - cy)
+    sx = 1 if cx < ex else -1
+    sy = 1 if cy < ey else -1
+    err = dx + dy
+    while cx != ex or cy != ey:
+        if 0 <= cx < w and 0 <= cy < h:
+            v = cells[cy, cx] + miss
+            cells[cy, cx] = max(v, -clamp)
+        e2 = 2 * err
+        if e2 >= dy:
+            err += dy
+            cx += sx
+        if e2 <= dx:
+            err += dx
+            cy += sy
+    if 0 <= ex < w and 0 <= ey < h:
+        if hit:
+            v = cells[ey, ex] + hit_units
+            cells[ey, ex] = min(v, clamp)
+        else:
+            v = cells[ey, ex] + miss
+            cells[ey, ex] = max(v, -clamp)
+
+
+@nb.njit(cache=True, nogil=True)
+def integrate_scan(
+    cells: npt.NDArray[np.int8],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pose: npt.NDArray[np.float64],
+    angles: npt.NDArray[np.float64],
+    ranges: npt.NDArray[np.float32],
+    max_free_range: float,
+    miss: int,
+    hit_units: int,
+    clamp: int,
+) -> None:
+    """Ray-cast one scan from `pose` (x [m], y [m], theta [rad]) into `cells` in place."""
+    inv = 1.0 / resolution
+    px = (pose[0] - origin_x) * inv
+    py = (pose[1] - origin_y) * inv
+    for i in range(ranges.shape[0]):
+        r = ranges[i]
+        if r == -np.inf:
+            continue
+        hit = r != np.inf and r <= max_free_range
+        d = r if hit else max_free_range
+        a = pose[2] + angles[i]
+        ex = px + d * inv * math.cos(a)
+        ey = py + d * inv * math.sin(a)
+        _trace(cells, px, py, ex, ey, hit, inv, miss, hit_units, clamp)
+
+
+@nb.njit(cache=True, nogil=True)
+def _statistics(cells: npt.NDArray[np.int8], threshold: int, table: npt.NDArray[np.float64]):
+    """(known cells, occupied cells, entropy [nats]) of a grid."""
+    known = 0
+    occupied = 0
+    entropy = 0.0
+    h, w = cells.shape
+    for y in range(h):
+        for x in range(w):
+            v = cells[y, x]
+            entropy += table[v + 128]
+            if v >= threshold:
+                occupied += 1
+                known += 1
+            elif v <= -threshold:
+                known += 1
+    return known, occupied, entropy
+
+
+def grow_to_fit(
+    cells: npt.NDArray[np.int8],
+    origin: tuple[float, float],
+    resolution: float,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+) -> tuple[npt.NDArray[np.int8], tuple[float, float]]:
+    """Pad the last two axes of `cells` with unknown cells so [lo, hi] (world, [m]) fits.
+
+    Works for one grid (H, W) and for a stack of particle maps (N, H, W). Grows in
+    chunks of cells so that growth is rare; returns the (possibly same) array and
+    the new origin.
+    """
+    lo_x, lo_y = np.asarray(lo, dtype=float)
+    hi_x, hi_y = np.asarray(hi, dtype=float)
+    h, w = cells.shape[-2:]
+    ox, oy = origin
+    # cells needed beyond each side, rounded up to whole chunks
+    left = max(0, math.ceil((ox - lo_x) / resolution))
+    bottom = max(0, math.ceil((oy - lo_y) / resolution))
+    right = max(0, math.ceil((hi_x - (ox + w * resolution)) / resolution))
+    top = max(0, math.ceil((hi_y - (oy + h * resolution)) / resolution))
+    if not (left or bottom or right or top):
+        return cells, origin
+    left, bottom, right, top = (-(-n // _CHUNK) * _CHUNK for n in (left, bottom, right, top))
+    pad = [(0, 0)] * (cells.ndim - 2) + [(bottom, top), (left, right)]
+    grown = np.pad(cells, pad, mode="constant", constant_values=0)
+    return grown, (ox - left * resolution, oy - bottom * resolution)
+
+
+class OccupancyGrid:
+    """One log-odds occupancy grid with its geometry.
+
+    Attributes:
+        config: update parameters.
+        cells: int8 log-odds units, shape (H, W), row = y, column = x.
+        origin: world position [m] of the lower-left corner of cell [0, 0].
+    """
+
+    def __init__(
+        self,
+        config: GridConfig | None = None,
+        cells: npt.NDArray[np.int8] | None = None,
+        origin: tuple[float, float] = (0.0, 0.0),
+    ) -> None:
+        self.config = config or GridConfig()
+        self.cells = np.zeros((0, 0), np.int8) if cells is None else cells
+        self.origin = origin
+        self._hit, self._miss, self._clamp, self._threshold = self.config.units()
+
+    @property
+    def resolution(self) -> float:
+        return self.config.resolution
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.cells.shape  # type: ignore[return-value]
+
+    def copy(self) -> OccupancyGrid:
+        return OccupancyGrid(self.config, self.cells.copy(), self.origin)
+
+    def integrate(
+        self,
+        pose: npt.ArrayLike,
+        angles: npt.NDArray[np.float64],
+        ranges: npt.NDArray[np.float32],
+    ) -> None:
+        """Add one scan seen from `pose` (x [m], y [m], theta [rad]) to the map."""
+        pose = np.asarray(pose, dtype=np.float64)
+        reach = min(float(np.max(ranges[np.isfinite(ranges)], initial=0.0)), 1e9)
+        reach = max(reach, self.config.max_free_range if np.isposinf(ranges).any() else 0.0)
+        reach = min(reach, self.config.max_free_range) + self.resolution
+        self.ensure(pose[:2] - reach, pose[:2] + reach)
+        integrate_scan(
+            self.cells, self.origin[0], self.origin[1], self.resolution, pose,
+            angles, ranges, self.config.max_free_range, self._miss, self._hit, self._clamp,
+        )  # fmt: skip
+
+    def ensure(self, lo: npt.ArrayLike, hi: npt.ArrayLike) -> None:
+        """Grow the grid so the world box [lo, hi] [m] lies inside it."""
+        self.cells, self.origin = grow_to_fit(self.cells, self.origin, self.resolution, lo, hi)
+
+    def probabilities(self) -> npt.NDArray[np.float64]:
+        """p(occupied) per cell, shape (H, W); 0.5 where nothing is known."""
+        return 1.0 / (1.0 + np.exp(-LOGODDS_STEP * self.cells.astype(np.float64)))
+
+    def occupied(self) -> npt.NDArray[np.bool_]:
+        """Cells with p(occupied) >= the occupancy threshold."""
+        return self.cells >= self._threshold
+
+    def free(self) -> npt.NDArray[np.bool_]:
+        """Cells with p(occupied) <= 1 - the occupancy threshold."""
+        return self.cells <= -self._threshold
+
+    def unknown(self) -> npt.NDArray[np.bool_]:
+        return ~(self.occupied() | self.free())
+
+    def trinary(self) -> npt.NDArray[np.int8]:
+        """ROS convention: -1 unknown, 0 free, 100 occupied; shape (H, W)."""
+        out = np.full(self.cells.shape, -1, np.int8)
+        out[self.free()] = 0
+        out[self.occupied()] = 100
+        return out
+
+    def statistics(self) -> tuple[int, int, float]:
+        """(known cells U + O, occupied cells O, entropy H [nats]) in one pass."""
+        return _statistics(self.cells, self._threshold, ENTROPY_TABLE)  # type: ignore[no-any-return]
+
+    def entropy(self) -> float:
+        """H = -sum p log p + (1-p) log(1-p) over all cells [nats].
+
+        An all-unknown grid of N cells has entropy N log 2. The grid grows, which adds
+        unknown cells; compare entropies of different steps with `information`.
+        """
+        return self.statistics()[2]
+
+    def information(self) -> float:
+        """Entropy removed from an all-unknown map: N log 2 - H [nats], >= 0.
+
+        Unlike `entropy` it does not change when the grid grows, so H_{t-1} - H_t
+        over a fixed set of cells equals information_t - information_{t-1}.
+        """
+        return self.cells.size * _LOG2 - self.entropy()
+
+    def completeness(self, known_free_area_m2: float) -> float:
+        """c = (U + O) * cell area / known free area of the world, clipped to [0, 1]."""
+        if known_free_area_m2 <= 0:
+            raise ValueError(f"known_free_area_m2 must be > 0, got {known_free_area_m2}")
+        known = self.statistics()[0]
+        return min(1.0, known * self.resolution**2 / known_free_area_m2)
+
+    def world_to_cell(self, xy: npt.ArrayLike) -> npt.NDArray[np.int64]:
+        """Cell indices (column, row) of world points [m], shape (..., 2)."""
+        xy = np.asarray(xy, dtype=float)
+        return np.floor((xy - np.asarray(self.origin)) / self.resolution).astype(np.int64)
+
+    def cell_to_world(self, cr: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """World position [m] of cell centres given as (column, row), shape (..., 2)."""
+        cr = np.asarray(cr, dtype=float)
+        return np.asarray(self.origin) + (cr + 0.5) * self.resolution
