@@ -11,6 +11,7 @@ NaN is never allowed.
 from __future__ import annotations
 
 import math
+from typing import TypeVar
 
 import msgspec
 import numpy as np
@@ -181,6 +182,7 @@ def _check_scan(scan: LaserScan) -> None:
 
 
 _ENCODER = msgspec.msgpack.Encoder()
+T = TypeVar("T", bound=msgspec.Struct)
 
 
 def encode(msg: Message) -> bytes:
@@ -188,7 +190,7 @@ def encode(msg: Message) -> bytes:
     return _ENCODER.encode(msg)
 
 
-def decode[T: msgspec.Struct](data: bytes, kind: type[T]) -> T:
+def decode(data: bytes, kind: type[T]) -> T:
     """Decode and validate wire bytes as `kind`; raise MessageError naming the message."""
     try:
         return msgspec.msgpack.decode(data, type=kind)
