@@ -1,0 +1,302 @@
+"""CARMEN log reader: real 2-D LiDAR data as `LaserScan` messages and reference poses.
+
+Reads the `FLASER` lines of a CARMEN log (plain text or gzip, told apart by the
+file's first bytes)::
+
+    FLASER n r_1 … r_n x y theta odom_x odom_y odom_theta timestamp host logger_timestamp
+
+All other lines are skipped. The n beams span 180° from −90°, `π/n` apart for even
+n and `π/(n − 1)` apart for odd n. The scanner writes its maximum reading for a beam
+with no return; that value differs between logs (81.83, 50.0, 32.76 m …), so unless
+given it is detected as the log's largest reading when that value repeats exactly or
+stands far above every other reading. Such beams become `+inf` (REP 117), readings
+below `RANGE_MIN` become `-inf`, and `range_max` is the largest real return of the
+log. Timestamps may be zero or rounded: scans keep the file's order.
+
+Odometry for a SLAM test is derived from the reference poses (the `x y theta` laser
+poses) by `noisy_odometry`, with the four-parameter motion noise of
+`rlslam.domain.motion`.
+"""
+
+from __future__ import annotations
+
+import gzip
+import math
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from rlslam.domain.messages import LaserScan, MessageError, Odometry
+from rlslam.domain.motion import MotionNoise, decompose, sample_step, wrap_angle
+
+RANGE_MIN = 0.01
+"""[m] readings below this are dropouts of the scanner and become -inf (too close)."""
+
+_TRAILER = 9  # fields after the ranges: x y theta odom_x odom_y odom_theta ts host logger_ts
+_GZIP_MAGIC = b"\x1f\x8b"
+_NO_RETURN_REPEATS = 5  # the maximum reading this often in a log marks it as "no return"
+_NO_RETURN_GAP = 1.5  # ... or the maximum this many times the next largest reading
+_NO_RETURN_TOLERANCE = 1e-6  # relative: float32 storage moves a reading by up to 6e-8
+
+
+class CarmenFormatError(ValueError):
+    """A CARMEN log cannot be read; the message is one line naming the file (and line)."""
+
+
+@dataclass(frozen=True)
+class CarmenLog:
+    """The laser data of one CARMEN log.
+
+    Attributes:
+        path: the file it was read from.
+        scans: one scan per FLASER line, in file order; K scans.
+        reference_poses: laser pose (x [m], y [m], theta [rad]) of each scan, shape (K, 3).
+        no_return: the reading [m] taken as "no return" (mapped to +inf), or None.
+    """
+
+    path: str
+    scans: list[LaserScan]
+    reference_poses: npt.NDArray[np.float64]
+    no_return: float | None
+
+
+@dataclass(frozen=True)
+class _Line:
+    number: int
+    ranges: npt.NDArray[np.float32]
+    pose: tuple[float, float, float]
+    stamp_ns: int
+
+
+def read_carmen(
+    path: str | os.PathLike[str], *, no_return: float | None = None, frame_id: str = "laser"
+) -> CarmenLog:
+    """Read the FLASER lines of a CARMEN log (`.log` or gzip-compressed).
+
+    Args:
+        path: the log file.
+        no_return: the reading [m] that means "no return"; readings at or above it
+            become +inf. None detects it (see the module docstring); `math.inf`
+            takes every reading as a real return.
+        frame_id: frame id of the scans.
+
+    Returns:
+        The scans and reference poses.
+
+    Raises:
+        CarmenFormatError: the file is missing, unreadable, not gzip when it says
+            so, has a malformed FLASER line, or has no FLASER lines at all.
+    """
+    name = os.fspath(path)
+    lines = list(_parse(name))
+    if not lines:
+        raise CarmenFormatError(f"{name}: no FLASER lines (is this a CARMEN log?)")
+    readings = np.concatenate([line.ranges for line in lines])
+    if no_return is None:
+        no_return = detect_no_return(readings)
+    if not no_return > RANGE_MIN:
+        raise CarmenFormatError(
+            f"{name}: no-return value must exceed {RANGE_MIN} m, got {no_return}"
+        )
+    real = readings[(readings >= RANGE_MIN) & ~_is_no_return(readings, no_return)]
+    if real.size and real.max() > RANGE_MIN:
+        range_max = float(real.max())
+    elif math.isfinite(no_return):
+        range_max = no_return * (1.0 - _NO_RETURN_TOLERANCE)
+    else:
+        raise CarmenFormatError(f"{name}: no range reading above {RANGE_MIN} m")
+    scans = [_scan(name, line, no_return, range_max, frame_id) for line in lines]
+    poses = np.array([line.pose for line in lines], dtype=np.float64)
+    poses[:, 2] = wrap_angle(poses[:, 2])
+    # the shortest decimal of the float32 reading: 81.83, not 81.83000183
+    detected = float(str(np.float32(no_return))) if math.isfinite(no_return) else None
+    return CarmenLog(path=name, scans=scans, reference_poses=poses, no_return=detected)
+
+
+def detect_no_return(readings: npt.NDArray[np.floating]) -> float:
+    """The "no return" reading of a log, or `math.inf` when it has none.
+
+    It is the largest reading when that exact value occurs in at least
+    `_NO_RETURN_REPEATS` beams, or stands at least `_NO_RETURN_GAP` times above
+    the next largest reading (a real return that long would be a lone outlier).
+
+    Args:
+        readings: all range readings [m] of the log, any shape.
+    """
+    values = readings[readings >= RANGE_MIN]
+    if not values.size:
+        return math.inf
+    top = float(values.max())
+    count = int(np.count_nonzero(values == top))
+    below = values[values < top]
+    runner_up = float(below.max()) if below.size else 0.0
+    if count >= _NO_RETURN_REPEATS or top >= _NO_RETURN_GAP * runner_up:
+        return top
+    return math.inf
+
+
+def beam_angles(n: int) -> tuple[float, float]:
+    """(angle_min, angle_increment) [rad] of an n-beam CARMEN scan over 180°."""
+    return -math.pi / 2, math.pi / (n if n % 2 == 0 else n - 1)
+
+
+def noisy_odometry(
+    reference_poses: npt.ArrayLike,
+    noise: tuple[float, float, float, float] = (0.05, 0.05, 0.05, 0.05),
+    *,
+    rng: np.random.Generator,
+) -> npt.NDArray[np.float64]:
+    """Odometry derived from reference poses with seeded motion noise.
+
+    Each step between consecutive poses is split into rot1, trans, rot2 in the
+    robot frame (`decompose`), each component gets zero-mean Gaussian noise with the
+    four-parameter deviations (`sample_step`), and the noisy steps are chained from
+    the first reference pose.
+
+    Args:
+        reference_poses: poses (x [m], y [m], theta [rad]), shape (K, 3), K >= 1.
+        noise: (srr [m/m], srt [m/rad], str [rad/m], stt [rad/rad]).
+        rng: source of randomness.
+
+    Returns:
+        Odometry poses, shape (K, 3); row 0 equals the first reference pose.
+    """
+    ref = np.asarray(reference_poses, dtype=np.float64)
+    if ref.ndim != 2 or ref.shape[1] != 3 or len(ref) == 0:
+        raise ValueError(f"reference_poses must have shape (K, 3), K >= 1, got {ref.shape}")
+    step = sample_step(decompose(ref[:-1], ref[1:]), MotionNoise(*noise), rng)
+    # theta_{i+1} = theta_i + rot1_i + rot2_i and the drive heads at theta_i + rot1_i
+    theta = ref[0, 2] + np.concatenate([[0.0], np.cumsum(step.rot1 + step.rot2)])
+    heading = theta[:-1] + step.rot1
+    out = np.empty_like(ref)
+    out[:, 0] = ref[0, 0] + np.concatenate([[0.0], np.cumsum(step.trans * np.cos(heading))])
+    out[:, 1] = ref[0, 1] + np.concatenate([[0.0], np.cumsum(step.trans * np.sin(heading))])
+    out[:, 2] = wrap_angle(theta)
+    return out
+
+
+def odometry_messages(
+    poses: npt.ArrayLike, scans: Sequence[LaserScan], frame_id: str = "base_link"
+) -> list[Odometry]:
+    """One `Odometry` message per pose, stamped like the scan at the same index.
+
+    Args:
+        poses: odometry poses (x [m], y [m], theta [rad]), shape (K, 3).
+        scans: the K scans the poses belong to.
+        frame_id: robot id of the messages.
+    """
+    p = np.asarray(poses, dtype=np.float64)
+    if p.shape != (len(scans), 3):
+        raise ValueError(f"need one pose per scan: {p.shape} poses for {len(scans)} scans")
+    return [
+        Odometry(stamp_ns=s.stamp_ns, frame_id=frame_id, x=float(x), y=float(y), theta=float(t))
+        for s, (x, y, t) in zip(scans, p, strict=True)
+    ]
+
+
+def _text_lines(name: str) -> Iterator[str]:
+    """Lines of a plain or gzip text file; OSError/EOFError as CarmenFormatError."""
+    try:
+        with open(name, "rb") as probe:
+            compressed = probe.read(2) == _GZIP_MAGIC
+        if compressed:
+            with gzip.open(name, "rt", encoding="ascii", errors="replace") as f:
+                yield from f
+        else:
+            with open(name, encoding="ascii", errors="replace") as f:
+                yield from f
+    except FileNotFoundError:
+        raise CarmenFormatError(f"{name}: no such file") from None
+    except IsADirectoryError:
+        raise CarmenFormatError(f"{name}: is a directory, not a log file") from None
+    except (OSError, EOFError) as exc:
+        raise CarmenFormatError(f"{name}: cannot read: {exc}") from None
+
+
+def _parse(name: str) -> Iterator[_Line]:
+    """The FLASER lines of a log, parsed and checked; CarmenFormatError on the first bad one."""
+    base = Path(name).name
+    for number, text in enumerate(_text_lines(name), start=1):
+        fields = text.split()
+        if fields and fields[0] == "FLASER":
+            try:
+                yield _parse_flaser(number, fields)
+            except ValueError as exc:
+                raise CarmenFormatError(f"{base}:{number}: {exc}") from None
+
+
+def _parse_flaser(number: int, fields: list[str]) -> _Line:
+    """FLASER line `number` split into fields; ValueError saying what is wrong."""
+    if len(fields) < 2:
+        raise ValueError("FLASER line has no beam count")
+    try:
+        n = int(fields[1])
+    except ValueError:
+        raise ValueError(f"FLASER beam count {fields[1]!r} is not an integer") from None
+    if n < 2:
+        raise ValueError(f"FLASER beam count must be at least 2, got {n}")
+    if len(fields) != n + 2 + _TRAILER:
+        got = len(fields) - 2 - _TRAILER
+        if got < 0:
+            raise ValueError(f"FLASER line is truncated: {len(fields)} fields for {n} ranges")
+        raise ValueError(f"FLASER line has {got} ranges, header says {n}")
+    ranges = _floats(fields[2 : 2 + n], "range")
+    if (ranges < 0).any():
+        i = int(np.flatnonzero(ranges < 0)[0])
+        raise ValueError(f"FLASER range {i} is negative: {fields[2 + i]}")
+    x, y, theta = _floats(fields[2 + n : 5 + n], "pose")
+    _floats(fields[5 + n : 8 + n], "odometry")
+    (stamp,) = _floats(fields[8 + n : 9 + n], "timestamp")
+    if stamp < 0:
+        raise ValueError(f"FLASER timestamp is negative: {fields[8 + n]}")
+    pose = (float(x), float(y), float(theta))
+    return _Line(number, ranges.astype(np.float32), pose, round(stamp * 1e9))
+
+
+def _floats(fields: list[str], what: str) -> npt.NDArray[np.float64]:
+    """Fields as finite floats; ValueError naming the first bad one."""
+    try:
+        values = np.array([float(f) for f in fields], dtype=np.float64)
+    except ValueError:
+        bad = next(f for f in fields if not _is_float(f))
+        raise ValueError(f"FLASER {what} {bad!r} is not a number") from None
+    if not np.isfinite(values).all():
+        bad = fields[int(np.flatnonzero(~np.isfinite(values))[0])]
+        raise ValueError(f"FLASER {what} {bad!r} is not finite")
+    return values
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _is_no_return(readings: npt.NDArray[np.float32], no_return: float) -> npt.NDArray[np.bool_]:
+    """Readings [m] at or above the no-return value, allowing for float32 rounding."""
+    return readings >= no_return * (1.0 - _NO_RETURN_TOLERANCE)
+
+
+def _scan(name: str, line: _Line, no_return: float, range_max: float, frame_id: str) -> LaserScan:
+    """The LaserScan of a parsed line: no-return readings +inf, dropouts -inf."""
+    r = np.where(_is_no_return(line.ranges, no_return), np.float32(np.inf), line.ranges)
+    r = np.where(r < RANGE_MIN, np.float32(-np.inf), r)
+    angle_min, increment = beam_angles(len(r))
+    try:
+        return LaserScan.from_ranges(
+            r,
+            angle_min=angle_min,
+            angle_increment=increment,
+            range_min=RANGE_MIN,
+            range_max=range_max,
+            stamp_ns=line.stamp_ns,
+            frame_id=frame_id,
+        )
+    except MessageError as exc:
+        raise CarmenFormatError(f"{Path(name).name}:{line.number}: {exc}") from None
