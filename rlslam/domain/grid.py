@@ -22,7 +22,7 @@ import numpy.typing as npt
 
 LOGODDS_STEP: Final = 0.1  # log-odds per int8 unit
 _LOG2: Final = math.log(2.0)
-_CHUNK: Final = 32  # the grid grows in multiples of this many cells per side
+_CHUNK: Final = 64  # the grid grows in multiples of this many cells per side
 
 
 class GridConfig(msgspec.Struct, frozen=True, kw_only=True):
@@ -49,7 +49,9 @@ class GridConfig(msgspec.Struct, frozen=True, kw_only=True):
                 f"GridConfig.occupied_threshold must be in (0.5, 1), got {self.occupied_threshold}"
             )
         if not 0 < self.clamp_logodds <= 12.7:
-            raise ValueError(f"GridConfig.clamp_logodds must be in (0, 12.7], got {self.clamp_logodds}")
+            raise ValueError(
+                f"GridConfig.clamp_logodds must be in (0, 12.7], got {self.clamp_logodds}"
+            )
 
     def units(self) -> tuple[int, int, int, int]:
         """(hit, miss, clamp, occupied threshold) in int8 log-odds units."""
@@ -64,8 +66,8 @@ class GridConfig(msgspec.Struct, frozen=True, kw_only=True):
 
 def _entropy_table() -> npt.NDArray[np.float64]:
     """Binary entropy [nats] of each int8 log-odds value, indexed by value + 128."""
-    l = np.arange(-128, 128) * LOGODDS_STEP
-    p = 1.0 / (1.0 + np.exp(-l))
+    logodds = np.arange(-128, 128) * LOGODDS_STEP
+    p = 1.0 / (1.0 + np.exp(-logodds))
     return -(p * np.log(p) + (1 - p) * np.log1p(-p))
 
 
@@ -73,19 +75,17 @@ ENTROPY_TABLE: Final = _entropy_table()
 
 
 @nb.njit(cache=True, nogil=True)
-def _trace(
+def _trace_free(
     cells: npt.NDArray[np.int8],
     x0: float,
     y0: float,
     x1: float,
     y1: float,
-    hit: bool,
-    inv_res: float,
+    include_end: bool,
     miss: int,
-    hit_units: int,
     clamp: int,
 ) -> None:
-    """Update the cells on the segment (x0,y0)-(x1,y1), given in cell units (Bresenham)."""
+    """Add `miss` to the cells from (x0, y0) to (x1, y1), in cell units (Bresenham)."""
     h, w = cells.shape
     cx, cy = int(math.floor(x0)), int(math.floor(y0))
     ex, ey = int(math.floor(x1)), int(math.floor(y1))
@@ -93,10 +93,14 @@ def _trace(
     sx = 1 if cx < ex else -1
     sy = 1 if cy < ey else -1
     err = dx + dy
-    while cx != ex or cy != ey:
+    while True:
+        last = cx == ex and cy == ey
+        if last and not include_end:
+            return
         if 0 <= cx < w and 0 <= cy < h:
-            v = cells[cy, cx] + miss
-            cells[cy, cx] = max(v, -clamp)
+            cells[cy, cx] = max(cells[cy, cx] + miss, -clamp)
+        if last:
+            return
         e2 = 2 * err
         if e2 >= dy:
             err += dy
@@ -104,13 +108,6 @@ def _trace(
         if e2 <= dx:
             err += dx
             cy += sy
-    if 0 <= ex < w and 0 <= ey < h:
-        if hit:
-            v = cells[ey, ex] + hit_units
-            cells[ey, ex] = min(v, clamp)
-        else:
-            v = cells[ey, ex] + miss
-            cells[ey, ex] = max(v, -clamp)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -127,11 +124,22 @@ def integrate_scan(
     hit_units: int,
     clamp: int,
 ) -> None:
-    """Ray-cast one scan from `pose` (x [m], y [m], theta [rad]) into `cells` in place."""
+    """Ray-cast one scan from `pose` (x [m], y [m], theta [rad]) into `cells` in place.
+
+    Within one scan a hit wins over the misses of other beams that graze the same
+    cell: hit cells get their value from before the scan plus `hit_units`, so walls
+    seen at shallow angles are not erased by the scan that sees them.
+    """
+    h, w = cells.shape
     inv = 1.0 / resolution
     px = (pose[0] - origin_x) * inv
     py = (pose[1] - origin_y) * inv
-    for i in range(ranges.shape[0]):
+    n = ranges.shape[0]
+    hit_x = np.empty(n, np.int64)
+    hit_y = np.empty(n, np.int64)
+    before = np.empty(n, np.int64)
+    hits = 0
+    for i in range(n):
         r = ranges[i]
         if r == -np.inf:
             continue
@@ -140,7 +148,45 @@ def integrate_scan(
         a = pose[2] + angles[i]
         ex = px + d * inv * math.cos(a)
         ey = py + d * inv * math.sin(a)
-        _trace(cells, px, py, ex, ey, hit, inv, miss, hit_units, clamp)
+        if hit:
+            ix, iy = int(math.floor(ex)), int(math.floor(ey))
+            if 0 <= ix < w and 0 <= iy < h:
+                hit_x[hits], hit_y[hits], before[hits] = ix, iy, cells[iy, ix]
+                hits += 1
+        _trace_free(cells, px, py, ex, ey, not hit, miss, clamp)
+    for k in range(hits):
+        cells[hit_y[k], hit_x[k]] = min(before[k] + hit_units, clamp)
+
+
+@nb.njit(cache=True, nogil=True)
+def integrate_scans(
+    maps: npt.NDArray[np.int8],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    poses: npt.NDArray[np.float64],
+    angles: npt.NDArray[np.float64],
+    ranges: npt.NDArray[np.float32],
+    max_free_range: float,
+    miss: int,
+    hit_units: int,
+    clamp: int,
+) -> None:
+    """`integrate_scan` of one scan into each map maps[k] (N, H, W) from poses[k] (N, 3)."""
+    for k in range(poses.shape[0]):
+        integrate_scan(
+            maps[k], origin_x, origin_y, resolution, poses[k], angles, ranges,
+            max_free_range, miss, hit_units, clamp,
+        )  # fmt: skip
+
+
+def scan_reach(ranges: npt.NDArray[np.float32], config: GridConfig) -> float:
+    """How far [m] from the robot one scan can change the map."""
+    finite = ranges[np.isfinite(ranges)]
+    reach = float(finite.max()) if finite.size else 0.0
+    if np.isposinf(ranges).any():
+        reach = config.max_free_range
+    return min(reach, config.max_free_range) + config.resolution
 
 
 @nb.njit(cache=True, nogil=True)
@@ -178,6 +224,10 @@ def grow_to_fit(
     lo_x, lo_y = np.asarray(lo, dtype=float)
     hi_x, hi_y = np.asarray(hi, dtype=float)
     h, w = cells.shape[-2:]
+    if h == 0 or w == 0:  # an empty grid starts as one chunk at the box's corner
+        cells = np.zeros((*cells.shape[:-2], _CHUNK, _CHUNK), np.int8)
+        origin = (lo_x, lo_y)
+        h = w = _CHUNK
     ox, oy = origin
     # cells needed beyond each side, rounded up to whole chunks
     left = max(0, math.ceil((ox - lo_x) / resolution))
@@ -231,9 +281,7 @@ class OccupancyGrid:
     ) -> None:
         """Add one scan seen from `pose` (x [m], y [m], theta [rad]) to the map."""
         pose = np.asarray(pose, dtype=np.float64)
-        reach = min(float(np.max(ranges[np.isfinite(ranges)], initial=0.0)), 1e9)
-        reach = max(reach, self.config.max_free_range if np.isposinf(ranges).any() else 0.0)
-        reach = min(reach, self.config.max_free_range) + self.resolution
+        reach = scan_reach(ranges, self.config)
         self.ensure(pose[:2] - reach, pose[:2] + reach)
         integrate_scan(
             self.cells, self.origin[0], self.origin[1], self.resolution, pose,

@@ -170,7 +170,8 @@ def _check_scan(scan: LaserScan) -> None:
         )
     r = scan.ranges_array()
     if np.isnan(r).any():
-        raise MessageError(f"LaserScan.ranges has NaN at beam {int(np.flatnonzero(np.isnan(r))[0])}")
+        beam = int(np.flatnonzero(np.isnan(r))[0])
+        raise MessageError(f"LaserScan.ranges has NaN at beam {beam}")
     finite = np.isfinite(r)
     bad = finite & ((r < scan.range_min) | (r > scan.range_max))
     if bad.any():
