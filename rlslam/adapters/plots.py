@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
+import secrets
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -61,13 +61,14 @@ def save_map_png(
         raise ValueError(f"resolution must be > 0 [m], got {resolution}")
     fig = _figure(grid, resolution, origin, trajectories or {}, starts or [], title)
     target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    # a fresh name next to the target, opened exclusively, so the mode follows the umask
+    tmp = target.with_name(f".{target.name}.{secrets.token_hex(4)}.tmp")
     try:
-        with os.fdopen(fd, "wb") as f:
+        with open(tmp, "xb") as f:
             FigureCanvasAgg(fig).print_png(f)
         os.replace(tmp, target)
     except BaseException:
-        os.unlink(tmp)
+        tmp.unlink(missing_ok=True)
         raise
     return target
 

@@ -1,0 +1,304 @@
+"""`rlslam-slam`: run the particle filter over a CARMEN log and measure its accuracy.
+
+    rlslam-slam LOG [--particles 50] [--seed 0] [--odom-noise SRR,SRT,STR,STT]
+                    [--no-return METRES] [--map OUT.png] [--ros-map OUT_PREFIX]
+                    [--report OUT.json] [--no-progress] [--ground-truth]
+
+The log's reference poses give odometry with seeded motion noise; the filter runs on
+the scans and that odometry, and its final best particle's trajectory is compared with
+the reference poses (ATE after a rigid alignment, RPE over consecutive processed
+scans), as is the noisy odometry alone (dead reckoning). `--ground-truth` maps with
+the reference poses instead (no particles). Bad input gives one line on stderr and
+exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import secrets
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NoReturn
+
+import msgspec
+import numpy as np
+from tqdm import tqdm
+
+from rlslam.adapters.carmen import CarmenFormatError, noisy_odometry, odometry_messages, read_carmen
+from rlslam.adapters.plots import save_map_png
+from rlslam.adapters.rosmap import RosMapError, save_ros_map
+from rlslam.domain.messages import MessageError
+from rlslam.domain.metrics import ate_rmse, rpe
+from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
+
+PROG = "rlslam-slam"
+DEFAULT_NOISE = (0.05, 0.05, 0.05, 0.05)
+
+
+class UsageError(Exception):
+    """Bad command-line input; the message is one line."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What one `rlslam-slam` run does.
+
+    Attributes:
+        log: the CARMEN log to read.
+        particles: number of particles N (ignored with `ground_truth`).
+        seed: seeds the odometry noise and the filter (independent streams).
+        odom_noise: motion noise added to the odometry (srr [m/m], srt [m/rad],
+            str [rad/m], stt [rad/rad]).
+        no_return: the log's "no return" reading [m]; None detects it.
+        map_png: where to draw the map and trajectories, or None.
+        ros_map: prefix of the ROS map (`.pgm` + `.yaml`) to write, or None.
+        report: where to write the JSON report, or None.
+        progress: show a progress bar on stderr.
+        ground_truth: map with the reference poses instead of running the filter.
+    """
+
+    log: Path
+    particles: int = 50
+    seed: int = 0
+    odom_noise: tuple[float, float, float, float] = DEFAULT_NOISE
+    no_return: float | None = None
+    map_png: Path | None = None
+    ros_map: Path | None = None
+    report: Path | None = None
+    progress: bool = True
+    ground_truth: bool = False
+
+
+class Report(msgspec.Struct, frozen=True, kw_only=True):
+    """Result of a run; metres, degrees and milliseconds as the names say."""
+
+    log: str
+    mode: str
+    scans: int
+    processed_scans: int
+    particles: int
+    seed: int
+    odom_noise: tuple[float, float, float, float]
+    no_return_m: float | None
+    ate_rmse_m: float
+    rpe_trans_m: float | None
+    rpe_rot_deg: float | None
+    dead_reckoning_ate_rmse_m: float
+    ms_per_scan: float
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message)
+
+
+def _noise(text: str) -> tuple[float, float, float, float]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4 or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise argparse.ArgumentTypeError(
+            f"expected four non-negative numbers SRR,SRT,STR,STT, got {text!r}"
+        )
+    srr, srt, s_rt, stt = values
+    return srr, srt, s_rt, stt
+
+
+def _bounded_int(low: int, what: str) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what} must be an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{what} must be >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number of metres, got {text!r}")
+    return value
+
+
+def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
+    """Command line → RunConfig; UsageError (one line) on bad input."""
+    p = _Parser(prog=PROG, description=__doc__.split("\n\n")[0] if __doc__ else None)
+    p.add_argument("log", type=Path, help="CARMEN log (.log or .log.gz)")
+    p.add_argument("--particles", type=_bounded_int(1, "--particles"), default=50)
+    p.add_argument("--seed", type=_bounded_int(0, "--seed"), default=0)
+    p.add_argument(
+        "--odom-noise",
+        type=_noise,
+        default=DEFAULT_NOISE,
+        metavar="SRR,SRT,STR,STT",
+        help="motion noise added to the odometry (default 0.05 each)",
+    )
+    p.add_argument(
+        "--no-return",
+        type=_positive_float,
+        default=None,
+        metavar="METRES",
+        help="the log's no-return reading (default: detected)",
+    )
+    p.add_argument("--map", type=Path, dest="map_png", metavar="OUT.png")
+    p.add_argument("--ros-map", type=Path, metavar="OUT_PREFIX")
+    p.add_argument("--report", type=Path, metavar="OUT.json")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--ground-truth", action="store_true", help="map with the reference poses, no filter"
+    )
+    a = p.parse_args(argv)
+    return RunConfig(
+        log=a.log,
+        particles=a.particles,
+        seed=a.seed,
+        odom_noise=a.odom_noise,
+        no_return=a.no_return,
+        map_png=a.map_png,
+        ros_map=a.ros_map,
+        report=a.report,
+        progress=not a.no_progress,
+        ground_truth=a.ground_truth,
+    )
+
+
+def _check_outputs(config: RunConfig) -> None:
+    """UsageError if an output's folder is missing, before the long run."""
+    for path in (config.map_png, config.ros_map, config.report):
+        if path is not None and not path.resolve().parent.is_dir():
+            raise UsageError(f"output folder {str(path.parent)!r} does not exist")
+
+
+def run(config: RunConfig) -> Report:
+    """Read the log, run the mapper over it, write the outputs, return the report.
+
+    Raises:
+        CarmenFormatError: the log cannot be read.
+        UsageError: an output folder does not exist.
+        OSError: an output cannot be written.
+    """
+    _check_outputs(config)
+    log = read_carmen(config.log, no_return=config.no_return)
+    reference = log.reference_poses
+    odom_rng, filter_rng = np.random.default_rng(config.seed).spawn(2)
+    odometry = noisy_odometry(reference, config.odom_noise, rng=odom_rng)
+    slam_config = SlamConfig(particles=config.particles)
+    mapper: Mapper
+    if config.ground_truth:
+        mapper = GroundTruthMapper(slam_config)
+        poses_in = reference
+    else:
+        mapper = RBPF(slam_config, rng=filter_rng)
+        poses_in = odometry
+    messages = odometry_messages(poses_in, log.scans)
+
+    start = time.perf_counter()
+    scans = tqdm(log.scans, disable=not config.progress, unit="scan", file=sys.stderr)
+    for scan, odom in zip(scans, messages, strict=True):
+        mapper.update(scan, odom)
+    elapsed = time.perf_counter() - start
+
+    indices, estimate = mapper.trajectory()
+    rpe_trans, rpe_rot = rpe(estimate, reference[indices]) if len(indices) > 1 else (None, None)
+    report = Report(
+        log=str(config.log),
+        mode="ground-truth" if config.ground_truth else "rbpf",
+        scans=len(log.scans),
+        processed_scans=len(indices),
+        particles=0 if config.ground_truth else config.particles,
+        seed=config.seed,
+        odom_noise=config.odom_noise,
+        no_return_m=log.no_return,
+        ate_rmse_m=ate_rmse(estimate, reference[indices]),
+        rpe_trans_m=rpe_trans,
+        rpe_rot_deg=rpe_rot,
+        dead_reckoning_ate_rmse_m=ate_rmse(odometry, reference),
+        ms_per_scan=1000.0 * elapsed / len(log.scans),
+    )
+    _write_outputs(config, mapper, report, reference[indices], estimate, odometry)
+    return report
+
+
+def _write_outputs(
+    config: RunConfig,
+    mapper: Mapper,
+    report: Report,
+    reference: np.ndarray,
+    estimate: np.ndarray,
+    odometry: np.ndarray,
+) -> None:
+    grid = mapper.grid
+    if config.map_png is not None:
+        trajectories = {"reference": reference[:, :2]}
+        if not config.ground_truth:  # with ground truth, the estimate is the reference
+            trajectories |= {"estimate": estimate[:, :2], "odometry": odometry[:, :2]}
+        save_map_png(
+            config.map_png,
+            grid.probabilities(),
+            grid.resolution,
+            grid.origin,
+            trajectories,
+            starts=[tuple(reference[0])] if len(reference) else None,
+            title=f"{config.log.name}: {report.mode}, ATE {report.ate_rmse_m:.3f} m",
+        )
+    if config.ros_map is not None:
+        save_ros_map(config.ros_map, grid)
+    if config.report is not None:
+        _write_atomic(config.report, msgspec.json.format(msgspec.json.encode(report)) + b"\n")
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    """Write to a new file next to `path` (mode per umask), then rename it."""
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    try:
+        with open(tmp, "xb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _summary(report: Report) -> str:
+    rpe_text = (
+        f", RPE {report.rpe_trans_m:.3f} m / {report.rpe_rot_deg:.2f}°"
+        if report.rpe_trans_m is not None and report.rpe_rot_deg is not None
+        else ""
+    )
+    return (
+        f"{report.scans} scans ({report.processed_scans} processed), {report.mode}: "
+        f"ATE {report.ate_rmse_m:.3f} m{rpe_text}, dead reckoning ATE "
+        f"{report.dead_reckoning_ate_rmse_m:.3f} m, {report.ms_per_scan:.2f} ms/scan"
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of `rlslam-slam`; returns the exit status (0, 2 on bad input)."""
+    try:
+        report = run(parse_args(argv))
+    except (UsageError, CarmenFormatError, MessageError, RosMapError, OSError) as exc:
+        message = " ".join(str(exc).split())
+        print(f"{PROG}: error: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    print(_summary(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

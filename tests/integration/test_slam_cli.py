@@ -1,0 +1,166 @@
+"""`rlslam-slam` as a real process: bad input, outputs, and accuracy on the Intel log."""
+
+from __future__ import annotations
+
+import gzip
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+INTEL_200 = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"
+REPORT_KEYS = {
+    "scans",
+    "particles",
+    "ate_rmse_m",
+    "rpe_trans_m",
+    "rpe_rot_deg",
+    "dead_reckoning_ate_rmse_m",
+    "ms_per_scan",
+    "seed",
+    "odom_noise",
+}
+
+
+def slam(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "rlslam.apps.slam", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+
+
+def assert_one_line_error(result: subprocess.CompletedProcess[str], *fragments: str) -> None:
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("rlslam-slam: error: "), lines[0]
+    for fragment in fragments:
+        assert fragment in lines[0]
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    assert_one_line_error(slam(tmp_path / "nope.log", "--no-progress"), "nope.log", "no such file")
+
+
+def test_empty_file(tmp_path: Path) -> None:
+    (tmp_path / "empty.log").write_bytes(b"")
+    assert_one_line_error(slam(tmp_path / "empty.log", "--no-progress"), "no FLASER lines")
+
+
+def test_garbage_file(tmp_path: Path) -> None:
+    (tmp_path / "junk.log").write_bytes(bytes(range(256)) * 50)
+    assert_one_line_error(slam(tmp_path / "junk.log", "--no-progress"), "no FLASER lines")
+
+
+def test_broken_gzip(tmp_path: Path) -> None:
+    (tmp_path / "broken.log.gz").write_bytes(INTEL_200.read_bytes()[:5000])
+    assert_one_line_error(slam(tmp_path / "broken.log.gz", "--no-progress"), "cannot read")
+
+
+def test_malformed_line_names_file_and_line(tmp_path: Path) -> None:
+    lines = gzip.decompress(INTEL_200.read_bytes()).decode().splitlines(keepends=True)
+    flaser = [i for i, line in enumerate(lines) if line.startswith("FLASER")]
+    fields = lines[flaser[2]].split()
+    del fields[10]
+    lines[flaser[2]] = " ".join(fields) + "\n"
+    (tmp_path / "intel.log").write_text("".join(lines[: flaser[3]]))
+    assert_one_line_error(
+        slam(tmp_path / "intel.log", "--no-progress"),
+        f"intel.log:{flaser[2] + 1}: FLASER line has 179 ranges, header says 180",
+    )
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("--odom-noise", "0.1,0.1,0.1"),
+        ("--odom-noise", "a,b,c,d"),
+        ("--odom-noise", "0.1,-0.1,0.1,0.1"),
+        ("--odom-noise", "nan,0,0,0"),
+        ("--particles", "0"),
+        ("--particles", "many"),
+        ("--seed", "-1"),
+        ("--no-return", "0"),
+        ("--bogus",),
+    ],
+)
+def test_bad_flag_values(args: tuple[str, ...]) -> None:
+    assert_one_line_error(slam(INTEL_200, "--no-progress", *args), args[0])
+
+
+def test_missing_output_folder(tmp_path: Path) -> None:
+    result = slam(INTEL_200, "--no-progress", "--report", tmp_path / "no" / "r.json")
+    assert_one_line_error(result, "does not exist")
+
+
+def test_ground_truth_mapping_writes_every_output(tmp_path: Path) -> None:
+    result = slam(
+        INTEL_200,
+        "--ground-truth",
+        "--no-progress",
+        "--map",
+        tmp_path / "map.png",
+        "--ros-map",
+        tmp_path / "map",
+        "--report",
+        tmp_path / "report.json",
+    )
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report.keys() >= REPORT_KEYS
+    assert report["scans"] == report["processed_scans"] == 200
+    assert report["mode"] == "ground-truth"
+    assert report["ate_rmse_m"] < 1e-6  # mapping with the reference poses
+    assert report["no_return_m"] == 81.83
+    assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "map.pgm").read_bytes()[:2] == b"P5"
+    assert "resolution: 0.05" in (tmp_path / "map.yaml").read_text()
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_same_seed_same_report_and_noise_sets_dead_reckoning(tmp_path: Path) -> None:
+    reports = []
+    for name, seed, noise in [
+        ("a", "3", "0.05,0.05,0.05,0.05"),
+        ("b", "3", "0.05,0.05,0.05,0.05"),
+        ("c", "4", "0.05,0.05,0.05,0.05"),
+        ("d", "3", "0,0,0,0"),
+    ]:
+        out = tmp_path / f"{name}.json"
+        result = slam(
+            INTEL_200,
+            "--ground-truth",
+            "--no-progress",
+            "--seed",
+            seed,
+            "--odom-noise",
+            noise,
+            "--report",
+            out,
+        )
+        assert result.returncode == 0, result.stderr
+        reports.append(json.loads(out.read_text()))
+    a, b, c, d = (r["dead_reckoning_ate_rmse_m"] for r in reports)
+    assert a == b != c
+    assert a > 1.0  # 0.05 noise drifts metres over 200 scans
+    assert d < 1e-6
+    assert reports[0]["odom_noise"] == [0.05] * 4 and reports[0]["seed"] == 3
+
+
+def test_filter_beats_dead_reckoning_on_the_intel_log(tmp_path: Path) -> None:
+    out = tmp_path / "report.json"
+    result = slam(
+        INTEL_200, "--no-progress", "--seed", "0", "--report", out, "--map", tmp_path / "map.png"
+    )
+    assert result.returncode == 0, result.stderr
+    report = json.loads(out.read_text())
+    assert report["mode"] == "rbpf" and report["particles"] == 50
+    assert report["scans"] == 200
+    assert report["ate_rmse_m"] < 0.5 * report["dead_reckoning_ate_rmse_m"], report
+    assert "ATE" in result.stdout
