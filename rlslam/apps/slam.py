@@ -32,12 +32,13 @@ from tqdm import tqdm
 from rlslam.adapters.carmen import CarmenFormatError, noisy_odometry, odometry_messages, read_carmen
 from rlslam.adapters.plots import save_map_png
 from rlslam.adapters.rosmap import RosMapError, save_ros_map
-from rlslam.domain.messages import MessageError
+from rlslam.domain.messages import LaserScan, MessageError, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 
 PROG = "rlslam-slam"
 DEFAULT_NOISE = (0.05, 0.05, 0.05, 0.05)
+_WARM_UP_SCANS = 10  # scans a throwaway mapper sees first, so numba compiles untimed
 
 
 class UsageError(Exception):
@@ -205,6 +206,7 @@ def run(config: RunConfig) -> Report:
         poses_in = odometry
     messages = odometry_messages(poses_in, log.scans)
 
+    _warm_up(config.ground_truth, log.scans[:_WARM_UP_SCANS], messages[:_WARM_UP_SCANS])
     start = time.perf_counter()
     scans = tqdm(log.scans, disable=not config.progress, unit="scan", file=sys.stderr)
     for scan, odom in zip(scans, messages, strict=True):
@@ -230,6 +232,14 @@ def run(config: RunConfig) -> Report:
     )
     _write_outputs(config, mapper, report, reference[indices], estimate, odometry)
     return report
+
+
+def _warm_up(ground_truth: bool, scans: list[LaserScan], messages: list[Odometry]) -> None:
+    """Run a throwaway mapper over a few scans so numba compiles outside the timing."""
+    config = SlamConfig(particles=2)
+    mapper = GroundTruthMapper(config) if ground_truth else RBPF(config, np.random.default_rng(0))
+    for scan, odom in zip(scans, messages, strict=True):
+        mapper.update(scan, odom)
 
 
 def _write_outputs(
