@@ -1,0 +1,255 @@
+"""ROS map_server maps: a PGM image plus a flat YAML file of metadata.
+
+The YAML holds `image`, `resolution` [m/pixel], `origin` [x, y, yaw] (the world
+pose of the image's lower-left pixel), `negate`, `occupied_thresh`,
+`free_thresh` and optionally `mode` (trinary or scale). It is parsed by a small
+strict reader (flat `key: value` lines, numbers, strings and one-level lists), so
+no YAML library is needed. Images are 8-bit PGM, binary (P5) or ASCII (P2).
+A pixel's occupancy is p = (255 − v)/255 (v/255 if `negate`); p > occupied_thresh
+is occupied, p < free_thresh free, anything else unknown, as in map_server.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode")
+_REQUIRED = ("image", "resolution", "origin")
+_FREE_PIXEL, _OCCUPIED_PIXEL, _UNKNOWN_PIXEL = 254, 0, 205  # map_saver's trinary values
+
+
+class RosMapError(ValueError):
+    """A ROS map file is malformed; the text names the file and the problem."""
+
+
+class TrinaryGrid(Protocol):
+    """What `save_ros_map` needs from a map (e.g. the SLAM `OccupancyGrid`)."""
+
+    @property
+    def resolution(self) -> float: ...
+
+    @property
+    def origin(self) -> tuple[float, float]: ...
+
+    def trinary(self) -> npt.NDArray[np.int8]: ...
+
+
+@dataclass(frozen=True)
+class RosMap:
+    """A loaded map_server map.
+
+    Attributes:
+        image: the PGM pixels as stored, uint8 (H, W), first row at the top.
+        resolution: pixel size [m].
+        origin: (x0, y0), world position [m] of the lower-left corner of the image.
+        yaw: origin yaw [rad] (map_server ignores it for rendering).
+        negate: whether white means occupied.
+        occupied_thresh: occupancy probability above which a pixel is occupied.
+        free_thresh: occupancy probability below which a pixel is free.
+    """
+
+    image: npt.NDArray[np.uint8]
+    resolution: float
+    origin: tuple[float, float]
+    yaw: float = 0.0
+    negate: bool = False
+    occupied_thresh: float = 0.65
+    free_thresh: float = 0.196
+
+    def trinary(self) -> npt.NDArray[np.int8]:
+        """Occupancy as int8 (H, W) with row = y (bottom row first): -1, 0 or 100."""
+        v = self.image.astype(np.float64) / 255.0
+        p = v if self.negate else 1.0 - v
+        out = np.full(self.image.shape, -1, dtype=np.int8)
+        out[p > self.occupied_thresh] = 100
+        out[p < self.free_thresh] = 0
+        return out[::-1].copy()
+
+
+def _parse_value(text: str, where: str) -> object:
+    text = text.strip()
+    if text.startswith("["):
+        if not text.endswith("]"):
+            raise RosMapError(f"{where}: unterminated list {text!r}")
+        return [_parse_value(t, where) for t in text[1:-1].split(",") if t.strip()]
+    if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"":
+        return text[1:-1]
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def parse_map_yaml(text: str, source: str) -> dict[str, object]:
+    """Parse map_server's flat YAML; raise RosMapError naming `source` and the line."""
+    out: dict[str, object] = {}
+    for n, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split(" #")[0].strip() if not raw.lstrip().startswith("#") else ""
+        if not line:
+            continue
+        key, sep, value = line.partition(":")
+        key = key.strip()
+        if not sep or not value.strip():
+            raise RosMapError(f"{source}:{n}: expected 'key: value', got {raw.strip()!r}")
+        if key not in _KEYS:
+            raise RosMapError(f"{source}:{n}: unknown key {key!r}; valid keys: {', '.join(_KEYS)}")
+        out[key] = _parse_value(value, f"{source}:{n}")
+    missing = [k for k in _REQUIRED if k not in out]
+    if missing:
+        raise RosMapError(f"{source}: missing {', '.join(missing)}")
+    return out
+
+
+def _read_pgm(path: Path) -> npt.NDArray[np.uint8]:
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise RosMapError(f"{path}: cannot read image: {exc.strerror}") from exc
+    tokens: list[bytes] = []
+    pos = 0
+    while len(tokens) < 4:
+        while pos < len(data) and data[pos : pos + 1].isspace():
+            pos += 1
+        if data[pos : pos + 1] == b"#":
+            pos = data.find(b"\n", pos) + 1 or len(data)
+            continue
+        end = pos
+        while end < len(data) and not data[end : end + 1].isspace():
+            end += 1
+        if end == pos:
+            raise RosMapError(f"{path}: truncated PGM header")
+        tokens.append(data[pos:end])
+        pos = end
+    magic = tokens[0]
+    if magic not in (b"P5", b"P2"):
+        raise RosMapError(f"{path}: not a PGM image (magic {magic!r}); valid: P5, P2")
+    try:
+        w, h, maxval = (int(t) for t in tokens[1:])
+    except ValueError as exc:
+        raise RosMapError(f"{path}: bad PGM header {tokens[1:]}") from exc
+    if w <= 0 or h <= 0 or not 0 < maxval <= 255:
+        raise RosMapError(f"{path}: need an 8-bit PGM with positive size, got {w}x{h} max {maxval}")
+    if magic == b"P5":
+        body = np.frombuffer(data, dtype=np.uint8, count=-1, offset=pos + 1)
+    else:
+        try:
+            body = np.array(data[pos:].split(), dtype=np.int64)
+        except ValueError as exc:
+            raise RosMapError(f"{path}: bad P2 pixel data") from exc
+    if body.size < w * h:
+        raise RosMapError(f"{path}: {body.size} pixels, header says {w}x{h}")
+    pixels = body[: w * h].reshape(h, w).astype(np.float64)
+    if pixels.max() > maxval:
+        raise RosMapError(f"{path}: pixel value above maxval {maxval}")
+    return np.round(pixels * (255.0 / maxval)).astype(np.uint8)
+
+
+def _number(meta: dict[str, object], key: str, default: float, source: str) -> float:
+    value = meta.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise RosMapError(f"{source}: {key} must be a number, got {value!r}")
+    return float(value)
+
+
+def load_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
+    """Load a map_server map (YAML + PGM); raise RosMapError with one clear line."""
+    path = Path(yaml_path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RosMapError(f"{path}: cannot read map YAML: {exc}") from exc
+    meta = parse_map_yaml(text, str(path))
+    origin = meta["origin"]
+    if not (isinstance(origin, list) and len(origin) == 3
+            and all(isinstance(v, int | float) for v in origin)):
+        raise RosMapError(f"{path}: origin must be [x, y, yaw], got {origin!r}")
+    resolution = _number(meta, "resolution", 0.0, str(path))
+    if resolution <= 0:
+        raise RosMapError(f"{path}: resolution must be > 0, got {resolution}")
+    occ = _number(meta, "occupied_thresh", 0.65, str(path))
+    free = _number(meta, "free_thresh", 0.196, str(path))
+    if not 0 <= free <= occ <= 1:
+        raise RosMapError(f"{path}: need 0 <= free_thresh <= occupied_thresh <= 1")
+    mode = meta.get("mode", "trinary")
+    if mode not in ("trinary", "scale"):
+        raise RosMapError(f"{path}: mode {mode!r} not supported; valid: trinary, scale")
+    negate = meta.get("negate", 0)
+    if negate not in (0, 1):
+        raise RosMapError(f"{path}: negate must be 0 or 1, got {negate!r}")
+    image = path.parent / str(meta["image"])
+    return RosMap(
+        image=_read_pgm(image),
+        resolution=resolution,
+        origin=(float(origin[0]), float(origin[1])),
+        yaw=float(origin[2]),
+        negate=bool(negate),
+        occupied_thresh=occ,
+        free_thresh=free,
+    )
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_ros_map_array(
+    prefix: str | os.PathLike[str],
+    trinary: npt.ArrayLike,
+    resolution: float,
+    origin: tuple[float, float],
+) -> tuple[Path, Path]:
+    """Write `prefix.pgm` (P5) and `prefix.yaml`, each atomically.
+
+    Args:
+        prefix: output path without extension; its folder must exist.
+        trinary: int (H, W), row = y (bottom row first): -1 unknown, 0 free, 100 occupied.
+        resolution: cell size [m].
+        origin: world position (x0, y0) [m] of the lower-left corner of cell [0, 0].
+
+    Returns:
+        The paths of the PGM and YAML files.
+    """
+    grid = np.asarray(trinary)
+    if grid.ndim != 2 or grid.size == 0:
+        raise RosMapError(f"map to save must be a non-empty 2-D array, got shape {grid.shape}")
+    pixels = np.full(grid.shape, _UNKNOWN_PIXEL, dtype=np.uint8)
+    pixels[grid == 0] = _FREE_PIXEL
+    pixels[grid == 100] = _OCCUPIED_PIXEL
+    pixels = pixels[::-1]
+    base = Path(prefix)
+    pgm, yaml = base.with_name(base.name + ".pgm"), base.with_name(base.name + ".yaml")
+    h, w = grid.shape[0], grid.shape[1]
+    _write_atomic(pgm, f"P5\n{w} {h}\n255\n".encode() + pixels.tobytes())
+    text = (
+        f"image: {pgm.name}\n"
+        f"resolution: {float(resolution)!r}\n"
+        f"origin: [{float(origin[0])!r}, {float(origin[1])!r}, 0.0]\n"
+        "negate: 0\n"
+        "occupied_thresh: 0.65\n"
+        "free_thresh: 0.196\n"
+        "mode: trinary\n"
+    )
+    _write_atomic(yaml, text.encode())
+    return pgm, yaml
+
+
+def save_ros_map(prefix: str | os.PathLike[str], grid: TrinaryGrid) -> tuple[Path, Path]:
+    """Write any grid with `.trinary()`, `.resolution` and `.origin` as a ROS map."""
+    x0, y0 = grid.origin
+    return save_ros_map_array(prefix, grid.trinary(), grid.resolution, (x0, y0))

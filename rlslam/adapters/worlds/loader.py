@@ -1,0 +1,135 @@
+"""Find, decode and validate worlds: shipped names, world TOML files, ROS maps.
+
+`load_world` accepts a shipped name (`env1`, `env2`, `env3`), a path to a world
+TOML file, or a path to a ROS map_server YAML. A ROS map's start poses come from
+the `start` argument (the CLI's `--start x,y,theta`) or from a side file
+`<map>.starts.toml` next to the YAML, which holds `[starts.NAME]` tables and may
+set `name`, `description`, `step_limit` and `completeness_threshold`.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import math
+import os
+from pathlib import Path
+from typing import TypeVar
+
+import msgspec
+
+from rlslam.adapters.worlds.checks import check_world
+from rlslam.adapters.worlds.model import StartPose, World, WorldError
+
+T = TypeVar("T")
+
+SHIPPED = ("env1", "env2", "env3")
+DEFAULT_MAP_STEP_LIMIT = 1000  # steps per episode of a ROS-map world without a side file
+
+
+class MapSideFile(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """`<map>.starts.toml`: what a ROS map lacks to be a world (see `World`)."""
+
+    starts: dict[str, StartPose]
+    name: str | None = None
+    description: str = ""
+    step_limit: int = DEFAULT_MAP_STEP_LIMIT
+    completeness_threshold: float = 0.95
+
+
+def parse_pose(text: str) -> StartPose:
+    """Parse "x,y,theta" ([m], [m], [rad]; theta optional) into a pose; WorldError if bad."""
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise WorldError(
+            f"bad start pose {text!r}; expected x,y,theta in m, m, rad (e.g. 1.0,2.0,0)"
+        )
+    return StartPose(x=values[0], y=values[1], theta=values[2] if len(values) == 3 else 0.0)
+
+
+def _decode(data: bytes | str, kind: type[T], source: str) -> T:
+    try:
+        return msgspec.toml.decode(data, type=kind)
+    except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+        raise WorldError(f"{source}: {exc}".replace("\n", " ")) from exc
+
+
+def _read(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise WorldError(f"{path}: cannot read: {exc.strerror}") from exc
+
+
+def _from_toml(data: bytes, source: str, folder: Path) -> World:
+    world = _decode(data, World, source)
+    if world.occupancy_map is not None:
+        resolved = (folder / world.occupancy_map).resolve()
+        world = msgspec.structs.replace(world, occupancy_map=str(resolved))
+    return world
+
+
+def _from_ros_map(path: Path) -> World:
+    side = path.with_name(path.stem + ".starts.toml")
+    meta = MapSideFile(starts={})
+    if side.exists():
+        meta = _decode(_read(side), MapSideFile, str(side))
+    return World(
+        name=meta.name or path.stem,
+        description=meta.description,
+        step_limit=meta.step_limit,
+        completeness_threshold=meta.completeness_threshold,
+        starts=meta.starts,
+        occupancy_map=str(path.resolve()),
+    )
+
+
+def load_world(
+    name_or_path: str | os.PathLike[str],
+    start: StartPose | str | None = None,
+    clearance_m: float = 0.2,
+) -> World:
+    """Load and validate a world.
+
+    Args:
+        name_or_path: a shipped name (see `SHIPPED`), a world `.toml` file or a ROS
+            map `.yaml` file.
+        start: if given, a pose (or "x,y,theta" text) that becomes the world's only
+            start, named "start".
+        clearance_m: the least distance [m] between a start and a wall.
+
+    Returns:
+        The validated world; a map's path is absolute.
+
+    Raises:
+        WorldError: one line naming the file and the problem, and what is valid.
+    """
+    text = os.fspath(name_or_path)
+    path = Path(text)
+    if text in SHIPPED:
+        ref = importlib.resources.files("rlslam.adapters.worlds") / f"{text}.toml"
+        world = _from_toml(ref.read_bytes(), f"{text}.toml", Path())
+        source = f"{text}.toml"
+    elif path.suffix.lower() == ".toml" and path.is_file():
+        world = _from_toml(_read(path), str(path), path.parent)
+        source = str(path)
+    elif path.suffix.lower() in (".yaml", ".yml") and path.is_file():
+        world = _from_ros_map(path)
+        source = str(path)
+    elif path.suffix or os.sep in text:
+        raise WorldError(f"no world file {text!r}; valid: a world .toml or ROS map .yaml file,"
+                         f" or a shipped world: {', '.join(SHIPPED)}")
+    else:
+        raise WorldError(f"unknown world {text!r}; shipped worlds: {', '.join(SHIPPED)};"
+                         " or give a path to a world .toml or ROS map .yaml")
+    if start is not None:
+        pose = parse_pose(start) if isinstance(start, str) else start
+        world = msgspec.structs.replace(world, starts={"start": pose})
+    elif not world.starts and world.occupancy_map is not None:
+        raise WorldError(f"{source}: starts: the map has no start pose; pass --start x,y,theta"
+                         f" or write {path.stem}.starts.toml next to it")
+    check_world(world, source, clearance_m)
+    return world
