@@ -8,8 +8,8 @@ file's first bytes)::
 All other lines are skipped. The n beams span 180° from −90°, `π/n` apart for even
 n and `π/(n − 1)` apart for odd n. The scanner writes its maximum reading for a beam
 with no return; that value differs between logs (81.83, 50.0, 32.76 m …), so unless
-given it is detected as the log's largest reading when that value repeats exactly or
-stands far above every other reading. Such beams become `+inf` (REP 117), readings
+given it is detected as the log's largest reading when that value repeats exactly as
+a spike or stands far above every other reading. Such beams become `+inf` (REP 117), readings
 below `RANGE_MIN` become `-inf`, and `range_max` is the largest real return of the
 log. Timestamps may be zero or rounded: scans keep the file's order.
 
@@ -38,7 +38,8 @@ RANGE_MIN = 0.01
 
 _TRAILER = 9  # fields after the ranges: x y theta odom_x odom_y odom_theta ts host logger_ts
 _GZIP_MAGIC = b"\x1f\x8b"
-_NO_RETURN_REPEATS = 5  # the maximum reading this often in a log marks it as "no return"
+_NO_RETURN_REPEATS = 5  # the maximum reading at least this often in a log, and
+_NO_RETURN_SPIKE = 2.0  # ... this many times as often as all readings within 5 % below it,
 _NO_RETURN_GAP = 1.5  # ... or the maximum this many times the next largest reading
 _NO_RETURN_TOLERANCE = 1e-6  # relative: float32 storage moves a reading by up to 6e-8
 
@@ -121,8 +122,11 @@ def detect_no_return(readings: npt.NDArray[np.floating]) -> float:
     """The "no return" reading of a log, or `math.inf` when it has none.
 
     It is the largest reading when that exact value occurs in at least
-    `_NO_RETURN_REPEATS` beams, or stands at least `_NO_RETURN_GAP` times above
-    the next largest reading (a real return that long would be a lone outlier).
+    `_NO_RETURN_REPEATS` beams and stands out as a spike (more than
+    `_NO_RETURN_SPIKE` times as many as the readings within 5 % below it, where
+    real returns thin out gradually), or when it stands at least `_NO_RETURN_GAP`
+    times above the next largest reading (a real return that long would be a lone
+    outlier).
 
     Args:
         readings: all range readings [m] of the log, any shape.
@@ -134,7 +138,9 @@ def detect_no_return(readings: npt.NDArray[np.floating]) -> float:
     count = int(np.count_nonzero(values == top))
     below = values[values < top]
     runner_up = float(below.max()) if below.size else 0.0
-    if count >= _NO_RETURN_REPEATS or top >= _NO_RETURN_GAP * runner_up:
+    near = int(np.count_nonzero(below >= 0.95 * top))
+    spike = count >= _NO_RETURN_REPEATS and count > _NO_RETURN_SPIKE * near
+    if spike or top >= _NO_RETURN_GAP * runner_up:
         return top
     return math.inf
 

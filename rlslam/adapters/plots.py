@@ -20,7 +20,7 @@ from matplotlib.figure import Figure
 
 _DPI = 100
 _INCHES = (4.0, 16.0)  # smallest and largest side of the figure [in]
-_START_ARROW = 0.1  # length of a start pose's heading arrow, as a fraction of the map's size
+_START_ARROW = 0.04  # length of a start pose's heading arrow, as a fraction of the map's size
 
 
 def save_map_png(

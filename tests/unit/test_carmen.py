@@ -109,6 +109,17 @@ def test_real_returns_at_the_maximum_are_kept_when_not_repeated(tmp_path: Path) 
     assert log.scans[0].range_max == pytest.approx(9.5)
 
 
+def test_real_returns_that_thin_out_at_the_maximum_are_kept(tmp_path: Path) -> None:
+    # 100 scans with cm-rounded returns up to 8 m: 8.00 itself occurs many times, but
+    # no more often than its neighbours, so it is a real return
+    ranges = np.round(np.random.default_rng(2).uniform(0.3, 8.0, (100, 180)), 2)
+    assert (ranges == ranges.max()).sum() >= 5
+    lines = [flaser(r, (0.0, 0.0, 0.0), 0.0) for r in ranges]
+    log = read_carmen(write_log(tmp_path / "dense.log", lines))
+    assert log.no_return is None
+    assert np.isfinite(np.stack([s.ranges_array() for s in log.scans])).all()
+
+
 def test_a_lone_reading_far_above_the_rest_is_no_return(tmp_path: Path) -> None:
     ranges = np.full((3, 180), 4.0)
     ranges[1, 10] = 81.83
@@ -131,10 +142,12 @@ def test_explicit_no_return_overrides_detection(tmp_path: Path) -> None:
 
 
 def test_dropouts_below_range_min_are_too_close(tmp_path: Path) -> None:
-    ranges = np.full((2, 180), 3.0)
+    ranges = np.round(np.random.default_rng(3).uniform(0.3, 8.0, (2, 180)), 2)
     ranges[0, 5] = 0.0
     log = read_carmen(write_log(tmp_path / "zero.log", [flaser(r, (0, 0, 0), 0) for r in ranges]))
-    assert np.isneginf(log.scans[0].ranges_array()[5])
+    r = log.scans[0].ranges_array()
+    assert np.isneginf(r[5])
+    assert np.isfinite(np.delete(r, 5)).all()
 
 
 def test_zero_timestamps_keep_the_file_order(tmp_path: Path) -> None:
