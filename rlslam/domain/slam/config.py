@@ -24,8 +24,10 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Beams longer than this take no part in scan matching [m]."""
     match_beams: int = 180
     """At most this many beams, evenly spaced, take part in matching and weighting."""
-    score_sigma: float = 0.05
-    """Width of the score kernel: score per beam exp(-d²/score_sigma) [m²]."""
+    coarse_score_sigma: float = 0.02
+    """Width of the coarse score kernel: score per beam exp(-d²/coarse_score_sigma) [m²]."""
+    score_sigma: float = 0.00125
+    """Width of each particle's score kernel: exp(-d²/score_sigma) [m²] (σ = 2.5 cm)."""
     likelihood_sigma: float = 0.075
     """Observation model: log-likelihood per beam -d²/likelihood_sigma [m²]."""
     no_hit_likelihood: float = -0.5

@@ -148,9 +148,9 @@ class RBPF:
         min_score = cfg.min_score_fraction * idx.size
         b = self._best
         guess = self._predicted[b].copy()
-        coarse, score = match(
+        coarse, score, _ = match(
             self.maps[b], self.origin[0], self.origin[1], res, guess, *beams,
-            self._threshold, cfg.coarse_window, cfg.score_sigma,
+            self._threshold, cfg.coarse_window, cfg.coarse_score_sigma,
             cfg.coarse_linear_step, cfg.coarse_angular_step, cfg.coarse_refinements,
             guess, self._prior_weights,
         )  # fmt: skip

@@ -78,11 +78,13 @@ def evaluate(
     score_sigma2: float,
     likelihood_sigma2: float,
     no_hit: float,
+    use: npt.NDArray[np.bool_],
 ) -> tuple[float, float]:
     """(score, log-likelihood) of the beams seen from `pose` (x [m], y [m], theta [rad]).
 
     score = sum exp(-d²/score_sigma2) over matched beams; log-likelihood = sum
     -d²/likelihood_sigma2 over matched beams plus `no_hit` per unmatched beam (d [m]).
+    Only beams with use[i] count.
     """
     inv = 1.0 / resolution
     c = math.cos(pose[2])
@@ -93,6 +95,8 @@ def evaluate(
     score = 0.0
     loglik = 0.0
     for i in range(bx.shape[0]):
+        if not use[i]:
+            continue
         ex = px + (c * bx[i] - s * by[i]) * inv
         ey = py + (s * bx[i] + c * by[i]) * inv
         fx = c * ux[i] - s * uy[i]
@@ -105,6 +109,36 @@ def evaluate(
         else:
             loglik += no_hit
     return score, loglik
+
+
+@nb.njit(cache=True, nogil=True)
+def known_beams(
+    cells: npt.NDArray[np.int8],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pose: npt.NDArray[np.float64],
+    bx: npt.NDArray[np.float64],
+    by: npt.NDArray[np.float64],
+    threshold: int,
+) -> npt.NDArray[np.bool_]:
+    """Beams whose end point seen from `pose` has a known (free or occupied) cell within one cell."""
+    h, w = cells.shape
+    inv = 1.0 / resolution
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
+    px = (pose[0] - origin_x) * inv
+    py = (pose[1] - origin_y) * inv
+    use = np.zeros(bx.shape[0], np.bool_)
+    for i in range(bx.shape[0]):
+        ix = int(math.floor(px + (c * bx[i] - s * by[i]) * inv))
+        iy = int(math.floor(py + (s * bx[i] + c * by[i]) * inv))
+        for cy in range(max(iy - 1, 0), min(iy + 2, h)):
+            for cx in range(max(ix - 1, 0), min(ix + 2, w)):
+                v = cells[cy, cx]
+                if v >= threshold or v <= -threshold:
+                    use[i] = True
+    return use
 
 
 @nb.njit(cache=True, nogil=True)
@@ -123,11 +157,12 @@ def _objective(
     score_sigma2: float,
     prior: npt.NDArray[np.float64],
     prior_weights: npt.NDArray[np.float64],
+    use: npt.NDArray[np.bool_],
 ) -> float:
     """Score of `pose` minus the odometry prior's penalty (see `match`)."""
     sc, _ = evaluate(
         cells, origin_x, origin_y, resolution, pose, bx, by, ux, uy,
-        threshold, window, score_sigma2, 1.0, 0.0,
+        threshold, window, score_sigma2, 1.0, 0.0, use,
     )  # fmt: skip
     dx = pose[0] - prior[0]
     dy = pose[1] - prior[1]
@@ -154,20 +189,23 @@ def match(
     refinements: int,
     prior: npt.NDArray[np.float64],
     prior_weights: npt.NDArray[np.float64],
-) -> tuple[npt.NDArray[np.float64], float]:
-    """Hill-climb the score from `pose`; return the best pose and its score.
+) -> tuple[npt.NDArray[np.float64], float, npt.NDArray[np.bool_]]:
+    """Hill-climb the score from `pose`; return the best pose, its score and the beams used.
 
     Tries +-linear_step [m] in x and y and +-angular_step [rad] in theta, moves to
     the best neighbour while the objective rises, and halves the steps when no
     neighbour is better, `refinements` times. The objective is the score minus
     the odometry prior w_xy·|xy - prior_xy|² + w_theta·(theta - prior_theta)², with
     `prior_weights` (w_xy [1/m²], w_theta [1/rad²]): along a corridor, where the
-    scan cannot tell positions apart, odometry decides.
+    scan cannot tell positions apart, odometry decides. Only the `known_beams` at
+    the start pose take part: a beam ending in unexplored space carries no evidence,
+    and counting it would pull the pose back towards the known map.
     """
     best = pose.copy()
+    use = known_beams(cells, origin_x, origin_y, resolution, pose, bx, by, threshold)
     best_score = _objective(
         cells, origin_x, origin_y, resolution, best, bx, by, ux, uy,
-        threshold, window, score_sigma2, prior, prior_weights,
+        threshold, window, score_sigma2, prior, prior_weights, use,
     )  # fmt: skip
     lin = linear_step
     ang = angular_step
@@ -184,7 +222,7 @@ def match(
             trial[axis] += sign * (ang if axis == 2 else lin)
             sc = _objective(
                 cells, origin_x, origin_y, resolution, trial, bx, by, ux, uy,
-                threshold, window, score_sigma2, prior, prior_weights,
+                threshold, window, score_sigma2, prior, prior_weights, use,
             )  # fmt: skip
             if sc > move_score:
                 move_score = sc
@@ -197,7 +235,7 @@ def match(
             lin *= 0.5
             ang *= 0.5
             done += 1
-    return best, best_score
+    return best, best_score, use
 
 
 @nb.njit(cache=True, nogil=True)
@@ -231,7 +269,7 @@ def match_all(
     n = poses.shape[0]
     loglik = np.empty(n)
     for k in range(n):
-        refined, sc = match(
+        refined, sc, use = match(
             maps[k], origin_x, origin_y, resolution, poses[k], bx, by, ux, uy,
             threshold, 1, score_sigma2, linear_step, angular_step, refinements,
             priors[k], prior_weights,
@@ -240,6 +278,6 @@ def match_all(
             poses[k, :] = refined
         _, loglik[k] = evaluate(
             maps[k], origin_x, origin_y, resolution, poses[k], bx, by, ux, uy,
-            threshold, 1, score_sigma2, likelihood_sigma2, no_hit,
+            threshold, 1, score_sigma2, likelihood_sigma2, no_hit, use,
         )  # fmt: skip
     return loglik
