@@ -114,6 +114,8 @@ def _read_pgm(path: Path) -> npt.NDArray[np.uint8]:
         data = path.read_bytes()
     except OSError as exc:
         raise RosMapError(f"{path}: cannot read image: {exc.strerror}") from exc
+    if data[:2] not in (b"P5", b"P2"):
+        raise RosMapError(f"{path}: not a PGM image (magic {data[:2]!r}); valid: P5, P2")
     tokens: list[bytes] = []
     pos = 0
     while len(tokens) < 4:
@@ -130,8 +132,6 @@ def _read_pgm(path: Path) -> npt.NDArray[np.uint8]:
         tokens.append(data[pos:end])
         pos = end
     magic = tokens[0]
-    if magic not in (b"P5", b"P2"):
-        raise RosMapError(f"{path}: not a PGM image (magic {magic!r}); valid: P5, P2")
     try:
         w, h, maxval = (int(t) for t in tokens[1:])
     except ValueError as exc:

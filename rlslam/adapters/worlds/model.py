@@ -143,8 +143,8 @@ class World(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tru
             occ = base.occupied
         else:
             xmin, ymin, xmax, ymax = self.bounds()
-            x0 = (math.floor(xmin / resolution + 1e-9) - 2) * resolution
-            y0 = (math.floor(ymin / resolution + 1e-9) - 2) * resolution
+            x0 = round((math.floor(xmin / resolution + 1e-9) - 2) * resolution, 9)
+            y0 = round((math.floor(ymin / resolution + 1e-9) - 2) * resolution, 9)
             w = math.ceil((xmax - x0) / resolution - 1e-9) + 2
             h = math.ceil((ymax - y0) / resolution - 1e-9) + 2
             occ = np.zeros((h, w), dtype=np.bool_)

@@ -1,0 +1,77 @@
+"""ROS map_server maps: round trip, PGM flavours, strict YAML."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rlslam.adapters.rosmap import RosMapError, load_ros_map, save_ros_map, save_ros_map_array
+
+
+class Grid:
+    """A small real map with the interface `save_ros_map` expects."""
+
+    def __init__(self, cells: np.ndarray) -> None:
+        self.cells = cells
+        self.resolution = 0.1
+        self.origin = (-1.5, 2.25)
+
+    def trinary(self) -> np.ndarray:
+        return self.cells
+
+
+def test_save_then_load_round_trips_the_trinary_map(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    cells = rng.choice(np.array([-1, 0, 100], dtype=np.int8), size=(7, 11))
+    pgm, yaml = save_ros_map(tmp_path / "m", Grid(cells))
+    loaded = load_ros_map(yaml)
+    np.testing.assert_array_equal(loaded.trinary(), cells)
+    assert loaded.resolution == 0.1 and loaded.origin == (-1.5, 2.25)
+    assert pgm.read_bytes().startswith(b"P5\n11 7\n255\n")
+    assert not list(tmp_path.glob(".*tmp"))
+
+
+def test_the_image_top_row_is_the_maps_highest_row(tmp_path: Path) -> None:
+    cells = np.zeros((3, 2), dtype=np.int8)
+    cells[2, 0] = 100  # top-left in the world (row = y)
+    pgm, _ = save_ros_map_array(tmp_path / "m", cells, 0.05, (0.0, 0.0))
+    assert pgm.read_bytes()[-6:] == bytes([0, 254, 254, 254, 254, 254])
+
+
+def test_ascii_pgm_with_comments_and_negate_loads(tmp_path: Path) -> None:
+    (tmp_path / "a.pgm").write_text("P2\n# made by hand\n3 1\n15\n0 15 7\n")
+    (tmp_path / "a.yaml").write_text(
+        "image: a.pgm  # the picture\nresolution: 0.5\norigin: [1, 2, 0]\nnegate: 1\n"
+        "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    m = load_ros_map(tmp_path / "a.yaml")
+    assert m.image.tolist() == [[0, 255, 119]]
+    assert m.trinary().tolist() == [[0, 100, -1]]
+
+
+@pytest.mark.parametrize(("yaml", "needle"), [
+    ("image: a.pgm\nresolution: 0.05\n", "missing origin"),
+    ("image: a.pgm\nresolution: 0.05\norigin: [0, 0, 0]\ncolour: red\n", "valid keys"),
+    ("image: a.pgm\nresolution: -1\norigin: [0, 0, 0]\n", "resolution"),
+    ("image: a.pgm\nresolution: 0.05\norigin: [0, 0]\n", "origin"),
+    ("image: a.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nmode: raw\n", "mode"),
+    ("just text\n", "key: value"),
+    ("image: missing.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n", "cannot read image"),
+])
+def test_bad_map_files_raise_one_line(tmp_path: Path, yaml: str, needle: str) -> None:
+    (tmp_path / "a.pgm").write_bytes(b"P5\n1 1\n255\n\x00")
+    (tmp_path / "a.yaml").write_text(yaml)
+    with pytest.raises(RosMapError, match=needle) as info:
+        load_ros_map(tmp_path / "a.yaml")
+    assert "\n" not in str(info.value)
+
+
+def test_truncated_and_non_pgm_images_are_rejected(tmp_path: Path) -> None:
+    (tmp_path / "a.yaml").write_text("image: a.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
+    (tmp_path / "a.pgm").write_bytes(b"P5\n4 4\n255\n\x00\x00")
+    with pytest.raises(RosMapError, match="pixels"):
+        load_ros_map(tmp_path / "a.yaml")
+    (tmp_path / "a.pgm").write_bytes(b"\x89PNG....")
+    with pytest.raises(RosMapError, match="P5, P2"):
+        load_ros_map(tmp_path / "a.yaml")

@@ -1,0 +1,170 @@
+"""The shared robot model, exercised through the raster simulator."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rlslam.adapters.sim import RasterSim, RobotConfig
+from rlslam.adapters.worlds import StartPose, Wall, World
+from rlslam.domain.messages import VelocityCommand
+from rlslam.domain.ports import LidarPort, OdometryPort, VelocityPort
+
+# A 4 m x 3 m box room: wall lines on the rectangle, 0.1 m thick, inner faces 0.05 m in.
+FACES = (0.05, 3.95, 0.05, 2.95)  # xmin, xmax, ymin, ymax [m]
+
+
+def box_room() -> World:
+    outline = ((0.0, 0.0), (4.0, 0.0), (4.0, 3.0), (0.0, 3.0), (0.0, 0.0))
+    return World(name="box", step_limit=10, starts={"c": StartPose(x=2.0, y=1.5)},
+                 walls=(Wall(points=outline, thickness=0.1),))
+
+
+def analytic_ranges(x: float, y: float, angles: np.ndarray) -> np.ndarray:
+    """Distance from (x, y) to the box room's inner faces along each angle [m]."""
+    dx, dy = np.cos(angles), np.sin(angles)
+    with np.errstate(divide="ignore"):
+        tx = np.where(dx > 0, (FACES[1] - x) / dx, (FACES[0] - x) / dx)
+        ty = np.where(dy > 0, (FACES[3] - y) / dy, (FACES[2] - y) / dy)
+    return np.minimum(np.where(np.isfinite(tx) & (tx > 0), tx, np.inf),
+                      np.where(np.isfinite(ty) & (ty > 0), ty, np.inf))
+
+
+def command(linear: float, angular: float = 0.0, seq: int = 0) -> VelocityCommand:
+    return VelocityCommand(stamp_ns=0, frame_id="t", linear=linear, angular=angular,
+                           duration_ns=1_000_000_000, seq=seq, ttl_ns=10**18)
+
+
+def test_raster_sim_implements_the_three_ports() -> None:
+    sim = RasterSim(box_room(), (2.0, 1.5, 0.0))
+    assert isinstance(sim, LidarPort)
+    assert isinstance(sim, OdometryPort)
+    assert isinstance(sim, VelocityPort)
+
+
+@pytest.mark.parametrize("pose", [(2.0, 1.5, 0.0), (1.23, 0.87, 0.4), (3.1, 2.2, -2.0)])
+def test_raster_lidar_matches_analytic_distances_in_a_box_room(pose) -> None:
+    sim = RasterSim(box_room(), pose, RobotConfig(range_noise=0.0))
+    scan = sim.read_scan()
+    true = analytic_ranges(pose[0], pose[1], scan.angles() + pose[2])
+    got = scan.ranges_array().astype(np.float64)
+    inside = true <= 4.0
+    np.testing.assert_allclose(got[inside], true[inside], atol=1e-4)
+    assert np.all(np.isposinf(got[~inside]))
+    assert scan.beam_count == 360
+
+
+def test_range_noise_has_the_configured_deviation() -> None:
+    sim = RasterSim(box_room(), (2.0, 1.5, 0.0), seed=3)
+    true = analytic_ranges(2.0, 1.5, sim.read_scan().angles())
+    errors = []
+    for _ in range(40):
+        sim.reset((2.0, 1.5, 0.0))
+        errors.append(sim.read_scan().ranges_array() - true)
+    err = np.concatenate(errors)
+    assert abs(err.mean()) < 0.001
+    assert err.std() == pytest.approx(0.01, rel=0.1)
+
+
+def test_beams_closer_than_range_min_read_minus_inf() -> None:
+    sim = RasterSim(box_room(), (0.15, 1.5, 0.0), RobotConfig(range_noise=0.0))
+    r = sim.read_scan().ranges_array()
+    assert np.isneginf(r[0])  # beam 0 points at -pi: the wall 0.10 m behind
+    assert np.isfinite(r[180])
+    assert sim.collided
+
+
+def test_motion_stopping_exactly_at_the_threshold_is_not_a_collision() -> None:
+    sim = RasterSim(box_room(), (3.0, 1.5, 0.0))
+    sim.send(command(FACES[1] - 0.2 - 3.0 - 1e-6))
+    assert not sim.collided
+    assert sim.true_pose[0] == pytest.approx(3.75 - 1e-6, abs=1e-9)
+    sim.send(command(2e-6))
+    assert sim.collided
+    assert sim.true_pose[0] < 3.75
+    sim.send(command(-0.1))
+    assert not sim.collided
+
+
+def test_blocked_motion_stops_before_the_wall_and_counts_only_the_driven_path() -> None:
+    sim = RasterSim(box_room(), (3.0, 1.5, 0.0))
+    sim.send(command(2.0))
+    assert sim.collided
+    assert 3.74 <= sim.true_pose[0] <= 3.75
+    assert sim.clearance() >= 0.2
+    assert sim.path_length_m == pytest.approx(sim.true_pose[0] - 3.0)
+
+
+def test_turning_in_place_never_collides() -> None:
+    sim = RasterSim(box_room(), (3.74, 1.5, 0.0))
+    sim.send(command(0.0, math.pi / 8))
+    assert not sim.collided
+    assert sim.true_pose[2] == pytest.approx(math.pi / 8)
+    assert sim.path_length_m == 0.0
+
+
+def test_default_actions_move_a_tenth_of_a_metre_and_an_eighth_of_pi() -> None:
+    sim = RasterSim(box_room(), (2.0, 1.5, 0.5))
+    sim.send(command(0.1))
+    np.testing.assert_allclose(sim.true_pose, [2.0 + 0.1 * math.cos(0.5),
+                                               1.5 + 0.1 * math.sin(0.5), 0.5], atol=1e-12)
+
+
+def test_arc_motion_follows_the_unicycle_model() -> None:
+    sim = RasterSim(box_room(), (2.0, 1.5, 0.0))
+    sim.send(command(0.2, math.pi / 4))
+    r = 0.2 / (math.pi / 4)
+    expected = [2.0 + r * math.sin(math.pi / 4), 1.5 + r * (1 - math.cos(math.pi / 4)), math.pi / 4]
+    np.testing.assert_allclose(sim.true_pose, expected, atol=1e-12)
+
+
+@pytest.mark.parametrize(("linear", "angular", "sd_x", "sd_theta"), [
+    (0.1, 0.0, 0.02 * 0.1, math.hypot(0.01 * 0.1, 0.01 * 0.1)),
+    (0.0, math.pi / 8, 0.01 * math.pi / 8, 0.02 * math.pi / 8),
+])
+def test_odometry_noise_follows_the_four_parameter_model(linear, angular, sd_x, sd_theta) -> None:
+    sim = RasterSim(box_room(), (2.0, 1.5, 0.0), seed=11)
+    errs = []
+    for _ in range(4000):
+        sim.reset((2.0, 1.5, 0.0))
+        sim.send(command(linear, angular))
+        odo = sim.read_odometry().pose()
+        errs.append(odo - sim.true_pose)
+    e = np.array(errs)
+    assert np.abs(e.mean(axis=0)).max() < 3e-4
+    assert e[:, 0].std() == pytest.approx(sd_x, rel=0.1)
+    assert e[:, 2].std() == pytest.approx(sd_theta, rel=0.1)
+
+
+def run_episode(seed: int) -> tuple[list[bytes], list[tuple[float, float, float]]]:
+    sim = RasterSim(box_room(), (2.0, 1.5, 0.0), seed=seed)
+    actions = np.random.default_rng(0).integers(0, 4, 50)
+    table = [(0.1, 0.0), (-0.1, 0.0), (0.0, math.pi / 8), (0.0, -math.pi / 8)]
+    scans, odom = [], []
+    for k, a in enumerate(actions):
+        linear, angular = table[a]
+        sim.send(command(linear, angular, seq=k))
+        scans.append(sim.read_scan().ranges)
+        o = sim.read_odometry()
+        odom.append((o.x, o.y, o.theta))
+    return scans, odom
+
+
+def test_same_seed_gives_identical_scans_and_odometry() -> None:
+    assert run_episode(5) == run_episode(5)
+    assert run_episode(5) != run_episode(6)
+
+
+def test_stale_and_out_of_order_commands_are_dropped() -> None:
+    sim = RasterSim(box_room(), (2.0, 1.5, 0.0))
+    sim.send(command(0.1, seq=3))
+    sim.send(command(0.1, seq=2))
+    stale = VelocityCommand(stamp_ns=0, frame_id="t", linear=0.1, angular=0.0,
+                            duration_ns=10**9, seq=4, ttl_ns=10**8)
+    sim.send(stale)
+    assert sim.dropped_commands == 2
+    assert sim.true_pose[0] == pytest.approx(2.1)
+    assert sim.now_ns() == 10**9
+    assert sim.read_scan().stamp_ns == 10**9

@@ -1,0 +1,154 @@
+"""World files: shipped worlds, validation errors, raster, ROS-map worlds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import msgspec
+import numpy as np
+import pytest
+
+from rlslam.adapters.rosmap import save_ros_map_array
+from rlslam.adapters.worlds import SHIPPED, World, WorldError, load_world, world_to_toml
+
+AREAS = {"env1": 22.0, "env2": 68.0, "env3": 65.5}  # paper, Figure 1 [m²]
+
+VALID = """
+name = "t"
+step_limit = 10
+[starts.middle]
+x = 2.0
+y = 1.5
+[[walls]]
+points = [[0, 0], [4, 0], [4, 3], [0, 3], [0, 0]]
+"""
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_worlds_have_the_papers_free_area(name: str) -> None:
+    world = load_world(name)
+    for start in world.starts:
+        assert world.known_free_area_m2(start) == pytest.approx(AREAS[name], rel=0.03)
+
+
+def test_env3_starts_in_the_top_left_and_bottom_right_rooms() -> None:
+    world = load_world("env3")
+    assert set(world.starts) == {"top-left", "bottom-right"}
+    tl, br = world.start("top-left"), world.start("bottom-right")
+    assert tl.x < br.x and tl.y > br.y
+
+
+def test_env1_main_room_opens_through_one_door_into_a_second_area() -> None:
+    world = load_world("env1")
+    raster = world.raster()
+    # Closing the door gap (x = 4.7, y in [0.6, 1.5]) must leave the main room alone.
+    closed = raster.occupied.copy()
+    j = round((4.7 - raster.origin[0]) / raster.resolution)
+    closed[:, j - 1 : j + 1] = True
+    from rlslam.adapters.worlds import RasterWorld
+
+    main = RasterWorld(closed, raster.origin, raster.resolution).free_area_m2(1.5, 1.5)
+    assert 17.0 < main < 19.0
+    assert world.known_free_area_m2() - main > 3.0
+
+
+def test_world_toml_round_trips() -> None:
+    world = load_world("env2")
+    assert msgspec.toml.decode(world_to_toml(world), type=World) == world
+
+
+def write(tmp_path: Path, text: str, name: str = "w.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_a_valid_world_file_loads_with_defaults(tmp_path: Path) -> None:
+    world = load_world(write(tmp_path, VALID))
+    assert world.completeness_threshold == 0.95
+    assert world.known_free_area_m2() == pytest.approx(3.9 * 2.9)
+
+
+@pytest.mark.parametrize(("text", "needle"), [
+    (VALID.replace("step_limit = 10", "step_limit = 0"), "step_limit"),
+    (VALID.replace("step_limit = 10", 'step_limit = "ten"'), "step_limit"),
+    (VALID + "completeness_threshold = 1.5\n", "completeness_threshold"),
+    (VALID + "colour = 3\n", "colour"),
+    (VALID.replace("x = 2.0", "x = 0.1"), "starts.middle"),
+    (VALID.replace("x = 2.0", "x = 40.0"), "outside the map"),
+    (VALID.replace("[4, 3], [0, 3], [0, 0]", "[4, 3], [0, 3]").replace("[0, 0], [4, 0]",
+                                                                         "[0.5, 0], [4, 0]"),
+     "do not enclose"),
+    (VALID + "[[boxes]]\nmin = [1, 1]\nmax = [0.5, 2]\n", "boxes[0]"),
+    (VALID + "[[walls]]\npoints = [[1, 1]]\n", "walls[1].points"),
+    ("name = \n", "w.toml"),
+])
+def test_bad_world_files_raise_one_line_naming_file_and_field(tmp_path, text, needle) -> None:
+    with pytest.raises(WorldError) as info:
+        load_world(write(tmp_path, text))
+    message = str(info.value)
+    assert needle in message
+    assert "w.toml" in message
+    assert "\n" not in message
+
+
+def test_unknown_world_name_lists_the_shipped_worlds() -> None:
+    with pytest.raises(WorldError, match="env1, env2, env3"):
+        load_world("env9")
+
+
+def test_unknown_start_name_lists_the_valid_ones() -> None:
+    with pytest.raises(WorldError, match="valid starts: top-left, bottom-right"):
+        load_world("env3").start("middle")
+
+
+def test_start_override_must_be_clear_of_walls() -> None:
+    assert load_world("env1", start="2,2,0.5").start().theta == 0.5
+    with pytest.raises(WorldError, match="clearance"):
+        load_world("env1", start="0.1,2,0")
+    with pytest.raises(WorldError, match="x,y,theta"):
+        load_world("env1", start="two,2")
+
+
+def test_thin_walls_still_close_a_room() -> None:
+    text = VALID.replace("[0, 0]]", "[0, 0]]\nthickness = 0.01")
+    world = msgspec.toml.decode(text, type=World)
+    # A line on a cell edge takes the cell on either side: the room is closed, 3.9 x 2.9 m.
+    assert world.known_free_area_m2() == pytest.approx(3.9 * 2.9)
+
+
+def test_boxes_are_solid_and_reduce_the_free_area(tmp_path: Path) -> None:
+    text = VALID + "[[boxes]]\nmin = [0.5, 0.5]\nmax = [1.0, 1.5]\n"
+    assert load_world(write(tmp_path, text)).known_free_area_m2() == pytest.approx(
+        3.9 * 2.9 - 0.5)
+
+
+def ros_map(tmp_path: Path) -> Path:
+    """A 3 m x 2 m room as a ROS map: a wall ring two pixels wide, free inside."""
+    grid = np.zeros((40, 60), dtype=np.int8)
+    grid[:2], grid[-2:], grid[:, :2], grid[:, -2:] = 100, 100, 100, 100
+    grid[0, 0] = -1
+    _, yaml = save_ros_map_array(tmp_path / "room", grid, 0.05, (1.0, 2.0))
+    return yaml
+
+
+def test_ros_map_world_takes_its_start_from_the_argument(tmp_path: Path) -> None:
+    world = load_world(ros_map(tmp_path), start="2.5,3,0")
+    assert world.known_free_area_m2() == pytest.approx(56 * 36 * 0.05**2)
+    with pytest.raises(WorldError, match="--start"):
+        load_world(ros_map(tmp_path))
+    with pytest.raises(WorldError, match="outside the map"):
+        load_world(ros_map(tmp_path), start="0,0,0")
+
+
+def test_ros_map_world_reads_a_side_file(tmp_path: Path) -> None:
+    yaml = ros_map(tmp_path)
+    (tmp_path / "room.starts.toml").write_text("step_limit = 50\n[starts.a]\nx = 2.5\ny = 3.0\n")
+    world = load_world(yaml)
+    assert world.step_limit == 50 and world.name == "room"
+    assert world.raster().occupied.shape == (42, 62)
+
+
+def test_ros_map_world_is_resampled_to_another_resolution(tmp_path: Path) -> None:
+    world = load_world(ros_map(tmp_path), start="2.5,3,0")
+    assert world.known_free_area_m2(resolution=0.1) == pytest.approx(28 * 18 * 0.1**2)
