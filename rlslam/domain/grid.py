@@ -72,6 +72,7 @@ def _entropy_table() -> npt.NDArray[np.float64]:
 
 
 ENTROPY_TABLE: Final = _entropy_table()
+INFORMATION_TABLE: Final = _LOG2 - ENTROPY_TABLE  # exactly 0 for unknown cells
 
 
 @nb.njit(cache=True, nogil=True)
@@ -190,22 +191,29 @@ def scan_reach(ranges: npt.NDArray[np.float32], config: GridConfig) -> float:
 
 
 @nb.njit(cache=True, nogil=True)
-def _statistics(cells: npt.NDArray[np.int8], threshold: int, table: npt.NDArray[np.float64]):
-    """(known cells, occupied cells, entropy [nats]) of a grid."""
+def _statistics(
+    cells: npt.NDArray[np.int8],
+    threshold: int,
+    entropy_table: npt.NDArray[np.float64],
+    information_table: npt.NDArray[np.float64],
+) -> tuple[int, int, float, float]:
+    """(known cells, occupied cells, entropy [nats], information [nats]) of a grid."""
     known = 0
     occupied = 0
     entropy = 0.0
+    information = 0.0
     h, w = cells.shape
     for y in range(h):
         for x in range(w):
             v = cells[y, x]
-            entropy += table[v + 128]
+            entropy += entropy_table[v + 128]
+            information += information_table[v + 128]
             if v >= threshold:
                 occupied += 1
                 known += 1
             elif v <= -threshold:
                 known += 1
-    return known, occupied, entropy
+    return known, occupied, entropy, information
 
 
 def grow_to_fit(
@@ -226,7 +234,9 @@ def grow_to_fit(
     h, w = cells.shape[-2:]
     if h == 0 or w == 0:  # an empty grid starts as one chunk at the box's corner
         cells = np.zeros((*cells.shape[:-2], _CHUNK, _CHUNK), np.int8)
-        origin = (lo_x, lo_y)
+        # cell borders on multiples of the resolution, as a ROS map_server map expects
+        origin = (math.floor(lo_x / resolution) * resolution,
+                  math.floor(lo_y / resolution) * resolution)  # fmt: skip
         h = w = _CHUNK
     ox, oy = origin
     # cells needed beyond each side, rounded up to whole chunks
@@ -239,7 +249,7 @@ def grow_to_fit(
     left, bottom, right, top = (-(-n // _CHUNK) * _CHUNK for n in (left, bottom, right, top))
     pad = [(0, 0)] * (cells.ndim - 2) + [(bottom, top), (left, right)]
     grown = np.pad(cells, pad, mode="constant", constant_values=0)
-    return grown, (ox - left * resolution, oy - bottom * resolution)
+    return grown, (float(ox - left * resolution), float(oy - bottom * resolution))
 
 
 class OccupancyGrid:
@@ -268,7 +278,8 @@ class OccupancyGrid:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.cells.shape  # type: ignore[return-value]
+        h, w = self.cells.shape
+        return h, w
 
     def copy(self) -> OccupancyGrid:
         return OccupancyGrid(self.config, self.cells.copy(), self.origin)
@@ -316,7 +327,10 @@ class OccupancyGrid:
 
     def statistics(self) -> tuple[int, int, float]:
         """(known cells U + O, occupied cells O, entropy H [nats]) in one pass."""
-        return _statistics(self.cells, self._threshold, ENTROPY_TABLE)  # type: ignore[no-any-return]
+        known, occupied, entropy, _ = _statistics(
+            self.cells, self._threshold, ENTROPY_TABLE, INFORMATION_TABLE
+        )
+        return known, occupied, entropy
 
     def entropy(self) -> float:
         """H = -sum p log p + (1-p) log(1-p) over all cells [nats].
@@ -332,7 +346,7 @@ class OccupancyGrid:
         Unlike `entropy` it does not change when the grid grows, so H_{t-1} - H_t
         over a fixed set of cells equals information_t - information_{t-1}.
         """
-        return self.cells.size * _LOG2 - self.entropy()
+        return _statistics(self.cells, self._threshold, ENTROPY_TABLE, INFORMATION_TABLE)[3]
 
     def completeness(self, known_free_area_m2: float) -> float:
         """c = (U + O) * cell area / known free area of the world, clipped to [0, 1]."""

@@ -82,7 +82,7 @@ class LaserScan(msgspec.Struct, frozen=True, kw_only=True):
 
     def angles(self) -> npt.NDArray[np.float64]:
         """Beam angles in the robot frame [rad], shape (n,)."""
-        return self.angle_min + self.angle_increment * np.arange(self.beam_count)
+        return self.angle_min + self.angle_increment * np.arange(self.beam_count, dtype=np.float64)
 
 
 class Odometry(msgspec.Struct, frozen=True, kw_only=True):

@@ -1,0 +1,119 @@
+"""Occupancy grid: ray casting on known geometry, entropy, completeness, growth."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rlslam.domain.grid import ENTROPY_TABLE, GridConfig, OccupancyGrid, grow_to_fit
+
+
+def beams(n: int) -> np.ndarray:
+    return np.linspace(-math.pi, math.pi, n, endpoint=False)
+
+
+def test_a_beam_marks_free_cells_then_one_hit() -> None:
+    g = OccupancyGrid()
+    g.integrate([0.025, 0.025, 0.0], np.array([0.0]), np.array([1.0], np.float32))
+    row = g.world_to_cell([[0.0, 0.025]])[0, 1]
+    first, hit = g.world_to_cell([[0.025, 0.025], [1.025, 0.025]])[:, 0]
+    line = g.trinary()[row]
+    assert (line[first:hit] == 0).all(), "cells before the end point are free"
+    assert line[hit] == 100, "the end cell is occupied"
+    assert (line[hit + 1:] == -1).all(), "nothing beyond the hit is known"
+    assert g.occupied().sum() == 1
+
+
+def test_no_return_marks_free_space_up_to_the_cap_and_no_hit() -> None:
+    cfg = GridConfig(max_free_range=2.0)
+    g = OccupancyGrid(cfg)
+    g.integrate([0.0, 0.0, 0.0], np.array([0.0]), np.array([np.inf], np.float32))
+    assert g.occupied().sum() == 0
+    assert g.free().sum() == round(2.0 / cfg.resolution) + 1
+    g2 = OccupancyGrid(cfg)
+    g2.integrate([0.0, 0.0, 0.0], np.array([0.0]), np.array([-np.inf], np.float32))
+    assert g2.free().sum() == 0 and g2.occupied().sum() == 0
+
+
+def test_a_scan_in_a_square_room_outlines_the_walls() -> None:
+    """Robot at the centre of a 2 m square room: hits lie on the walls, free inside."""
+    n = 720
+    a = beams(n)
+    half = 1.0
+    ranges = (half / np.maximum(np.abs(np.cos(a)), np.abs(np.sin(a)))).astype(np.float32)
+    g = OccupancyGrid()
+    g.integrate([0.0, 0.0, 0.0], a, ranges)
+    occ = g.cell_to_world(np.argwhere(g.occupied())[:, ::-1])
+    dist = np.max(np.abs(occ), axis=1)
+    assert np.all(np.abs(dist - half) <= 0.05), "every occupied cell is within a cell of a wall"
+    free = g.cell_to_world(np.argwhere(g.free())[:, ::-1])
+    assert np.all(np.max(np.abs(free), axis=1) < half + 0.05)
+    assert g.free().sum() * 0.05**2 > 0.9 * (2 * half) ** 2 * 0.85
+
+
+def test_entropy_of_unknown_map_is_n_log_2_and_falls_when_observed() -> None:
+    g = OccupancyGrid()
+    g.ensure([0, 0], [1, 1])
+    n = g.cells.size
+    assert math.isclose(g.entropy(), n * math.log(2), rel_tol=1e-12)
+    assert math.isclose(g.information(), 0.0, abs_tol=1e-9)
+    g.integrate([0.5, 0.5, 0.0], beams(90), np.full(90, 0.4, np.float32))
+    assert g.entropy() < n * math.log(2)
+    assert g.information() > 0
+
+
+def test_information_does_not_change_when_the_grid_grows() -> None:
+    g = OccupancyGrid()
+    g.integrate([0.0, 0.0, 0.0], beams(90), np.full(90, 0.5, np.float32))
+    before = g.information()
+    g.ensure([-20, -20], [20, 20])
+    assert math.isclose(g.information(), before, rel_tol=1e-12)
+
+
+def test_entropy_table_matches_the_binary_entropy() -> None:
+    p = 1 / (1 + math.exp(-0.9))
+    assert math.isclose(ENTROPY_TABLE[9 + 128], -(p * math.log(p) + (1 - p) * math.log(1 - p)))
+
+
+def test_completeness_counts_known_cells_against_the_free_area() -> None:
+    g = OccupancyGrid()
+    g.ensure([0, 0], [1, 1])
+    g.cells[:10, :10] = -20  # 100 free cells of 0.05 m: 0.25 m²
+    g.cells[10, :4] = 20  # 4 occupied cells: 0.01 m²
+    assert math.isclose(g.completeness(1.04), 0.25, rel_tol=1e-9)
+    assert g.completeness(0.1) == 1.0
+
+
+def test_grow_keeps_world_positions_of_cells() -> None:
+    cells = np.zeros((2, 64, 64), np.int8)
+    cells[:, 5, 7] = 42
+    grown, origin = grow_to_fit(cells, (0.0, 0.0), 0.05, (-1.0, -2.0), (1.0, 1.0))
+    assert grown.shape[0] == 2
+    row = round((0.05 * 5 - origin[1]) / 0.05)
+    col = round((0.05 * 7 - origin[0]) / 0.05)
+    assert (grown[:, row, col] == 42).all()
+    assert grown.sum() == 2 * 42
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.floats(-3, 3), st.floats(-3, 3), st.floats(-math.pi, math.pi),
+    st.lists(st.one_of(st.floats(0.2, 4.0), st.just(math.inf)), min_size=1, max_size=64),
+)
+def test_grid_invariants_hold_for_any_scan(x: float, y: float, th: float, r: list[float]) -> None:
+    cfg = GridConfig()
+    g = OccupancyGrid(cfg)
+    ranges = np.array(r, np.float32)
+    g.integrate([x, y, th], beams(len(r)), ranges)
+    _, _, clamp, _ = cfg.units()
+    assert np.abs(g.cells.astype(int)).max() <= clamp
+    assert not (g.occupied() & g.free()).any()
+    known, occupied, entropy = g.statistics()
+    assert known == g.occupied().sum() + g.free().sum() and occupied == g.occupied().sum()
+    assert 0 <= entropy <= g.cells.size * math.log(2) + 1e-9
+    assert g.occupied().sum() <= np.isfinite(ranges).sum()
+    robot = g.world_to_cell([x, y])
+    assert g.cells[robot[1], robot[0]] <= 0, "the robot's own cell is never occupied"

@@ -1,0 +1,111 @@
+"""Messages: validation with clear errors, and bit-exact round trips."""
+
+from __future__ import annotations
+
+import math
+
+import msgspec
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from rlslam.domain.messages import (
+    LaserScan,
+    MessageError,
+    Odometry,
+    VelocityCommand,
+    decode,
+    encode,
+)
+
+
+def scan(ranges: list[float], **kw: float) -> LaserScan:
+    args: dict[str, float] = dict(angle_min=-math.pi / 2, angle_increment=math.pi / 180,
+                                  range_min=0.2, range_max=4.0)  # fmt: skip
+    args.update(kw)
+    return LaserScan.from_ranges(ranges, **args)
+
+
+def test_scan_exposes_ranges_and_angles() -> None:
+    s = scan([1.0, math.inf, 2.5])
+    assert s.beam_count == 3
+    np.testing.assert_array_equal(s.ranges_array(), np.array([1.0, np.inf, 2.5], np.float32))
+    np.testing.assert_allclose(s.angles(), -math.pi / 2 + np.arange(3) * math.pi / 180)
+
+
+@pytest.mark.parametrize(
+    ("ranges", "kw", "fragment"),
+    [
+        ([math.nan], {}, "NaN at beam 0"),
+        ([1.0, 5.0], {}, "ranges[1] = 5.0 m is outside"),
+        ([0.1], {}, "ranges[0]"),
+        ([1.0], {"angle_increment": 0.0}, "angle_increment must be > 0"),
+        ([1.0], {"range_min": 5.0}, "range_min < range_max"),
+        ([1.0] * 400, {"angle_increment": math.pi / 180}, "more than a full turn"),
+        ([1.0], {"angle_min": math.inf}, "angle_min must be finite"),
+    ],
+)
+def test_bad_scans_are_rejected_with_the_field_named(
+    ranges: list[float], kw: dict[str, float], fragment: str
+) -> None:
+    with pytest.raises(MessageError, match=fragment.replace("[", r"\[").replace("]", r"\]")):
+        scan(ranges, **kw)
+
+
+def test_no_return_and_too_close_are_allowed() -> None:
+    s = scan([math.inf, -math.inf, 3.0])
+    assert np.isposinf(s.ranges_array()[0]) and np.isneginf(s.ranges_array()[1])
+
+
+def test_truncated_bytes_are_rejected_on_decode() -> None:
+    good = encode(scan([1.0, 2.0]))
+    with pytest.raises(MessageError, match="bad LaserScan message"):
+        decode(good[:-3], LaserScan)
+
+
+def test_wrong_type_on_the_wire_names_the_field() -> None:
+    raw = msgspec.msgpack.encode({"stamp_ns": "now", "frame_id": "r", "x": 0.0, "y": 0.0,
+                                  "theta": 0.0})  # fmt: skip
+    with pytest.raises(MessageError, match="stamp_ns"):
+        decode(raw, Odometry)
+
+
+def test_odometry_and_commands_validate() -> None:
+    with pytest.raises(MessageError, match=r"Odometry.theta must be finite"):
+        Odometry(stamp_ns=0, frame_id="r", x=0.0, y=0.0, theta=math.nan)
+    with pytest.raises(MessageError, match="duration_ns must be > 0"):
+        VelocityCommand(stamp_ns=0, frame_id="r", linear=0.1, angular=0.0, duration_ns=0)
+    with pytest.raises(MessageError, match="linear must be finite"):
+        VelocityCommand(stamp_ns=0, frame_id="r", linear=math.inf, angular=0.0, duration_ns=1)
+
+
+finite_range = st.floats(min_value=0.25, max_value=3.75, width=32)
+beam = st.one_of(finite_range, st.just(math.inf), st.just(-math.inf))
+
+
+@given(st.lists(beam, min_size=1, max_size=360), st.integers(0, 2**62))
+def test_scan_round_trip_is_bit_exact(ranges: list[float], stamp: int) -> None:
+    s = LaserScan.from_ranges(ranges, angle_min=-math.pi, angle_increment=2 * math.pi / 360,
+                              range_min=0.2, range_max=4.0, stamp_ns=stamp)  # fmt: skip
+    data = encode(s)
+    back = decode(data, LaserScan)
+    assert back == s
+    assert encode(back) == data
+
+
+@given(
+    st.floats(allow_nan=False, allow_infinity=False),
+    st.floats(allow_nan=False, allow_infinity=False),
+    st.floats(-10, 10),
+)
+def test_odometry_round_trip(x: float, y: float, theta: float) -> None:
+    o = Odometry(stamp_ns=1, frame_id="robot", x=x, y=y, theta=theta, linear=0.1, angular=-0.2)
+    assert decode(encode(o), Odometry) == o
+
+
+@given(st.floats(-2, 2), st.floats(-3, 3), st.integers(1, 10**10), st.integers(0, 2**31))
+def test_command_round_trip(linear: float, angular: float, duration: int, seq: int) -> None:
+    c = VelocityCommand(stamp_ns=5, frame_id="robot", linear=linear, angular=angular,
+                        duration_ns=duration, seq=seq)  # fmt: skip
+    assert decode(encode(c), VelocityCommand) == c
