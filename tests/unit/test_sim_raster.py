@@ -168,3 +168,10 @@ def test_stale_and_out_of_order_commands_are_dropped() -> None:
     assert sim.true_pose[0] == pytest.approx(2.1)
     assert sim.now_ns() == 10**9
     assert sim.read_scan().stamp_ns == 10**9
+
+
+def test_noise_free_odometry_is_the_true_pose() -> None:
+    sim = RasterSim(box_room(), (2.0, 1.5, 0.0), RobotConfig(odometry_noise=(0, 0, 0, 0)))
+    for k in range(20):
+        sim.send(command(0.1, 0.3, seq=k))
+    np.testing.assert_array_equal(sim.read_odometry().pose(), sim.true_pose)

@@ -239,7 +239,13 @@ class SimRobot:
         self._moved()
 
     def _noisy_odometry(self, p0: FloatArray, p1: FloatArray) -> FloatArray:
-        """The odometry pose after the true motion p0 → p1, with motion-model noise."""
+        """The odometry pose after the true motion p0 → p1, with motion-model noise.
+
+        With all four noise parameters 0 the odometry is the true pose, and no time is
+        spent sampling (ground-truth training runs).
+        """
+        if not any(self._noise):
+            return p1.copy()
         step = motion.sample_step(motion.decompose(p0, p1), self._noise, self.rng)
         return np.asarray(motion.compose(self._odom, step.rot1, step.trans, step.rot2))
 
