@@ -1,0 +1,309 @@
+"""Planning on an occupancy grid: the shared planner interface, costmaps, shortest paths.
+
+A `Costmap` is a crop of the SLAM map around its known part, with each cell's
+clearance (distance to the nearest occupied cell) and whether the robot may stand
+there. Cells are traversable when they are known free and their clearance exceeds
+the inflation radius (robot radius + safety margin): unknown cells are never
+traversed, so a planned path only crosses space the robot has seen. Paths come from
+one Dijkstra pass from the robot (8-connected, diagonal moves √2, wall-proximity
+cost), which gives the path distance to every cell at once, so the frontier planner
+prices all frontiers with one search; a path to any goal is read back from the
+predecessor field (Dijkstra is A* with a zero heuristic, so the paths are the same).
+
+Grids here use (row, column) = (y, x) indices, like `OccupancyGrid`.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from typing import Protocol
+
+import msgspec
+import numba as nb
+import numpy as np
+import numpy.typing as npt
+
+from rlslam.domain.explorer import Action
+from rlslam.domain.grid import OccupancyGrid
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+_NEIGHBOURS = np.array(
+    [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)], dtype=np.int64
+)
+
+
+class Planner(Protocol):
+    """Chooses the next action from the SLAM map and the pose estimate.
+
+    Frontier exploration, the random baseline and learned policies share it, so one
+    evaluation loop drives any of them.
+    """
+
+    def reset(self) -> None:
+        """Forget everything about the previous episode."""
+        ...
+
+    def act(
+        self, grid: OccupancyGrid, pose: FloatArray, observation: FloatArray | None = None
+    ) -> int | None:
+        """The next action (an `Action` value), or None when there is nothing left to do.
+
+        Args:
+            grid: the current SLAM map.
+            pose: the pose estimate (x [m], y [m], theta [rad]) in the map frame, (3,).
+            observation: the RL state vector, for planners that use it.
+        """
+        ...
+
+
+class RandomPlanner:
+    """Uniformly random actions: the lower bound of every table.
+
+    Args:
+        rng: the only source of randomness.
+    """
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+
+    def reset(self) -> None:
+        """Nothing to forget: the generator's stream simply goes on."""
+
+    def act(
+        self, grid: OccupancyGrid, pose: FloatArray, observation: FloatArray | None = None
+    ) -> int:
+        """A uniformly drawn action; never finishes on its own."""
+        return int(self._rng.integers(len(Action)))
+
+
+class CostmapConfig(msgspec.Struct, frozen=True, kw_only=True):
+    """How the map becomes a costmap."""
+
+    robot_radius: float = 0.2
+    """Robot body radius [m]."""
+    safety_margin: float = 0.1
+    """Added to the radius for the inflation [m]: covers cell discretisation and pose error."""
+    wall_cost: float = 1.0
+    """Extra cost factor of a step right at the inflation edge; decays to 0 at `wall_range`."""
+    wall_range: float = 0.3
+    """Distance beyond the inflation radius over which the wall cost decays [m]."""
+
+    @property
+    def inflation(self) -> float:
+        """Least clearance [m] of a traversable cell."""
+        return self.robot_radius + self.safety_margin
+
+
+class Costmap(msgspec.Struct, frozen=True, kw_only=True):
+    """A crop of the map ready for planning; all arrays (H, W), row = y, column = x.
+
+    Attributes:
+        free, unknown: cell classes of the SLAM map.
+        clearance: distance [m] from each cell centre to the nearest occupied cell
+            centre, capped at inflation + wall_range.
+        traversable: known free with clearance > inflation.
+        step_cost: multiplier (>= 1) of the length of a step into each cell.
+        origin: world position [m] of the lower-left corner of crop cell [0, 0].
+        resolution: cell size [m].
+        offset: (row, column) of crop cell [0, 0] in the full grid.
+    """
+
+    free: BoolArray
+    unknown: BoolArray
+    clearance: FloatArray
+    traversable: BoolArray
+    step_cost: FloatArray
+    origin: tuple[float, float]
+    resolution: float
+    offset: tuple[int, int]
+
+    def cell_of(self, xy: npt.ArrayLike) -> IntArray:
+        """(row, column) of the cell holding world point(s) (x, y) [m], shape (..., 2)."""
+        xy = np.asarray(xy, dtype=np.float64)
+        cr = np.floor((xy[..., :2] - np.asarray(self.origin)) / self.resolution).astype(np.int64)
+        return cr[..., ::-1]
+
+    def centre_of(self, rc: npt.ArrayLike) -> FloatArray:
+        """World position (x, y) [m] of the centres of cells (row, column), shape (..., 2)."""
+        rc = np.asarray(rc, dtype=np.float64)
+        return np.asarray(self.origin) + (rc[..., ::-1] + 0.5) * self.resolution
+
+    def inside(self, rc: IntArray) -> bool:
+        """Whether cell (row, column) lies in the crop."""
+        h, w = self.free.shape
+        return bool(0 <= rc[0] < h and 0 <= rc[1] < w)
+
+
+@nb.njit(cache=True, nogil=True)
+def clearance_field(occupied: BoolArray, radius_cells: int) -> FloatArray:
+    """Distance [cells] from each cell centre to the nearest occupied cell centre.
+
+    Args:
+        occupied: (H, W) occupied cells.
+        radius_cells: search radius; farther cells get radius_cells + 1.
+
+    Returns:
+        float64 (H, W).
+    """
+    h, w = occupied.shape
+    cap = float(radius_cells + 1)
+    out = np.full((h, w), cap * cap)
+    for r in range(h):
+        for c in range(w):
+            if not occupied[r, c]:
+                continue
+            for dr in range(-radius_cells, radius_cells + 1):
+                rr = r + dr
+                if rr < 0 or rr >= h:
+                    continue
+                for dc in range(-radius_cells, radius_cells + 1):
+                    cc = c + dc
+                    d2 = float(dr * dr + dc * dc)
+                    if 0 <= cc < w and d2 < out[rr, cc]:
+                        out[rr, cc] = d2
+    return np.sqrt(out)
+
+
+def build_costmap(
+    grid: OccupancyGrid, pose: npt.ArrayLike, config: CostmapConfig, pad_m: float = 1.0
+) -> Costmap:
+    """Crop the map to its known cells and the robot (plus `pad_m` [m]) and price it.
+
+    Args:
+        grid: the SLAM map.
+        pose: the robot pose (x [m], y [m], ...) in the map frame; its cell is in the crop.
+        config: inflation and wall cost.
+        pad_m: unknown border kept around the known cells [m].
+
+    Returns:
+        The costmap; cells outside the grid's array count as unknown.
+    """
+    res = grid.resolution
+    known = ~grid.unknown()
+    robot_c, robot_r = grid.world_to_cell(np.asarray(pose, dtype=np.float64)[:2])
+    rows, cols = np.flatnonzero(known.any(axis=1)), np.flatnonzero(known.any(axis=0))
+    lo_r, hi_r = min([robot_r, *rows[:1]]), max([robot_r, *rows[-1:]])
+    lo_c, hi_c = min([robot_c, *cols[:1]]), max([robot_c, *cols[-1:]])
+    pad = math.ceil(pad_m / res)
+    r0, c0 = int(lo_r) - pad, int(lo_c) - pad
+    shape = (int(hi_r) + pad + 1 - r0, int(hi_c) + pad + 1 - c0)
+    cells = np.zeros(shape, np.int8)  # 0 log-odds: unknown
+    h, w = grid.shape
+    sr, sc = max(r0, 0), max(c0, 0)
+    er, ec = min(r0 + shape[0], h), min(c0 + shape[1], w)
+    if sr < er and sc < ec:
+        cells[sr - r0 : er - r0, sc - c0 : ec - c0] = grid.cells[sr:er, sc:ec]
+    crop = OccupancyGrid(grid.config, cells, (grid.origin[0] + c0 * res, grid.origin[1] + r0 * res))
+    free, occupied = crop.free(), crop.occupied()
+    reach = config.inflation + config.wall_range
+    clearance = clearance_field(occupied, math.ceil(reach / res)) * res
+    clearance = np.minimum(clearance, reach)
+    traversable = free & (clearance > config.inflation)
+    closeness = np.clip((reach - clearance) / config.wall_range, 0.0, 1.0)
+    return Costmap(
+        free=free,
+        unknown=~(free | occupied),
+        clearance=clearance,
+        traversable=traversable,
+        step_cost=1.0 + config.wall_cost * closeness,
+        origin=crop.origin,
+        resolution=res,
+        offset=(r0, c0),
+    )
+
+
+@nb.njit(cache=True, nogil=True)
+def _dijkstra(traversable, free, clearance, step_cost, start_r, start_c, neighbours):
+    h, w = traversable.shape
+    dist = np.full((h, w), np.inf)
+    parent = np.full((h, w), -1, np.int64)
+    dist[start_r, start_c] = 0.0
+    heap = [(0.0, start_r * w + start_c)]
+    while heap:
+        d, idx = heapq.heappop(heap)
+        r, c = idx // w, idx % w
+        if d > dist[r, c]:
+            continue
+        escaping = not traversable[r, c]
+        for k in range(neighbours.shape[0]):
+            dr, dc = neighbours[k, 0], neighbours[k, 1]
+            rr, cc = r + dr, c + dc
+            if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                continue
+            if escaping:  # leave an inflated start only by moving away from the walls
+                if not free[rr, cc] or clearance[rr, cc] < clearance[r, c]:
+                    continue
+            elif not traversable[rr, cc]:
+                continue
+            if dr != 0 and dc != 0 and not (free[r, cc] or free[rr, c]):
+                continue  # no squeezing diagonally between two non-free cells
+            length = math.sqrt(2.0) if dr != 0 and dc != 0 else 1.0
+            nd = d + length * step_cost[rr, cc]
+            if nd < dist[rr, cc]:
+                dist[rr, cc] = nd
+                parent[rr, cc] = idx
+                heapq.heappush(heap, (nd, rr * w + cc))
+    return dist, parent
+
+
+def distance_field(costmap: Costmap, start: IntArray) -> tuple[FloatArray, IntArray]:
+    """Path cost [m, wall-cost weighted] from `start` (row, column) to every cell.
+
+    Steps go between traversable cells only, except that a start inside the inflation
+    may be left along free cells of non-decreasing clearance (so SLAM drift next to a
+    wall does not strand the robot). A gap narrower than the inflated robot is never
+    crossed.
+
+    Returns:
+        (dist (H, W) float64, inf where unreachable; parent (H, W) int64, the flat
+        index of each cell's predecessor, -1 for the start and unreached cells).
+    """
+    if not costmap.inside(start):
+        h, w = costmap.free.shape
+        return np.full((h, w), np.inf), np.full((h, w), -1, np.int64)
+    dist, parent = _dijkstra(
+        costmap.traversable, costmap.free, costmap.clearance, costmap.step_cost,
+        int(start[0]), int(start[1]), _NEIGHBOURS,
+    )  # fmt: skip
+    return dist * costmap.resolution, parent
+
+
+def extract_path(parent: IntArray, goal: IntArray) -> IntArray:
+    """Cells (row, column) from the start to `goal` along `parent`, shape (K, 2).
+
+    Empty (0, 2) when the goal was not reached.
+    """
+    w = parent.shape[1]
+    idx = int(goal[0]) * w + int(goal[1])
+    if parent.flat[idx] < 0:
+        return np.zeros((0, 2), np.int64)  # the start itself or unreachable
+    path = [idx]
+    while parent.flat[idx] >= 0:
+        idx = int(parent.flat[idx])
+        path.append(idx)
+    flat = np.asarray(path[::-1], np.int64)
+    return np.stack([flat // w, flat % w], axis=1)
+
+
+def shortest_path(costmap: Costmap, start: IntArray, goal: IntArray) -> IntArray:
+    """The cheapest path (K, 2) of cells from `start` to `goal`; empty if none."""
+    _, parent = distance_field(costmap, start)
+    if not costmap.inside(goal):
+        return np.zeros((0, 2), np.int64)
+    return extract_path(parent, goal)
+
+
+def line_of_sight(costmap: Costmap, a: FloatArray, b: FloatArray) -> bool:
+    """Whether the segment between world points a and b [m] crosses traversable cells only."""
+    length = float(np.hypot(*(b[:2] - a[:2])))
+    n = max(2, math.ceil(length / (costmap.resolution / 2)) + 1)
+    points = a[:2] + np.linspace(0.0, 1.0, n)[:, None] * (b[:2] - a[:2])
+    rc = costmap.cell_of(points)
+    h, w = costmap.free.shape
+    if (rc < 0).any() or (rc[:, 0] >= h).any() or (rc[:, 1] >= w).any():
+        return False
+    return bool(costmap.traversable[rc[:, 0], rc[:, 1]].all())

@@ -1,0 +1,204 @@
+"""Frontier detection, clustering, planning on inflated maps and the path follower."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rlslam.domain.explorer import Action
+from rlslam.domain.frontier import (
+    FrontierConfig,
+    FrontierPlanner,
+    find_frontiers,
+    follow,
+    frontier_mask,
+    label_clusters,
+)
+from rlslam.domain.grid import GridConfig, OccupancyGrid
+from rlslam.domain.planning import (
+    CostmapConfig,
+    RandomPlanner,
+    build_costmap,
+    distance_field,
+    shortest_path,
+)
+
+RES = 0.05
+FREE, OCC, UNKNOWN = -50, 50, 0  # log-odds units
+
+
+def grid_of(cells: np.ndarray) -> OccupancyGrid:
+    """A grid with origin (0, 0) and 5 cm cells from int8 log-odds (H, W)."""
+    return OccupancyGrid(GridConfig(resolution=RES), cells.astype(np.int8), (0.0, 0.0))
+
+
+def room(h: int = 60, w: int = 60) -> np.ndarray:
+    """A free room with a one-cell occupied wall all round, (h, w)."""
+    cells = np.full((h, w), FREE, np.int8)
+    cells[[0, -1], :] = OCC
+    cells[:, [0, -1]] = OCC
+    return cells
+
+
+def centre(row: int, col: int, theta: float = 0.0) -> np.ndarray:
+    """The pose at the centre of cell (row, col) of `grid_of` grids."""
+    return np.array([(col + 0.5) * RES, (row + 0.5) * RES, theta])
+
+
+def test_frontier_cells_are_free_cells_next_to_unknown() -> None:
+    free = np.zeros((5, 6), bool)
+    unknown = np.zeros((5, 6), bool)
+    free[1:4, 1:3] = True
+    unknown[1:4, 3:5] = True
+    mask = frontier_mask(free, unknown)
+    assert np.argwhere(mask).tolist() == [[1, 2], [2, 2], [3, 2]]
+
+
+def test_diagonal_unknown_does_not_make_a_frontier() -> None:
+    free = np.zeros((4, 4), bool)
+    unknown = np.zeros((4, 4), bool)
+    free[1, 1] = True
+    unknown[2, 2] = True
+    assert not frontier_mask(free, unknown).any()
+
+
+def test_clusters_are_eight_connected_components() -> None:
+    mask = np.zeros((6, 8), bool)
+    mask[1, 1] = mask[2, 2] = mask[3, 3] = True  # a diagonal line: one cluster
+    mask[1, 6] = mask[2, 6] = True  # a second one
+    labels, n = label_clusters(mask)
+    assert n == 2
+    assert labels[1, 1] == labels[2, 2] == labels[3, 3] != labels[1, 6] == labels[2, 6]
+    assert (labels[~mask] == 0).all()
+
+
+def test_tiny_frontier_clusters_are_dropped_and_the_rest_priced() -> None:
+    cells = room()
+    cells[20:40, 55:59] = UNKNOWN  # an unknown pocket, 20 x 4 cells, on the right
+    cells[5, 5] = UNKNOWN  # a one-cell speck
+    grid = grid_of(cells)
+    pose = centre(30, 30)
+    costmap = build_costmap(grid, pose, CostmapConfig())
+    dist, _ = distance_field(costmap, costmap.cell_of(pose))
+    frontiers = find_frontiers(costmap, dist, FrontierConfig(min_frontier_cells=5))
+    assert len(frontiers) == 1
+    (frontier,) = frontiers
+    assert len(frontier.cells) == 20 + 2 * 4  # the pocket's three free sides
+    gx, gy = costmap.centre_of(frontier.goal)
+    assert 2.45 < gx < 2.75 and 1.0 < gy < 2.0  # approached from just inside the room
+    assert frontier.distance == pytest.approx(math.hypot(gx - pose[0], gy - pose[1]), rel=0.2)
+
+
+def test_inflation_keeps_cells_near_walls_out_of_reach() -> None:
+    costmap = build_costmap(grid_of(room()), centre(30, 30), CostmapConfig())
+    r0, c0 = costmap.offset
+    inflation_cells = CostmapConfig().inflation / RES
+    row = costmap.traversable[30 - r0, :]
+    cols = np.flatnonzero(row) + c0
+    assert cols.min() > inflation_cells  # the wall is column 0
+    assert costmap.traversable[30 - r0, 30 - c0]
+
+
+def test_path_goes_through_a_wide_door() -> None:
+    cells = room(60, 90)
+    cells[:, 45] = OCC
+    cells[22:38, 45] = FREE  # a 0.8 m door
+    grid = grid_of(cells)
+    start, goal = centre(30, 20), centre(30, 70)
+    costmap = build_costmap(grid, start, CostmapConfig())
+    path = shortest_path(costmap, costmap.cell_of(start), costmap.cell_of(goal))
+    assert len(path) > 0
+    assert (path[0] == costmap.cell_of(start)).all() and (path[-1] == costmap.cell_of(goal)).all()
+    steps = np.abs(np.diff(path, axis=0))
+    assert steps.max() == 1  # 8-connected
+    assert costmap.traversable[path[:, 0], path[:, 1]].all()
+
+
+def test_gap_narrower_than_the_robot_is_never_passed() -> None:
+    cells = room(60, 90)
+    cells[:, 45] = OCC
+    cells[27:33, 45] = FREE  # a 0.3 m gap: narrower than the 0.4 m robot
+    grid = grid_of(cells)
+    start, goal = centre(30, 20), centre(30, 70)
+    costmap = build_costmap(grid, start, CostmapConfig())
+    path = shortest_path(costmap, costmap.cell_of(start), costmap.cell_of(goal))
+    assert len(path) == 0
+    dist, _ = distance_field(costmap, costmap.cell_of(start))
+    right = costmap.cell_of(goal)
+    assert np.isinf(dist[right[0], right[1]])
+
+
+def test_a_start_inside_the_inflation_can_leave_it() -> None:
+    grid = grid_of(room())
+    start = centre(3, 30)  # 0.1 m from the wall
+    costmap = build_costmap(grid, start, CostmapConfig())
+    goal = costmap.cell_of(centre(30, 30))
+    path = shortest_path(costmap, costmap.cell_of(start), goal)
+    assert len(path) > 0
+    clearances = costmap.clearance[path[:, 0], path[:, 1]]
+    first = int(np.argmax(costmap.traversable[path[:, 0], path[:, 1]]))
+    assert (np.diff(clearances[: first + 1]) >= 0).all()  # straight out, away from the wall
+
+
+@pytest.mark.parametrize(
+    ("theta", "expected"),
+    [
+        (0.0, Action.FORWARD),
+        (0.1, Action.FORWARD),  # within π/16 of the path
+        (math.pi / 2, Action.TURN_RIGHT),
+        (-math.pi / 2, Action.TURN_LEFT),
+        (math.pi, Action.TURN_LEFT),  # any way round; the sign of a wrapped π
+    ],
+)
+def test_follower_turns_until_it_faces_the_path_then_drives(theta: float, expected: Action) -> None:
+    grid = grid_of(room())
+    pose = centre(30, 20, theta)
+    costmap = build_costmap(grid, pose, CostmapConfig())
+    path = shortest_path(costmap, costmap.cell_of(pose), costmap.cell_of(centre(30, 40)))
+    action = follow(costmap, path, pose, FrontierConfig())
+    if theta == math.pi:
+        assert action in (Action.TURN_LEFT, Action.TURN_RIGHT)
+    else:
+        assert action == expected
+
+
+def test_planner_explores_towards_the_frontier_and_stops_when_none_is_left() -> None:
+    cells = room()
+    cells[20:40, 55:59] = UNKNOWN
+    planner = FrontierPlanner()
+    pose = centre(30, 30, math.pi)
+    first = planner.act(grid_of(cells), pose)
+    assert first in (Action.TURN_LEFT, Action.TURN_RIGHT)  # it faces away from the opening
+    assert planner.target is not None and planner.target[0] > pose[0]
+    assert planner.act(grid_of(room()), pose) is None  # a closed, fully known room
+
+
+def test_planner_reaches_a_frontier_by_following_its_own_actions() -> None:
+    cells = room(60, 90)
+    cells[:, 45] = OCC
+    cells[22:38, 45] = FREE
+    cells[5:55, 46:89] = UNKNOWN  # the room behind the door is unknown
+    grid = grid_of(cells)
+    planner = FrontierPlanner()
+    pose = centre(30, 10, math.pi / 2)
+    for _ in range(200):
+        action = planner.act(grid, pose)
+        if action is None or pose[0] > 2.0:
+            break
+        if action == Action.FORWARD:
+            pose[:2] += 0.1 * np.array([math.cos(pose[2]), math.sin(pose[2])])
+        else:
+            pose[2] += math.pi / 8 * (1 if action == Action.TURN_LEFT else -1)
+        assert action in (Action.FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT)
+    assert pose[0] > 1.8  # it drove up to the door, where the unknown starts
+
+
+def test_random_planner_is_seeded() -> None:
+    grid = grid_of(room())
+    a = [RandomPlanner(np.random.default_rng(3)).act(grid, np.zeros(3)) for _ in range(1)]
+    p1, p2 = RandomPlanner(np.random.default_rng(3)), RandomPlanner(np.random.default_rng(3))
+    seq1 = [p1.act(grid, np.zeros(3)) for _ in range(20)]
+    seq2 = [p2.act(grid, np.zeros(3)) for _ in range(20)]
+    assert seq1 == seq2 and set(seq1) <= {0, 1, 2, 3} and a[0] == seq1[0]
