@@ -121,9 +121,12 @@ class ExploreEnv(gymnasium.Env[npt.NDArray[np.float32], np.int64]):
         self._start = self.world.start(start).as_tuple()
         self._slam = slam
         robot = robot or RobotConfig()
-        # a beam with no return is free space up to the sensor's range, not beyond
-        grid = GridConfig(max_free_range=robot.range_max)
-        self._slam_config = SlamConfig(particles=particles, grid=grid)
+        # the sensor's range bounds what a scan can map or match (the defaults suit 12 m
+        # logs; a no-return beam is free space up to range_max, not beyond)
+        self._slam_config = SlamConfig(
+            particles=particles, grid=GridConfig(max_free_range=robot.range_max),
+            match_range=robot.range_max,
+        )  # fmt: skip
         self.sim = _make_sim(sim, self.world, self._start, robot)
         episode = EpisodeConfig(
             known_free_area_m2=self.world.known_free_area_m2(start),
