@@ -29,6 +29,7 @@ test: install lint
 
 bench: install
 	$(BIN)/python benchmarks/slam.py
+	$(BIN)/python benchmarks/sim.py
 	$(BIN)/python benchmarks/env.py
 
 clean:
