@@ -38,6 +38,7 @@ from rlslam.domain.planning import (
     CostmapConfig,
     FloatArray,
     IntArray,
+    Observation,
     build_costmap,
     distance_field,
     extract_path,
@@ -259,7 +260,7 @@ class FrontierPlanner:
         self._since_progress = 0
 
     def act(
-        self, grid: OccupancyGrid, pose: FloatArray, observation: FloatArray | None = None
+        self, grid: OccupancyGrid, pose: FloatArray, observation: Observation | None = None
     ) -> int | None:
         """The next action towards the chosen frontier; None when none is reachable.
 

@@ -30,6 +30,8 @@ from rlslam.domain.grid import OccupancyGrid
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
+Observation = npt.NDArray[np.float32]
+"""The RL state s_t^e a learned planner acts on."""
 
 _NEIGHBOURS = np.array(
     [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1)], dtype=np.int64
@@ -48,14 +50,14 @@ class Planner(Protocol):
         ...
 
     def act(
-        self, grid: OccupancyGrid, pose: FloatArray, observation: FloatArray | None = None
+        self, grid: OccupancyGrid, pose: FloatArray, observation: Observation | None = None
     ) -> int | None:
         """The next action (an `Action` value), or None when there is nothing left to do.
 
         Args:
             grid: the current SLAM map.
             pose: the pose estimate (x [m], y [m], theta [rad]) in the map frame, (3,).
-            observation: the RL state vector, for planners that use it.
+            observation: the RL state s_t^e (float32), for planners that use it.
         """
         ...
 
@@ -74,7 +76,7 @@ class RandomPlanner:
         """Nothing to forget: the generator's stream simply goes on."""
 
     def act(
-        self, grid: OccupancyGrid, pose: FloatArray, observation: FloatArray | None = None
+        self, grid: OccupancyGrid, pose: FloatArray, observation: Observation | None = None
     ) -> int:
         """A uniformly drawn action; never finishes on its own."""
         return int(self._rng.integers(len(Action)))

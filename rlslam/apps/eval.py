@@ -1,0 +1,437 @@
+"""`rlslam-eval`: drive any planner through worlds and measure it as the paper's Table 1.
+
+    rlslam-eval --planner frontier|random|POLICY --world WORLD [--start NAME|x,y,theta]
+                [--episodes N] [--seed S] [--slam rbpf|ground-truth] [--max-steps N]
+                [--sim raster|pybullet] [--json OUT.json] [--plot OUT.png]
+    rlslam-eval table [--planners frontier random ...] [--out table.md] [--json OUT.json]
+                [--seed S] [--slam rbpf|ground-truth] [--sim raster|pybullet]
+
+An episode starts with an empty map at the start pose and ends when the map is
+complete (completeness >= the world's threshold), when the planner has nothing left
+to do (no reachable frontier), or at the step limit. Per episode: `path_length_m`
+(the true path of the robot), `completed`, `completeness`, `steps`, `collisions`,
+`wall_s` and why it ended (`end`). Not completing is a result (exit 0). Bad input
+(unknown world, bad planner path, unreadable policy) prints one line
+`rlslam-eval: error: ...` on stderr and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import secrets
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal, NoReturn
+
+import msgspec
+import numpy as np
+import numpy.typing as npt
+
+from rlslam.adapters.gym import SIMS, SLAM_MODES, SimKind, SlamMode, TrueOdometry
+from rlslam.adapters.plots import save_map_png
+from rlslam.adapters.sim import RasterSim, RobotConfig, SimRobot
+from rlslam.adapters.worlds import StartPose, World, WorldError, load_world, parse_pose
+from rlslam.domain.explorer import EpisodeConfig, Explorer
+from rlslam.domain.frontier import FrontierPlanner
+from rlslam.domain.grid import GridConfig, OccupancyGrid
+from rlslam.domain.planning import Planner, RandomPlanner
+from rlslam.domain.rewards import make_reward
+from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
+
+PROG = "rlslam-eval"
+BUILTIN_PLANNERS = ("frontier", "random")
+EndReason = Literal["completed", "no-frontier", "step-limit"]
+
+TABLE_CASES: tuple[tuple[str, str, str | None], ...] = (
+    ("Env-1", "env1", None),
+    ("Env-2", "env2", None),
+    ("Env-3 top-left", "env3", "top-left"),
+    ("Env-3 bottom-right", "env3", "bottom-right"),
+)
+"""(column title, world, start name) of the paper's Table 1."""
+
+PAPER_TABLE1: dict[str, tuple[str, str, str, str]] = {
+    "sparse": ("5.0", "40.0*", "44.9*", "32.7*"),
+    "map-completeness": ("4.7", "11.6", "34.7*", "35.1"),
+    "information-gain": ("4.1", "11.9", "28.5", "109.9*"),
+    "frontier (explore-lite)": ("3.9", "20.2", "14.8", "15.5"),
+}
+"""Botteghi et al. 2020, Table 1: path length [m], * = map not completed."""
+
+
+class UsageError(Exception):
+    """Bad command-line input; the message is one line."""
+
+
+class EpisodeReport(msgspec.Struct, frozen=True, kw_only=True):
+    """One episode's result.
+
+    Attributes:
+        path_length_m: length of the robot's true path [m].
+        completed: completeness reached the world's threshold.
+        completeness: final map completeness in [0, 1].
+        steps: actions taken.
+        collisions: steps that ended in a collision.
+        wall_s: wall-clock time of the episode [s].
+        end: "completed", "no-frontier" (the planner stopped) or "step-limit".
+        seed: the episode's seed.
+    """
+
+    path_length_m: float
+    completed: bool
+    completeness: float
+    steps: int
+    collisions: int
+    wall_s: float
+    end: str
+    seed: int
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """One `rlslam-eval` run.
+
+    Attributes:
+        planner: "frontier", "random" or a policy checkpoint path.
+        world: shipped world name, world TOML or ROS map YAML.
+        start: a start name, "x,y,theta" [m, m, rad], or None for the world's first.
+        episodes: number of episodes, >= 1.
+        seed: seed of the first episode; episode k uses seed + k.
+        slam: "rbpf" or "ground-truth".
+        max_steps: step limit, or None for the world's.
+        sim: "raster" or "pybullet".
+        json: where to write the report, or None.
+        plot: where to draw the first episode's map and trajectories, or None.
+    """
+
+    planner: str
+    world: str
+    start: str | None = None
+    episodes: int = 1
+    seed: int = 0
+    slam: SlamMode = "rbpf"
+    max_steps: int | None = None
+    sim: SimKind = "raster"
+    json: Path | None = None
+    plot: Path | None = None
+
+
+@dataclass
+class Trace:
+    """What an episode leaves for the plot: the final map and both trajectories (K, 3)."""
+
+    grid: OccupancyGrid
+    true_poses: npt.NDArray[np.float64]
+    estimated_poses: npt.NDArray[np.float64]
+    start: StartPose
+
+
+# -- planners -------------------------------------------------------------------------
+
+
+def load_policy(path: Path) -> Planner:
+    """A learned policy from a checkpoint (torch.load(weights_only=True)).
+
+    Raises:
+        UsageError: the file is missing, unreadable or not an rlslam checkpoint; and,
+            until learned policies land, for every checkpoint.
+    """
+    import torch
+
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for a bad file
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise UsageError(f"cannot read policy checkpoint {str(path)!r}: {reason}") from exc
+    if not isinstance(checkpoint, dict) or "config" not in checkpoint:
+        raise UsageError(f"{str(path)!r} is not an rlslam policy checkpoint (no config inside)")
+    raise UsageError(f"{str(path)!r}: learned policies are not supported by rlslam-eval yet")
+
+
+def make_planner(spec: str, rng: np.random.Generator) -> Planner:
+    """The planner named by `spec`: "frontier", "random" or a checkpoint path."""
+    if spec == "frontier":
+        return FrontierPlanner()
+    if spec == "random":
+        return RandomPlanner(rng)
+    path = Path(spec)
+    if not path.is_file():
+        raise UsageError(f"no planner {spec!r}: expected {' or '.join(BUILTIN_PLANNERS)}"
+                         " or the path of a policy checkpoint file")
+    return load_policy(path)
+
+
+# -- one episode ----------------------------------------------------------------------
+
+
+def _make_sim(kind: SimKind, world: World, pose: StartPose, seed: np.random.SeedSequence,
+              robot: RobotConfig) -> SimRobot:
+    rng_seed = int(seed.generate_state(1)[0])
+    if kind == "pybullet":
+        from rlslam.adapters.sim.pybullet_sim import PybulletSim
+
+        return PybulletSim(world, pose.as_tuple(), robot, seed=rng_seed)
+    return RasterSim(world, pose.as_tuple(), robot, seed=rng_seed)
+
+
+def run_episode(world: World, start: StartPose, planner: Planner, config: EvalConfig,
+                seed: int) -> tuple[EpisodeReport, Trace]:
+    """Explore `world` from `start` with `planner` until complete, stopped or out of steps."""
+    sim_seed, slam_seed = np.random.SeedSequence(seed).spawn(2)
+    robot = RobotConfig()
+    sim = _make_sim(config.sim, world, start, sim_seed, robot)
+    # a no-return beam shows free space up to the LiDAR's range, not beyond
+    slam_config = SlamConfig(grid=GridConfig(max_free_range=robot.range_max))
+    mapper: Mapper = (GroundTruthMapper(slam_config) if config.slam == "ground-truth"
+                      else RBPF(slam_config, np.random.default_rng(slam_seed)))
+    episode = EpisodeConfig(
+        known_free_area_m2=world.known_free_area_m2(start),
+        step_limit=config.max_steps or world.step_limit,
+        completeness_threshold=world.completeness_threshold,
+    )
+    explorer = Explorer(
+        sim, make_reward("completeness"), episode,
+        odometry=TrueOdometry(sim) if config.slam == "ground-truth" else None,
+        collision_source=lambda: sim.collided, clock=sim,
+    )  # fmt: skip
+    began = time.perf_counter()
+    planner.reset()
+    observation = explorer.reset(mapper)
+    pose = mapper.pose
+    true_poses, estimated = [sim.true_pose], [pose]
+    end: EndReason = "completed" if explorer.completeness >= world.completeness_threshold \
+        else "step-limit"
+    while end != "completed":
+        action = planner.act(mapper.grid, pose, observation)
+        if action is None:
+            end = "no-frontier"
+            break
+        result = explorer.step(action)
+        observation, pose = result.observation, result.pose_estimate
+        true_poses.append(sim.true_pose)
+        estimated.append(pose)
+        if result.terminated or result.truncated:
+            end = "completed" if result.completeness >= world.completeness_threshold \
+                else "step-limit"
+            break
+    report = EpisodeReport(
+        path_length_m=round(sim.path_length_m, 3),
+        completed=explorer.completeness >= world.completeness_threshold,
+        completeness=round(explorer.completeness, 4),
+        steps=explorer.steps,
+        collisions=explorer.collisions,
+        wall_s=round(time.perf_counter() - began, 3),
+        end=end,
+        seed=seed,
+    )
+    close = getattr(sim, "close", None)
+    if close is not None:
+        close()
+    return report, Trace(mapper.grid.copy(), np.asarray(true_poses), np.asarray(estimated), start)
+
+
+def summarise(episodes: Sequence[EpisodeReport]) -> dict[str, float | int]:
+    """Means over episodes, and the path length over the completed ones."""
+    done = [e.path_length_m for e in episodes if e.completed]
+    return {
+        "episodes": len(episodes),
+        "completed": len(done),
+        "completion_rate": len(done) / len(episodes),
+        "path_length_m_mean": float(np.mean([e.path_length_m for e in episodes])),
+        "path_length_m_completed_mean": float(np.mean(done)) if done else float("nan"),
+        "completeness_mean": float(np.mean([e.completeness for e in episodes])),
+        "steps_mean": float(np.mean([e.steps for e in episodes])),
+        "collisions_total": sum(e.collisions for e in episodes),
+        "wall_s_total": round(sum(e.wall_s for e in episodes), 3),
+    }
+
+
+def evaluate(config: EvalConfig) -> tuple[list[EpisodeReport], Trace]:
+    """Run `config.episodes` episodes; the trace is the first episode's."""
+    try:
+        start = parse_pose(config.start) if config.start and "," in config.start else None
+        world = load_world(config.world, start=start)
+        pose = world.start(None if start else config.start)
+    except WorldError as exc:
+        raise UsageError(str(exc)) from exc
+    rng = np.random.default_rng(config.seed)
+    planner = make_planner(config.planner, rng)
+    reports, traces = [], []
+    for k in range(config.episodes):
+        report, trace = run_episode(world, pose, planner, config, config.seed + k)
+        reports.append(report)
+        traces.append(trace)
+    return reports, traces[0]
+
+
+# -- output ---------------------------------------------------------------------------
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _plot(path: Path, trace: Trace, title: str, margin_m: float = 1.0) -> None:
+    """Draw the known part of the final map (plus `margin_m` [m]) and both trajectories."""
+    grid = trace.grid
+    known = np.argwhere(~grid.unknown())
+    if not len(known):
+        known = np.zeros((1, 2), np.int64)
+    pad = round(margin_m / grid.resolution)
+    r0, c0 = np.maximum(known.min(axis=0) - pad, 0)
+    r1, c1 = known.max(axis=0) + pad + 1
+    origin = (grid.origin[0] + c0 * grid.resolution, grid.origin[1] + r0 * grid.resolution)
+    save_map_png(path, grid.probabilities()[r0:r1, c0:c1], grid.resolution, origin,
+                 trajectories={"true": trace.true_poses[:, :2],
+                               "estimated": trace.estimated_poses[:, :2]},
+                 starts=[trace.start.as_tuple()], title=title)
+
+
+def format_episodes(reports: Sequence[EpisodeReport]) -> str:
+    """A plain-text table, one row per episode."""
+    head = f"{'episode':>7} {'path [m]':>9} {'done':>5} {'complete':>8} {'steps':>6} " \
+           f"{'collisions':>10} {'wall [s]':>8}  end"
+    rows = [head] + [
+        f"{k:>7} {e.path_length_m:>9.2f} {'yes' if e.completed else 'no':>5} "
+        f"{e.completeness:>8.3f} {e.steps:>6} {e.collisions:>10} {e.wall_s:>8.2f}  {e.end}"
+        for k, e in enumerate(reports)
+    ]
+    return "\n".join(rows)
+
+
+def _path_cell(report: EpisodeReport) -> str:
+    return f"{report.path_length_m:.1f}" + ("" if report.completed else "*")
+
+
+def table1_markdown(ours: dict[str, list[EpisodeReport]], slam: str, sim: str) -> str:
+    """The paper's Table 1 layout: our rows, then the paper's published rows."""
+    titles = [t for t, _, _ in TABLE_CASES]
+    lines = [
+        f"Path length [m] until the map is complete (* = not completed); ours: {slam} SLAM,"
+        f" {sim} simulator; paper: Botteghi et al. 2020, Table 1.",
+        "",
+        "| planner | " + " | ".join(titles) + " |",
+        "|---|" + "---|" * len(titles),
+    ]
+    for name, reports in ours.items():
+        lines.append(f"| {name} (ours) | " + " | ".join(map(_path_cell, reports)) + " |")
+    for name, cells in PAPER_TABLE1.items():
+        lines.append(f"| {name} (paper) | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+# -- command line ---------------------------------------------------------------------
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message)
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    parser.add_argument("--slam", choices=SLAM_MODES, default="rbpf", help="SLAM back end")
+    parser.add_argument("--sim", choices=SIMS, default="raster", help="simulator")
+    parser.add_argument("--max-steps", type=int, default=None,
+                        help="step limit (default: the world's)")
+    parser.add_argument("--json", type=Path, default=None, help="write the report here")
+
+
+def _run_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="Evaluate an exploration planner on a world.")
+    parser.add_argument("--planner", required=True,
+                        help="frontier, random or the path of a policy checkpoint")
+    parser.add_argument("--world", required=True,
+                        help="env1, env2, env3, a world .toml or a ROS map .yaml")
+    parser.add_argument("--start", default=None, help="start name or x,y,theta [m, m, rad]")
+    parser.add_argument("--episodes", type=int, default=1, help="episodes (default 1)")
+    parser.add_argument("--plot", type=Path, default=None, help="PNG of the first episode")
+    _common(parser)
+    return parser
+
+
+def _table_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=f"{PROG} table", description="Reproduce the paper's Table 1.")
+    parser.add_argument("--planners", nargs="+", default=["frontier"],
+                        help="planners to run (default: frontier)")
+    parser.add_argument("--out", type=Path, default=None, help="write the markdown table here")
+    _common(parser)
+    return parser
+
+
+def _check_positive(name: str, value: int | None) -> None:
+    if value is not None and value < 1:
+        raise UsageError(f"{name} must be >= 1, got {value}")
+
+
+def _run(args: argparse.Namespace) -> int:
+    _check_positive("--episodes", args.episodes)
+    _check_positive("--max-steps", args.max_steps)
+    config = EvalConfig(planner=args.planner, world=args.world, start=args.start,
+                        episodes=args.episodes, seed=args.seed, slam=args.slam,
+                        max_steps=args.max_steps, sim=args.sim, json=args.json, plot=args.plot)
+    reports, trace = evaluate(config)
+    print(format_episodes(reports))
+    summary = summarise(reports)
+    print(f"completed {summary['completed']}/{summary['episodes']}, "
+          f"collisions {summary['collisions_total']}")
+    if config.json is not None:
+        doc = {"planner": config.planner, "world": config.world, "start": config.start,
+               "slam": config.slam, "sim": config.sim, "episodes": reports, "summary": summary}
+        _write_atomic(config.json, msgspec.json.format(msgspec.json.encode(doc)))
+    if config.plot is not None:
+        _plot(config.plot, trace, f"{config.planner} on {config.world}")
+    return 0
+
+
+def _table(args: argparse.Namespace) -> int:
+    _check_positive("--max-steps", args.max_steps)
+    ours: dict[str, list[EpisodeReport]] = {}
+    for planner in args.planners:
+        ours[planner] = []
+        for title, world, start in TABLE_CASES:
+            config = EvalConfig(planner=planner, world=world, start=start, seed=args.seed,
+                                slam=args.slam, max_steps=args.max_steps, sim=args.sim)
+            report = evaluate(config)[0][0]
+            ours[planner].append(report)
+            print(f"{planner:>10} {title:<20} {_path_cell(report):>8} m  "
+                  f"collisions {report.collisions}  {report.wall_s:.1f} s", flush=True)
+    text = table1_markdown(ours, args.slam, args.sim)
+    print(text, end="")
+    if args.out is not None:
+        _write_atomic(args.out, text.encode())
+    if args.json is not None:
+        doc = {"slam": args.slam, "sim": args.sim, "seed": args.seed,
+               "cases": [{"title": t, "world": w, "start": s} for t, w, s in TABLE_CASES],
+               "planners": ours, "paper": PAPER_TABLE1}
+        _write_atomic(args.json, msgspec.json.format(msgspec.json.encode(doc)))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of `rlslam-eval`; returns the exit status."""
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if args_in[:1] == ["table"]:
+            return _table(_table_parser().parse_args(args_in[1:]))
+        return _run(_run_parser().parse_args(args_in))
+    except (UsageError, WorldError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"{PROG}: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,137 @@
+"""`rlslam-eval` as a user runs it: real subprocesses, tiny worlds and step counts."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EPISODE_KEYS = {"path_length_m", "completed", "completeness", "steps", "collisions", "wall_s"}
+
+TINY_WORLD = """\
+name = "tiny"
+step_limit = 300
+completeness_threshold = 0.95
+
+[starts.start]
+x = 0.7
+y = 0.7
+theta = 0.0
+
+[[walls]]
+points = [[0, 0], [4.0, 0], [4.0, 2.0], [0, 2.0], [0, 0]]
+thickness = 0.1
+
+[[walls]]
+points = [[2.0, 0], [2.0, 0.9]]
+thickness = 0.1
+
+[[walls]]
+points = [[2.0, 1.8], [2.0, 2.0]]
+thickness = 0.1
+"""
+
+
+def run_eval(*args: str | Path, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "rlslam.apps.eval", *map(str, args)],
+        capture_output=True, text=True, timeout=timeout, check=False,
+    )  # fmt: skip
+
+
+@pytest.fixture
+def tiny_world(tmp_path: Path) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY_WORLD)
+    return path
+
+
+def test_frontier_episode_completes_a_small_world_and_reports_it(
+    tiny_world: Path, tmp_path: Path
+) -> None:
+    report, plot = tmp_path / "out.json", tmp_path / "out.png"
+    done = run_eval("--planner", "frontier", "--world", tiny_world, "--slam", "ground-truth",
+                    "--episodes", "2", "--json", report, "--plot", plot)
+    assert done.returncode == 0, done.stderr
+    doc = json.loads(report.read_text())
+    assert len(doc["episodes"]) == 2
+    for episode in doc["episodes"]:
+        assert set(episode) >= EPISODE_KEYS
+        assert episode["completed"] is True
+        assert episode["completeness"] >= 0.95
+        assert episode["collisions"] == 0
+        assert 1.0 < episode["path_length_m"] < 15.0
+    summary = doc["summary"]
+    assert summary["episodes"] == 2 and summary["completed"] == 2
+    assert summary["collisions_total"] == 0
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "path [m]" in done.stdout
+
+
+def test_frontier_completes_env1_with_the_particle_filter(tmp_path: Path) -> None:
+    report = tmp_path / "env1.json"
+    done = run_eval("--planner", "frontier", "--world", "env1", "--json", report)
+    assert done.returncode == 0, done.stderr
+    (episode,) = json.loads(report.read_text())["episodes"]
+    assert episode["completed"] is True and episode["collisions"] == 0
+
+
+def test_not_completing_is_a_result_not_an_error(tiny_world: Path, tmp_path: Path) -> None:
+    report = tmp_path / "random.json"
+    done = run_eval("--planner", "random", "--world", tiny_world, "--slam", "ground-truth",
+                    "--max-steps", "3", "--json", report)
+    assert done.returncode == 0, done.stderr
+    (episode,) = json.loads(report.read_text())["episodes"]
+    assert episode["completed"] is False and episode["steps"] == 3
+
+
+def test_start_pose_given_as_coordinates(tiny_world: Path, tmp_path: Path) -> None:
+    report = tmp_path / "start.json"
+    done = run_eval("--planner", "random", "--world", tiny_world, "--slam", "ground-truth",
+                    "--start", "3.0,1.0,1.57", "--max-steps", "2", "--json", report)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(report.read_text())["start"] == "3.0,1.0,1.57"
+
+
+@pytest.mark.parametrize(
+    ("planner", "content"),
+    [
+        ("no/such/policy.pt", None),
+        ("garbage.pt", b"this is not a checkpoint"),
+        ("empty.pt", b""),
+    ],
+)
+def test_bad_planner_gives_one_line_and_exit_2(
+    tmp_path: Path, planner: str, content: bytes | None
+) -> None:
+    path = tmp_path / planner
+    if content is not None:
+        path.write_bytes(content)
+    done = run_eval("--planner", path, "--world", "env1", "--max-steps", "1")
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rlslam-eval: error: ")
+    assert "Traceback" not in done.stderr
+
+
+def test_unknown_world_gives_one_line_and_exit_2() -> None:
+    done = run_eval("--planner", "frontier", "--world", "env9")
+    assert done.returncode == 2
+    assert done.stderr.startswith("rlslam-eval: error: ") and "Traceback" not in done.stderr
+
+
+def test_table_has_the_papers_layout_and_numbers(tmp_path: Path) -> None:
+    out, report = tmp_path / "table.md", tmp_path / "table.json"
+    done = run_eval("table", "--planners", "random", "--slam", "ground-truth",
+                    "--max-steps", "2", "--out", out, "--json", report)
+    assert done.returncode == 0, done.stderr
+    text = out.read_text()
+    assert "| planner | Env-1 | Env-2 | Env-3 top-left | Env-3 bottom-right |" in text
+    assert "| frontier (explore-lite) (paper) | 3.9 | 20.2 | 14.8 | 15.5 |" in text
+    ours = next(line for line in text.splitlines() if line.startswith("| random (ours)"))
+    assert ours.count("*") == 4  # two steps complete nothing
+    doc = json.loads(report.read_text())
+    assert len(doc["planners"]["random"]) == 4
