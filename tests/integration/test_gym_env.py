@@ -44,7 +44,7 @@ def test_gymnasium_env_checker_passes_without_warnings(slam: str) -> None:
     env = gymnasium.make(ENV_ID, world="env1", slam=slam, particles=5)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        gym_check_env(env.unwrapped, skip_render_check=True)
+        gym_check_env(env.unwrapped)
     env.close()
 
 
@@ -131,3 +131,16 @@ def test_unknown_world_lists_the_shipped_ones() -> None:
 def test_bad_options_list_the_valid_ones(kwargs: dict[str, str], valid: str) -> None:
     with pytest.raises(ValueError, match=valid):
         ExploreEnv(world="env1", **kwargs)  # type: ignore[arg-type]
+
+
+def test_pybullet_and_raster_sims_drive_the_same_robot() -> None:
+    actions = [0, 0, 2, 0, 3, 1]
+    infos = []
+    for sim in ("raster", "pybullet"):
+        env = ExploreEnv(world="env1", slam="ground-truth", sim=sim)  # type: ignore[arg-type]
+        env.reset()
+        infos.append([env.step(a)[4] for a in actions])
+        env.close()
+    for raster, physics in zip(*infos, strict=True):
+        np.testing.assert_allclose(raster["true_pose"], physics["true_pose"], atol=1e-9)
+        assert raster["completeness"] == pytest.approx(physics["completeness"], abs=0.05)
