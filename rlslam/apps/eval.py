@@ -4,7 +4,7 @@
                 [--episodes N] [--seed S] [--slam rbpf|ground-truth] [--max-steps N]
                 [--sim raster|pybullet] [--json OUT.json] [--plot OUT.png]
     rlslam-eval table [--planners frontier random ...] [--out table.md] [--json OUT.json]
-                [--seed S] [--slam rbpf|ground-truth] [--sim raster|pybullet]
+                [--episodes N] [--seed S] [--slam rbpf|ground-truth] [--sim raster|pybullet]
 
 An episode starts with an empty map at the start pose and ends when the map is
 complete (completeness >= the world's threshold), when the planner has nothing left
@@ -309,16 +309,20 @@ def format_episodes(reports: Sequence[EpisodeReport]) -> str:
     return "\n".join(rows)
 
 
-def _path_cell(report: EpisodeReport) -> str:
-    return f"{report.path_length_m:.1f}" + ("" if report.completed else "*")
+def _path_cell(reports: Sequence[EpisodeReport]) -> str:
+    """Mean path length [m] of the episodes, with * unless all of them completed."""
+    mean = float(np.mean([r.path_length_m for r in reports]))
+    return f"{mean:.1f}" + ("" if all(r.completed for r in reports) else "*")
 
 
-def table1_markdown(ours: dict[str, list[EpisodeReport]], slam: str, sim: str) -> str:
-    """The paper's Table 1 layout: our rows, then the paper's published rows."""
+def table1_markdown(ours: dict[str, list[list[EpisodeReport]]], slam: str, sim: str) -> str:
+    """The paper's Table 1 layout: our rows (means over episodes), then the paper's rows."""
     titles = [t for t, _, _ in TABLE_CASES]
+    episodes = max((len(r) for rows in ours.values() for r in rows), default=0)
     lines = [
         f"Path length [m] until the map is complete (* = not completed); ours: {slam} SLAM,"
-        f" {sim} simulator; paper: Botteghi et al. 2020, Table 1.",
+        f" {sim} simulator, mean of {episodes} episode(s), * unless all completed;"
+        " paper: Botteghi et al. 2020, Table 1.",
         "",
         "| planner | " + " | ".join(titles) + " |",
         "|---|" + "---|" * len(titles),
@@ -365,6 +369,8 @@ def _table_parser() -> argparse.ArgumentParser:
     parser.add_argument("--planners", nargs="+", default=["frontier"],
                         help="planners to run (default: frontier)")
     parser.add_argument("--out", type=Path, default=None, help="write the markdown table here")
+    parser.add_argument("--episodes", type=int, default=1,
+                        help="episodes per cell, seeds seed..seed+N-1 (default 1)")
     _common(parser)
     return parser
 
@@ -396,16 +402,19 @@ def _run(args: argparse.Namespace) -> int:
 
 def _table(args: argparse.Namespace) -> int:
     _check_positive("--max-steps", args.max_steps)
-    ours: dict[str, list[EpisodeReport]] = {}
+    _check_positive("--episodes", args.episodes)
+    ours: dict[str, list[list[EpisodeReport]]] = {}
     for planner in args.planners:
         ours[planner] = []
         for title, world, start in TABLE_CASES:
             config = EvalConfig(planner=planner, world=world, start=start, seed=args.seed,
-                                slam=args.slam, max_steps=args.max_steps, sim=args.sim)
-            report = evaluate(config)[0][0]
-            ours[planner].append(report)
-            print(f"{planner:>10} {title:<20} {_path_cell(report):>8} m  "
-                  f"collisions {report.collisions}  {report.wall_s:.1f} s", flush=True)
+                                episodes=args.episodes, slam=args.slam,
+                                max_steps=args.max_steps, sim=args.sim)
+            reports = evaluate(config)[0]
+            ours[planner].append(reports)
+            print(f"{planner:>10} {title:<20} {_path_cell(reports):>8} m  "
+                  f"collisions {sum(r.collisions for r in reports)}  "
+                  f"{sum(r.wall_s for r in reports):.1f} s", flush=True)
     text = table1_markdown(ours, args.slam, args.sim)
     print(text, end="")
     if args.out is not None:
@@ -413,7 +422,9 @@ def _table(args: argparse.Namespace) -> int:
     if args.json is not None:
         doc = {"slam": args.slam, "sim": args.sim, "seed": args.seed,
                "cases": [{"title": t, "world": w, "start": s} for t, w, s in TABLE_CASES],
-               "planners": ours, "paper": PAPER_TABLE1}
+               "planners": {name: [{"episodes": r, "summary": summarise(r)} for r in rows]
+                            for name, rows in ours.items()},
+               "paper": PAPER_TABLE1}
         _write_atomic(args.json, msgspec.json.format(msgspec.json.encode(doc)))
     return 0
 

@@ -135,3 +135,4 @@ def test_table_has_the_papers_layout_and_numbers(tmp_path: Path) -> None:
     assert ours.count("*") == 4  # two steps complete nothing
     doc = json.loads(report.read_text())
     assert len(doc["planners"]["random"]) == 4
+    assert set(doc["planners"]["random"][0]["episodes"][0]) >= EPISODE_KEYS
