@@ -14,7 +14,7 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Number of particles N."""
     grid: GridConfig = GridConfig()
     """Map resolution and log-odds updates."""
-    motion_noise: tuple[float, float, float, float] = (0.1, 0.1, 0.1, 0.1)
+    motion_noise: tuple[float, float, float, float] = (0.05, 0.05, 0.05, 0.05)
     """Filter's odometry model (srr [m/m], srt [m/rad], str [rad/m], stt [rad/rad])."""
     process_translation: float = 0.05
     """Process a scan once the robot moved this far since the last one [m]."""
@@ -22,38 +22,33 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     """... or turned this much [rad]."""
     match_range: float = 15.0
     """Beams longer than this take no part in scan matching [m]."""
-    match_beams: int = 180
+    match_beams: int = 90
     """At most this many beams, evenly spaced, take part in matching and weighting."""
-    coarse_score_sigma: float = 0.02
-    """Width of the coarse score kernel: score per beam exp(-d²/coarse_score_sigma) [m²]."""
-    score_sigma: float = 0.00125
-    """Width of each particle's score kernel: exp(-d²/score_sigma) [m²] (σ = 2.5 cm)."""
+    field_distance: float = 0.5
+    """The likelihood field is capped at this distance from the nearest wall [m]."""
+    field_kernel: float = 0.05
+    """Cauchy kernel width of the field match: loss log(1 + d²/kernel²) per beam [m]."""
+    search_step: tuple[float, float, float] = (0.05, 0.05, 0.03)
+    """Grid of the field match's start search: offsets k·step, k in -2..2 for x and y
+    [m], -4..4 for theta [rad]."""
+    match_iterations: int = 10
+    """Gauss–Newton steps of the field match."""
+    odometry_weight: float = 1.0
+    """The odometry prior's deviations in the match are the motion model's / sqrt(weight)."""
+    min_motion_sd: tuple[float, float] = (0.02, 0.02)
+    """Floor of the odometry prior's standard deviations (translation [m], rotation [rad])."""
+    min_inlier_fraction: float = 0.1
+    """A match is used only if this fraction of the beams ends within a kernel of a wall."""
+    proposal_noise: tuple[float, float, float, float] = (0.005, 0.002, 0.005, 0.005)
+    """Noise (motion model parameters) around the matched step that spreads the particles."""
+    min_proposal_sd: tuple[float, float] = (0.003, 0.001)
+    """Floor of the proposal's standard deviations (translation [m], rotation [rad])."""
     likelihood_sigma: float = 0.075
     """Observation model: log-likelihood per beam -d²/likelihood_sigma [m²]."""
     no_hit_likelihood: float = -0.5
     """Log-likelihood of a beam with no matching cell, times 1/likelihood_sigma."""
     likelihood_temperature: float = 3.0
     """Weights use log-likelihood / (temperature * N) to keep particles diverse."""
-    coarse_window: int = 3
-    """Coarse match: a beam finds cells up to this many cells away."""
-    coarse_linear_step: float = 0.1
-    """First step of the coarse hill climber in x and y [m]."""
-    coarse_angular_step: float = 0.1
-    """First step of the coarse hill climber in theta [rad]."""
-    coarse_refinements: int = 4
-    """The coarse hill climber halves its steps this many times."""
-    linear_step: float = 0.025
-    """First step of each particle's hill climber in x and y [m]."""
-    angular_step: float = 0.025
-    """First step of each particle's hill climber in theta [rad]."""
-    refinements: int = 3
-    """Each particle's hill climber halves its steps this many times."""
-    odometry_weight: float = 5.0
-    """Scan-matching objective: score - weight/2 · (Mahalanobis distance to odometry)²."""
-    min_motion_sd: tuple[float, float] = (0.02, 0.02)
-    """Floor of the odometry prior's standard deviations (translation [m], rotation [rad])."""
-    min_score_fraction: float = 0.2
-    """A match is used only if its score reaches this fraction of the matched beams."""
 
     def __post_init__(self) -> None:
         if self.particles < 1:

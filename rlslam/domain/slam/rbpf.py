@@ -1,12 +1,14 @@
 """Rao-Blackwellized particle filter SLAM (gmapping style, Grisetti et al. 2007).
 
-Each processed scan runs the paper's steps in order: `sample_motion` from the
-odometry model, `match_scans` to refine each particle against its own map,
-`weigh` by the observation likelihood, `resample` when N_eff < N/2, and
-`update_maps` with the scan. Particles are arrays: poses (N, 3), log-weights (N,),
-maps (N, H, W) int8 sharing one origin, and the pose history (N, K, 3) that gives
-each particle's whole trajectory. The map frame is the odometry frame at the first
-scan.
+Each processed scan runs the paper's steps in order: `match_scans` registers the
+scan to the best particle's map (a likelihood field, from its odometry
+prediction) and turns the odometry step into a matched step; `sample_motion`
+moves every particle by that step plus proposal noise, `weigh` multiplies the
+weights by each particle's observation likelihood on its own map, `resample`
+runs when N_eff < N/2, and `update_maps` adds the scan. Particles are arrays:
+poses (N, 3), log-weights (N,), maps (N, H, W) int8 sharing one origin, and the
+pose history (N, K, 3) that gives each particle's whole trajectory. The map frame
+is the odometry frame at the first scan.
 """
 
 from __future__ import annotations
@@ -21,18 +23,25 @@ from rlslam.domain.motion import (
     Step,
     compose,
     decompose,
-    sample_step,
     step_sd,
     wrap_angle,
 )
 from rlslam.domain.slam.config import SlamConfig
+from rlslam.domain.slam.likelihood_field import distance_field, match_field
 from rlslam.domain.slam.resampling import (
     assign_slots,
     copy_slots,
     effective_sample_size,
     systematic_resample,
 )
-from rlslam.domain.slam.scan_matcher import match, match_all
+from rlslam.domain.slam.scan_matcher import log_likelihoods
+
+_Beams = tuple[
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+]
 
 
 class RBPF:
@@ -53,8 +62,6 @@ class RBPF:
         self._calls = 0
         self._best = 0
         self._last_odom: npt.NDArray[np.float64] | None = None
-        self._predicted = self.poses.copy()
-        self._prior_weights = np.zeros(2)
 
     # -- public interface -------------------------------------------------------------
 
@@ -78,8 +85,10 @@ class RBPF:
                 and turned < self.config.process_rotation
             ):
                 return False
-            self.sample_motion(step)
-            self.weigh(self.match_scans(angles, ranges))
+            beams = self._matching_beams(angles, ranges)
+            matched = self.match_scans(step, beams)
+            self.sample_motion(step if matched is None else matched, matched is not None)
+            self.weigh(beams)
             self.resample()
         self._last_odom = odom_pose
         self.update_maps(angles, ranges)
@@ -108,69 +117,82 @@ class RBPF:
 
     # -- the filter's steps -------------------------------------------------------------
 
-    def sample_motion(self, step: Step) -> None:
-        """Move every particle by the odometry step plus noise from the motion model.
+    def match_scans(self, step: Step, beams: _Beams | None) -> Step | None:
+        """The odometry `step` corrected by registering the scan to the best map.
 
-        Also keeps the noise-free prediction and the step's standard deviations, the
-        odometry prior of scan matching.
-        """
-        noise = MotionNoise(*self.config.motion_noise)
-        noisy = sample_step(step, noise, self._rng, size=self.config.particles)
-        self._predicted = compose(self.poses, *step)
-        self.poses = compose(self.poses, *noisy)
-        sd = step_sd(step, noise)
-        sd_xy = max(float(sd.trans), self.config.min_motion_sd[0])
-        sd_theta = max(float(sd.rot1 + sd.rot2), self.config.min_motion_sd[1])
-        w = 0.5 * self.config.odometry_weight
-        self._prior_weights = np.array([w / sd_xy**2, w / sd_theta**2])
-
-    def match_scans(
-        self, angles: npt.NDArray[np.float64], ranges: npt.NDArray[np.float32]
-    ) -> npt.NDArray[np.float64]:
-        """Refine each pose by scan matching on its own map; return log-likelihoods (N,).
-
-        A wide coarse match of the best particle against its map first corrects the
-        odometry step; every particle takes that correction in its own frame, then
-        climbs locally on its own map. One wide search per scan instead of N.
+        The best particle's prediction (its pose plus `step`) starts a likelihood
+        field match on its own map, with the motion model as the prior. Returns the
+        step from its pose to the matched pose, or None when the scan overlaps the
+        map too little to trust the match.
         """
         cfg = self.config
-        use = np.isfinite(ranges) & (ranges <= cfg.match_range)
-        idx = np.flatnonzero(use)
-        if idx.size > cfg.match_beams:
-            idx = idx[np.linspace(0, idx.size - 1, cfg.match_beams).round().astype(np.int64)]
-        if self.maps.shape[1] == 0 or idx.size == 0:
-            return np.zeros(cfg.particles)
-        self._grow()
-        res = cfg.grid.resolution
-        r = ranges[idx].astype(np.float64)
-        ux, uy = np.cos(angles[idx]), np.sin(angles[idx])
-        beams = (r * ux, r * uy, ux, uy)
-        min_score = cfg.min_score_fraction * idx.size
+        if beams is None or self.maps.shape[1] == 0:
+            return None
+        bx, by = beams[0], beams[1]
         b = self._best
-        guess = self._predicted[b].copy()
-        coarse, score, _ = match(
-            self.maps[b], self.origin[0], self.origin[1], res, guess, *beams,
-            self._threshold, cfg.coarse_window, cfg.coarse_score_sigma,
-            cfg.coarse_linear_step, cfg.coarse_angular_step, cfg.coarse_refinements,
-            guess, self._prior_weights,
+        guess = compose(self.poses[b], *step)
+        res = cfg.grid.resolution
+        margin = cfg.field_distance + 2 * max(cfg.search_step[:2]) + 0.5
+        c, s = np.cos(guess[2]), np.sin(guess[2])
+        ex = guess[0] + c * bx - s * by
+        ey = guess[1] + s * bx + c * by
+        x0 = int(np.floor((ex.min() - margin - self.origin[0]) / res))
+        y0 = int(np.floor((ey.min() - margin - self.origin[1]) / res))
+        width = int(np.ceil((ex.max() - ex.min() + 2 * margin) / res)) + 1
+        height = int(np.ceil((ey.max() - ey.min() + 2 * margin) / res)) + 1
+        field = distance_field(
+            self.maps[b], x0, y0, width, height, self._threshold, cfg.field_distance / res
+        )
+        sd = step_sd(step, MotionNoise(*cfg.motion_noise))
+        scale = 1.0 / np.sqrt(cfg.odometry_weight)
+        prior_sd = scale * np.array([
+            max(float(sd.trans), cfg.min_motion_sd[0]),
+            max(float(sd.trans), cfg.min_motion_sd[0]),
+            max(float(sd.rot1 + sd.rot2), cfg.min_motion_sd[1]),
+        ])  # fmt: skip
+        pose, inliers = match_field(
+            field, self.origin[0] + (x0 + 0.5) * res, self.origin[1] + (y0 + 0.5) * res,
+            res, guess, bx, by, cfg.field_kernel, prior_sd, np.asarray(cfg.search_step),
+            cfg.match_iterations,
         )  # fmt: skip
-        priors = self._predicted
-        if score >= min_score:
-            correction = decompose(guess, coarse)
-            self.poses = compose(self.poses, *correction)
-            priors = compose(priors, *correction)
-        return match_all(  # type: ignore[no-any-return]
-            self.maps, self.origin[0], self.origin[1], res, self.poses, *beams,
-            self._threshold, cfg.score_sigma, cfg.likelihood_sigma,
-            cfg.no_hit_likelihood / cfg.likelihood_sigma,
-            cfg.linear_step, cfg.angular_step, cfg.refinements, min_score,
-            priors, self._prior_weights,
-        )  # fmt: skip
+        if inliers < cfg.min_inlier_fraction * bx.size:
+            return None
+        return decompose(self.poses[b], pose)
 
-    def weigh(self, log_likelihood: npt.NDArray[np.float64]) -> None:
-        """Multiply the weights by the tempered observation likelihood."""
-        gain = 1.0 / (self.config.likelihood_temperature * self.config.particles)
-        self.log_weights += gain * log_likelihood
+    def sample_motion(self, step: Step, matched: bool) -> None:
+        """Move every particle by `step` plus noise.
+
+        A `matched` step takes the (small) proposal noise around the scan match;
+        otherwise the step is raw odometry and takes the filter's motion model.
+        """
+        cfg = self.config
+        noise = MotionNoise(*(cfg.proposal_noise if matched else cfg.motion_noise))
+        sd = step_sd(step, noise)
+        if matched:
+            lo_t, lo_r = cfg.min_proposal_sd
+            sd = Step(rot1=np.maximum(sd.rot1, lo_r), trans=np.maximum(sd.trans, lo_t),
+                      rot2=np.maximum(sd.rot2, lo_r))  # fmt: skip
+        n = cfg.particles
+        noisy = Step(
+            rot1=self._rng.normal(step.rot1, sd.rot1, n),
+            trans=self._rng.normal(step.trans, sd.trans, n),
+            rot2=self._rng.normal(step.rot2, sd.rot2, n),
+        )
+        self.poses = compose(self.poses, *noisy)
+
+    def weigh(self, beams: _Beams | None) -> None:
+        """Multiply the weights by each particle's tempered observation likelihood."""
+        cfg = self.config
+        if beams is None or self.maps.shape[1] == 0:
+            return
+        self._grow()
+        loglik = log_likelihoods(
+            self.maps, self.origin[0], self.origin[1], cfg.grid.resolution, self.poses,
+            *beams, self._threshold, 1, cfg.likelihood_sigma,
+            cfg.no_hit_likelihood / cfg.likelihood_sigma,
+        )  # fmt: skip
+        gain = 1.0 / (cfg.likelihood_temperature * cfg.particles)
+        self.log_weights += gain * loglik
         self.log_weights -= self.log_weights.max()
         self._best = int(np.argmax(self.log_weights))
 
@@ -195,6 +217,20 @@ class RBPF:
         )  # fmt: skip
 
     # -- bookkeeping --------------------------------------------------------------------
+
+    def _matching_beams(
+        self, angles: npt.NDArray[np.float64], ranges: npt.NDArray[np.float32]
+    ) -> _Beams | None:
+        """End points (bx, by) [m] and directions (ux, uy) of the beams used to match."""
+        cfg = self.config
+        idx = np.flatnonzero(np.isfinite(ranges) & (ranges <= cfg.match_range))
+        if idx.size == 0:
+            return None
+        if idx.size > cfg.match_beams:
+            idx = idx[np.linspace(0, idx.size - 1, cfg.match_beams).round().astype(np.int64)]
+        r = ranges[idx].astype(np.float64)
+        ux, uy = np.cos(angles[idx]), np.sin(angles[idx])
+        return r * ux, r * uy, ux, uy
 
     def _grow(self, reach: float = 0.0) -> None:
         margin = max(reach, self.config.match_range)

@@ -1,0 +1,113 @@
+"""SLAM speed and accuracy on a CARMEN log (default: the full Intel log).
+
+Speed: ms per scan of the RBPF with 10, 30 and 50 particles and of ground-truth
+mapping, timed in the same run (one core: NUMBA_NUM_THREADS=1 is set before numba
+loads). Accuracy: ATE, RPE and dead-reckoning ATE per particle count and seed, with
+odometry derived from the reference poses with the default noise (0.05 for all four
+parameters), seeded as `rlslam-slam --seed` does. Prints a table and writes
+benchmarks/results/slam.json.
+
+    python benchmarks/slam.py [--log PATH] [--particles 10 30 50] [--seeds 0 1] [--scans K]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rlslam.adapters.carmen import (
+    CarmenLog,
+    noisy_odometry,
+    odometry_messages,
+    read_carmen,
+)
+from rlslam.domain.metrics import ate_rmse, rpe
+from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
+
+INTEL = (
+    Path(__file__).parent.parent.parent / "shared" / "data" / "carmen" / "intel-corrected.log.gz"
+)
+RESULTS = Path(__file__).parent / "results" / "slam.json"
+ODOM_NOISE = (0.05, 0.05, 0.05, 0.05)
+
+
+def run_mapper(log: CarmenLog, particles: int, seed: int) -> dict[str, float | int]:
+    """One run; particles 0 is ground-truth mapping. Returns metrics and ms per scan."""
+    odom_rng, filter_rng = np.random.default_rng(seed).spawn(2)
+    odometry = noisy_odometry(log.reference_poses, ODOM_NOISE, rng=odom_rng)
+    mapper: Mapper
+    if particles == 0:
+        mapper = GroundTruthMapper(SlamConfig())
+        messages = odometry_messages(log.reference_poses, log.scans)
+    else:
+        mapper = RBPF(SlamConfig(particles=particles), rng=filter_rng)
+        messages = odometry_messages(odometry, log.scans)
+    start = time.perf_counter()
+    for scan, odom in zip(log.scans, messages, strict=True):
+        mapper.update(scan, odom)
+    elapsed = time.perf_counter() - start
+    indices, estimate = mapper.trajectory()
+    reference = log.reference_poses[indices]
+    rpe_trans, rpe_rot = rpe(estimate, reference)
+    return {
+        "particles": particles,
+        "seed": seed,
+        "ms_per_scan": 1000.0 * elapsed / len(log.scans),
+        "ate_rmse_m": ate_rmse(estimate, reference),
+        "rpe_trans_m": rpe_trans,
+        "rpe_rot_deg": rpe_rot,
+        "dead_reckoning_ate_rmse_m": ate_rmse(odometry, log.reference_poses),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--log", type=Path, default=INTEL)
+    parser.add_argument("--particles", type=int, nargs="+", default=[10, 30, 50])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--scans", type=int, default=0, help="use only the first K scans")
+    parser.add_argument("--output", type=Path, default=RESULTS)
+    args = parser.parse_args()
+    log = read_carmen(args.log)
+    if args.scans:
+        log = CarmenLog(log.path, log.scans[: args.scans], log.reference_poses[: args.scans],
+                        log.no_return)  # fmt: skip
+    short = CarmenLog(log.path, log.scans[:5], log.reference_poses[:5], log.no_return)
+    run_mapper(short, 2, 0)  # numba compiles outside the timings
+    run_mapper(short, 0, 0)
+    rows = [run_mapper(log, 0, 0)]
+    rows += [run_mapper(log, n, seed) for n in args.particles for seed in args.seeds]
+    gt_ms = float(rows[0]["ms_per_scan"])
+    print(f"{args.log.name}: {len(log.scans)} scans, ground-truth mapping {gt_ms:.2f} ms/scan")
+    print(f"{'N':>3} {'seed':>4} {'ATE m':>7} {'RPE m':>7} {'RPE deg':>7} {'DR ATE m':>8} "
+          f"{'ms/scan':>7} {'x GT':>6}")  # fmt: skip
+    for row in rows[1:]:
+        row["speed_ratio_to_ground_truth"] = float(row["ms_per_scan"]) / gt_ms
+        print(f"{row['particles']:>3} {row['seed']:>4} {row['ate_rmse_m']:7.3f} "
+              f"{row['rpe_trans_m']:7.3f} {row['rpe_rot_deg']:7.2f} "
+              f"{row['dead_reckoning_ate_rmse_m']:8.3f} {row['ms_per_scan']:7.2f} "
+              f"{row['speed_ratio_to_ground_truth']:6.1f}")  # fmt: skip
+    result = {
+        "log": str(args.log),
+        "scans": len(log.scans),
+        "odom_noise": ODOM_NOISE,
+        "machine": platform.processor() or platform.machine(),
+        "numba_threads": os.environ["NUMBA_NUM_THREADS"],
+        "ground_truth_ms_per_scan": gt_ms,
+        "runs": rows[1:],
+    }
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(result, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

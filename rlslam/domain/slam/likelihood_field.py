@@ -1,0 +1,256 @@
+"""Scan matching on a likelihood field: distances to the nearest occupied cell.
+
+`distance_field` computes, on a window of a particle's map around the scan, the
+exact Euclidean distance from every cell centre to the nearest occupied cell
+(Felzenszwalb & Huttenlocher 2012), capped at `max_distance`. `match_field`
+registers a scan to that field: a brute-force search over a small grid of pose
+offsets finds the basin, then Gauss–Newton with a Cauchy kernel on bilinear
+interpolated distances refines the pose to sub-cell accuracy, with the odometry
+prediction as a Gaussian prior. Beams whose end point lies where the field is
+capped (far from every wall, e.g. in unexplored space) have a flat field and add
+no pull.
+
+The beams arrive as end points in the robot frame (bx, by) [m].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+import numpy.typing as npt
+
+_FAR = 1e12  # squared distance of "no occupied cell" in the transform
+
+
+@nb.njit(cache=True, nogil=True)
+def _transform_1d(
+    f: npt.NDArray[np.float64],
+    out: npt.NDArray[np.float64],
+    v: npt.NDArray[np.int64],
+    z: npt.NDArray[np.float64],
+) -> None:
+    """out[q] = min_p (q - p)² + f[p]: the lower envelope of parabolas, in O(n)."""
+    n = f.shape[0]
+    k = 0
+    v[0] = 0
+    z[0] = -np.inf
+    z[1] = np.inf
+    for q in range(1, n):
+        s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * (q - v[k]))
+        while s <= z[k]:
+            k -= 1
+            s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * (q - v[k]))
+        k += 1
+        v[k] = q
+        z[k] = s
+        z[k + 1] = np.inf
+    k = 0
+    for q in range(n):
+        while z[k + 1] < q:
+            k += 1
+        out[q] = (q - v[k]) * (q - v[k]) + f[v[k]]
+
+
+@nb.njit(cache=True, nogil=True)
+def distance_field(
+    cells: npt.NDArray[np.int8],
+    x0: int,
+    y0: int,
+    width: int,
+    height: int,
+    threshold: int,
+    max_distance: float,
+) -> npt.NDArray[np.float32]:
+    """Distance [cells] from each cell of the window to the nearest occupied cell.
+
+    The window is cells[y0 : y0 + height, x0 : x0 + width], clipped to the map
+    (cells outside count as not occupied); values are capped at `max_distance`
+    [cells]. Returns an array of shape (height, width).
+    """
+    h, w = cells.shape
+    big = max(width, height)
+    f = np.empty(big)
+    out = np.empty(big)
+    v = np.empty(big, np.int64)
+    z = np.empty(big + 1)
+    sq = np.empty((height, width))
+    for r in range(height):
+        y = y0 + r
+        for c in range(width):
+            x = x0 + c
+            inside = 0 <= y < h and 0 <= x < w
+            f[c] = 0.0 if inside and cells[y, x] >= threshold else _FAR
+        _transform_1d(f[:width], out[:width], v, z)
+        sq[r, :] = out[:width]
+    field = np.empty((height, width), np.float32)
+    for c in range(width):
+        for r in range(height):
+            f[r] = sq[r, c]
+        _transform_1d(f[:height], out[:height], v, z)
+        for r in range(height):
+            field[r, c] = min(math.sqrt(out[r]), max_distance)
+    return field
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _lookup(field: npt.NDArray[np.float32], u: float, v: float) -> tuple[float, float, float]:
+    """(distance, d/du, d/dv) bilinear at (u, v) [cells, cell centres at integers].
+
+    Outside the field the distance is the cap (the field's maximum) with no slope.
+    """
+    h, w = field.shape
+    iu = int(math.floor(u))
+    iv = int(math.floor(v))
+    if iu < 0 or iv < 0 or iu + 1 >= w or iv + 1 >= h:
+        return -1.0, 0.0, 0.0
+    a = u - iu
+    b = v - iv
+    f00 = field[iv, iu]
+    f10 = field[iv, iu + 1]
+    f01 = field[iv + 1, iu]
+    f11 = field[iv + 1, iu + 1]
+    d = (1 - b) * ((1 - a) * f00 + a * f10) + b * ((1 - a) * f01 + a * f11)
+    du = (1 - b) * (f10 - f00) + b * (f11 - f01)
+    dv = (1 - a) * (f01 - f00) + a * (f11 - f10)
+    return d, du, dv
+
+
+@nb.njit(cache=True, nogil=True)
+def _cost(
+    field: npt.NDArray[np.float32],
+    fx: float,
+    fy: float,
+    inv: float,
+    pose: npt.NDArray[np.float64],
+    bx: npt.NDArray[np.float64],
+    by: npt.NDArray[np.float64],
+    cap: float,
+    kernel2: float,
+) -> float:
+    """Sum over beams of the Cauchy loss log(1 + d²/kernel2) (d [cells])."""
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
+    px = (pose[0] - fx) * inv
+    py = (pose[1] - fy) * inv
+    total = 0.0
+    for i in range(bx.shape[0]):
+        d, _, _ = _lookup(
+            field, px + (c * bx[i] - s * by[i]) * inv, py + (s * bx[i] + c * by[i]) * inv
+        )
+        if d < 0:
+            d = cap
+        total += math.log1p(d * d / kernel2)
+    return total
+
+
+@nb.njit(cache=True, nogil=True)
+def _solve3(a: npt.NDArray[np.float64], g: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """x with a @ x = -g for a symmetric positive definite 3x3 `a` (Cramer's rule)."""
+    c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
+    c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
+    c02 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
+    det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
+    inv = np.empty((3, 3))
+    inv[0, 0] = c00
+    inv[1, 0] = c01
+    inv[2, 0] = c02
+    inv[0, 1] = a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]
+    inv[1, 1] = a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]
+    inv[2, 1] = a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]
+    inv[0, 2] = a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]
+    inv[1, 2] = a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]
+    inv[2, 2] = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    x = np.empty(3)
+    for i in range(3):
+        x[i] = -(inv[i, 0] * g[0] + inv[i, 1] * g[1] + inv[i, 2] * g[2]) / det
+    return x
+
+
+@nb.njit(cache=True, nogil=True)
+def match_field(
+    field: npt.NDArray[np.float32],
+    field_x: float,
+    field_y: float,
+    resolution: float,
+    guess: npt.NDArray[np.float64],
+    bx: npt.NDArray[np.float64],
+    by: npt.NDArray[np.float64],
+    kernel: float,
+    prior_sd: npt.NDArray[np.float64],
+    search: npt.NDArray[np.float64],
+    iterations: int,
+) -> tuple[npt.NDArray[np.float64], int]:
+    """Pose (x [m], y [m], theta [rad]) that registers the beams to the field best.
+
+    `field_x, field_y` [m] is the world position of the centre of field[0, 0].
+    The cost is sum_i log(1 + d_i²/kernel²) over beams plus the odometry prior
+    sum_j (pose_j - guess_j)² / prior_sd_j² (d [m], kernel [m]). First the best of
+    the offsets k·search[j] (k in -2..2 for x and y, -4..4 for theta) from `guess`,
+    then `iterations` Gauss–Newton steps with Cauchy weights. Returns the pose and
+    the number of beams that end within `kernel` of a wall there.
+    """
+    inv = 1.0 / resolution
+    cap = float(field.max())
+    k2 = (kernel * inv) ** 2
+    prior_w = np.empty(3)
+    for j in range(3):
+        prior_w[j] = 1.0 / max(prior_sd[j], 1e-9) ** 2
+    best = guess.copy()
+    best_cost = np.inf
+    trial = np.empty(3)
+    for ix in range(-2, 3):
+        for iy in range(-2, 3):
+            for it in range(-4, 5):
+                trial[0] = guess[0] + ix * search[0]
+                trial[1] = guess[1] + iy * search[1]
+                trial[2] = guess[2] + it * search[2]
+                cost = _cost(field, field_x, field_y, inv, trial, bx, by, cap, k2)
+                dx = trial - guess
+                cost += dx[0] ** 2 * prior_w[0] + dx[1] ** 2 * prior_w[1] + dx[2] ** 2 * prior_w[2]
+                if cost < best_cost:
+                    best_cost = cost
+                    best[:] = trial
+    pose = best
+    inliers = 0
+    for _ in range(iterations):
+        c = math.cos(pose[2])
+        s = math.sin(pose[2])
+        px = (pose[0] - field_x) * inv
+        py = (pose[1] - field_y) * inv
+        hess = np.zeros((3, 3))
+        grad = np.zeros(3)
+        inliers = 0
+        for i in range(bx.shape[0]):
+            rx = (c * bx[i] - s * by[i]) * inv
+            ry = (s * bx[i] + c * by[i]) * inv
+            d, du, dv = _lookup(field, px + rx, py + ry)
+            if d < 0 or d >= cap:
+                continue
+            if d * d < k2:
+                inliers += 1
+            w = 1.0 / (1.0 + d * d / k2)
+            # d(d)/d(x, y, theta) in cells per (cell, cell, rad)
+            j0 = du
+            j1 = dv
+            j2 = -du * ry + dv * rx
+            jac = (j0, j1, j2)
+            for a in range(3):
+                grad[a] += w * d * jac[a]
+                for b in range(3):
+                    hess[a, b] += w * jac[a] * jac[b]
+        # prior, in cells for x and y
+        scale = (resolution, resolution, 1.0)
+        for a in range(3):
+            delta = (pose[a] - guess[a]) / scale[a]
+            pw = prior_w[a] * scale[a] ** 2 * k2
+            grad[a] += pw * delta
+            hess[a, a] += pw + 1e-9
+        step = _solve3(hess, grad)
+        pose[0] += step[0] * resolution
+        pose[1] += step[1] * resolution
+        pose[2] += step[2]
+        if abs(step[0]) + abs(step[1]) < 1e-3 and abs(step[2]) < 1e-4:
+            break
+    return pose, inliers
