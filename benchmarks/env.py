@@ -99,11 +99,11 @@ def measure(world: str, slam: str, steps: int, seed: int) -> dict[str, Any]:
     run(env, actions[:_WARM_UP], lambda: None)
     rewrap = instrument(env.unwrapped, timers)  # type: ignore[arg-type]
     progress = explorer_module.map_progress
-    explorer_module.map_progress = timers.wrap("statistics", progress)  # type: ignore[assignment]
+    explorer_module.map_progress = timers.wrap("statistics", progress)
     try:
         total = run(env, actions[_WARM_UP:], rewrap)
     finally:
-        explorer_module.map_progress = progress  # type: ignore[assignment]
+        explorer_module.map_progress = progress
     env.close()
     us = {part: 1e6 * timers.seconds[part] / steps for part in PARTS}
     us["rest"] = 1e6 * total / steps - sum(us.values())
@@ -131,9 +131,11 @@ def main() -> None:
     print(header + "".join(f" {p + ' µs':>14}" for p in (*PARTS, "rest")))
     for r in rows:
         parts = r["us_per_step_by_part"]
-        print(f"{r['world']:6} {r['slam']:12} {r['steps_per_s']:9.0f} "
-              f"{r['target_steps_per_s']:7.0f} {r['us_per_step']:9.1f}"
-              + "".join(f" {parts[p]:14.1f}" for p in (*PARTS, "rest")))
+        print(
+            f"{r['world']:6} {r['slam']:12} {r['steps_per_s']:9.0f} "
+            f"{r['target_steps_per_s']:7.0f} {r['us_per_step']:9.1f}"
+            + "".join(f" {parts[p]:14.1f}" for p in (*PARTS, "rest"))
+        )
     out = Path(__file__).parent / "results" / "env.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     report = {"beams": 360, "particles": 50, "sim": "raster", "policy": "uniform random",

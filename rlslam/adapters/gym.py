@@ -56,12 +56,14 @@ class TrueOdometry:
     def read_odometry(self, timeout_s: float = 1.0) -> Odometry:
         """The true pose after the last command, stamped with the simulated clock."""
         x, y, theta = (float(v) for v in self.sim.true_pose)
-        return Odometry(stamp_ns=self.sim.now_ns(), frame_id=self.sim.config.frame_id,
-                        x=x, y=y, theta=theta)
+        return Odometry(
+            stamp_ns=self.sim.now_ns(), frame_id=self.sim.config.frame_id, x=x, y=y, theta=theta
+        )
 
 
-def _make_sim(kind: SimKind, world: World, pose: tuple[float, float, float],
-              robot: RobotConfig) -> SimRobot:
+def _make_sim(
+    kind: SimKind, world: World, pose: tuple[float, float, float], robot: RobotConfig
+) -> SimRobot:
     """The simulator; pybullet is imported only when asked for."""
     if kind == "pybullet":
         from rlslam.adapters.sim.pybullet_sim import PybulletSim

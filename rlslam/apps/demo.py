@@ -64,8 +64,13 @@ class WallAvoider:
         rng: chooses the side and the number of turns.
     """
 
-    def __init__(self, beam_angles: npt.NDArray[np.float64], range_max: float,
-                 config: DemoConfig, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        beam_angles: npt.NDArray[np.float64],
+        range_max: float,
+        config: DemoConfig,
+        rng: np.random.Generator,
+    ) -> None:
         self._ahead = np.abs(np.arctan2(np.sin(beam_angles), np.cos(beam_angles))) <= config.cone
         self._threshold = config.clearance / range_max
         self._rng = rng
@@ -97,8 +102,12 @@ def run(config: DemoConfig) -> int:
     """Run the episode, write the map, print the summary; returns the exit status."""
     env = ExploreEnv(world=config.world, slam="rbpf", seed=config.seed)
     try:
-        policy = WallAvoider(env.sim.config.beam_angles()[2], env.sim.config.range_max, config,
-                             np.random.default_rng(np.random.SeedSequence(config.seed).spawn(1)[0]))
+        policy = WallAvoider(
+            env.sim.config.beam_angles()[2],
+            env.sim.config.range_max,
+            config,
+            np.random.default_rng(np.random.SeedSequence(config.seed).spawn(1)[0]),
+        )
         observation, info = env.reset()
         true_path = [info["true_pose"]]
         for _ in tqdm(range(config.steps), desc=PROG, disable=not config.progress):
@@ -118,8 +127,10 @@ def run(config: DemoConfig) -> int:
         )  # fmt: skip
     finally:
         env.close()
-    print(f"completeness {info['completeness']:.3f}  path length {info['path_length_m']:.2f} m"
-          f"  collisions {info['collisions']}  map {path}")
+    print(
+        f"completeness {info['completeness']:.3f}  path length {info['path_length_m']:.2f} m"
+        f"  collisions {info['collisions']}  map {path}"
+    )
     return 0
 
 
@@ -134,8 +145,13 @@ def parse_args(argv: Sequence[str] | None) -> DemoConfig:
     args = parser.parse_args(argv)
     if args.steps < 1:
         parser.error(f"--steps must be >= 1, got {args.steps}")
-    return DemoConfig(out=args.out, steps=args.steps, world=args.world, seed=args.seed,
-                      progress=not args.no_progress)
+    return DemoConfig(
+        out=args.out,
+        steps=args.steps,
+        world=args.world,
+        seed=args.seed,
+        progress=not args.no_progress,
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

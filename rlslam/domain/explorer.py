@@ -70,8 +70,9 @@ class ActionConfig(msgspec.Struct, frozen=True, kw_only=True):
     def velocities(self, action: int) -> tuple[float, float]:
         """(linear [m/s], angular [rad/s]) of `action`; ValueError if not 0..3."""
         if action not in range(len(Action)):
-            raise ValueError(f"action must be one of 0..3 (forward, backward, left, right), "
-                             f"got {action}")
+            raise ValueError(
+                f"action must be one of 0..3 (forward, backward, left, right), got {action}"
+            )
         v = self.linear_step / self.control_period
         w = self.angular_step / self.control_period
         return ((v, 0.0), (-v, 0.0), (0.0, w), (0.0, -w))[int(action)]
@@ -91,16 +92,21 @@ class EpisodeConfig(msgspec.Struct, frozen=True, kw_only=True):
 
     def __post_init__(self) -> None:
         if not self.known_free_area_m2 > 0:
-            raise ValueError(f"EpisodeConfig.known_free_area_m2 must be > 0 [m²], "
-                             f"got {self.known_free_area_m2}")
+            raise ValueError(
+                f"EpisodeConfig.known_free_area_m2 must be > 0 [m²], got {self.known_free_area_m2}"
+            )
         if self.step_limit < 1:
             raise ValueError(f"EpisodeConfig.step_limit must be >= 1, got {self.step_limit}")
         if not 0 < self.completeness_threshold <= 1:
-            raise ValueError(f"EpisodeConfig.completeness_threshold must be in (0, 1], "
-                             f"got {self.completeness_threshold}")
+            raise ValueError(
+                f"EpisodeConfig.completeness_threshold must be in (0, 1], "
+                f"got {self.completeness_threshold}"
+            )
         if self.collision not in COLLISION_MODES:
-            raise ValueError(f"EpisodeConfig.collision must be one of "
-                             f"{', '.join(COLLISION_MODES)}, got {self.collision!r}")
+            raise ValueError(
+                f"EpisodeConfig.collision must be one of "
+                f"{', '.join(COLLISION_MODES)}, got {self.collision!r}"
+            )
 
 
 class StepResult(NamedTuple):
@@ -125,9 +131,7 @@ class StepResult(NamedTuple):
     pose_estimate: npt.NDArray[np.float64]
 
 
-def map_progress(
-    grid: OccupancyGrid, episode: EpisodeConfig, collided: bool
-) -> MapProgress:
+def map_progress(grid: OccupancyGrid, episode: EpisodeConfig, collided: bool) -> MapProgress:
     """Completeness and information of `grid` for the rewards, from one pass over it.
 
     The values equal `grid.completeness(episode.known_free_area_m2)` and
@@ -268,5 +272,6 @@ class Explorer:
         assert self._progress is not None
         beams = normalise_beams(scan.ranges_array(), scan.range_max, self.state.beams)
         left = max(self.episode.step_limit - self.steps, 0) / self.episode.step_limit
-        return state_vector(beams, previous_action, self.mapper.pose,
-                            self._progress.completeness, left, self.state)
+        return state_vector(
+            beams, previous_action, self.mapper.pose, self._progress.completeness, left, self.state
+        )

@@ -12,8 +12,12 @@ DEMO = [str(Path(sys.executable).with_name("rlslam-demo"))]  # the installed con
 
 def test_demo_writes_the_map_and_prints_the_summary(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    done = subprocess.run([*DEMO, "--out", str(out), "--steps", "15", "--no-progress"],
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [*DEMO, "--out", str(out), "--steps", "15", "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     png = (out / "map.png").read_bytes()
     assert png.startswith(PNG_SIGNATURE)
@@ -22,8 +26,12 @@ def test_demo_writes_the_map_and_prints_the_summary(tmp_path: Path) -> None:
 
 
 def test_demo_rejects_an_unknown_world_with_exit_status_2(tmp_path: Path) -> None:
-    done = subprocess.run([*DEMO, "--out", str(tmp_path), "--world", "env9"],
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [*DEMO, "--out", str(tmp_path), "--world", "env9"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 2
     assert "env1, env2, env3" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1

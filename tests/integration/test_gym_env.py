@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import rlslam  # noqa: F401 - registers rlslam/Explore-v0
-from rlslam.adapters.gym import ExploreEnv
+from rlslam.adapters.gym import SIMS, ExploreEnv, SlamMode
 from rlslam.adapters.worlds import WorldError
 
 ENV_ID = "rlslam/Explore-v0"
@@ -62,6 +62,7 @@ def test_make_builds_the_spaces_and_info() -> None:
     assert env.action_space == gymnasium.spaces.Discrete(4)
     assert env.observation_space.shape == obs.shape == (5 * (90 + 10),)
     assert env.observation_space.dtype == np.float32
+    assert isinstance(env.observation_space, gymnasium.spaces.Box)
     assert np.isfinite(env.observation_space.low).all()
     assert np.isfinite(env.observation_space.high).all()
     assert set(info) == INFO_KEYS
@@ -74,7 +75,7 @@ def test_make_builds_the_spaces_and_info() -> None:
 
 
 @pytest.mark.parametrize("slam", ["ground-truth", "rbpf"])
-def test_same_seed_gives_the_same_episode_step_for_step(slam: str) -> None:
+def test_same_seed_gives_the_same_episode_step_for_step(slam: SlamMode) -> None:
     actions = [int(a) for a in np.random.default_rng(1).integers(0, 4, 40)]
     make = lambda: ExploreEnv(world="env1", slam=slam, particles=10, seed=3)  # noqa: E731
     first = run(make(), actions, seed=None)
@@ -136,8 +137,8 @@ def test_bad_options_list_the_valid_ones(kwargs: dict[str, str], valid: str) -> 
 def test_pybullet_and_raster_sims_drive_the_same_robot() -> None:
     actions = [0, 0, 2, 0, 3, 1]
     infos = []
-    for sim in ("raster", "pybullet"):
-        env = ExploreEnv(world="env1", slam="ground-truth", sim=sim)  # type: ignore[arg-type]
+    for sim in SIMS:
+        env = ExploreEnv(world="env1", slam="ground-truth", sim=sim)
         env.reset()
         infos.append([env.step(a)[4] for a in actions])
         env.close()

@@ -51,9 +51,14 @@ class FakeRobot:
             ty = np.where(s != 0, (np.sign(s) * HALF - self.pose[1]) / s, np.inf)
         ranges = np.minimum(tx, ty)
         ranges[ranges > RANGE_MAX] = np.inf
-        return LaserScan.from_ranges(ranges, angle_min=-math.pi,
-                                     angle_increment=2 * math.pi / BEAMS, range_min=0.1,
-                                     range_max=RANGE_MAX, stamp_ns=self.now)
+        return LaserScan.from_ranges(
+            ranges,
+            angle_min=-math.pi,
+            angle_increment=2 * math.pi / BEAMS,
+            range_min=0.1,
+            range_max=RANGE_MAX,
+            stamp_ns=self.now,
+        )
 
     def read_odometry(self, timeout_s: float = 1.0) -> Odometry:
         x, y, theta = (float(v) for v in self.pose)
@@ -75,13 +80,27 @@ def mapper() -> GroundTruthMapper:
     return GroundTruthMapper(SlamConfig(grid=GridConfig(max_free_range=RANGE_MAX)))
 
 
-def explorer(robot: FakeRobot, step_limit: int = 50, threshold: float = 1.0,
-             collision: CollisionMode = "no-reset", reward: Reward | None = None,
-             **kw: Any) -> Explorer:
-    episode = EpisodeConfig(known_free_area_m2=4 * ROOM_AREA, step_limit=step_limit,
-                            completeness_threshold=threshold, collision=collision)
-    return Explorer(robot, reward or CompletenessReward(REWARDS), episode,
-                    collision_source=lambda: robot.collided, **kw)
+def explorer(
+    robot: FakeRobot,
+    step_limit: int = 50,
+    threshold: float = 1.0,
+    collision: CollisionMode = "no-reset",
+    reward: Reward | None = None,
+    **kw: Any,
+) -> Explorer:
+    episode = EpisodeConfig(
+        known_free_area_m2=4 * ROOM_AREA,
+        step_limit=step_limit,
+        completeness_threshold=threshold,
+        collision=collision,
+    )
+    return Explorer(
+        robot,
+        reward or CompletenessReward(REWARDS),
+        episode,
+        collision_source=lambda: robot.collided,
+        **kw,
+    )
 
 
 def test_each_action_is_one_velocity_command_held_for_a_control_period() -> None:
@@ -92,8 +111,12 @@ def test_each_action_is_one_velocity_command_held_for_a_control_period() -> None
     for a in range(4):
         ex.step(a)
     got = [(c.linear, c.angular, c.duration_ns) for c in robot.commands]
-    assert got == [(0.4, 0.0, 500_000_000), (-0.4, 0.0, 500_000_000),
-                   (0.0, 1.0, 500_000_000), (0.0, -1.0, 500_000_000)]
+    assert got == [
+        (0.4, 0.0, 500_000_000),
+        (-0.4, 0.0, 500_000_000),
+        (0.0, 1.0, 500_000_000),
+        (0.0, -1.0, 500_000_000),
+    ]
     np.testing.assert_allclose(robot.pose, [0.0, 0.0, 0.0], atol=1e-12)
 
 
@@ -166,7 +189,7 @@ def test_window_stacks_states_oldest_first() -> None:
     assert obs0.shape == (3 * size,)
     np.testing.assert_array_equal(obs0[:size], obs0[-size:])
     obs1 = ex.step(3).observation
-    np.testing.assert_array_equal(obs1[:2 * size], obs0[size:])
+    np.testing.assert_array_equal(obs1[: 2 * size], obs0[size:])
     np.testing.assert_array_equal(obs1[-size + 12 : -size + 16], [0, 0, 0, 1])
     low, high = ex.observation_bounds(BEAMS)
     assert low.shape == high.shape == obs1.shape
