@@ -117,6 +117,16 @@ def test_bad_planner_gives_one_line_and_exit_2(
     assert "Traceback" not in done.stderr
 
 
+def test_a_torch_file_that_is_no_rlslam_checkpoint_is_refused(tmp_path: Path) -> None:
+    import torch
+
+    path = tmp_path / "weights.pt"
+    torch.save({"weights": torch.zeros(3)}, path)
+    done = run_eval("--planner", path, "--world", "env1")
+    assert done.returncode == 2
+    assert "not an rlslam policy checkpoint" in done.stderr and "Traceback" not in done.stderr
+
+
 def test_unknown_world_gives_one_line_and_exit_2() -> None:
     done = run_eval("--planner", "frontier", "--world", "env9")
     assert done.returncode == 2

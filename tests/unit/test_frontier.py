@@ -197,8 +197,7 @@ def test_planner_reaches_a_frontier_by_following_its_own_actions() -> None:
 
 def test_random_planner_is_seeded() -> None:
     grid = grid_of(room())
-    a = [RandomPlanner(np.random.default_rng(3)).act(grid, np.zeros(3)) for _ in range(1)]
     p1, p2 = RandomPlanner(np.random.default_rng(3)), RandomPlanner(np.random.default_rng(3))
     seq1 = [p1.act(grid, np.zeros(3)) for _ in range(20)]
     seq2 = [p2.act(grid, np.zeros(3)) for _ in range(20)]
-    assert seq1 == seq2 and set(seq1) <= {0, 1, 2, 3} and a[0] == seq1[0]
+    assert seq1 == seq2 and set(seq1) <= {0, 1, 2, 3} and len(set(seq1)) > 1
