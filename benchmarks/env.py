@@ -138,10 +138,19 @@ def main() -> None:
         )
     out = Path(__file__).parent / "results" / "env.json"
     out.parent.mkdir(parents=True, exist_ok=True)
-    report = {"beams": 360, "particles": 50, "sim": "raster", "policy": "uniform random",
-              "seed": args.seed, "cores": 1, "machine": platform.processor()
-              or platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version(),
-              "results": rows}  # fmt: skip
+    report = {
+        "beams": 360,
+        "particles": 50,
+        "sim": "raster",
+        "policy": "uniform random",
+        "seed": args.seed,
+        "cores": 1,
+        "machine": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "load_average_1min": round(os.getloadavg()[0], 2),  # other work on the machine
+        "python": platform.python_version(),
+        "results": rows,
+    }
     tmp = out.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(report, indent=2) + "\n")
     os.replace(tmp, out)
