@@ -185,7 +185,6 @@ class RBPF:
         cfg = self.config
         if beams is None or self.maps.shape[1] == 0:
             return
-        self._grow()
         loglik = log_likelihoods(
             self.maps, self.origin[0], self.origin[1], cfg.grid.resolution, self.poses,
             *beams, self._threshold, 1, cfg.likelihood_sigma,
@@ -232,10 +231,10 @@ class RBPF:
         ux, uy = np.cos(angles[idx]), np.sin(angles[idx])
         return r * ux, r * uy, ux, uy
 
-    def _grow(self, reach: float = 0.0) -> None:
-        margin = max(reach, self.config.match_range)
-        lo = self.poses[:, :2].min(axis=0) - margin
-        hi = self.poses[:, :2].max(axis=0) + margin
+    def _grow(self, reach: float) -> None:
+        """Grow all maps so that `reach` [m] around every particle fits."""
+        lo = self.poses[:, :2].min(axis=0) - reach
+        hi = self.poses[:, :2].max(axis=0) + reach
         self.maps, self.origin = grow_to_fit(
             self.maps, self.origin, self.config.grid.resolution, lo, hi
         )

@@ -1,0 +1,105 @@
+"""RBPF pieces: resampling, likelihood-field scan matching, determinism."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rlslam.adapters.carmen import noisy_odometry, odometry_messages, read_carmen
+from rlslam.domain.grid import OccupancyGrid
+from rlslam.domain.slam import RBPF, SlamConfig
+from rlslam.domain.slam.likelihood_field import distance_field, match_field
+from rlslam.domain.slam.resampling import (
+    assign_slots,
+    copy_slots,
+    effective_sample_size,
+    systematic_resample,
+)
+
+INTEL_200 = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"
+
+
+def test_systematic_resampling_draws_each_particle_about_n_w_times() -> None:
+    rng = np.random.default_rng(0)
+    weights = np.array([0.5, 0.25, 0.125, 0.125, 0.0])
+    for _ in range(100):
+        parents = systematic_resample(weights, rng)
+        counts = np.bincount(parents, minlength=5)
+        # low variance: each count is floor or ceil of N·w
+        assert np.all(np.abs(counts - 5 * weights) < 1)
+        assert counts[4] == 0
+        assert np.all(np.diff(parents) >= 0)
+
+
+def test_effective_sample_size() -> None:
+    assert effective_sample_size(np.full(10, 0.1)) == pytest.approx(10)
+    assert effective_sample_size(np.eye(1, 10)[0]) == pytest.approx(1)
+
+
+def test_survivors_keep_their_slot_and_copies_go_to_dead_slots() -> None:
+    parents = np.array([0, 0, 0, 2, 3, 3])
+    slots = assign_slots(parents)
+    assert slots[0] == 0 and slots[2] == 2 and slots[3] == 3
+    assert sorted(np.bincount(slots, minlength=6)) == sorted(np.bincount(parents, minlength=6))
+
+
+def test_particles_share_no_memory_after_resampling() -> None:
+    maps = np.arange(4 * 3 * 3, dtype=np.int8).reshape(4, 3, 3)
+    slots = assign_slots(np.array([1, 1, 1, 3]))
+    copy_slots(maps, slots)
+    assert np.array_equal(maps[0], maps[1]) and np.array_equal(maps[2], maps[1])
+    maps[0, 0, 0] = 99
+    assert maps[1, 0, 0] != 99 and maps[2, 0, 0] != 99
+
+
+def _room_scan(pose: np.ndarray, size: float = 4.0, beams: int = 360):
+    """Ranges [m] of beams over 360° from `pose` inside the square room [0, size]²."""
+    angles = np.linspace(-np.pi, np.pi, beams, endpoint=False)
+    a = angles + pose[2]
+    c, s = np.cos(a), np.sin(a)
+    with np.errstate(divide="ignore"):
+        tx = np.where(c > 0, (size - pose[0]) / c, np.where(c < 0, -pose[0] / c, np.inf))
+        ty = np.where(s > 0, (size - pose[1]) / s, np.where(s < 0, -pose[1] / s, np.inf))
+    return angles, np.minimum(tx, ty).astype(np.float32)
+
+
+def test_field_match_recovers_a_known_offset_in_a_synthetic_room() -> None:
+    truth = np.array([1.6, 2.1, 0.3])
+    grid = OccupancyGrid()
+    for pose in (truth, truth + np.array([0.4, -0.3, 0.5]), truth + np.array([-0.3, 0.2, -0.4])):
+        grid.integrate(pose, *_room_scan(pose))
+    angles, ranges = _room_scan(truth)
+    bx, by = ranges * np.cos(angles), ranges * np.sin(angles)
+    h, w = grid.shape
+    res = grid.resolution
+    field = distance_field(grid.cells, 0, 0, w, h, grid.config.units()[3], 10.0)
+    centre = (grid.origin[0] + 0.5 * res, grid.origin[1] + 0.5 * res)
+    guess = truth + np.array([0.08, -0.06, 0.07])
+    pose, inliers = match_field(
+        field, *centre, res, guess, bx.astype(float), by.astype(float), 0.05,
+        np.array([1.0, 1.0, 1.0]), np.array([0.05, 0.05, 0.03]), 10,
+    )  # fmt: skip
+    assert np.hypot(*(pose[:2] - truth[:2])) < 0.015
+    assert abs(pose[2] - truth[2]) < 0.01
+    assert inliers > 0.9 * len(bx)
+
+
+def _run(seed: int, scans: int = 40) -> RBPF:
+    log = read_carmen(INTEL_200)
+    odom = noisy_odometry(log.reference_poses[:scans], rng=np.random.default_rng(seed))
+    filt = RBPF(SlamConfig(particles=8), rng=np.random.default_rng(seed))
+    for scan, msg in zip(
+        log.scans[:scans], odometry_messages(odom, log.scans[:scans]), strict=True
+    ):
+        filt.update(scan, msg)
+    return filt
+
+
+def test_same_seed_gives_identical_trajectory_and_map() -> None:
+    a, b = _run(3), _run(3)
+    assert np.array_equal(a.trajectory()[1], b.trajectory()[1])
+    assert np.array_equal(a.grid.cells, b.grid.cells)
+    c = _run(4)
+    assert not np.array_equal(a.trajectory()[1], c.trajectory()[1])
