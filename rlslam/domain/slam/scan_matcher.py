@@ -61,7 +61,7 @@ def _best_distance2(
 
 
 @nb.njit(cache=True, nogil=True)
-def evaluate(
+def log_likelihood(
     cells: npt.NDArray[np.int8],
     origin_x: float,
     origin_y: float,
@@ -73,14 +73,13 @@ def evaluate(
     uy: npt.NDArray[np.float64],
     threshold: int,
     window: int,
-    score_sigma2: float,
     likelihood_sigma2: float,
     no_hit: float,
-) -> tuple[float, float]:
-    """(score, log-likelihood) of the beams seen from `pose` (x [m], y [m], theta [rad]).
+) -> float:
+    """Log-likelihood of the beams seen from `pose` (x [m], y [m], theta [rad]).
 
-    score = sum exp(-d²/score_sigma2) over matched beams; log-likelihood = sum
-    -d²/likelihood_sigma2 over matched beams plus `no_hit` per unmatched beam (d [m]).
+    Sum of -d²/likelihood_sigma2 over matched beams plus `no_hit` per unmatched
+    beam, d [m] the distance from the end point to its matching cell.
     """
     inv = 1.0 / resolution
     c = math.cos(pose[2])
@@ -88,7 +87,6 @@ def evaluate(
     px = (pose[0] - origin_x) * inv
     py = (pose[1] - origin_y) * inv
     r2 = resolution * resolution
-    score = 0.0
     loglik = 0.0
     for i in range(bx.shape[0]):
         ex = px + (c * bx[i] - s * by[i]) * inv
@@ -97,12 +95,10 @@ def evaluate(
         fy = s * ux[i] + c * uy[i]
         d2 = _best_distance2(cells, ex, ey, fx, fy, threshold, window)
         if d2 >= 0:
-            d2 *= r2
-            score += math.exp(-d2 / score_sigma2)
-            loglik -= d2 / likelihood_sigma2
+            loglik -= d2 * r2 / likelihood_sigma2
         else:
             loglik += no_hit
-    return score, loglik
+    return loglik
 
 
 @nb.njit(cache=True, nogil=True)
@@ -125,8 +121,8 @@ def log_likelihoods(
     n = poses.shape[0]
     out = np.empty(n)
     for k in range(n):
-        _, out[k] = evaluate(
+        out[k] = log_likelihood(
             maps[k], origin_x, origin_y, resolution, poses[k], bx, by, ux, uy,
-            threshold, window, 1.0, likelihood_sigma2, no_hit,
+            threshold, window, likelihood_sigma2, no_hit,
         )  # fmt: skip
     return out
