@@ -132,17 +132,12 @@ class StepResult(NamedTuple):
 
 
 def map_progress(grid: OccupancyGrid, episode: EpisodeConfig, collided: bool) -> MapProgress:
-    """Completeness and information of `grid` for the rewards, from one pass over it.
-
-    The values equal `grid.completeness(episode.known_free_area_m2)` and
-    `grid.information()`; calling both would scan the grid twice per step.
-    """
-    known, _, entropy = grid.statistics()
+    """Completeness and information of `grid` for the rewards (the grid keeps its counts)."""
     cell_area = grid.resolution**2
-    completeness = min(1.0, known * cell_area / episode.known_free_area_m2)
+    completeness = grid.completeness(episode.known_free_area_m2)
     return MapProgress(
         completeness=completeness,
-        information=grid.cells.size * _LOG2 - entropy,
+        information=grid.information(),
         information_max=episode.known_free_area_m2 / cell_area * _LOG2,
         completed=completeness >= episode.completeness_threshold,
         collided=collided,

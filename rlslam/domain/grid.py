@@ -87,6 +87,26 @@ def _trace_free(
     clamp: int,
 ) -> None:
     """Add `miss` to the cells from (x0, y0) to (x1, y1), in cell units (Bresenham)."""
+    _trace(cells, x0, y0, x1, y1, include_end, miss, clamp, None)
+
+
+@nb.njit(cache=True, nogil=True)
+def _trace(
+    cells: npt.NDArray[np.int8],
+    x0: float,
+    y0: float,
+    x1: float,
+    y1: float,
+    include_end: bool,
+    miss: int,
+    clamp: int,
+    counts: npt.NDArray[np.int64] | None,
+) -> None:
+    """`_trace_free` that also keeps `counts` (see `value_counts`) in step, unless None.
+
+    None compiles the counting away (numba prunes `is not None` branches on a None
+    argument), so the particle maps pay nothing for it.
+    """
     h, w = cells.shape
     cx, cy = int(math.floor(x0)), int(math.floor(y0))
     ex, ey = int(math.floor(x1)), int(math.floor(y1))
@@ -99,7 +119,12 @@ def _trace_free(
         if last and not include_end:
             return
         if 0 <= cx < w and 0 <= cy < h:
-            cells[cy, cx] = max(cells[cy, cx] + miss, -clamp)
+            old = cells[cy, cx]
+            new = max(old + miss, -clamp)
+            if counts is not None and new != old:  # clamped cells stay, most often
+                counts[old + 128] -= 1
+                counts[new + 128] += 1
+            cells[cy, cx] = new
         if last:
             return
         e2 = 2 * err
@@ -124,12 +149,17 @@ def integrate_scan(
     miss: int,
     hit_units: int,
     clamp: int,
+    counts: npt.NDArray[np.int64] | None = None,
 ) -> None:
     """Ray-cast one scan from `pose` (x [m], y [m], theta [rad]) into `cells` in place.
 
     Within one scan a hit wins over the misses of other beams that graze the same
     cell: hit cells get their value from before the scan plus `hit_units`, so walls
     seen at shallow angles are not erased by the scan that sees them.
+
+    `counts` (see `value_counts`), unless None, is kept in step: every cell write
+    moves one cell from its old value's count to its new one's, so the map
+    statistics need no pass over the grid.
     """
     h, w = cells.shape
     inv = 1.0 / resolution
@@ -154,9 +184,13 @@ def integrate_scan(
             if 0 <= ix < w and 0 <= iy < h:
                 hit_x[hits], hit_y[hits], before[hits] = ix, iy, cells[iy, ix]
                 hits += 1
-        _trace_free(cells, px, py, ex, ey, not hit, miss, clamp)
+        _trace(cells, px, py, ex, ey, not hit, miss, clamp, counts)
     for k in range(hits):
-        cells[hit_y[k], hit_x[k]] = min(before[k] + hit_units, clamp)
+        new = min(before[k] + hit_units, clamp)
+        if counts is not None:
+            counts[cells[hit_y[k], hit_x[k]] + 128] -= 1
+            counts[new + 128] += 1
+        cells[hit_y[k], hit_x[k]] = new
 
 
 @nb.njit(cache=True, nogil=True)
@@ -191,28 +225,47 @@ def scan_reach(ranges: npt.NDArray[np.float32], config: GridConfig) -> float:
 
 
 @nb.njit(cache=True, nogil=True)
+def value_counts(cells: npt.NDArray[np.int8]) -> npt.NDArray[np.int64]:
+    """How many cells hold each int8 log-odds value, indexed by value + 128, shape (256,).
+
+    Four interleaved histograms: mostly-unknown maps put run after run of cells in
+    one bin, and a single histogram would wait on each increment of it (3x slower).
+    """
+    flat = cells.ravel()
+    n = flat.size
+    lanes = np.zeros((4, 256), np.int64)
+    for i in range(n):
+        lanes[i & 3, flat[i] + 128] += 1
+    return lanes.sum(axis=0)
+
+
+@nb.njit(cache=True, nogil=True)
 def _statistics(
-    cells: npt.NDArray[np.int8],
+    counts: npt.NDArray[np.int64],
     threshold: int,
     entropy_table: npt.NDArray[np.float64],
     information_table: npt.NDArray[np.float64],
 ) -> tuple[int, int, float, float]:
-    """(known cells, occupied cells, entropy [nats], information [nats]) of a grid."""
+    """(known cells, occupied cells, entropy [nats], information [nats]) of a grid.
+
+    From the grid's `value_counts`: the sums depend only on the map, not on the order
+    of its cells, so counts kept up to date scan by scan give the same bits as a
+    recount.
+    """
     known = 0
     occupied = 0
     entropy = 0.0
     information = 0.0
-    h, w = cells.shape
-    for y in range(h):
-        for x in range(w):
-            v = cells[y, x]
-            entropy += entropy_table[v + 128]
-            information += information_table[v + 128]
-            if v >= threshold:
-                occupied += 1
-                known += 1
-            elif v <= -threshold:
-                known += 1
+    for i in range(256):
+        c = counts[i]
+        v = i - 128
+        entropy += c * entropy_table[i]
+        information += c * information_table[i]
+        if v >= threshold:
+            occupied += c
+            known += c
+        elif v <= -threshold:
+            known += c
     return known, occupied, entropy, information
 
 
@@ -255,6 +308,12 @@ def grow_to_fit(
 class OccupancyGrid:
     """One log-odds occupancy grid with its geometry.
 
+    The grid keeps how many cells hold each value up to date as `integrate` and
+    `ensure` change it, so `statistics`, `information` and `completeness` cost no
+    pass over the cells. Reading `cells` hands out the writable array, so it drops
+    those counts and the next statistics recount them; an array read earlier must
+    not be written after the next `integrate` or statistics call.
+
     Attributes:
         config: update parameters.
         cells: int8 log-odds units, shape (H, W), row = y, column = x.
@@ -268,9 +327,21 @@ class OccupancyGrid:
         origin: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         self.config = config or GridConfig()
-        self.cells = np.zeros((0, 0), np.int8) if cells is None else cells
+        self._cells = np.zeros((0, 0), np.int8) if cells is None else cells
+        self._counts: npt.NDArray[np.int64] | None = None  # value_counts, None: recount
         self.origin = origin
         self._hit, self._miss, self._clamp, self._threshold = self.config.units()
+
+    @property
+    def cells(self) -> npt.NDArray[np.int8]:
+        """The log-odds array itself (H, W); the caller may write it (see the class)."""
+        self._counts = None
+        return self._cells
+
+    @cells.setter
+    def cells(self, cells: npt.NDArray[np.int8]) -> None:
+        self._cells = cells
+        self._counts = None
 
     @property
     def resolution(self) -> float:
@@ -278,11 +349,16 @@ class OccupancyGrid:
 
     @property
     def shape(self) -> tuple[int, int]:
-        h, w = self.cells.shape
+        h, w = self._cells.shape
         return h, w
 
+    @property
+    def size(self) -> int:
+        """Number of cells, H · W."""
+        return int(self._cells.size)
+
     def copy(self) -> OccupancyGrid:
-        return OccupancyGrid(self.config, self.cells.copy(), self.origin)
+        return OccupancyGrid(self.config, self._cells.copy(), self.origin)
 
     def integrate(
         self,
@@ -295,41 +371,53 @@ class OccupancyGrid:
         reach = scan_reach(ranges, self.config)
         self.ensure(pose[:2] - reach, pose[:2] + reach)
         integrate_scan(
-            self.cells, self.origin[0], self.origin[1], self.resolution, pose,
-            angles, ranges, self.config.max_free_range, self._miss, self._hit, self._clamp,
+            self._cells, self.origin[0], self.origin[1], self.resolution, pose, angles,
+            ranges, self.config.max_free_range, self._miss, self._hit, self._clamp,
+            self._value_counts(),
         )  # fmt: skip
 
     def ensure(self, lo: npt.ArrayLike, hi: npt.ArrayLike) -> None:
         """Grow the grid so the world box [lo, hi] [m] lies inside it."""
-        self.cells, self.origin = grow_to_fit(self.cells, self.origin, self.resolution, lo, hi)
+        before = self._cells.size
+        self._cells, self.origin = grow_to_fit(self._cells, self.origin, self.resolution, lo, hi)
+        if self._counts is not None:
+            self._counts[128] += self._cells.size - before  # growth adds unknown cells
+
+    def _value_counts(self) -> npt.NDArray[np.int64]:
+        """`value_counts` of the cells, recounted only when they may have changed unseen."""
+        if self._counts is None:
+            self._counts = value_counts(self._cells)
+        return self._counts
+
+    def _statistics(self) -> tuple[int, int, float, float]:
+        """(known, occupied, entropy, information) from the kept counts."""
+        return _statistics(self._value_counts(), self._threshold, ENTROPY_TABLE, INFORMATION_TABLE)
 
     def probabilities(self) -> npt.NDArray[np.float64]:
         """p(occupied) per cell, shape (H, W); 0.5 where nothing is known."""
-        return 1.0 / (1.0 + np.exp(-LOGODDS_STEP * self.cells.astype(np.float64)))
+        return 1.0 / (1.0 + np.exp(-LOGODDS_STEP * self._cells.astype(np.float64)))
 
     def occupied(self) -> npt.NDArray[np.bool_]:
         """Cells with p(occupied) >= the occupancy threshold."""
-        return self.cells >= self._threshold
+        return self._cells >= self._threshold
 
     def free(self) -> npt.NDArray[np.bool_]:
         """Cells with p(occupied) <= 1 - the occupancy threshold."""
-        return self.cells <= -self._threshold
+        return self._cells <= -self._threshold
 
     def unknown(self) -> npt.NDArray[np.bool_]:
         return ~(self.occupied() | self.free())
 
     def trinary(self) -> npt.NDArray[np.int8]:
         """ROS convention: -1 unknown, 0 free, 100 occupied; shape (H, W)."""
-        out = np.full(self.cells.shape, -1, np.int8)
+        out = np.full(self._cells.shape, -1, np.int8)
         out[self.free()] = 0
         out[self.occupied()] = 100
         return out
 
     def statistics(self) -> tuple[int, int, float]:
-        """(known cells U + O, occupied cells O, entropy H [nats]) in one pass."""
-        known, occupied, entropy, _ = _statistics(
-            self.cells, self._threshold, ENTROPY_TABLE, INFORMATION_TABLE
-        )
+        """(known cells U + O, occupied cells O, entropy H [nats]), without a grid pass."""
+        known, occupied, entropy, _ = self._statistics()
         return known, occupied, entropy
 
     def entropy(self) -> float:
@@ -346,7 +434,7 @@ class OccupancyGrid:
         Unlike `entropy` it does not change when the grid grows, so H_{t-1} - H_t
         over a fixed set of cells equals information_t - information_{t-1}.
         """
-        return _statistics(self.cells, self._threshold, ENTROPY_TABLE, INFORMATION_TABLE)[3]
+        return self._statistics()[3]
 
     def completeness(self, known_free_area_m2: float) -> float:
         """c = (U + O) * cell area / known free area of the world, clipped to [0, 1]."""

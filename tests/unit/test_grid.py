@@ -8,7 +8,13 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rlslam.domain.grid import ENTROPY_TABLE, GridConfig, OccupancyGrid, grow_to_fit
+from rlslam.domain.grid import (
+    ENTROPY_TABLE,
+    INFORMATION_TABLE,
+    GridConfig,
+    OccupancyGrid,
+    grow_to_fit,
+)
 
 
 def beams(n: int) -> np.ndarray:
@@ -117,3 +123,48 @@ def test_grid_invariants_hold_for_any_scan(x: float, y: float, th: float, r: lis
     assert g.occupied().sum() <= np.isfinite(ranges).sum()
     robot = g.world_to_cell([x, y])
     assert g.cells[robot[1], robot[0]] <= 0, "the robot's own cell is never occupied"
+
+
+_scan_range = st.one_of(
+    st.floats(0.0, 6.0), st.just(math.inf), st.just(-math.inf)
+)  # beyond max_free_range too
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(-8, 8), st.floats(-8, 8), st.floats(-math.pi, math.pi),
+            st.lists(_scan_range, min_size=1, max_size=48),
+        ),
+        min_size=1, max_size=12,
+    ),
+    st.sampled_from([0.5, 1.5, 5.0]),
+)  # fmt: skip
+def test_counts_kept_scan_by_scan_equal_a_full_pass(
+    scans: list[tuple[float, float, float, list[float]]], clamp: float
+) -> None:
+    """Growth (poses metres apart), clamping (a hit above the clamp) and every kind of beam."""
+    g = OccupancyGrid(GridConfig(clamp_logodds=clamp, max_free_range=3.0))
+    for x, y, th, r in scans:
+        g.integrate([x, y, th], beams(len(r)), np.array(r, np.float32))
+        recounted = g.copy()  # a fresh grid counts its cells in one pass
+        assert g.statistics() == recounted.statistics()
+        assert g.information() == recounted.information()
+    cells = g.cells.astype(int)
+    threshold = g.config.units()[3]
+    known, occupied, entropy = g.statistics()
+    assert known == np.count_nonzero(np.abs(cells) >= threshold)
+    assert occupied == np.count_nonzero(cells >= threshold)
+    assert math.isclose(entropy, ENTROPY_TABLE[cells + 128].sum(), rel_tol=1e-12)
+    assert math.isclose(
+        g.information(), INFORMATION_TABLE[cells + 128].sum(), rel_tol=1e-12, abs_tol=1e-9
+    )
+
+
+def test_writing_cells_directly_is_seen_by_the_statistics() -> None:
+    g = OccupancyGrid()
+    g.integrate([0.0, 0.0, 0.0], beams(90), np.full(90, 0.5, np.float32))
+    known = g.statistics()[0]
+    g.cells[:] = 0
+    assert known > 0 and g.statistics()[0] == 0
