@@ -7,8 +7,12 @@ import math
 import numpy as np
 import pytest
 from box_room import FACES, analytic_ranges, box_room, command
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rlslam.adapters.sim import RasterSim, RobotConfig
+from rlslam.adapters.sim.robot import noisy_odometry_step
+from rlslam.domain import motion
 from rlslam.domain.messages import VelocityCommand
 from rlslam.domain.ports import LidarPort, OdometryPort, VelocityPort
 
@@ -151,3 +155,24 @@ def test_noise_free_odometry_is_the_true_pose() -> None:
     for k in range(20):
         sim.send(command(0.1, 0.3, seq=k))
     np.testing.assert_array_equal(sim.read_odometry().pose(), sim.true_pose)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.floats(-3, 3), min_size=9, max_size=9),
+    st.sampled_from([0.0, 1.0]),
+    st.integers(0, 2**32 - 1),
+)
+def test_one_pose_odometry_noise_is_the_motion_models(
+    values: list[float], moves: float, seed: int
+) -> None:
+    """The simulator's scalar fast path against `motion`'s vectorised model, same draws."""
+    p0, odom = np.array(values[:3]), np.array(values[3:6])
+    p1 = p0 + moves * np.array(values[6:]) / 10  # a turn on the spot when moves == 0
+    noise = motion.MotionNoise(0.02, 0.01, 0.01, 0.02)
+    step = motion.sample_step(motion.decompose(p0, p1), noise, np.random.default_rng(seed))
+    expected = motion.compose(odom, step.rot1, step.trans, step.rot2)
+    unit = np.random.default_rng(seed).standard_normal(3)
+    got = noisy_odometry_step(p0, p1, odom, noise, unit)
+    np.testing.assert_allclose(got[:2], expected[:2], atol=1e-12)
+    assert abs(motion.wrap_angle(got[2] - expected[2])) < 1e-12

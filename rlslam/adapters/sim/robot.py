@@ -117,6 +117,49 @@ def _finish_ranges(true, unit_noise, sigma, range_min, range_max):
     return out
 
 
+@nb.njit(cache=True)
+def _wrap(a):
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
+@nb.njit(cache=True)
+def _rotation_size(a):
+    a = abs(_wrap(a))
+    return min(a, math.pi - a)
+
+
+@nb.njit(cache=True)
+def noisy_odometry_step(p0, p1, odom, noise, unit):
+    """`odom` moved by the step p0 → p1 with motion-model noise, for one pose.
+
+    The scalar form of `motion.decompose`, `motion.sample_step` and `motion.compose`
+    (a test holds them equal): those are vectorised for particle sets, and on one
+    pose their numpy overhead was a fifth of a simulator step.
+
+    Args:
+        p0, p1: true poses before and after (x [m], y [m], theta [rad]), (3,).
+        odom: odometry pose before, (3,).
+        noise: (srr, srt, str, stt), see `motion.MotionNoise`.
+        unit: three standard normal draws, for rot1, trans and rot2.
+
+    Returns:
+        The odometry pose after, (3,), heading wrapped to (−π, π].
+    """
+    srr, srt, s_rt, stt = noise
+    dx, dy = p1[0] - p0[0], p1[1] - p0[1]
+    trans = math.hypot(dx, dy)
+    rot1 = _wrap(math.atan2(dy, dx) - p0[2]) if trans > 0.0 else 0.0
+    rot2 = _wrap(p1[2] - p0[2] - rot1)
+    r1, r2 = _rotation_size(rot1), _rotation_size(rot2)
+    heading = odom[2] + _wrap(rot1 + (stt * r1 + s_rt * trans) * unit[0])
+    driven = trans + (srr * trans + srt * (r1 + r2)) * unit[1]
+    out = np.empty(3)
+    out[0] = odom[0] + driven * math.cos(heading)
+    out[1] = odom[1] + driven * math.sin(heading)
+    out[2] = _wrap(heading + _wrap(rot2 + (stt * r2 + s_rt * trans) * unit[2]))
+    return out
+
+
 def unicycle_path(pose: FloatArray, linear: float, angular: float, duration: float,
                   config: RobotConfig) -> FloatArray:
     """Poses along a constant-velocity unicycle motion, exact arcs between substeps.
@@ -246,8 +289,8 @@ class SimRobot:
         """
         if not any(self._noise):
             return p1.copy()
-        step = motion.sample_step(motion.decompose(p0, p1), self._noise, self.rng)
-        return np.asarray(motion.compose(self._odom, step.rot1, step.trans, step.rot2))
+        unit = self.rng.standard_normal(3)
+        return np.asarray(noisy_odometry_step(p0, p1, self._odom, self._noise, unit))
 
     def read_scan(self, timeout_s: float = 1.0) -> LaserScan:
         """The scan at the current pose (REP 117: +inf no return, -inf too close)."""
