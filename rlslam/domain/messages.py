@@ -14,6 +14,7 @@ import math
 from typing import TypeVar
 
 import msgspec
+import numba as nb
 import numpy as np
 import numpy.typing as npt
 
@@ -148,6 +149,21 @@ class VelocityCommand(msgspec.Struct, frozen=True, kw_only=True):
 Message = LaserScan | Odometry | VelocityCommand
 
 
+@nb.njit(cache=True, nogil=True)
+def _ranges_valid(ranges: npt.NDArray[np.float32], range_min: float, range_max: float) -> bool:
+    """No NaN and every finite range within [range_min, range_max]: one pass, no temporaries.
+
+    Every scan is checked where it is built or decoded; the numpy form of this check
+    took a tenth of a simulator step. A failing scan is then checked again in numpy
+    to name the beam at fault.
+    """
+    lo, hi = np.float32(range_min), np.float32(range_max)  # as numpy compares float32
+    for r in ranges:  # noqa: SIM110 - numba compiles no all() over a generator
+        if math.isnan(r) or (math.isfinite(r) and not lo <= r <= hi):
+            return False
+    return True
+
+
 def _check_scan(scan: LaserScan) -> None:
     """Raise MessageError unless `scan` is internally consistent (see LaserScan)."""
     for name in ("angle_min", "angle_increment", "range_min", "range_max"):
@@ -169,6 +185,8 @@ def _check_scan(scan: LaserScan) -> None:
             f"LaserScan has {n} beams {scan.angle_increment} rad apart: more than a full turn"
         )
     r = scan.ranges_array()
+    if _ranges_valid(r, scan.range_min, scan.range_max):
+        return
     if np.isnan(r).any():
         beam = int(np.flatnonzero(np.isnan(r))[0])
         raise MessageError(f"LaserScan.ranges has NaN at beam {beam}")

@@ -7,7 +7,7 @@ import math
 import msgspec
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rlslam.domain.messages import (
@@ -15,6 +15,7 @@ from rlslam.domain.messages import (
     MessageError,
     Odometry,
     VelocityCommand,
+    _ranges_valid,
     decode,
     encode,
 )
@@ -109,3 +110,25 @@ def test_command_round_trip(linear: float, angular: float, duration: int, seq: i
     c = VelocityCommand(stamp_ns=5, frame_id="robot", linear=linear, angular=angular,
                         duration_ns=duration, seq=seq)  # fmt: skip
     assert decode(encode(c), VelocityCommand) == c
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(
+        st.one_of(
+            st.floats(0.0, 5.0, width=32), st.just(0.7), st.just(4.0),
+            st.sampled_from([math.inf, -math.inf, math.nan]),
+        ),
+        min_size=1, max_size=8,
+    )
+)  # fmt: skip
+def test_range_check_agrees_with_numpy_at_the_bounds(ranges: list[float]) -> None:
+    """The one-pass range check and the numpy one that names the beam accept the same scans."""
+    r = np.array(ranges, np.float32)
+    numpy_ok = not np.isnan(r).any() and not (np.isfinite(r) & ((r < 0.7) | (r > 4.0))).any()
+    assert _ranges_valid(r, 0.7, 4.0) == numpy_ok
+    if not numpy_ok:
+        with pytest.raises(MessageError, match=r"LaserScan\.ranges"):
+            LaserScan.from_ranges(
+                r, angle_min=0.0, angle_increment=0.01, range_min=0.7, range_max=4.0
+            )
