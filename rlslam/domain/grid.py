@@ -86,7 +86,7 @@ def _trace_free(
     miss: int,
     clamp: int,
 ) -> None:
-    """Add `miss` to the cells from (x0, y0) to (x1, y1), in cell units (Bresenham)."""
+    """Add `miss` to the cells from (x0, y0) to (x1, y1), in cell units (a digital line)."""
     _trace(cells, x0, y0, x1, y1, include_end, miss, clamp, None)
 
 
@@ -110,30 +110,25 @@ def _trace(
     h, w = cells.shape
     cx, cy = int(math.floor(x0)), int(math.floor(y0))
     ex, ey = int(math.floor(x1)), int(math.floor(y1))
-    dx, dy = abs(ex - cx), -abs(ey - cy)
-    sx = 1 if cx < ex else -1
-    sy = 1 if cy < ey else -1
-    err = dx + dy
-    while True:
-        last = cx == ex and cy == ey
-        if last and not include_end:
-            return
-        if 0 <= cx < w and 0 <= cy < h:
-            old = cells[cy, cx]
+    # one cell per step along the major axis, the minor axis in 16.16 fixed point:
+    # an 8-connected line like Bresenham's, without its unpredictable branches
+    n = max(abs(ex - cx), abs(ey - cy))
+    step_x = ((ex - cx) << 16) // n if n else 0
+    step_y = ((ey - cy) << 16) // n if n else 0
+    fx = (cx << 16) + 32768
+    fy = (cy << 16) + 32768
+    for _ in range(n + 1 if include_end else n):
+        x = fx >> 16
+        y = fy >> 16
+        fx += step_x
+        fy += step_y
+        if 0 <= x < w and 0 <= y < h:
+            old = cells[y, x]
             new = max(old + miss, -clamp)
             if counts is not None and new != old:  # clamped cells stay, most often
                 counts[old + 128] -= 1
                 counts[new + 128] += 1
-            cells[cy, cx] = new
-        if last:
-            return
-        e2 = 2 * err
-        if e2 >= dy:
-            err += dy
-            cx += sx
-        if e2 <= dx:
-            err += dx
-            cy += sy
+            cells[y, x] = new
 
 
 @nb.njit(cache=True, nogil=True)

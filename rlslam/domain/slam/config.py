@@ -33,6 +33,10 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     [m], -4..4 for theta [rad]."""
     match_iterations: int = 10
     """Gauss–Newton steps of the field match."""
+    refine_iterations: int = 2
+    """Gauss–Newton steps that register the scan to each particle's own map."""
+    refine_window: int = 2
+    """... pairing each end point with a matching cell at most this many cells away."""
     odometry_weight: float = 1.0
     """The odometry prior's deviations in the match are the motion model's / sqrt(weight)."""
     min_motion_sd: tuple[float, float] = (0.02, 0.02)

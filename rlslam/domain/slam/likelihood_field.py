@@ -1,8 +1,8 @@
 """Scan matching on a likelihood field: distances to the nearest occupied cell.
 
 `distance_field` computes, on a window of a particle's map around the scan, the
-exact Euclidean distance from every cell centre to the nearest occupied cell
-(Felzenszwalb & Huttenlocher 2012), capped at `max_distance`. `match_field`
+exact Euclidean distance from every cell centre to the nearest occupied cell,
+capped at `max_distance`. `match_field`
 registers a scan to that field: a brute-force search over a small grid of pose
 offsets finds the basin, then Gauss–Newton with a Cauchy kernel on bilinear
 interpolated distances refines the pose to sub-cell accuracy, with the odometry
@@ -21,37 +21,6 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
-_FAR = 1e12  # squared distance of "no occupied cell" in the transform
-
-
-@nb.njit(cache=True, nogil=True)
-def _transform_1d(
-    f: npt.NDArray[np.float64],
-    out: npt.NDArray[np.float64],
-    v: npt.NDArray[np.int64],
-    z: npt.NDArray[np.float64],
-) -> None:
-    """out[q] = min_p (q - p)² + f[p]: the lower envelope of parabolas, in O(n)."""
-    n = f.shape[0]
-    k = 0
-    v[0] = 0
-    z[0] = -np.inf
-    z[1] = np.inf
-    for q in range(1, n):
-        s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * (q - v[k]))
-        while s <= z[k]:
-            k -= 1
-            s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * (q - v[k]))
-        k += 1
-        v[k] = q
-        z[k] = s
-        z[k + 1] = np.inf
-    k = 0
-    for q in range(n):
-        while z[k + 1] < q:
-            k += 1
-        out[q] = (q - v[k]) * (q - v[k]) + f[v[k]]
-
 
 @nb.njit(cache=True, nogil=True)
 def distance_field(
@@ -68,29 +37,49 @@ def distance_field(
     The window is cells[y0 : y0 + height, x0 : x0 + width], clipped to the map
     (cells outside count as not occupied); values are capped at `max_distance`
     [cells]. Returns an array of shape (height, width).
+
+    Exact below the cap, and cheap because of it: a row pass finds each cell's
+    distance along its row to the nearest occupied cell (counting no further than
+    the cap), then d² = min over rows within the cap of dy² + row distance², an
+    inner loop over contiguous columns that the compiler vectorises.
     """
     h, w = cells.shape
-    big = max(width, height)
-    f = np.empty(big)
-    out = np.empty(big)
-    v = np.empty(big, np.int64)
-    z = np.empty(big + 1)
-    sq = np.empty((height, width))
-    for r in range(height):
-        y = y0 + r
+    cap = int(math.ceil(max_distance))
+    far = cap + 1  # "no occupied cell within the cap along this row"
+    # squared row distances of the window's rows and of `cap` rows above and below it
+    rows = np.full((height + 2 * cap, width), far * far, np.int32)
+    for r in range(height + 2 * cap):
+        y = y0 - cap + r
+        if y < 0 or y >= h:
+            continue
+        row = rows[r]
+        d = far
         for c in range(width):
             x = x0 + c
-            inside = 0 <= y < h and 0 <= x < w
-            f[c] = 0.0 if inside and cells[y, x] >= threshold else _FAR
-        _transform_1d(f[:width], out[:width], v, z)
-        sq[r, :] = out[:width]
+            if 0 <= x < w and cells[y, x] >= threshold:
+                d = 0
+            elif d < far:
+                d += 1
+            row[c] = d
+        d = far
+        for c in range(width - 1, -1, -1):
+            if row[c] == 0:
+                d = 0
+            elif d < far:
+                d += 1
+            row[c] = min(row[c], d) ** 2
+    best = np.empty(width, np.int32)
+    roots = np.minimum(np.sqrt(np.arange(2 * far * far + 1)), max_distance).astype(np.float32)
     field = np.empty((height, width), np.float32)
-    for c in range(width):
-        for r in range(height):
-            f[r] = sq[r, c]
-        _transform_1d(f[:height], out[:height], v, z)
-        for r in range(height):
-            field[r, c] = min(math.sqrt(out[r]), max_distance)
+    for r in range(height):
+        best[:] = far * far
+        for dy in range(-cap, cap + 1):
+            src = rows[r + cap + dy]
+            add = dy * dy
+            for c in range(width):
+                best[c] = min(best[c], src[c] + add)
+        for c in range(width):
+            field[r, c] = roots[best[c]]
     return field
 
 
@@ -146,7 +135,7 @@ def _cost(
 
 
 @nb.njit(cache=True, nogil=True)
-def _solve3(a: npt.NDArray[np.float64], g: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+def solve3(a: npt.NDArray[np.float64], g: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """x with a @ x = -g for a symmetric positive definite 3x3 `a` (Cramer's rule)."""
     c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
     c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
@@ -247,7 +236,7 @@ def match_field(
             pw = prior_w[a] * scale[a] ** 2 * k2
             grad[a] += pw * delta
             hess[a, a] += pw + 1e-9
-        step = _solve3(hess, grad)
+        step = solve3(hess, grad)
         pose[0] += step[0] * resolution
         pose[1] += step[1] * resolution
         pose[2] += step[2]

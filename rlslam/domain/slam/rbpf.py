@@ -34,7 +34,7 @@ from rlslam.domain.slam.resampling import (
     effective_sample_size,
     systematic_resample,
 )
-from rlslam.domain.slam.scan_matcher import log_likelihoods
+from rlslam.domain.slam.scan_matcher import log_likelihoods, refine_poses
 
 _Beams = tuple[
     npt.NDArray[np.float64],
@@ -88,6 +88,8 @@ class RBPF:
             beams = self._matching_beams(angles, ranges)
             matched = self.match_scans(step, beams)
             self.sample_motion(step if matched is None else matched, matched is not None)
+            if matched is not None:
+                self.refine(beams)
             self.weigh(beams)
             self.resample()
         self._last_odom = odom_pose
@@ -179,6 +181,14 @@ class RBPF:
             rot2=self._rng.normal(step.rot2, sd.rot2, n),
         )
         self.poses = compose(self.poses, *noisy)
+
+    def refine(self, beams: _Beams) -> None:
+        """Register the scan to each particle's own map from its sampled pose."""
+        cfg = self.config
+        refine_poses(
+            self.maps, self.origin[0], self.origin[1], cfg.grid.resolution, self.poses,
+            *beams, self._threshold, cfg.refine_window, cfg.refine_iterations,
+        )  # fmt: skip
 
     def weigh(self, beams: _Beams | None) -> None:
         """Multiply the weights by each particle's tempered observation likelihood."""

@@ -18,9 +18,11 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from rlslam.domain.slam.likelihood_field import solve3
+
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _best_distance2(
+def _nearest_match(
     cells: npt.NDArray[np.int8],
     ex: float,
     ey: float,
@@ -28,12 +30,13 @@ def _best_distance2(
     fy: float,
     threshold: int,
     window: int,
-) -> float:
-    """Squared distance [cells²] from end point (ex, ey) [cells] to the nearest matching cell.
+) -> tuple[float, float, float]:
+    """(squared distance [cells²], centre x, centre y) of the nearest matching cell.
 
-    A cell matches when it is occupied and the cell offset by (fx, fy) from it
-    (one step back along the beam) is free. Returns -1 when no cell within
-    `window` cells (a (2 window + 1)² square) matches.
+    Distances from end point (ex, ey) [cells]. A cell matches when it is occupied
+    and the cell offset by (fx, fy) from it (one step back along the beam) is free.
+    The distance is -1 when no cell within `window` cells (a (2 window + 1)²
+    square) matches.
     """
     h, w = cells.shape
     ix = int(math.floor(ex))
@@ -41,6 +44,7 @@ def _best_distance2(
     ox = int(math.floor(ex - fx)) - ix
     oy = int(math.floor(ey - fy)) - iy
     best = -1.0
+    best_x = best_y = 0.0
     for dy in range(-window, window + 1):
         cy = iy + dy
         fy_ = cy + oy
@@ -57,7 +61,9 @@ def _best_distance2(
                 d2 = mx * mx + my * my
                 if best < 0 or d2 < best:
                     best = d2
-    return best
+                    best_x = cx + 0.5
+                    best_y = cy + 0.5
+    return best, best_x, best_y
 
 
 @nb.njit(cache=True, nogil=True)
@@ -93,7 +99,7 @@ def log_likelihood(
         ey = py + (s * bx[i] + c * by[i]) * inv
         fx = c * ux[i] - s * uy[i]
         fy = s * ux[i] + c * uy[i]
-        d2 = _best_distance2(cells, ex, ey, fx, fy, threshold, window)
+        d2, _, _ = _nearest_match(cells, ex, ey, fx, fy, threshold, window)
         if d2 >= 0:
             loglik -= d2 * r2 / likelihood_sigma2
         else:
@@ -126,3 +132,64 @@ def log_likelihoods(
             threshold, window, likelihood_sigma2, no_hit,
         )  # fmt: skip
     return out
+
+
+@nb.njit(cache=True, nogil=True)
+def refine_poses(
+    maps: npt.NDArray[np.int8],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    poses: npt.NDArray[np.float64],
+    bx: npt.NDArray[np.float64],
+    by: npt.NDArray[np.float64],
+    ux: npt.NDArray[np.float64],
+    uy: npt.NDArray[np.float64],
+    threshold: int,
+    window: int,
+    iterations: int,
+) -> None:
+    """Register the scan of each particle k to its own map maps[k], in place.
+
+    Point-to-cell Gauss–Newton: each beam's end point is pulled towards the centre
+    of its nearest matching cell (see `_nearest_match`); `iterations` steps per
+    particle. This is the gmapping step "refine each particle by scan matching on
+    its own map", at the cost of a few observation-model passes.
+    """
+    inv = 1.0 / resolution
+    n = bx.shape[0]
+    for k in range(poses.shape[0]):
+        pose = poses[k]
+        for _ in range(iterations):
+            c = math.cos(pose[2])
+            s = math.sin(pose[2])
+            px = (pose[0] - origin_x) * inv
+            py = (pose[1] - origin_y) * inv
+            hess = np.zeros((3, 3))
+            grad = np.zeros(3)
+            matched = 0
+            for i in range(n):
+                rx = (c * bx[i] - s * by[i]) * inv
+                ry = (s * bx[i] + c * by[i]) * inv
+                d2, qx, qy = _nearest_match(
+                    maps[k], px + rx, py + ry, c * ux[i] - s * uy[i], s * ux[i] + c * uy[i],
+                    threshold, window,
+                )  # fmt: skip
+                if d2 < 0:
+                    continue
+                matched += 1
+                res = (px + rx - qx, py + ry - qy)
+                jac = ((1.0, 0.0, -ry), (0.0, 1.0, rx))
+                for j in range(2):
+                    for a in range(3):
+                        grad[a] += jac[j][a] * res[j]
+                        for b in range(3):
+                            hess[a, b] += jac[j][a] * jac[j][b]
+            if matched < 3:
+                break
+            for a in range(3):
+                hess[a, a] += 1e-6
+            delta = solve3(hess, grad)
+            pose[0] += delta[0] * resolution
+            pose[1] += delta[1] * resolution
+            pose[2] += delta[2]
