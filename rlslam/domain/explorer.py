@@ -33,9 +33,9 @@ from rlslam.domain.slam import Mapper
 from rlslam.domain.state import (
     StateConfig,
     StateWindow,
-    normalise_beams,
     state_bounds,
-    state_vector,
+    state_size,
+    write_state,
 )
 
 CollisionMode = Literal["no-reset", "reset"]
@@ -215,7 +215,8 @@ class Explorer:
         scan, odom = self._sense()
         mapper.update(scan, odom)
         self._progress = map_progress(mapper.grid, self.episode, collided=False)
-        first = self._state(scan, None)
+        first = np.empty(state_size(self.state.beams or scan.beam_count), np.float32)
+        self._write_state(first, scan, None)
         self._window = StateWindow(first.shape[0], self.state.window)
         return self._window.reset(first)
 
@@ -241,7 +242,7 @@ class Explorer:
         terminated = progress.completed or (collided and self.episode.collision == "reset")
         truncated = not terminated and self.steps >= self.episode.step_limit
         return StepResult(
-            observation=self._window.push(self._state(scan, action)),
+            observation=self._observe(scan, action),
             reward=float(reward),
             completeness=progress.completeness,
             collided=collided,
@@ -263,10 +264,17 @@ class Explorer:
         self._stamp_ns = odom.stamp_ns
         return scan, odom
 
-    def _state(self, scan: LaserScan, previous_action: int | None) -> npt.NDArray[np.float32]:
+    def _observe(self, scan: LaserScan, previous_action: int) -> npt.NDArray[np.float32]:
+        assert self._window is not None
+        self._write_state(self._window.next_row(), scan, previous_action)
+        return self._window.observation()
+
+    def _write_state(
+        self, out: npt.NDArray[np.float32], scan: LaserScan, previous_action: int | None
+    ) -> None:
         assert self._progress is not None
-        beams = normalise_beams(scan.ranges_array(), scan.range_max, self.state.beams)
         left = max(self.episode.step_limit - self.steps, 0) / self.episode.step_limit
-        return state_vector(
-            beams, previous_action, self.mapper.pose, self._progress.completeness, left, self.state
-        )
+        write_state(
+            out, scan.ranges_array(), scan.range_max, previous_action, self.mapper.pose,
+            self._progress.completeness, left, self.state,
+        )  # fmt: skip

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 
 import msgspec
+import numba as nb
 import numpy as np
 import numpy.typing as npt
 
@@ -63,6 +64,55 @@ def state_bounds(beams: int) -> tuple[FloatArray, FloatArray]:
     return low, np.ones_like(low)
 
 
+@nb.njit(cache=True, nogil=True)
+def _normalise_into(
+    out: FloatArray, ranges: npt.NDArray[np.float32], scale: float, group: int
+) -> None:
+    """out[i] = min over beams i·group … (i+1)·group − 1 of clip(range · scale, 0, 1).
+
+    `scale` holds a float32 value: the float64 product of two float32 values is
+    exact, so rounding it to float32 gives numpy's float32 product, bit for bit.
+    """
+    for i in range(out.shape[0]):
+        m = 1.0
+        for j in range(i * group, (i + 1) * group):
+            m = min(m, max(ranges[j] * scale, 0.0))  # +inf lands on 1, -inf on 0
+        out[i] = m
+
+
+@nb.njit(cache=True, nogil=True)
+def _write_rest(
+    s: FloatArray,
+    b: int,
+    previous_action: int,
+    pose: npt.NDArray[np.float64],
+    completeness: float,
+    steps_left: float,
+    pose_scale: float,
+) -> None:
+    """Everything of s_t after its `b` beams; previous_action −1 for none."""
+    x, y, theta = pose[0], pose[1], pose[2]
+    s[b : b + ACTIONS] = 0.0
+    if previous_action >= 0:
+        s[b + previous_action] = 1.0
+    k = b + ACTIONS
+    s[k] = min(max(x / pose_scale, -1.0), 1.0)
+    s[k + 1] = min(max(y / pose_scale, -1.0), 1.0)
+    s[k + 2] = math.cos(theta)
+    s[k + 3] = math.sin(theta)
+    s[k + 4] = completeness
+    s[k + 5] = steps_left
+
+
+def _group(n: int, beams: int | None) -> int:
+    """Scan beams per state beam; ValueError unless `beams` divides n."""
+    if beams is None or beams == n:
+        return 1
+    if n % beams:
+        raise ValueError(f"cannot downsample {n} beams to {beams}: {beams} must divide {n}")
+    return n // beams
+
+
 def normalise_beams(
     ranges: npt.NDArray[np.float32], range_max: float, beams: int | None = None
 ) -> FloatArray:
@@ -76,13 +126,10 @@ def normalise_beams(
     Returns:
         float32 array of shape (beams or n,).
     """
-    n = ranges.shape[0]
-    out = np.clip(ranges * np.float32(1.0 / range_max), 0.0, 1.0)  # ±inf land on 1 and 0
-    if beams is not None and beams != n:
-        if n % beams:
-            raise ValueError(f"cannot downsample {n} beams to {beams}: {beams} must divide {n}")
-        out = out.reshape(beams, n // beams).min(axis=1)
-    return out.astype(np.float32, copy=False)
+    group = _group(ranges.shape[0], beams)
+    out = np.empty(ranges.shape[0] // group, np.float32)
+    _normalise_into(out, ranges, float(np.float32(1.0 / range_max)), group)
+    return out
 
 
 def state_vector(
@@ -104,19 +151,35 @@ def state_vector(
         config: gives the position scale.
     """
     b = beams.shape[0]
-    s = np.zeros(state_size(b), np.float32)
+    s = np.empty(state_size(b), np.float32)
     s[:b] = beams
-    if previous_action is not None:
-        s[b + previous_action] = 1.0
-    x, y, theta = (float(v) for v in np.asarray(pose, dtype=np.float64))
-    k = b + ACTIONS
-    s[k] = min(max(x / config.pose_scale, -1.0), 1.0)
-    s[k + 1] = min(max(y / config.pose_scale, -1.0), 1.0)
-    s[k + 2] = math.cos(theta)
-    s[k + 3] = math.sin(theta)
-    s[k + 4] = completeness
-    s[k + 5] = steps_left_fraction
+    action = -1 if previous_action is None else int(previous_action)
+    p = np.asarray(pose, dtype=np.float64)
+    _write_rest(s, b, action, p, completeness, steps_left_fraction, config.pose_scale)
     return s
+
+
+def write_state(
+    out: FloatArray,
+    ranges: npt.NDArray[np.float32],
+    range_max: float,
+    previous_action: int | None,
+    pose: npt.ArrayLike,
+    completeness: float,
+    steps_left_fraction: float,
+    config: StateConfig,
+) -> None:
+    """`state_vector(normalise_beams(ranges, range_max, config.beams), ...)` into `out`.
+
+    Straight into a row of the window (see `StateWindow.next_row`): an episode step
+    builds no temporary arrays for its state.
+    """
+    group = _group(ranges.shape[0], config.beams)
+    b = ranges.shape[0] // group
+    _normalise_into(out[:b], ranges, float(np.float32(1.0 / range_max)), group)
+    action = -1 if previous_action is None else int(previous_action)
+    p = np.asarray(pose, dtype=np.float64)
+    _write_rest(out, b, action, p, completeness, steps_left_fraction, config.pose_scale)
 
 
 class StateWindow:
@@ -133,10 +196,18 @@ class StateWindow:
     def reset(self, first: FloatArray) -> FloatArray:
         """Fill the window with the episode's first state; returns the observation."""
         self._states[:] = first
-        return self._states.reshape(-1).copy()
+        return self.observation()
 
     def push(self, state: FloatArray) -> FloatArray:
         """Append the newest state, dropping the oldest; returns the observation (w · size,)."""
+        self.next_row()[:] = state
+        return self.observation()
+
+    def next_row(self) -> FloatArray:
+        """Drop the oldest state; returns the newest row, for the caller to write s_t into."""
         self._states[:-1] = self._states[1:]
-        self._states[-1] = state
+        return self._states[-1]
+
+    def observation(self) -> FloatArray:
+        """The window as one flat vector (w · size,), a copy (the window changes next step)."""
         return self._states.reshape(-1).copy()

@@ -14,6 +14,7 @@ from rlslam.domain.state import (
     state_bounds,
     state_size,
     state_vector,
+    write_state,
 )
 
 
@@ -82,3 +83,18 @@ def test_window_observations_are_copies() -> None:
 def test_state_config_rejects_bad_values(field: dict[str, float]) -> None:
     with pytest.raises(ValueError, match=next(iter(field))):
         StateConfig(**field)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("beams", [None, 90])
+def test_write_state_into_a_row_is_the_state_vector_of_the_normalised_beams(
+    beams: int | None,
+) -> None:
+    rng = np.random.default_rng(2)
+    ranges = rng.uniform(0.2, 4.0, 360).astype(np.float32)
+    ranges[::7], ranges[::11] = np.inf, -np.inf
+    config = StateConfig(beams=beams, pose_scale=5.0)
+    pose = (3.0, -7.0, 2.5)
+    expected = state_vector(normalise_beams(ranges, 4.0, beams), 1, pose, 0.3, 0.6, config)
+    row = np.full_like(expected, np.nan)  # whatever the window held before
+    write_state(row, ranges, 4.0, 1, pose, 0.3, 0.6, config)
+    np.testing.assert_array_equal(row, expected)
