@@ -88,7 +88,7 @@ class RBPF:
             beams = self._matching_beams(angles, ranges)
             matched = self.match_scans(step, beams)
             self.sample_motion(step if matched is None else matched, matched is not None)
-            if matched is not None:
+            if matched is not None and beams is not None:
                 self.refine(beams)
             self.weigh(beams)
             self.resample()
