@@ -3,7 +3,9 @@
 Each processed scan runs the paper's steps in order: `match_scans` registers the
 scan to the best particle's map (a likelihood field, from its odometry
 prediction) and turns the odometry step into a matched step; `sample_motion`
-moves every particle by that step plus proposal noise, `weigh` multiplies the
+moves every particle by that step plus proposal noise, `refine` registers the
+scan to each particle's own map from there (so particles carry their own
+hypotheses, not clones of the best one's), `weigh` multiplies the
 weights by each particle's observation likelihood on its own map, `resample`
 runs when N_eff < N/2, and `update_maps` adds the scan. Particles are arrays:
 poses (N, 3), log-weights (N,), maps (N, H, W) int8 sharing one origin, and the
