@@ -364,7 +364,8 @@ class OccupancyGrid:
         """Add one scan seen from `pose` (x [m], y [m], theta [rad]) to the map."""
         pose = np.asarray(pose, dtype=np.float64)
         reach = scan_reach(ranges, self.config)
-        self.ensure(pose[:2] - reach, pose[:2] + reach)
+        x, y = float(pose[0]), float(pose[1])
+        self.ensure((x - reach, y - reach), (x + reach, y + reach))
         integrate_scan(
             self._cells, self.origin[0], self.origin[1], self.resolution, pose, angles,
             ranges, self.config.max_free_range, self._miss, self._hit, self._clamp,
@@ -373,6 +374,12 @@ class OccupancyGrid:
 
     def ensure(self, lo: npt.ArrayLike, hi: npt.ArrayLike) -> None:
         """Grow the grid so the world box [lo, hi] [m] lies inside it."""
+        (lo_x, lo_y), (hi_x, hi_y) = np.asarray(lo, float).tolist(), np.asarray(hi, float).tolist()
+        h, w = self._cells.shape
+        ox, oy = self.origin
+        res = self.resolution
+        if h and w and ox <= lo_x and oy <= lo_y and hi_x <= ox + w * res and hi_y <= oy + h * res:
+            return  # it fits: the common case, decided without `grow_to_fit`'s array work
         before = self._cells.size
         self._cells, self.origin = grow_to_fit(self._cells, self.origin, self.resolution, lo, hi)
         if self._counts is not None:
