@@ -55,7 +55,7 @@ class TrueOdometry:
 
     def read_odometry(self, timeout_s: float = 1.0) -> Odometry:
         """The true pose after the last command, stamped with the simulated clock."""
-        x, y, theta = (float(v) for v in self.sim.true_pose)
+        x, y, theta = self.sim.true_pose.tolist()
         return Odometry(
             stamp_ns=self.sim.now_ns(), frame_id=self.sim.config.frame_id, x=x, y=y, theta=theta
         )

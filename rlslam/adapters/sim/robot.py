@@ -296,8 +296,8 @@ class SimRobot:
         """The scan at the current pose (REP 117: +inf no return, -inf too close)."""
         if self._scan is None:
             cfg = self.config
-            x, y, theta = self._pose
-            true = self._cast(float(x), float(y), float(theta))
+            x, y, theta = self._pose.tolist()
+            true = self._cast(x, y, theta)
             unit = self.rng.standard_normal(true.shape[0])
             ranges = _finish_ranges(true, unit, cfg.range_noise, cfg.range_min, cfg.range_max)
             self._scan = LaserScan.from_ranges(
@@ -309,6 +309,6 @@ class SimRobot:
 
     def read_odometry(self, timeout_s: float = 1.0) -> Odometry:
         """Odometry pose after the last command; velocities are 0 (the robot has stopped)."""
-        x, y, theta = (float(v) for v in self._odom)
+        x, y, theta = self._odom.tolist()
         return Odometry(stamp_ns=self._now_ns, frame_id=self.config.frame_id, x=x, y=y,
                         theta=theta)
