@@ -212,11 +212,24 @@ def integrate_scans(
 
 def scan_reach(ranges: npt.NDArray[np.float32], config: GridConfig) -> float:
     """How far [m] from the robot one scan can change the map."""
-    finite = ranges[np.isfinite(ranges)]
-    reach = float(finite.max()) if finite.size else 0.0
-    if np.isposinf(ranges).any():
-        reach = config.max_free_range
+    reach = _farthest(ranges, config.max_free_range)
     return min(reach, config.max_free_range) + config.resolution
+
+
+@nb.njit(cache=True, nogil=True)
+def _farthest(ranges: npt.NDArray[np.float32], no_return: float) -> float:
+    """`no_return` if a beam reads +inf, else the largest finite range, 0 if none.
+
+    One pass with no temporaries: it runs for every scan, and the numpy form took as
+    long as the rest of a ground-truth map update's Python.
+    """
+    farthest = -math.inf
+    for r in ranges:
+        if r == math.inf:
+            return no_return
+        if math.isfinite(r) and r > farthest:
+            farthest = r
+    return farthest if farthest > -math.inf else 0.0
 
 
 @nb.njit(cache=True, nogil=True)

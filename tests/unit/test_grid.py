@@ -14,6 +14,7 @@ from rlslam.domain.grid import (
     GridConfig,
     OccupancyGrid,
     grow_to_fit,
+    scan_reach,
 )
 
 
@@ -168,3 +169,21 @@ def test_writing_cells_directly_is_seen_by_the_statistics() -> None:
     known = g.statistics()[0]
     g.cells[:] = 0
     assert known > 0 and g.statistics()[0] == 0
+
+
+_any_range = st.one_of(
+    st.floats(-1.0, 20.0, width=32), st.sampled_from([math.inf, -math.inf, math.nan])
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(_any_range, min_size=1, max_size=12))
+def test_scan_reach_is_the_farthest_finite_range_or_the_cap(r: list[float]) -> None:
+    cfg = GridConfig(max_free_range=4.0)
+    ranges = np.array(r, np.float32)
+    finite = ranges[np.isfinite(ranges)]
+    if np.isposinf(ranges).any():
+        farthest = cfg.max_free_range
+    else:
+        farthest = float(finite.max()) if finite.size else 0.0
+    assert scan_reach(ranges, cfg) == min(farthest, cfg.max_free_range) + cfg.resolution
