@@ -40,6 +40,10 @@ class GridConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Log-odds are clamped to [-clamp, clamp] so the map stays able to change."""
     max_free_range: float = 12.0
     """No-return beams, and beams longer than this, mark free space up to here [m]."""
+    free_beam_spacing: float = 1.0
+    """Only beams at least this far apart [deg] mark free space; every beam marks its
+    hit. A scanner with denser beams would otherwise mark a cell free several times
+    in one scan and erase walls that its beams graze (0.5° scanners on CARMEN logs)."""
 
     def __post_init__(self) -> None:
         if self.resolution <= 0:
@@ -145,8 +149,12 @@ def integrate_scan(
     hit_units: int,
     clamp: int,
     counts: npt.NDArray[np.int64] | None = None,
+    free_stride: int = 1,
 ) -> None:
     """Ray-cast one scan from `pose` (x [m], y [m], theta [rad]) into `cells` in place.
+
+    Every beam marks its hit; every `free_stride`-th beam also marks free space
+    (see `free_stride`).
 
     Within one scan a hit wins over the misses of other beams that graze the same
     cell: hit cells get their value from before the scan plus `hit_units`, so walls
@@ -179,7 +187,8 @@ def integrate_scan(
             if 0 <= ix < w and 0 <= iy < h:
                 hit_x[hits], hit_y[hits], before[hits] = ix, iy, cells[iy, ix]
                 hits += 1
-        _trace(cells, px, py, ex, ey, not hit, miss, clamp, counts)
+        if i % free_stride == 0:
+            _trace(cells, px, py, ex, ey, not hit, miss, clamp, counts)
     for k in range(hits):
         new = min(before[k] + hit_units, clamp)
         if counts is not None:
@@ -201,13 +210,22 @@ def integrate_scans(
     miss: int,
     hit_units: int,
     clamp: int,
+    free_stride: int,
 ) -> None:
     """`integrate_scan` of one scan into each map maps[k] (N, H, W) from poses[k] (N, 3)."""
     for k in range(poses.shape[0]):
         integrate_scan(
             maps[k], origin_x, origin_y, resolution, poses[k], angles, ranges,
-            max_free_range, miss, hit_units, clamp,
+            max_free_range, miss, hit_units, clamp, None, free_stride,
         )  # fmt: skip
+
+
+def free_stride(angles: npt.NDArray[np.float64], config: GridConfig) -> int:
+    """Every how many beams one marks free space, for beams `free_beam_spacing` apart."""
+    if angles.shape[0] < 2:
+        return 1
+    increment = abs(float(angles[1] - angles[0]))
+    return max(1, int(math.radians(config.free_beam_spacing) / increment + 1e-6))
 
 
 def scan_reach(ranges: npt.NDArray[np.float32], config: GridConfig) -> float:
@@ -382,7 +400,7 @@ class OccupancyGrid:
         integrate_scan(
             self._cells, self.origin[0], self.origin[1], self.resolution, pose, angles,
             ranges, self.config.max_free_range, self._miss, self._hit, self._clamp,
-            self._value_counts(),
+            self._value_counts(), free_stride(angles, self.config),
         )  # fmt: skip
 
     def ensure(self, lo: npt.ArrayLike, hi: npt.ArrayLike) -> None:

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 INTEL_200 = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"
@@ -164,3 +165,36 @@ def test_filter_beats_dead_reckoning_on_the_intel_log(tmp_path: Path) -> None:
     assert report["scans"] == 200
     assert report["ate_rmse_m"] < 0.5 * report["dead_reckoning_ate_rmse_m"], report
     assert "ATE" in result.stdout
+
+
+def _other_layout(source: Path, target: Path, beams: int, no_return: float) -> None:
+    """The Intel log as another scanner would have written it: `beams` beams over 180°,
+    `no_return` for beams without a return, every timestamp zero."""
+    out = []
+    for line in gzip.decompress(source.read_bytes()).decode().splitlines():
+        if not line.startswith("FLASER"):
+            continue
+        fields = line.split()
+        n = int(fields[1])
+        ranges = np.asarray(fields[2 : 2 + n], float)
+        step = 180.0 / (beams if beams % 2 == 0 else beams - 1)
+        nearest = np.minimum(np.rint(np.arange(beams) * step * n / 180.0).astype(int), n - 1)
+        resampled = np.where(ranges[nearest] >= 81.0, no_return, ranges[nearest])
+        pose = fields[2 + n : 8 + n]
+        out.append(
+            " ".join(["FLASER", str(beams), *(f"{r:.2f}" for r in resampled), *pose, "0", "h", "0"])
+        )
+    target.write_text("\n".join(out) + "\n")
+
+
+@pytest.mark.parametrize(("beams", "no_return"), [(361, 50.0), (360, 32.76)])
+def test_filter_handles_other_carmen_layouts(tmp_path: Path, beams: int, no_return: float) -> None:
+    log = tmp_path / "other.log"
+    _other_layout(INTEL_200, log, beams, no_return)
+    out = tmp_path / "report.json"
+    result = slam(log, "--no-progress", "--seed", "0", "--report", out)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(out.read_text())
+    assert report["scans"] == 200
+    assert report["no_return_m"] == no_return
+    assert report["ate_rmse_m"] < 0.5 * report["dead_reckoning_ate_rmse_m"], report

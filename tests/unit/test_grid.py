@@ -30,7 +30,7 @@ def test_a_beam_marks_free_cells_then_one_hit() -> None:
     line = g.trinary()[row]
     assert (line[first:hit] == 0).all(), "cells before the end point are free"
     assert line[hit] == 100, "the end cell is occupied"
-    assert (line[hit + 1:] == -1).all(), "nothing beyond the hit is known"
+    assert (line[hit + 1 :] == -1).all(), "nothing beyond the hit is known"
     assert g.occupied().sum() == 1
 
 
@@ -59,6 +59,24 @@ def test_a_scan_in_a_square_room_outlines_the_walls() -> None:
     free = g.cell_to_world(np.argwhere(g.free())[:, ::-1])
     assert np.all(np.max(np.abs(free), axis=1) < half + 0.05)
     assert g.free().sum() * 0.05**2 > 0.9 * (2 * half) ** 2 * 0.85
+
+
+def test_dense_beams_mark_free_space_at_the_configured_spacing_and_every_hit() -> None:
+    """720 beams (0.5°) mark free space like their 360 even beams (1°), plus all hits."""
+    a = beams(720)
+    ranges = (1.0 / np.maximum(np.abs(np.cos(a)), np.abs(np.sin(a)))).astype(np.float32)
+    dense, sparse = OccupancyGrid(), OccupancyGrid()
+    dense.integrate([0.0, 0.0, 0.0], a, ranges)
+    sparse.integrate([0.0, 0.0, 0.0], a[::2], ranges[::2])
+    odd_hits = dense.world_to_cell(
+        np.stack([np.cos(a[1::2]), np.sin(a[1::2])], 1) * ranges[1::2, None]
+    )
+    differ = np.argwhere(dense.cells != sparse.cells)[:, ::-1]
+    assert len(differ) > 0
+    assert {tuple(c) for c in differ} <= {tuple(c) for c in odd_hits}
+    every = OccupancyGrid(GridConfig(free_beam_spacing=0.5))
+    every.integrate([0.0, 0.0, 0.0], a, ranges)
+    assert every.cells.sum() < dense.cells.sum()  # each beam's misses count
 
 
 def test_entropy_of_unknown_map_is_n_log_2_and_falls_when_observed() -> None:
@@ -107,7 +125,9 @@ def test_grow_keeps_world_positions_of_cells() -> None:
 
 @settings(max_examples=40, deadline=None)
 @given(
-    st.floats(-3, 3), st.floats(-3, 3), st.floats(-math.pi, math.pi),
+    st.floats(-3, 3),
+    st.floats(-3, 3),
+    st.floats(-math.pi, math.pi),
     st.lists(st.one_of(st.floats(0.2, 4.0), st.just(math.inf)), min_size=1, max_size=64),
 )
 def test_grid_invariants_hold_for_any_scan(x: float, y: float, th: float, r: list[float]) -> None:

@@ -22,7 +22,7 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     """... or turned this much [rad]."""
     match_range: float = 15.0
     """Beams longer than this take no part in scan matching [m]."""
-    match_beams: int = 90
+    match_beams: int = 60
     """At most this many beams, evenly spaced, take part in matching and weighting."""
     field_distance: float = 0.5
     """The likelihood field is capped at this distance from the nearest wall [m]."""
@@ -33,8 +33,8 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     [m], -4..4 for theta [rad]."""
     match_iterations: int = 10
     """Gauss–Newton steps of the field match."""
-    refine_iterations: int = 2
-    """Gauss–Newton steps that register the scan to each particle's own map."""
+    refine_iterations: int = 4
+    """At most this many Gauss–Newton steps that register the scan to each particle's own map."""
     refine_window: int = 2
     """... pairing each end point with a matching cell at most this many cells away."""
     odometry_weight: float = 1.0
@@ -43,9 +43,9 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Floor of the odometry prior's standard deviations (translation [m], rotation [rad])."""
     min_inlier_fraction: float = 0.1
     """A match is used only if this fraction of the beams ends within a kernel of a wall."""
-    proposal_noise: tuple[float, float, float, float] = (0.005, 0.002, 0.005, 0.005)
+    proposal_noise: tuple[float, float, float, float] = (0.0025, 0.001, 0.0025, 0.0025)
     """Noise (motion model parameters) around the matched step that spreads the particles."""
-    min_proposal_sd: tuple[float, float] = (0.003, 0.001)
+    min_proposal_sd: tuple[float, float] = (0.0015, 0.0005)
     """Floor of the proposal's standard deviations (translation [m], rotation [rad])."""
     likelihood_sigma: float = 0.075
     """Observation model: log-likelihood per beam -d²/likelihood_sigma [m²]."""

@@ -18,7 +18,13 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from rlslam.domain.grid import OccupancyGrid, grow_to_fit, integrate_scans, scan_reach
+from rlslam.domain.grid import (
+    OccupancyGrid,
+    free_stride,
+    grow_to_fit,
+    integrate_scans,
+    scan_reach,
+)
 from rlslam.domain.messages import LaserScan, Odometry
 from rlslam.domain.motion import (
     MotionNoise,
@@ -225,6 +231,7 @@ class RBPF:
         integrate_scans(
             self.maps, self.origin[0], self.origin[1], g.resolution, self.poses,
             angles, ranges, g.max_free_range, self._miss, self._hit, self._clamp,
+            free_stride(angles, g),
         )  # fmt: skip
 
     # -- bookkeeping --------------------------------------------------------------------

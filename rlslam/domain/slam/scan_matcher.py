@@ -152,8 +152,8 @@ def refine_poses(
     """Register the scan of each particle k to its own map maps[k], in place.
 
     Point-to-cell Gauss–Newton: each beam's end point is pulled towards the centre
-    of its nearest matching cell (see `_nearest_match`); `iterations` steps per
-    particle. This is the gmapping step "refine each particle by scan matching on
+    of its nearest matching cell (see `_nearest_match`); at most `iterations`
+    steps per particle. This is the gmapping step "refine each particle by scan matching on
     its own map", at the cost of a few observation-model passes.
     """
     inv = 1.0 / resolution
@@ -193,3 +193,5 @@ def refine_poses(
             pose[0] += delta[0] * resolution
             pose[1] += delta[1] * resolution
             pose[2] += delta[2]
+            if abs(delta[0]) + abs(delta[1]) < 0.02 and abs(delta[2]) < 1e-4:
+                break  # converged: under a millimetre and a hundredth of a degree
