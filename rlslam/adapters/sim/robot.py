@@ -196,6 +196,7 @@ class SimRobot:
         self._angle_min, self._angle_inc, angles = config.beam_angles()
         self.beam_cos = np.cos(angles)
         self.beam_sin = np.sin(angles)
+        self._unit_noise = np.empty(config.beams, np.float32)
         self._pose = np.zeros(3)
         self._odom = np.zeros(3)
         self._gap = math.inf
@@ -298,7 +299,9 @@ class SimRobot:
             cfg = self.config
             x, y, theta = self._pose.tolist()
             true = self._cast(x, y, theta)
-            unit = self.rng.standard_normal(true.shape[0])
+            # float32 draws into a kept buffer: the ranges are float32 anyway, and this is
+            # about half the time of float64 draws into a new array
+            unit = self.rng.standard_normal(dtype=np.float32, out=self._unit_noise)
             ranges = _finish_ranges(true, unit, cfg.range_noise, cfg.range_min, cfg.range_max)
             self._scan = LaserScan.from_ranges(
                 ranges, angle_min=self._angle_min, angle_increment=self._angle_inc,
