@@ -118,18 +118,26 @@ def _finish_ranges(true, unit_noise, sigma, range_min, range_max):
 
 
 @nb.njit(cache=True)
-def _wrap(a):
+def _wrap(a: float) -> float:
+    """Angle [rad] wrapped to (−π, π], as `motion.wrap_angle`."""
     return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
 @nb.njit(cache=True)
-def _rotation_size(a):
+def _rotation_size(a: float) -> float:
+    """min(|a|, π − |a|) [rad], as `motion.rotation_size`."""
     a = abs(_wrap(a))
     return min(a, math.pi - a)
 
 
 @nb.njit(cache=True)
-def noisy_odometry_step(p0, p1, odom, noise, unit):
+def noisy_odometry_step(
+    p0: FloatArray,
+    p1: FloatArray,
+    odom: FloatArray,
+    noise: tuple[float, float, float, float],
+    unit: FloatArray,
+) -> FloatArray:
     """`odom` moved by the step p0 → p1 with motion-model noise, for one pose.
 
     The scalar form of `motion.decompose`, `motion.sample_step` and `motion.compose`
@@ -291,7 +299,7 @@ class SimRobot:
         if not any(self._noise):
             return p1.copy()
         unit = self.rng.standard_normal(3)
-        return np.asarray(noisy_odometry_step(p0, p1, self._odom, self._noise, unit))
+        return noisy_odometry_step(p0, p1, self._odom, self._noise, unit)
 
     def read_scan(self, timeout_s: float = 1.0) -> LaserScan:
         """The scan at the current pose (REP 117: +inf no return, -inf too close)."""
