@@ -45,17 +45,16 @@ def _nearest_match(
     oy = int(math.floor(ey - fy)) - iy
     best = -1.0
     best_x = best_y = 0.0
-    for dy in range(-window, window + 1):
-        cy = iy + dy
-        fy_ = cy + oy
-        if cy < 0 or cy >= h or fy_ < 0 or fy_ >= h:
-            continue
-        for dx in range(-window, window + 1):
-            cx = ix + dx
-            fx_ = cx + ox
-            if cx < 0 or cx >= w or fx_ < 0 or fx_ >= w:
-                continue
-            if cells[cy, cx] >= threshold and cells[fy_, fx_] <= -threshold:
+    # rows and columns where both the cell and its free neighbour lie in the map
+    y_lo = max(iy - window, -min(oy, 0))
+    y_hi = min(iy + window, h - 1 - max(oy, 0))
+    x_lo = max(ix - window, -min(ox, 0))
+    x_hi = min(ix + window, w - 1 - max(ox, 0))
+    for cy in range(y_lo, y_hi + 1):
+        row = cells[cy]
+        free_row = cells[cy + oy]
+        for cx in range(x_lo, x_hi + 1):
+            if row[cx] >= threshold and free_row[cx + ox] <= -threshold:
                 mx = ex - (cx + 0.5)
                 my = ey - (cy + 0.5)
                 d2 = mx * mx + my * my
