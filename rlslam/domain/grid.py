@@ -80,21 +80,6 @@ INFORMATION_TABLE: Final = _LOG2 - ENTROPY_TABLE  # exactly 0 for unknown cells
 
 
 @nb.njit(cache=True, nogil=True)
-def _trace_free(
-    cells: npt.NDArray[np.int8],
-    x0: float,
-    y0: float,
-    x1: float,
-    y1: float,
-    include_end: bool,
-    miss: int,
-    clamp: int,
-) -> None:
-    """Add `miss` to the cells from (x0, y0) to (x1, y1), in cell units (a digital line)."""
-    _trace(cells, x0, y0, x1, y1, include_end, miss, clamp, None)
-
-
-@nb.njit(cache=True, nogil=True)
 def _trace(
     cells: npt.NDArray[np.int8],
     x0: float,
@@ -106,10 +91,11 @@ def _trace(
     clamp: int,
     counts: npt.NDArray[np.int64] | None,
 ) -> None:
-    """`_trace_free` that also keeps `counts` (see `value_counts`) in step, unless None.
+    """Add `miss` to the cells from (x0, y0) to (x1, y1), in cell units.
 
-    None compiles the counting away (numba prunes `is not None` branches on a None
-    argument), so the particle maps pay nothing for it.
+    `counts` (see `value_counts`) is kept in step unless None; None compiles the
+    counting away (numba prunes `is not None` branches on a None argument), so the
+    particle maps pay nothing for it.
     """
     h, w = cells.shape
     cx, cy = int(math.floor(x0)), int(math.floor(y0))
@@ -164,11 +150,37 @@ def integrate_scan(
     moves one cell from its old value's count to its new one's, so the map
     statistics need no pass over the grid.
     """
+    _integrate(
+        cells, origin_x, origin_y, resolution, pose, np.cos(angles), np.sin(angles), ranges,
+        max_free_range, miss, hit_units, clamp, counts, free_stride,
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True)
+def _integrate(
+    cells: npt.NDArray[np.int8],
+    origin_x: float,
+    origin_y: float,
+    resolution: float,
+    pose: npt.NDArray[np.float64],
+    cos_a: npt.NDArray[np.float64],
+    sin_a: npt.NDArray[np.float64],
+    ranges: npt.NDArray[np.float32],
+    max_free_range: float,
+    miss: int,
+    hit_units: int,
+    clamp: int,
+    counts: npt.NDArray[np.int64] | None,
+    free_stride: int,
+) -> None:
+    """`integrate_scan` with the beam angles given as cos and sin, computed once per scan."""
     h, w = cells.shape
     inv = 1.0 / resolution
     px = (pose[0] - origin_x) * inv
     py = (pose[1] - origin_y) * inv
     n = ranges.shape[0]
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
     hit_x = np.empty(n, np.int64)
     hit_y = np.empty(n, np.int64)
     before = np.empty(n, np.int64)
@@ -179,9 +191,12 @@ def integrate_scan(
             continue
         hit = r != np.inf and r <= max_free_range
         d = r if hit else max_free_range
-        a = pose[2] + angles[i]
-        ex = px + d * inv * math.cos(a)
-        ey = py + d * inv * math.sin(a)
+        # cos and sin of pose[2] + angles[i], from the sum formulas: two trig calls
+        # per scan instead of two per beam
+        dx = c * cos_a[i] - s * sin_a[i]
+        dy = s * cos_a[i] + c * sin_a[i]
+        ex = px + d * inv * dx
+        ey = py + d * inv * dy
         if hit:
             ix, iy = int(math.floor(ex)), int(math.floor(ey))
             if 0 <= ix < w and 0 <= iy < h:
@@ -213,9 +228,11 @@ def integrate_scans(
     free_stride: int,
 ) -> None:
     """`integrate_scan` of one scan into each map maps[k] (N, H, W) from poses[k] (N, 3)."""
+    cos_a = np.cos(angles)
+    sin_a = np.sin(angles)
     for k in range(poses.shape[0]):
-        integrate_scan(
-            maps[k], origin_x, origin_y, resolution, poses[k], angles, ranges,
+        _integrate(
+            maps[k], origin_x, origin_y, resolution, poses[k], cos_a, sin_a, ranges,
             max_free_range, miss, hit_units, clamp, None, free_stride,
         )  # fmt: skip
 
