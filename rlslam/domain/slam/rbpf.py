@@ -49,7 +49,31 @@ _Beams = tuple[
     npt.NDArray[np.float64],
     npt.NDArray[np.float64],
     npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
 ]
+_NORMAL_REACH = 0.5  # [m] neighbours farther from a beam's end point give it no normal
+
+
+def _normals(
+    angles: npt.NDArray[np.float64], ranges: npt.NDArray[np.float32], idx: npt.NDArray[np.int64]
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Unit surface normals (robot frame) at the end points of beams idx, or (0, 0).
+
+    From the end points of the two neighbouring beams, when both returned within
+    `_NORMAL_REACH` of it; the normal's sign does not matter.
+    """
+    with np.errstate(invalid="ignore"):
+        px = np.where(np.isfinite(ranges), ranges * np.cos(angles), np.nan)
+        py = np.where(np.isfinite(ranges), ranges * np.sin(angles), np.nan)
+    lo, hi = np.maximum(idx - 1, 0), np.minimum(idx + 1, ranges.size - 1)
+    tx, ty = px[hi] - px[lo], py[hi] - py[lo]
+    near = np.fmax(np.hypot(px[lo] - px[idx], py[lo] - py[idx]),
+                   np.hypot(px[hi] - px[idx], py[hi] - py[idx]))  # fmt: skip
+    length = np.hypot(tx, ty)
+    ok = (near <= _NORMAL_REACH) & (length > 0) & (lo < idx) & (idx < hi)
+    length = np.where(ok, length, 1.0)
+    return np.where(ok, -ty / length, 0.0), np.where(ok, tx / length, 0.0)
 
 
 class RBPF:
@@ -205,7 +229,7 @@ class RBPF:
             return
         loglik = log_likelihoods(
             self.maps, self.origin[0], self.origin[1], cfg.grid.resolution, self.poses,
-            *beams, self._threshold, 1, cfg.likelihood_sigma,
+            *beams[:4], self._threshold, 1, cfg.likelihood_sigma,
             cfg.no_hit_likelihood / cfg.likelihood_sigma,
         )  # fmt: skip
         gain = 1.0 / (cfg.likelihood_temperature * cfg.particles)
@@ -248,7 +272,8 @@ class RBPF:
             idx = idx[np.linspace(0, idx.size - 1, cfg.match_beams).round().astype(np.int64)]
         r = ranges[idx].astype(np.float64)
         ux, uy = np.cos(angles[idx]), np.sin(angles[idx])
-        return r * ux, r * uy, ux, uy
+        nx, ny = _normals(angles, ranges, idx)
+        return r * ux, r * uy, ux, uy, nx, ny
 
     def _grow(self, reach: float) -> None:
         """Grow all maps so that `reach` [m] around every particle fits."""

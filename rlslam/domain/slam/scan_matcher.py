@@ -144,19 +144,26 @@ def refine_poses(
     by: npt.NDArray[np.float64],
     ux: npt.NDArray[np.float64],
     uy: npt.NDArray[np.float64],
+    nx: npt.NDArray[np.float64],
+    ny: npt.NDArray[np.float64],
     threshold: int,
     window: int,
     iterations: int,
 ) -> None:
     """Register the scan of each particle k to its own map maps[k], in place.
 
-    Point-to-cell Gauss–Newton: each beam's end point is pulled towards the centre
-    of its nearest matching cell (see `_nearest_match`); at most `iterations`
-    steps per particle. This is the gmapping step "refine each particle by scan matching on
-    its own map", at the cost of a few observation-model passes.
+    Gauss–Newton on point-to-line distances: each beam's end point is paired with
+    the centre of its nearest matching cell (see `_nearest_match`) and pulled
+    towards it along the scan's surface normal there, (nx, ny) in the robot frame,
+    so that it may slide along the wall: pulls towards cell centres along a wall
+    would quantise the pose to the grid. Beams without a normal ((0, 0)) pull point
+    to point. At most `iterations` steps per particle. This is the gmapping step
+    "refine each particle by scan matching on its own map", at the cost of a few
+    observation-model passes.
     """
     inv = 1.0 / resolution
     n = bx.shape[0]
+    rows_unused = (0.0, 0.0, 0.0, 0.0)
     for k in range(poses.shape[0]):
         pose = poses[k]
         for _ in range(iterations):
@@ -177,13 +184,21 @@ def refine_poses(
                 if d2 < 0:
                     continue
                 matched += 1
-                res = (px + rx - qx, py + ry - qy)
-                jac = ((1.0, 0.0, -ry), (0.0, 1.0, rx))
-                for j in range(2):
+                ex = px + rx - qx
+                ey = py + ry - qy
+                if nx[i] == 0.0 and ny[i] == 0.0:  # no surface normal: point to point
+                    rows = ((1.0, 0.0, -ry, ex), (0.0, 1.0, rx, ey))
+                    count = 2
+                else:  # point to line: slide freely along the wall
+                    mx = c * nx[i] - s * ny[i]
+                    my = s * nx[i] + c * ny[i]
+                    rows = ((mx, my, -mx * ry + my * rx, mx * ex + my * ey), rows_unused)
+                    count = 1
+                for j in range(count):
                     for a in range(3):
-                        grad[a] += jac[j][a] * res[j]
+                        grad[a] += rows[j][a] * rows[j][3]
                         for b in range(3):
-                            hess[a, b] += jac[j][a] * jac[j][b]
+                            hess[a, b] += rows[j][a] * rows[j][b]
             if matched < 3:
                 break
             for a in range(3):
