@@ -213,9 +213,7 @@ def find_frontiers(
     return sorted(out, key=lambda f: f.cost)
 
 
-def follow(
-    costmap: Costmap, path: IntArray, pose: FloatArray, config: FrontierConfig
-) -> Action:
+def follow(costmap: Costmap, path: IntArray, pose: FloatArray, config: FrontierConfig) -> Action:
     """The action that moves the robot along `path` (K >= 1 cells from the robot's cell).
 
     Steers at the farthest path point within `lookahead` [m] (counted along the path)
@@ -343,4 +341,3 @@ class FrontierPlanner:
         for point in self.blacklist:
             out |= np.hypot(*np.moveaxis(centres - point, -1, 0)) <= self.config.blacklist_radius
         return out
-
