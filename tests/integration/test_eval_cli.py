@@ -17,8 +17,8 @@ step_limit = 300
 completeness_threshold = 0.95
 
 [starts.start]
-x = 0.7
-y = 0.7
+x = 0.5
+y = 0.5
 theta = 0.0
 
 [[walls]]
@@ -26,7 +26,7 @@ points = [[0, 0], [4.0, 0], [4.0, 2.0], [0, 2.0], [0, 0]]
 thickness = 0.1
 
 [[walls]]
-points = [[2.0, 0], [2.0, 0.9]]
+points = [[2.0, 0], [2.0, 1.2]]
 thickness = 0.1
 
 [[walls]]
