@@ -19,57 +19,21 @@ actions → the same observations, rewards and infos, step for step.
 from __future__ import annotations
 
 import os
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium
 import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
-from rlslam.adapters.sim import RasterSim, RobotConfig, SimRobot
-from rlslam.adapters.worlds import World, load_world
-from rlslam.domain.explorer import (
-    COLLISION_MODES,
-    ActionConfig,
-    CollisionMode,
-    EpisodeConfig,
-    Explorer,
-)
-from rlslam.domain.grid import GridConfig
-from rlslam.domain.messages import Odometry
+from rlslam.adapters.exploration import SIMS, SLAM_MODES, SimExploration, SimKind, SlamMode
+from rlslam.adapters.sim import RobotConfig, SimRobot
+from rlslam.adapters.worlds import load_world
+from rlslam.domain.explorer import COLLISION_MODES, ActionConfig, CollisionMode, Explorer
 from rlslam.domain.rewards import RewardConfig, make_reward
-from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 from rlslam.domain.state import StateConfig
 
-SlamMode = Literal["rbpf", "ground-truth"]
-SimKind = Literal["raster", "pybullet"]
-SLAM_MODES: tuple[SlamMode, ...] = ("rbpf", "ground-truth")
-SIMS: tuple[SimKind, ...] = ("raster", "pybullet")
-
-
-class TrueOdometry:
-    """An odometry port that reports a simulator's true pose (ground-truth mapping)."""
-
-    def __init__(self, sim: SimRobot) -> None:
-        self.sim = sim
-
-    def read_odometry(self, timeout_s: float = 1.0) -> Odometry:
-        """The true pose after the last command, stamped with the simulated clock."""
-        x, y, theta = self.sim.true_pose.tolist()
-        return Odometry(
-            stamp_ns=self.sim.now_ns(), frame_id=self.sim.config.frame_id, x=x, y=y, theta=theta
-        )
-
-
-def _make_sim(
-    kind: SimKind, world: World, pose: tuple[float, float, float], robot: RobotConfig
-) -> SimRobot:
-    """The simulator; pybullet is imported only when asked for."""
-    if kind == "pybullet":
-        from rlslam.adapters.sim.pybullet_sim import PybulletSim
-
-        return PybulletSim(world, pose, robot)
-    return RasterSim(world, pose, robot)
+__all__ = ["SIMS", "SLAM_MODES", "ExploreEnv", "SimKind", "SlamMode"]
 
 
 def _choose(name: str, value: str, valid: tuple[str, ...]) -> None:
@@ -120,34 +84,27 @@ class ExploreEnv(gymnasium.Env[npt.NDArray[np.float32], np.int64]):
         _choose("simulator", sim, SIMS)
         _choose("collision mode", collision, COLLISION_MODES)
         self.world = load_world(world)
-        self._start = self.world.start(start).as_tuple()
-        self._slam = slam
         robot = robot or RobotConfig()
-        # the sensor's range bounds what a scan can map or match (the defaults suit 12 m
-        # logs; a no-return beam is free space up to range_max, not beyond)
-        self._slam_config = SlamConfig(
-            particles=particles, grid=GridConfig(max_free_range=robot.range_max),
-            match_range=robot.range_max,
-        )  # fmt: skip
-        self.sim = _make_sim(sim, self.world, self._start, robot)
-        episode = EpisodeConfig(
-            known_free_area_m2=self.world.known_free_area_m2(start),
-            step_limit=self.world.step_limit,
-            completeness_threshold=self.world.completeness_threshold,
-            collision=collision,
-        )
-        self.explorer = Explorer(
-            self.sim, make_reward(reward, reward_config), episode, actions,
-            StateConfig(beams=beams, window=window),
-            odometry=TrueOdometry(self.sim) if slam == "ground-truth" else None,
-            collision_source=lambda: self.sim.collided, clock=self.sim,
+        self._exploration = SimExploration(
+            self.world, self.world.start(start), make_reward(reward, reward_config),
+            sim=sim, slam=slam, seed=seed, collision=collision, particles=particles,
+            actions=actions, state=StateConfig(beams=beams, window=window), robot=robot,
         )  # fmt: skip
         low, high = self.explorer.observation_bounds(robot.beams)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Discrete(4)
         self._seed = seed
-        self._slam_rng = np.random.default_rng(seed)
         self._seeded = False
+
+    @property
+    def sim(self) -> SimRobot:
+        """The simulated robot (built once; its pose and noise change with each reset)."""
+        return self._exploration.sim
+
+    @property
+    def explorer(self) -> Explorer:
+        """The active-SLAM step; its `mapper` is the current episode's."""
+        return self._exploration.explorer
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -157,12 +114,9 @@ class ExploreEnv(gymnasium.Env[npt.NDArray[np.float32], np.int64]):
             seed = self._seed
         super().reset(seed=seed)
         if seed is not None:
-            sim_seq, slam_seq = np.random.SeedSequence(seed).spawn(2)
-            self.sim.rng = np.random.default_rng(sim_seq)
-            self._slam_rng = np.random.default_rng(slam_seq)
+            self._exploration.reseed(seed)
             self._seeded = True
-        self.sim.reset(self._start)
-        observation = self.explorer.reset(self._mapper())
+        observation = self._exploration.reset()
         return observation, self._info(self.explorer.mapper.pose, self.explorer.completeness)
 
     def step(
@@ -175,14 +129,7 @@ class ExploreEnv(gymnasium.Env[npt.NDArray[np.float32], np.int64]):
 
     def close(self) -> None:
         """Release the simulator (a PyBullet connection)."""
-        close = getattr(self.sim, "close", None)
-        if close is not None:
-            close()
-
-    def _mapper(self) -> Mapper:
-        if self._slam == "ground-truth":
-            return GroundTruthMapper(self._slam_config)
-        return RBPF(self._slam_config, self._slam_rng)
+        self._exploration.close()
 
     def _info(self, pose_estimate: npt.NDArray[np.float64], completeness: float) -> dict[str, Any]:
         return {

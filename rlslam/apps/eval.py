@@ -31,16 +31,13 @@ import msgspec
 import numpy as np
 import numpy.typing as npt
 
-from rlslam.adapters.gym import SIMS, SLAM_MODES, SimKind, SlamMode, TrueOdometry
+from rlslam.adapters.exploration import SIMS, SLAM_MODES, SimExploration, SimKind, SlamMode
 from rlslam.adapters.plots import save_map_png
-from rlslam.adapters.sim import RasterSim, RobotConfig, SimRobot
 from rlslam.adapters.worlds import StartPose, World, WorldError, load_world, parse_pose
-from rlslam.domain.explorer import EpisodeConfig, Explorer
 from rlslam.domain.frontier import FrontierPlanner
-from rlslam.domain.grid import GridConfig, OccupancyGrid
+from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.planning import Planner, RandomPlanner
 from rlslam.domain.rewards import make_reward
-from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 
 PROG = "rlslam-eval"
 BUILTIN_PLANNERS = ("frontier", "random")
@@ -168,39 +165,16 @@ def make_planner(spec: str, rng: np.random.Generator) -> Planner:
 # -- one episode ----------------------------------------------------------------------
 
 
-def _make_sim(kind: SimKind, world: World, pose: StartPose, seed: np.random.SeedSequence,
-              robot: RobotConfig) -> SimRobot:
-    rng_seed = int(seed.generate_state(1)[0])
-    if kind == "pybullet":
-        from rlslam.adapters.sim.pybullet_sim import PybulletSim
-
-        return PybulletSim(world, pose.as_tuple(), robot, seed=rng_seed)
-    return RasterSim(world, pose.as_tuple(), robot, seed=rng_seed)
-
-
 def run_episode(world: World, start: StartPose, planner: Planner, config: EvalConfig,
                 seed: int) -> tuple[EpisodeReport, Trace]:
     """Explore `world` from `start` with `planner` until complete, stopped or out of steps."""
-    sim_seed, slam_seed = np.random.SeedSequence(seed).spawn(2)
-    robot = RobotConfig()
-    sim = _make_sim(config.sim, world, start, sim_seed, robot)
-    # a no-return beam shows free space up to the LiDAR's range, not beyond
-    slam_config = SlamConfig(grid=GridConfig(max_free_range=robot.range_max))
-    mapper: Mapper = (GroundTruthMapper(slam_config) if config.slam == "ground-truth"
-                      else RBPF(slam_config, np.random.default_rng(slam_seed)))
-    episode = EpisodeConfig(
-        known_free_area_m2=world.known_free_area_m2(start),
-        step_limit=config.max_steps or world.step_limit,
-        completeness_threshold=world.completeness_threshold,
-    )
-    explorer = Explorer(
-        sim, make_reward("completeness"), episode,
-        odometry=TrueOdometry(sim) if config.slam == "ground-truth" else None,
-        collision_source=lambda: sim.collided, clock=sim,
-    )  # fmt: skip
+    exploration = SimExploration(world, start, make_reward("completeness"), sim=config.sim,
+                                 slam=config.slam, seed=seed, step_limit=config.max_steps)
+    sim, explorer = exploration.sim, exploration.explorer
     began = time.perf_counter()
     planner.reset()
-    observation = explorer.reset(mapper)
+    observation = exploration.reset()
+    mapper = exploration.mapper
     pose = mapper.pose
     true_poses, estimated = [sim.true_pose], [pose]
     end: EndReason = "completed" if explorer.completeness >= world.completeness_threshold \
@@ -228,9 +202,7 @@ def run_episode(world: World, start: StartPose, planner: Planner, config: EvalCo
         end=end,
         seed=seed,
     )
-    close = getattr(sim, "close", None)
-    if close is not None:
-        close()
+    exploration.close()
     return report, Trace(mapper.grid.copy(), np.asarray(true_poses), np.asarray(estimated), start)
 
 

@@ -137,6 +137,18 @@ def test_same_seed_gives_identical_scans_and_odometry() -> None:
     assert run_episode(5) != run_episode(6)
 
 
+def test_reseed_restarts_the_noise_like_a_sim_built_with_that_seed() -> None:
+    used = RasterSim(box_room(), (2.0, 1.5, 0.0), seed=1)
+    used.read_scan()  # draws range noise
+    used.reseed(5)
+    used.reset((2.0, 1.5, 0.0))
+    fresh = RasterSim(box_room(), (2.0, 1.5, 0.0), seed=5)
+    for sim in (used, fresh):
+        sim.send(command(0.1, math.pi / 8, seq=0))
+    assert used.read_scan().ranges == fresh.read_scan().ranges
+    assert used.read_odometry() == fresh.read_odometry()
+
+
 def test_stale_and_out_of_order_commands_are_dropped() -> None:
     sim = RasterSim(box_room(), (2.0, 1.5, 0.0))
     sim.send(command(0.1, seq=3))

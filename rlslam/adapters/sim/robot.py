@@ -199,7 +199,7 @@ class SimRobot:
 
     def __init__(self, config: RobotConfig, seed: int | None) -> None:
         self.config = config
-        self.rng = np.random.default_rng(seed)
+        self.reseed(seed)
         self._noise = motion.MotionNoise(*config.odometry_noise)
         self._angle_min, self._angle_inc, angles = config.beam_angles()
         self.beam_cos = np.cos(angles)
@@ -247,6 +247,14 @@ class SimRobot:
     def clearance(self) -> float:
         """Distance [m] from the robot centre to the nearest wall (capped, see `_clearances`)."""
         return self._gap
+
+    def reseed(self, seed: int | None) -> None:
+        """Restart all noise (odometry and range) from `seed`, as if constructed with it.
+
+        Separate from `reset` so that episodes can go on with the current noise stream,
+        and so that a caller reseeds without rebuilding the world (a PyBullet scene).
+        """
+        self._rng = np.random.default_rng(seed)
 
     def reset(self, pose: npt.ArrayLike) -> None:
         """Put the robot at `pose` (x [m], y [m], theta [rad]); odometry restarts there."""
@@ -298,7 +306,7 @@ class SimRobot:
         """
         if not any(self._noise):
             return p1.copy()
-        unit = self.rng.standard_normal(3)
+        unit = self._rng.standard_normal(3)
         return noisy_odometry_step(p0, p1, self._odom, self._noise, unit)
 
     def read_scan(self, timeout_s: float = 1.0) -> LaserScan:
@@ -309,7 +317,7 @@ class SimRobot:
             true = self._cast(x, y, theta)
             # float32 draws into a kept buffer: the ranges are float32 anyway, and this is
             # about half the time of float64 draws into a new array
-            unit = self.rng.standard_normal(dtype=np.float32, out=self._unit_noise)
+            unit = self._rng.standard_normal(dtype=np.float32, out=self._unit_noise)
             ranges = _finish_ranges(true, unit, cfg.range_noise, cfg.range_min, cfg.range_max)
             self._scan = LaserScan.from_ranges(
                 ranges, angle_min=self._angle_min, angle_increment=self._angle_inc,

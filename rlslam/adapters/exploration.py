@@ -1,0 +1,147 @@
+"""A simulated active-SLAM episode: robot, SLAM mapper and explorer built from a World.
+
+`SimExploration` is the one place that wires a simulator, a mapper and an `Explorer`
+together, so that the Gymnasium environment (`rlslam.adapters.gym`) and the
+evaluation tool (`rlslam.apps.eval`) drive the same robot, with the same SLAM
+settings and the same seeding, and differ only in who chooses the actions.
+
+Seeding: `SeedSequence(seed).spawn(2)` gives the simulator's noise and the SLAM
+filter's generator; the simulator takes an int seed, drawn from its child sequence.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from rlslam.adapters.sim import RasterSim, RobotConfig, SimRobot
+from rlslam.adapters.worlds import StartPose, World
+from rlslam.domain.explorer import ActionConfig, CollisionMode, EpisodeConfig, Explorer
+from rlslam.domain.grid import GridConfig
+from rlslam.domain.messages import Odometry
+from rlslam.domain.rewards import Reward
+from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
+from rlslam.domain.state import StateConfig
+
+SlamMode = Literal["rbpf", "ground-truth"]
+SimKind = Literal["raster", "pybullet"]
+SLAM_MODES: tuple[SlamMode, ...] = ("rbpf", "ground-truth")
+SIMS: tuple[SimKind, ...] = ("raster", "pybullet")
+
+
+class TrueOdometry:
+    """An odometry port that reports a simulator's true pose (ground-truth mapping)."""
+
+    def __init__(self, sim: SimRobot) -> None:
+        self.sim = sim
+
+    def read_odometry(self, timeout_s: float = 1.0) -> Odometry:
+        """The true pose after the last command, stamped with the simulated clock."""
+        x, y, theta = self.sim.true_pose.tolist()
+        return Odometry(
+            stamp_ns=self.sim.now_ns(), frame_id=self.sim.config.frame_id, x=x, y=y, theta=theta
+        )
+
+
+def make_sim(kind: SimKind, world: World, pose: StartPose, robot: RobotConfig) -> SimRobot:
+    """The simulator, at `pose`; pybullet is imported only when asked for."""
+    if kind == "pybullet":
+        from rlslam.adapters.sim.pybullet_sim import PybulletSim
+
+        return PybulletSim(world, pose.as_tuple(), robot)
+    return RasterSim(world, pose.as_tuple(), robot)
+
+
+class SimExploration:
+    """A simulated robot in `world`, its SLAM mapper and the explorer that steps them.
+
+    The simulator and the explorer are built once (a PyBullet scene is slow to build);
+    each `reset` puts the robot back at `start` and starts a fresh mapper.
+
+    Args:
+        world: the world to explore.
+        start: the robot's start pose.
+        reward: the explorer's reward.
+        sim: "raster" or "pybullet".
+        slam: "rbpf" (particle filter on noisy odometry) or "ground-truth" (mapping
+            with the true pose).
+        seed: seeds the simulator and the filter (see the module docstring).
+        step_limit: steps per episode; None for the world's.
+        collision: "no-reset" (penalty, go on) or "reset" (penalty, terminate).
+        particles: RBPF particles.
+        actions: what the actions command.
+        state: how the observation is built.
+        robot: the simulated robot model.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        start: StartPose,
+        reward: Reward,
+        *,
+        sim: SimKind = "raster",
+        slam: SlamMode = "rbpf",
+        seed: int = 0,
+        step_limit: int | None = None,
+        collision: CollisionMode = "no-reset",
+        particles: int = 50,
+        actions: ActionConfig | None = None,
+        state: StateConfig | None = None,
+        robot: RobotConfig | None = None,
+    ) -> None:
+        robot = robot or RobotConfig()
+        self.world = world
+        self.start = start
+        self.slam: SlamMode = slam
+        # the sensor's range bounds what a scan can map or match (the defaults suit 12 m
+        # logs; a no-return beam is free space up to range_max, not beyond)
+        self.slam_config = SlamConfig(
+            particles=particles, grid=GridConfig(max_free_range=robot.range_max),
+            match_range=robot.range_max,
+        )  # fmt: skip
+        self.sim = make_sim(sim, world, start, robot)
+        episode = EpisodeConfig(
+            known_free_area_m2=world.known_free_area_m2(start),
+            step_limit=step_limit or world.step_limit,
+            completeness_threshold=world.completeness_threshold,
+            collision=collision,
+        )
+        self.explorer = Explorer(
+            self.sim, reward, episode, actions, state,
+            odometry=TrueOdometry(self.sim) if slam == "ground-truth" else None,
+            collision_source=lambda: self.sim.collided, clock=self.sim,
+        )  # fmt: skip
+        self.reseed(seed)
+
+    def reseed(self, seed: int) -> None:
+        """Restart the simulator's noise and the filter's generator from `seed`."""
+        sim_seq, slam_seq = np.random.SeedSequence(seed).spawn(2)
+        self.sim.reseed(int(sim_seq.generate_state(1)[0]))
+        self._slam_rng = np.random.default_rng(slam_seq)
+
+    def reset(self) -> npt.NDArray[np.float32]:
+        """Put the robot at its start with a fresh mapper; returns the first observation.
+
+        The generators go on where they are, so episodes after one `reseed` differ.
+        """
+        self.sim.reset(self.start.as_tuple())
+        return self.explorer.reset(self._mapper())
+
+    @property
+    def mapper(self) -> Mapper:
+        """The current episode's mapper."""
+        return self.explorer.mapper
+
+    def close(self) -> None:
+        """Release the simulator (a PyBullet connection)."""
+        close = getattr(self.sim, "close", None)
+        if close is not None:
+            close()
+
+    def _mapper(self) -> Mapper:
+        if self.slam == "ground-truth":
+            return GroundTruthMapper(self.slam_config)
+        return RBPF(self.slam_config, self._slam_rng)
