@@ -33,7 +33,7 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     [m], -4..4 for theta [rad]."""
     match_iterations: int = 10
     """Gauss–Newton steps of the field match."""
-    refine_iterations: int = 4
+    refine_iterations: int = 2
     """At most this many Gauss–Newton steps that register the scan to each particle's own map."""
     refine_window: int = 2
     """... pairing each end point with a matching cell at most this many cells away."""

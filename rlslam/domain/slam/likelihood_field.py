@@ -83,6 +83,9 @@ def distance_field(
     return field
 
 
+_LOSS_BINS = 32  # table entries per cell of distance, see `_cost`
+
+
 @nb.njit(cache=True, nogil=True, inline="always")
 def _lookup(field: npt.NDArray[np.float32], u: float, v: float) -> tuple[float, float, float]:
     """(distance, d/du, d/dv) bilinear at (u, v) [cells, cell centres at integers].
@@ -116,9 +119,13 @@ def _cost(
     bx: npt.NDArray[np.float64],
     by: npt.NDArray[np.float64],
     cap: float,
-    kernel2: float,
+    loss: npt.NDArray[np.float64],
 ) -> float:
-    """Sum over beams of the Cauchy loss log(1 + d²/kernel2) (d [cells])."""
+    """Sum over beams of the Cauchy loss log(1 + d²/kernel²), d [cells].
+
+    loss[round(d · _LOSS_BINS)] holds it: a table lookup instead of a logarithm
+    per beam and pose.
+    """
     c = math.cos(pose[2])
     s = math.sin(pose[2])
     px = (pose[0] - fx) * inv
@@ -130,7 +137,7 @@ def _cost(
         )
         if d < 0:
             d = cap
-        total += math.log1p(d * d / kernel2)
+        total += loss[int(d * _LOSS_BINS + 0.5)]
     return total
 
 
@@ -183,6 +190,7 @@ def match_field(
     inv = 1.0 / resolution
     cap = float(field.max())
     k2 = (kernel * inv) ** 2
+    loss = np.log1p((np.arange(int(cap * _LOSS_BINS) + 2) / _LOSS_BINS) ** 2 / k2)
     prior_w = np.empty(3)
     for j in range(3):
         prior_w[j] = 1.0 / max(prior_sd[j], 1e-9) ** 2
@@ -195,7 +203,7 @@ def match_field(
                 trial[0] = guess[0] + ix * search[0]
                 trial[1] = guess[1] + iy * search[1]
                 trial[2] = guess[2] + it * search[2]
-                cost = _cost(field, field_x, field_y, inv, trial, bx, by, cap, k2)
+                cost = _cost(field, field_x, field_y, inv, trial, bx, by, cap, loss)
                 dx = trial - guess
                 cost += dx[0] ** 2 * prior_w[0] + dx[1] ** 2 * prior_w[1] + dx[2] ** 2 * prior_w[2]
                 if cost < best_cost:
