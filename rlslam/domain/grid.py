@@ -107,12 +107,14 @@ def _trace(
     step_y = ((ey - cy) << 16) // n if n else 0
     fx = (cx << 16) + 32768
     fy = (cy << 16) + 32768
+    # a line between two cells of the map stays in it: then no cell needs a check
+    inside = 0 <= cx < w and 0 <= ex < w and 0 <= cy < h and 0 <= ey < h
     for _ in range(n + 1 if include_end else n):
         x = fx >> 16
         y = fy >> 16
         fx += step_x
         fy += step_y
-        if 0 <= x < w and 0 <= y < h:
+        if inside or (0 <= x < w and 0 <= y < h):
             old = cells[y, x]
             new = max(old + miss, -clamp)
             if counts is not None and new != old:  # clamped cells stay, most often
