@@ -42,7 +42,7 @@ from rlslam.domain.slam.resampling import (
     effective_sample_size,
     systematic_resample,
 )
-from rlslam.domain.slam.scan_matcher import log_likelihoods, refine_poses
+from rlslam.domain.slam.scan_matcher import log_likelihoods, matching_beams, refine_poses
 
 _Beams = tuple[
     npt.NDArray[np.float64],
@@ -52,28 +52,7 @@ _Beams = tuple[
     npt.NDArray[np.float64],
     npt.NDArray[np.float64],
 ]
-_NORMAL_REACH = 0.5  # [m] neighbours farther from a beam's end point give it no normal
-
-
-def _normals(
-    angles: npt.NDArray[np.float64], ranges: npt.NDArray[np.float32], idx: npt.NDArray[np.int64]
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """Unit surface normals (robot frame) at the end points of beams idx, or (0, 0).
-
-    From the end points of the two neighbouring beams, when both returned within
-    `_NORMAL_REACH` of it; the normal's sign does not matter.
-    """
-    with np.errstate(invalid="ignore"):
-        px = np.where(np.isfinite(ranges), ranges * np.cos(angles), np.nan)
-        py = np.where(np.isfinite(ranges), ranges * np.sin(angles), np.nan)
-    lo, hi = np.maximum(idx - 1, 0), np.minimum(idx + 1, ranges.size - 1)
-    tx, ty = px[hi] - px[lo], py[hi] - py[lo]
-    near = np.fmax(np.hypot(px[lo] - px[idx], py[lo] - py[idx]),
-                   np.hypot(px[hi] - px[idx], py[hi] - py[idx]))  # fmt: skip
-    length = np.hypot(tx, ty)
-    ok = (near <= _NORMAL_REACH) & (length > 0) & (lo < idx) & (idx < hi)
-    length = np.where(ok, length, 1.0)
-    return np.where(ok, -ty / length, 0.0), np.where(ok, tx / length, 0.0)
+_NORMAL_REACH = 0.5  # [m] see `matching_beams`
 
 
 class RBPF:
@@ -263,17 +242,10 @@ class RBPF:
     def _matching_beams(
         self, angles: npt.NDArray[np.float64], ranges: npt.NDArray[np.float32]
     ) -> _Beams | None:
-        """End points (bx, by) [m] and directions (ux, uy) of the beams used to match."""
+        """The beams used to match (see `matching_beams`), or None if no beam returned."""
         cfg = self.config
-        idx = np.flatnonzero(np.isfinite(ranges) & (ranges <= cfg.match_range))
-        if idx.size == 0:
-            return None
-        if idx.size > cfg.match_beams:
-            idx = idx[np.linspace(0, idx.size - 1, cfg.match_beams).round().astype(np.int64)]
-        r = ranges[idx].astype(np.float64)
-        ux, uy = np.cos(angles[idx]), np.sin(angles[idx])
-        nx, ny = _normals(angles, ranges, idx)
-        return r * ux, r * uy, ux, uy, nx, ny
+        beams = matching_beams(angles, ranges, cfg.match_range, cfg.match_beams, _NORMAL_REACH)
+        return None if beams[0].size == 0 else beams
 
     def _grow(self, reach: float) -> None:
         """Grow all maps so that `reach` [m] around every particle fits."""

@@ -209,3 +209,53 @@ def refine_poses(
             pose[2] += delta[2]
             if abs(delta[0]) + abs(delta[1]) < 0.02 and abs(delta[2]) < 1e-4:
                 break  # converged: under a millimetre and a hundredth of a degree
+
+
+@nb.njit(cache=True, nogil=True)
+def matching_beams(
+    angles: npt.NDArray[np.float64],
+    ranges: npt.NDArray[np.float32],
+    max_range: float,
+    max_beams: int,
+    normal_reach: float,
+) -> tuple[
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+]:
+    """(bx, by, ux, uy, nx, ny) of the beams that take part in matching and weighting.
+
+    Beams that returned within `max_range` [m], at most `max_beams` of them evenly
+    spaced; their end points (bx, by) [m] and unit directions (ux, uy) in the robot
+    frame, and the unit surface normals (nx, ny) there, from the end points of the
+    two neighbouring beams when both returned within `normal_reach` [m] of it, else
+    (0, 0). The normal's sign does not matter.
+    """
+    n = ranges.shape[0]
+    px = np.full(n, np.nan)
+    py = np.full(n, np.nan)
+    for i in range(n):
+        if math.isfinite(ranges[i]):
+            px[i] = ranges[i] * math.cos(angles[i])
+            py[i] = ranges[i] * math.sin(angles[i])
+    idx = np.flatnonzero(np.isfinite(px) & (ranges <= max_range))
+    if idx.size > max_beams:
+        idx = idx[np.round(np.linspace(0, idx.size - 1, max_beams)).astype(np.int64)]
+    m = idx.size
+    ux, uy = np.cos(angles[idx]), np.sin(angles[idx])
+    nx, ny = np.zeros(m), np.zeros(m)
+    for j in range(m):
+        i = idx[j]
+        if i == 0 or i == n - 1:
+            continue
+        tx, ty = px[i + 1] - px[i - 1], py[i + 1] - py[i - 1]
+        near = max(math.hypot(px[i - 1] - px[i], py[i - 1] - py[i]),
+                   math.hypot(px[i + 1] - px[i], py[i + 1] - py[i]))  # fmt: skip
+        length = math.hypot(tx, ty)
+        if near <= normal_reach and length > 0:  # False for a neighbour without return
+            nx[j], ny[j] = -ty / length, tx / length
+    r = ranges[idx].astype(np.float64)
+    return r * ux, r * uy, ux, uy, nx, ny
