@@ -4,7 +4,11 @@ Speed: ms per scan of the RBPF with 10, 30 and 50 particles and of ground-truth
 mapping, timed in the same run (one core: NUMBA_NUM_THREADS=1 is set before numba
 loads). Accuracy: ATE, RPE and dead-reckoning ATE per particle count and seed, with
 odometry derived from the reference poses with the default noise (0.05 for all four
-parameters), seeded as `rlslam-slam --seed` does. Prints a table and writes
+parameters), seeded as `rlslam-slam --seed` does. Other CARMEN logs differ in beam
+count, no-return reading and timestamps: the log is also rewritten as two other
+scanners would have written it (361 beams with no-return 50.0 m, 360 beams with
+32.76 m, timestamps all zero; each beam the original's nearest), read back as a
+user would, and run with the largest particle count. Prints a table and writes
 benchmarks/results/slam.json.
 
     python benchmarks/slam.py [--log PATH] [--particles 10 30 50] [--seeds 0 1] [--scans K]
@@ -19,6 +23,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import argparse
 import json
 import platform
+import tempfile
 import time
 from pathlib import Path
 
@@ -26,10 +31,13 @@ import numpy as np
 
 from rlslam.adapters.carmen import (
     CarmenLog,
+    beam_angles,
     noisy_odometry,
     odometry_messages,
     read_carmen,
+    write_carmen,
 )
+from rlslam.domain.messages import LaserScan
 from rlslam.domain.metrics import ate_rmse, rpe
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 
@@ -38,6 +46,25 @@ INTEL = (
 )
 RESULTS = Path(__file__).parent / "results" / "slam.json"
 ODOM_NOISE = (0.05, 0.05, 0.05, 0.05)
+VARIANTS = ((361, 50.0), (360, 32.76))  # beams, no-return reading [m]
+
+
+def other_layout(log: CarmenLog, beams: int, no_return: float, path: Path) -> CarmenLog:
+    """`log` as a scanner with `beams` beams and another no-return reading would have
+    written it, with zero timestamps; read back from `path` as a user would."""
+    angle_min, increment = beam_angles(beams)
+    targets = angle_min + increment * np.arange(beams)
+    scans = []
+    for scan in log.scans:
+        source = (targets - scan.angle_min) / scan.angle_increment
+        nearest = np.clip(np.rint(source).astype(np.int64), 0, len(scan.ranges_array()) - 1)
+        scans.append(LaserScan.from_ranges(
+            scan.ranges_array()[nearest], angle_min=angle_min, angle_increment=increment,
+            range_min=scan.range_min, range_max=scan.range_max, stamp_ns=0,
+            frame_id=scan.frame_id,
+        ))  # fmt: skip
+    write_carmen(path, scans, log.reference_poses, no_return=no_return)
+    return read_carmen(path)
 
 
 def run_mapper(log: CarmenLog, particles: int, seed: int) -> dict[str, float | int]:
@@ -96,6 +123,17 @@ def main() -> None:
               f"{row['rpe_trans_m']:7.3f} {row['rpe_rot_deg']:7.2f} "
               f"{row['dead_reckoning_ate_rmse_m']:8.3f} {row['ms_per_scan']:7.2f} "
               f"{row['speed_ratio_to_ground_truth']:6.1f}")  # fmt: skip
+    variants = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for beams, no_return in VARIANTS:
+            other = other_layout(log, beams, no_return, Path(tmp) / f"{beams}.log")
+            runs = [run_mapper(other, max(args.particles), seed) for seed in args.seeds]
+            variants.append({"beams": beams, "no_return_m": other.no_return, "runs": runs})
+            for run in runs:
+                print(f"{beams} beams, no return {other.no_return} m, zero timestamps: "
+                      f"N {run['particles']} seed {run['seed']} ATE {run['ate_rmse_m']:.3f} m, "
+                      f"DR {run['dead_reckoning_ate_rmse_m']:.3f} m, "
+                      f"{run['ms_per_scan']:.2f} ms/scan")  # fmt: skip
     result = {
         "log": str(args.log),
         "scans": len(log.scans),
@@ -104,6 +142,7 @@ def main() -> None:
         "numba_threads": os.environ["NUMBA_NUM_THREADS"],
         "ground_truth_ms_per_scan": gt_ms,
         "runs": rows[1:],
+        "other_layouts": variants,
     }
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(result, indent=2) + "\n")

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from rlslam.adapters.files import write_atomic
 from rlslam.domain.messages import LaserScan, MessageError, Odometry
 from rlslam.domain.motion import MotionNoise, decompose, sample_step, wrap_angle
 
@@ -143,6 +144,38 @@ def detect_no_return(readings: npt.NDArray[np.floating]) -> float:
     if spike or top >= _NO_RETURN_GAP * runner_up:
         return top
     return math.inf
+
+
+def write_carmen(
+    path: str | os.PathLike[str],
+    scans: Sequence[LaserScan],
+    poses: npt.ArrayLike,
+    *,
+    no_return: float,
+    host: str = "rlslam",
+) -> None:
+    """Write scans with their poses (K, 3) as the FLASER lines of a CARMEN log.
+
+    The reverse of `read_carmen`, as a scanner's driver would write it: beams with
+    no return (+inf) get the reading `no_return` [m], too-close beams (-inf) 0, the
+    pose is both the laser and the odometry pose, and the timestamps are the scans'
+    stamps in seconds. A name ending in `.gz` is gzipped; the file appears whole or
+    not at all.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.shape != (len(scans), 3):
+        raise ValueError(f"poses must have shape ({len(scans)}, 3), got {poses.shape}")
+    lines = []
+    for scan, (x, y, theta) in zip(scans, poses, strict=True):
+        r = scan.ranges_array()
+        readings = np.where(np.isposinf(r), no_return, np.where(np.isneginf(r), 0.0, r))
+        stamp = f"{scan.stamp_ns / 1e9:.6f}"
+        pose = f"{x:.6f} {y:.6f} {theta:.6f}"
+        ranges = " ".join(f"{v:.3f}" for v in readings)
+        lines.append(f"FLASER {r.size} {ranges} {pose} {pose} {stamp} {host} {stamp}\n")
+    data = "".join(lines).encode()
+    target = Path(path)
+    write_atomic(target, gzip.compress(data, mtime=0) if target.name.endswith(".gz") else data)
 
 
 def beam_angles(n: int) -> tuple[float, float]:

@@ -14,10 +14,12 @@ from rlslam.adapters.carmen import (
     noisy_odometry,
     odometry_messages,
     read_carmen,
+    write_carmen,
 )
 from rlslam.domain.metrics import ate_rmse
 from rlslam.domain.motion import MotionNoise, decompose, step_sd, wrap_angle
 
+INTEL_200 = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"
 HEADER = (
     "# message formats defined: PARAM SYNC ODOM FLASER RLASER TRUEPOS\n"
     "PARAM robot_frontlaser_offset 0.0 nohost 0\n"
@@ -282,3 +284,18 @@ def test_odometry_messages_follow_the_scans(tmp_path: Path) -> None:
     np.testing.assert_allclose([m.pose() for m in msgs], log.reference_poses)
     with pytest.raises(ValueError, match="one pose per scan"):
         odometry_messages(log.reference_poses[:-1], log.scans)
+
+
+def test_a_written_log_reads_back_as_the_same_scans(tmp_path: Path) -> None:
+    log = read_carmen(INTEL_200)
+    scans, poses = log.scans[:20], log.reference_poses[:20]
+    for name in ("copy.log", "copy.log.gz"):
+        write_carmen(tmp_path / name, scans, poses, no_return=81.83)
+        back = read_carmen(tmp_path / name)
+        assert back.no_return == 81.83
+        np.testing.assert_allclose(back.reference_poses, poses, atol=1e-6)
+        for a, b in zip(back.scans, scans, strict=True):
+            np.testing.assert_allclose(a.ranges_array(), b.ranges_array(), atol=6e-4)
+            assert a.angle_increment == b.angle_increment and a.stamp_ns == b.stamp_ns
+    with pytest.raises(ValueError, match="poses must have shape"):
+        write_carmen(tmp_path / "bad.log", scans, poses[:3], no_return=81.83)
