@@ -7,9 +7,9 @@ grey; the grid's row index is y and its column index x, so the picture has y up.
 
 from __future__ import annotations
 
+import io
 import math
 import os
-import secrets
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -17,6 +17,8 @@ import numpy as np
 import numpy.typing as npt
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from rlslam.adapters.files import write_atomic
 
 _DPI = 100
 _INCHES = (4.0, 16.0)  # smallest and largest side of the figure [in]
@@ -60,16 +62,10 @@ def save_map_png(
     if not resolution > 0:
         raise ValueError(f"resolution must be > 0 [m], got {resolution}")
     fig = _figure(grid, resolution, origin, trajectories or {}, starts or [], title)
+    png = io.BytesIO()
+    FigureCanvasAgg(fig).print_png(png)
     target = Path(path)
-    # a fresh name next to the target, opened exclusively, so the mode follows the umask
-    tmp = target.with_name(f".{target.name}.{secrets.token_hex(4)}.tmp")
-    try:
-        with open(tmp, "xb") as f:
-            FigureCanvasAgg(fig).print_png(f)
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    write_atomic(target, png.getvalue())
     return target
 
 

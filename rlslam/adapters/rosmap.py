@@ -12,13 +12,14 @@ is occupied, p < free_thresh free, anything else unknown, as in map_server.
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
+
+from rlslam.adapters.files import write_atomic
 
 _KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode")
 _REQUIRED = ("image", "resolution", "origin")
@@ -197,17 +198,6 @@ def load_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
     )
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_ros_map_array(
     prefix: str | os.PathLike[str],
     trinary: npt.ArrayLike,
@@ -235,7 +225,7 @@ def save_ros_map_array(
     base = Path(prefix)
     pgm, yaml = base.with_name(base.name + ".pgm"), base.with_name(base.name + ".yaml")
     h, w = grid.shape[0], grid.shape[1]
-    _write_atomic(pgm, f"P5\n{w} {h}\n255\n".encode() + pixels.tobytes())
+    write_atomic(pgm, f"P5\n{w} {h}\n255\n".encode() + pixels.tobytes())
     text = (
         f"image: {pgm.name}\n"
         f"resolution: {float(resolution)!r}\n"
@@ -245,7 +235,7 @@ def save_ros_map_array(
         "free_thresh: 0.196\n"
         "mode: trinary\n"
     )
-    _write_atomic(yaml, text.encode())
+    write_atomic(yaml, text.encode())
     return pgm, yaml
 
 

@@ -18,8 +18,6 @@ to do (no reachable frontier), or at the step limit. Per episode: `path_length_m
 from __future__ import annotations
 
 import argparse
-import os
-import secrets
 import sys
 import time
 from collections.abc import Sequence
@@ -32,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rlslam.adapters.exploration import SIMS, SLAM_MODES, SimExploration, SimKind, SlamMode
+from rlslam.adapters.files import write_atomic
 from rlslam.adapters.plots import save_map_png
 from rlslam.adapters.worlds import StartPose, World, WorldError, load_world, parse_pose
 from rlslam.domain.frontier import FrontierPlanner
@@ -243,16 +242,6 @@ def evaluate(config: EvalConfig) -> tuple[list[EpisodeReport], Trace]:
 # -- output ---------------------------------------------------------------------------
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def _plot(path: Path, trace: Trace, title: str, margin_m: float = 1.0) -> None:
     """Draw the known part of the final map (plus `margin_m` [m]) and both trajectories."""
     grid = trace.grid
@@ -366,7 +355,7 @@ def _run(args: argparse.Namespace) -> int:
     if config.json is not None:
         doc = {"planner": config.planner, "world": config.world, "start": config.start,
                "slam": config.slam, "sim": config.sim, "episodes": reports, "summary": summary}
-        _write_atomic(config.json, msgspec.json.format(msgspec.json.encode(doc)))
+        write_atomic(config.json, msgspec.json.format(msgspec.json.encode(doc)))
     if config.plot is not None:
         _plot(config.plot, trace, f"{config.planner} on {config.world}")
     return 0
@@ -390,14 +379,14 @@ def _table(args: argparse.Namespace) -> int:
     text = table1_markdown(ours, args.slam, args.sim)
     print(text, end="")
     if args.out is not None:
-        _write_atomic(args.out, text.encode())
+        write_atomic(args.out, text.encode())
     if args.json is not None:
         doc = {"slam": args.slam, "sim": args.sim, "seed": args.seed,
                "cases": [{"title": t, "world": w, "start": s} for t, w, s in TABLE_CASES],
                "planners": {name: [{"episodes": r, "summary": summarise(r)} for r in rows]
                             for name, rows in ours.items()},
                "paper": PAPER_TABLE1}
-        _write_atomic(args.json, msgspec.json.format(msgspec.json.encode(doc)))
+        write_atomic(args.json, msgspec.json.format(msgspec.json.encode(doc)))
     return 0
 
 

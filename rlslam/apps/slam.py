@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import secrets
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -30,6 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from rlslam.adapters.carmen import CarmenFormatError, noisy_odometry, odometry_messages, read_carmen
+from rlslam.adapters.files import write_atomic
 from rlslam.adapters.plots import save_map_png
 from rlslam.adapters.rosmap import RosMapError, save_ros_map
 from rlslam.domain.messages import LaserScan, MessageError, Odometry
@@ -267,19 +266,7 @@ def _write_outputs(
     if config.ros_map is not None:
         save_ros_map(config.ros_map, grid)
     if config.report is not None:
-        _write_atomic(config.report, msgspec.json.format(msgspec.json.encode(report)) + b"\n")
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    """Write to a new file next to `path` (mode per umask), then rename it."""
-    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
-    try:
-        with open(tmp, "xb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        write_atomic(config.report, msgspec.json.format(msgspec.json.encode(report)) + b"\n")
 
 
 def _summary(report: Report) -> str:

@@ -11,14 +11,14 @@ Errors print one line `rlslam-worlds: error: ...` on stderr and exit with status
 from __future__ import annotations
 
 import argparse
+import io
 import math
-import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
+from rlslam.adapters.files import write_atomic
 from rlslam.adapters.worlds import World, WorldError, load_world, world_to_toml
 
 PROG = "rlslam-worlds"
@@ -61,7 +61,7 @@ def generate(seed: int, count: int, out: Path) -> list[Path]:
     for index in range(count):
         world = generate_apartment(seed, index)
         path = out / f"{world.name}.toml"
-        _write_atomic(path, world_to_toml(world).encode())
+        write_atomic(path, world_to_toml(world).encode())
         load_world(path)
         paths.append(path)
     return paths
@@ -94,14 +94,12 @@ def show(world: World, out: Path, resolution: float) -> None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".png")
-    os.close(fd)
+    png = io.BytesIO()
     try:
-        fig.savefig(tmp, dpi=100)
-        os.replace(tmp, out)
+        fig.savefig(png, format="png", dpi=100)
     finally:
         plt.close(fig)
-        Path(tmp).unlink(missing_ok=True)
+    write_atomic(out, png.getvalue())
 
 
 def export(world: World, prefix: Path, resolution: float) -> tuple[Path, Path]:
@@ -111,13 +109,6 @@ def export(world: World, prefix: Path, resolution: float) -> tuple[Path, Path]:
     raster = world.raster(resolution)
     trinary = raster.trinary([(p.x, p.y) for p in world.starts.values()])
     return save_ros_map_array(prefix, trinary, resolution, raster.origin)
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
 
 
 def _folder_of(path: Path) -> Path:
