@@ -2,12 +2,13 @@
 
 Env-1 and Env-2, ground-truth and RBPF mapping (50 particles), 360 beams, raster
 simulator, the environment as `gymnasium.make` builds it; episodes reset when they
-end (the resets are timed too). A second, separately timed pass splits a step into
+end (the resets are timed too); the fastest of `--repeats` identical runs counts. A
+second, separately timed pass splits a step into
 its parts: the simulator (command, scan, odometry), the mapper's update, the map
 statistics (completeness and information), and the rest (state, reward, Gymnasium).
 Prints a table and writes benchmarks/results/env.json.
 
-    python benchmarks/env.py [--steps-gt N] [--steps-rbpf N] [--seed S]
+    python benchmarks/env.py [--steps-gt N] [--steps-rbpf N] [--seed S] [--repeats R]
 """
 
 from __future__ import annotations
@@ -85,13 +86,21 @@ def instrument(env: ExploreEnv, timers: Timers) -> Callable[[], None]:
     return wrap_mapper
 
 
-def measure(world: str, slam: str, steps: int, seed: int) -> dict[str, Any]:
+def measure(world: str, slam: str, steps: int, seed: int, repeats: int) -> dict[str, Any]:
+    """Steps/s from the fastest of `repeats` identical timed runs, then the breakdown.
+
+    Same seed, same actions: every repeat does the same work, so the fastest is the
+    one least disturbed by other work on the machine (as `timeit` reports).
+    """
     actions = np.random.default_rng(seed).integers(0, 4, _WARM_UP + steps)
-    env = make(world, slam, seed)
-    env.reset()
-    run(env, actions[:_WARM_UP], lambda: None)
-    seconds = run(env, actions[_WARM_UP:], lambda: None)
-    env.close()
+    timings = []
+    for _ in range(repeats):
+        env = make(world, slam, seed)
+        env.reset()
+        run(env, actions[:_WARM_UP], lambda: None)
+        timings.append(run(env, actions[_WARM_UP:], lambda: None))
+        env.close()
+    seconds = min(timings)
 
     timers = Timers()
     env = make(world, slam, seed)
@@ -110,6 +119,7 @@ def measure(world: str, slam: str, steps: int, seed: int) -> dict[str, Any]:
     rate = steps / seconds
     return {"world": world, "slam": slam, "steps": steps, "steps_per_s": round(rate, 1),
             "us_per_step": round(1e6 / rate, 1), "target_steps_per_s": TARGETS[slam],
+            "steps_per_s_repeats": [round(steps / t, 1) for t in timings],
             "meets_target": rate >= TARGETS[slam],
             "us_per_step_by_part": {k: round(v, 1) for k, v in us.items()}}  # fmt: skip
 
@@ -119,11 +129,12 @@ def main() -> None:
     parser.add_argument("--steps-gt", type=int, default=20_000)
     parser.add_argument("--steps-rbpf", type=int, default=1_000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs per row (fastest)")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     rows = [measure(world, slam, args.steps_gt if slam == "ground-truth" else args.steps_rbpf,
-                    args.seed)
+                    args.seed, args.repeats)
             for world in ("env1", "env2") for slam in ("ground-truth", "rbpf")]  # fmt: skip
     if "torch" in sys.modules:  # nothing in a step uses torch; record it if that changes
         print("note: torch was imported by the environment", file=sys.stderr)
@@ -144,6 +155,7 @@ def main() -> None:
         "sim": "raster",
         "policy": "uniform random",
         "seed": args.seed,
+        "repeats": args.repeats,
         "cores": 1,
         "machine": platform.processor() or platform.machine(),
         "cpus": os.cpu_count(),
