@@ -42,16 +42,13 @@ from rlslam.domain.slam.resampling import (
     effective_sample_size,
     systematic_resample,
 )
-from rlslam.domain.slam.scan_matcher import log_likelihoods, matching_beams, refine_poses
+from rlslam.domain.slam.scan_matcher import (
+    Beams,
+    log_likelihoods,
+    matching_beams,
+    refine_poses,
+)
 
-_Beams = tuple[
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-]
 _NORMAL_REACH = 0.5  # [m] see `matching_beams`
 
 
@@ -130,7 +127,7 @@ class RBPF:
 
     # -- the filter's steps -------------------------------------------------------------
 
-    def match_scans(self, step: Step, beams: _Beams | None) -> Step | None:
+    def match_scans(self, step: Step, beams: Beams | None) -> Step | None:
         """The odometry `step` corrected by registering the scan to the best map.
 
         The best particle's prediction (its pose plus `step`) starts a likelihood
@@ -193,7 +190,7 @@ class RBPF:
         )
         self.poses = compose(self.poses, *noisy)
 
-    def refine(self, beams: _Beams) -> None:
+    def refine(self, beams: Beams) -> None:
         """Register the scan to each particle's own map from its sampled pose."""
         cfg = self.config
         refine_poses(
@@ -201,7 +198,7 @@ class RBPF:
             *beams, self._threshold, cfg.refine_window, cfg.refine_iterations,
         )  # fmt: skip
 
-    def weigh(self, beams: _Beams | None) -> None:
+    def weigh(self, beams: Beams | None) -> None:
         """Multiply the weights by each particle's tempered observation likelihood."""
         cfg = self.config
         if beams is None or self.maps.shape[1] == 0:
@@ -241,7 +238,7 @@ class RBPF:
 
     def _matching_beams(
         self, angles: npt.NDArray[np.float64], ranges: npt.NDArray[np.float32]
-    ) -> _Beams | None:
+    ) -> Beams | None:
         """The beams used to match (see `matching_beams`), or None if no beam returned."""
         cfg = self.config
         beams = matching_beams(angles, ranges, cfg.match_range, cfg.match_beams, _NORMAL_REACH)

@@ -20,6 +20,10 @@ import numpy.typing as npt
 
 from rlslam.domain.slam.likelihood_field import solve3
 
+_Floats = npt.NDArray[np.float64]
+Beams = tuple[_Floats, _Floats, _Floats, _Floats, _Floats, _Floats]
+"""(bx, by, ux, uy, nx, ny) of the beams that match: see `matching_beams`."""
+
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _nearest_match(
@@ -218,14 +222,7 @@ def matching_beams(
     max_range: float,
     max_beams: int,
     normal_reach: float,
-) -> tuple[
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-]:
+) -> Beams:
     """(bx, by, ux, uy, nx, ny) of the beams that take part in matching and weighting.
 
     Beams that returned within `max_range` [m], at most `max_beams` of them evenly
