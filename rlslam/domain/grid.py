@@ -123,43 +123,22 @@ def _trace(
             cells[y, x] = new
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def robot_in_cells(
+    origin_x: float, origin_y: float, resolution: float, pose: npt.NDArray[np.float64]
+) -> tuple[float, float, float, float]:
+    """(x, y) of `pose` in cell units of a map with that origin and resolution, and the
+    cos and sin of its heading: what every kernel that casts beams from it needs."""
+    return (
+        (pose[0] - origin_x) / resolution,
+        (pose[1] - origin_y) / resolution,
+        math.cos(pose[2]),
+        math.sin(pose[2]),
+    )
+
+
 @nb.njit(cache=True, nogil=True)
 def integrate_scan(
-    cells: npt.NDArray[np.int8],
-    origin_x: float,
-    origin_y: float,
-    resolution: float,
-    pose: npt.NDArray[np.float64],
-    angles: npt.NDArray[np.float64],
-    ranges: npt.NDArray[np.float32],
-    max_free_range: float,
-    miss: int,
-    hit_units: int,
-    clamp: int,
-    counts: npt.NDArray[np.int64] | None = None,
-    free_stride: int = 1,
-) -> None:
-    """Ray-cast one scan from `pose` (x [m], y [m], theta [rad]) into `cells` in place.
-
-    Every beam marks its hit; every `free_stride`-th beam also marks free space
-    (see `free_stride`).
-
-    Within one scan a hit wins over the misses of other beams that graze the same
-    cell: hit cells get their value from before the scan plus `hit_units`, so walls
-    seen at shallow angles are not erased by the scan that sees them.
-
-    `counts` (see `value_counts`), unless None, is kept in step: every cell write
-    moves one cell from its old value's count to its new one's, so the map
-    statistics need no pass over the grid.
-    """
-    _integrate(
-        cells, origin_x, origin_y, resolution, pose, np.cos(angles), np.sin(angles), ranges,
-        max_free_range, miss, hit_units, clamp, counts, free_stride,
-    )  # fmt: skip
-
-
-@nb.njit(cache=True, nogil=True)
-def _integrate(
     cells: npt.NDArray[np.int8],
     origin_x: float,
     origin_y: float,
@@ -175,14 +154,24 @@ def _integrate(
     counts: npt.NDArray[np.int64] | None,
     free_stride: int,
 ) -> None:
-    """`integrate_scan` with the beam angles given as cos and sin, computed once per scan."""
+    """Ray-cast one scan from `pose` (x [m], y [m], theta [rad]) into `cells` in place.
+
+    The beams' angles in the robot frame arrive as their cos and sin, computed once
+    per scan for all the maps it goes into. Every beam marks its hit; every
+    `free_stride`-th beam also marks free space (see `free_stride`).
+
+    Within one scan a hit wins over the misses of other beams that graze the same
+    cell: hit cells get their value from before the scan plus `hit_units`, so walls
+    seen at shallow angles are not erased by the scan that sees them.
+
+    `counts` (see `value_counts`), unless None, is kept in step: every cell write
+    moves one cell from its old value's count to its new one's, so the map
+    statistics need no pass over the grid.
+    """
     h, w = cells.shape
     inv = 1.0 / resolution
-    px = (pose[0] - origin_x) * inv
-    py = (pose[1] - origin_y) * inv
+    px, py, c, s = robot_in_cells(origin_x, origin_y, resolution, pose)
     n = ranges.shape[0]
-    c = math.cos(pose[2])
-    s = math.sin(pose[2])
     hit_x = np.empty(n, np.int64)
     hit_y = np.empty(n, np.int64)
     before = np.empty(n, np.int64)
@@ -233,7 +222,7 @@ def integrate_scans(
     cos_a = np.cos(angles)
     sin_a = np.sin(angles)
     for k in range(poses.shape[0]):
-        _integrate(
+        integrate_scan(
             maps[k], origin_x, origin_y, resolution, poses[k], cos_a, sin_a, ranges,
             max_free_range, miss, hit_units, clamp, None, free_stride,
         )  # fmt: skip
@@ -417,9 +406,9 @@ class OccupancyGrid:
         x, y = float(pose[0]), float(pose[1])
         self.ensure((x - reach, y - reach), (x + reach, y + reach))
         integrate_scan(
-            self._cells, self.origin[0], self.origin[1], self.resolution, pose, angles,
-            ranges, self.config.max_free_range, self._miss, self._hit, self._clamp,
-            self._value_counts(), free_stride(angles, self.config),
+            self._cells, self.origin[0], self.origin[1], self.resolution, pose,
+            np.cos(angles), np.sin(angles), ranges, self.config.max_free_range, self._miss,
+            self._hit, self._clamp, self._value_counts(), free_stride(angles, self.config),
         )  # fmt: skip
 
     def ensure(self, lo: npt.ArrayLike, hi: npt.ArrayLike) -> None:

@@ -21,6 +21,8 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from rlslam.domain.grid import robot_in_cells
+
 
 @nb.njit(cache=True, nogil=True)
 def distance_field(
@@ -114,7 +116,7 @@ def _cost(
     field: npt.NDArray[np.float32],
     fx: float,
     fy: float,
-    inv: float,
+    resolution: float,
     pose: npt.NDArray[np.float64],
     bx: npt.NDArray[np.float64],
     by: npt.NDArray[np.float64],
@@ -126,10 +128,8 @@ def _cost(
     loss[round(d · _LOSS_BINS)] holds it: a table lookup instead of a logarithm
     per beam and pose.
     """
-    c = math.cos(pose[2])
-    s = math.sin(pose[2])
-    px = (pose[0] - fx) * inv
-    py = (pose[1] - fy) * inv
+    inv = 1.0 / resolution
+    px, py, c, s = robot_in_cells(fx, fy, resolution, pose)
     total = 0.0
     for i in range(bx.shape[0]):
         d, _, _ = _lookup(
@@ -203,7 +203,7 @@ def match_field(
                 trial[0] = guess[0] + ix * search[0]
                 trial[1] = guess[1] + iy * search[1]
                 trial[2] = guess[2] + it * search[2]
-                cost = _cost(field, field_x, field_y, inv, trial, bx, by, cap, loss)
+                cost = _cost(field, field_x, field_y, resolution, trial, bx, by, cap, loss)
                 dx = trial - guess
                 cost += dx[0] ** 2 * prior_w[0] + dx[1] ** 2 * prior_w[1] + dx[2] ** 2 * prior_w[2]
                 if cost < best_cost:
@@ -212,10 +212,7 @@ def match_field(
     pose = best
     inliers = 0
     for _ in range(iterations):
-        c = math.cos(pose[2])
-        s = math.sin(pose[2])
-        px = (pose[0] - field_x) * inv
-        py = (pose[1] - field_y) * inv
+        px, py, c, s = robot_in_cells(field_x, field_y, resolution, pose)
         hess = np.zeros((3, 3))
         grad = np.zeros(3)
         inliers = 0

@@ -18,6 +18,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from rlslam.domain.grid import robot_in_cells
 from rlslam.domain.slam.likelihood_field import solve3
 
 _Floats = npt.NDArray[np.float64]
@@ -91,10 +92,7 @@ def log_likelihood(
     beam, d [m] the distance from the end point to its matching cell.
     """
     inv = 1.0 / resolution
-    c = math.cos(pose[2])
-    s = math.sin(pose[2])
-    px = (pose[0] - origin_x) * inv
-    py = (pose[1] - origin_y) * inv
+    px, py, c, s = robot_in_cells(origin_x, origin_y, resolution, pose)
     r2 = resolution * resolution
     loglik = 0.0
     for i in range(bx.shape[0]):
@@ -171,10 +169,7 @@ def refine_poses(
     for k in range(poses.shape[0]):
         pose = poses[k]
         for _ in range(iterations):
-            c = math.cos(pose[2])
-            s = math.sin(pose[2])
-            px = (pose[0] - origin_x) * inv
-            py = (pose[1] - origin_y) * inv
+            px, py, c, s = robot_in_cells(origin_x, origin_y, resolution, pose)
             hess = np.zeros((3, 3))
             grad = np.zeros(3)
             matched = 0
