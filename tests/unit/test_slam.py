@@ -17,6 +17,7 @@ from rlslam.domain.slam.resampling import (
     effective_sample_size,
     systematic_resample,
 )
+from rlslam.domain.slam.scan_matcher import matching_beams, refine_poses
 
 INTEL_200 = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"
 
@@ -83,9 +84,7 @@ def test_distance_field_is_the_capped_euclidean_distance_to_the_nearest_occupied
 
 def test_field_match_recovers_a_known_offset_in_a_synthetic_room() -> None:
     truth = np.array([1.6, 2.1, 0.3])
-    grid = OccupancyGrid()
-    for pose in (truth, truth + np.array([0.4, -0.3, 0.5]), truth + np.array([-0.3, 0.2, -0.4])):
-        grid.integrate(pose, *_room_scan(pose))
+    grid = _room_grid(truth)
     angles, ranges = _room_scan(truth)
     bx, by = ranges * np.cos(angles), ranges * np.sin(angles)
     h, w = grid.shape
@@ -100,6 +99,48 @@ def test_field_match_recovers_a_known_offset_in_a_synthetic_room() -> None:
     assert np.hypot(*(pose[:2] - truth[:2])) < 0.015
     assert abs(pose[2] - truth[2]) < 0.01
     assert inliers > 0.9 * len(bx)
+
+
+def _room_grid(truth: np.ndarray) -> OccupancyGrid:
+    grid = OccupancyGrid()
+    for pose in (truth, truth + np.array([0.4, -0.3, 0.5]), truth + np.array([-0.3, 0.2, -0.4])):
+        grid.integrate(pose, *_room_scan(pose))
+    return grid
+
+
+def test_matching_beams_have_the_walls_normals_and_none_at_a_gap() -> None:
+    angles, ranges = _room_scan(np.array([2.0, 2.0, 0.0]), beams=360)
+    ranges[10] = np.inf  # no return: its neighbours lose their normals
+    bx, by, ux, uy, nx, ny = matching_beams(angles, ranges, 15.0, 400, 0.5)
+    assert len(bx) == 359  # every beam that returned
+    np.testing.assert_allclose(np.hypot(ux, uy), 1.0)
+    has = np.hypot(nx, ny) > 0
+    # beams 9 and 11 lose theirs to the gap; the first and last have one neighbour
+    assert not has[9] and not has[10] and not has[0] and not has[-1]
+    assert has.sum() == 359 - 4
+    # in a square room every normal is along x or along y, where the wall is
+    side = np.where(np.abs(bx) > np.abs(by), np.abs(nx), np.abs(ny))[has]
+    assert np.sum(np.abs(side - 1) > 1e-6) <= 8  # only beams at the four corners
+    few = matching_beams(angles, ranges, 15.0, 60, 0.5)[0]
+    assert len(few) == 60
+
+
+def test_refinement_pulls_each_particle_onto_its_own_map() -> None:
+    truth = np.array([1.6, 2.1, 0.3])
+    grid = _room_grid(truth)
+    angles, ranges = _room_scan(truth)
+    beams = matching_beams(angles, ranges, 15.0, 120, 0.5)
+    offsets = np.array([[0.06, -0.05, 0.02], [-0.04, 0.07, -0.015], [0.0, 0.0, 0.0]])
+    poses = truth + offsets
+    maps = np.stack([grid.cells] * 3)
+    threshold = grid.config.units()[3]
+    refine_poses(maps, *grid.origin, grid.resolution, poses, *beams, threshold, 2, 10)
+    assert np.all(np.hypot(*(poses[:, :2] - truth[:2]).T) < 0.015)
+    assert np.all(np.abs(poses[:, 2] - truth[2]) < 0.01)
+    stuck = truth + offsets
+    refine_poses(np.zeros_like(maps), *grid.origin, grid.resolution, stuck, *beams,
+                 threshold, 2, 10)  # fmt: skip
+    np.testing.assert_array_equal(stuck, truth + offsets)  # an empty map pulls nowhere
 
 
 def _run(seed: int, scans: int = 40) -> RBPF:
