@@ -2,13 +2,12 @@
 
 `distance_field` computes, on a window of a particle's map around the scan, the
 exact Euclidean distance from every cell centre to the nearest occupied cell,
-capped at `max_distance`. `match_field`
-registers a scan to that field: a brute-force search over a small grid of pose
-offsets finds the basin, then Gauss–Newton with a Cauchy kernel on bilinear
-interpolated distances refines the pose to sub-cell accuracy, with the odometry
-prediction as a Gaussian prior. Beams whose end point lies where the field is
-capped (far from every wall, e.g. in unexplored space) have a flat field and add
-no pull.
+capped at `max_distance`. `match_field` registers a scan to that field: a
+brute-force search over a small grid of pose offsets finds the basin, then
+Gauss–Newton with a Cauchy kernel on bilinear interpolated distances refines the
+pose to sub-cell accuracy, with the odometry prediction as a Gaussian prior. Beams
+whose end point lies where the field is capped (far from every wall, e.g. in
+unexplored space) have a flat field and add no pull.
 
 The beams arrive as end points in the robot frame (bx, by) [m].
 """

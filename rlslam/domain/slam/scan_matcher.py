@@ -1,13 +1,16 @@
-"""Observation model for the particle weights, gmapping style.
+"""Each particle's scan matching on its own map, gmapping style: the beams that
+take part, the refinement of every particle's pose and its observation likelihood.
 
 A beam counts as explained when its end point has an occupied cell within
 `window` cells while the cell one step back along the beam is free (so a scan
 does not lock onto the far side of a wall); its log-likelihood is a Gaussian of
 the distance to that cell, and a beam that finds nothing gets a fixed penalty.
+`refine_poses` pulls each particle's end points onto those cells along the
+walls' normals.
 
 All kernels are numba functions over int8 log-odds cells; the beams arrive as end
-points in the robot frame (bx, by) [m] and unit directions (ux, uy), precomputed
-once per scan.
+points in the robot frame (bx, by) [m], unit directions (ux, uy) and surface
+normals (nx, ny), computed once per scan by `matching_beams`.
 """
 
 from __future__ import annotations
