@@ -22,6 +22,7 @@ demo: install
 
 lint: install
 	$(BIN)/ruff check rlslam tests benchmarks
+	$(BIN)/ruff format --check rlslam tests benchmarks
 	$(BIN)/mypy
 
 test: install lint

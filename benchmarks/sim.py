@@ -31,8 +31,16 @@ def steps_per_second(sim: SimRobot, steps: int, seed: int) -> float:
     start = time.perf_counter()
     for k, a in enumerate(actions):
         linear, angular = ACTIONS[a]
-        sim.send(VelocityCommand(stamp_ns=sim.now_ns(), frame_id="bench", linear=linear,
-                                 angular=angular, duration_ns=1_000_000_000, seq=k))
+        sim.send(
+            VelocityCommand(
+                stamp_ns=sim.now_ns(),
+                frame_id="bench",
+                linear=linear,
+                angular=angular,
+                duration_ns=1_000_000_000,
+                seq=k,
+            )
+        )
         sim.read_scan()
         sim.read_odometry()
     return steps / (time.perf_counter() - start)
@@ -56,23 +64,38 @@ def main() -> None:
             steps_per_second(physics, 20, args.seed)
             physics.reset(pose)
             slow = steps_per_second(physics, args.steps_pybullet, args.seed)
-        rows.append({"world": name, "raster_steps_per_s": round(fast, 1),
-                     "pybullet_steps_per_s": round(slow, 1),
-                     "raster_us_per_step": round(1e6 / fast, 1),
-                     "pybullet_us_per_step": round(1e6 / slow, 1),
-                     "speedup": round(fast / slow, 2)})
-    print(f"{'world':6} {'raster steps/s':>15} {'pybullet steps/s':>17} {'raster µs':>10}"
-          f" {'pybullet µs':>12} {'ratio':>7}")
+        rows.append(
+            {
+                "world": name,
+                "raster_steps_per_s": round(fast, 1),
+                "pybullet_steps_per_s": round(slow, 1),
+                "raster_us_per_step": round(1e6 / fast, 1),
+                "pybullet_us_per_step": round(1e6 / slow, 1),
+                "speedup": round(fast / slow, 2),
+            }
+        )
+    print(
+        f"{'world':6} {'raster steps/s':>15} {'pybullet steps/s':>17} {'raster µs':>10}"
+        f" {'pybullet µs':>12} {'ratio':>7}"
+    )
     for r in rows:
-        print(f"{r['world']:6} {r['raster_steps_per_s']:15.0f} {r['pybullet_steps_per_s']:17.0f}"
-              f" {r['raster_us_per_step']:10.1f} {r['pybullet_us_per_step']:12.1f}"
-              f" {r['speedup']:6.1f}x")
+        print(
+            f"{r['world']:6} {r['raster_steps_per_s']:15.0f} {r['pybullet_steps_per_s']:17.0f}"
+            f" {r['raster_us_per_step']:10.1f} {r['pybullet_us_per_step']:12.1f}"
+            f" {r['speedup']:6.1f}x"
+        )
     out = Path(__file__).parent / "results" / "sim.json"
     out.parent.mkdir(parents=True, exist_ok=True)
-    report = {"beams": 360, "seed": args.seed, "steps_raster": args.steps_raster,
-              "steps_pybullet": args.steps_pybullet, "machine": platform.processor()
-              or platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version(),
-              "results": rows}
+    report = {
+        "beams": 360,
+        "seed": args.seed,
+        "steps_raster": args.steps_raster,
+        "steps_pybullet": args.steps_pybullet,
+        "machine": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "results": rows,
+    }
     tmp = out.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(report, indent=2) + "\n")
     os.replace(tmp, out)

@@ -13,8 +13,12 @@ FACES = (0.05, 3.95, 0.05, 2.95)  # xmin, xmax, ymin, ymax [m]
 
 def box_room() -> World:
     outline = ((0.0, 0.0), (4.0, 0.0), (4.0, 3.0), (0.0, 3.0), (0.0, 0.0))
-    return World(name="box", step_limit=10, starts={"c": StartPose(x=2.0, y=1.5)},
-                 walls=(Wall(points=outline, thickness=0.1),))
+    return World(
+        name="box",
+        step_limit=10,
+        starts={"c": StartPose(x=2.0, y=1.5)},
+        walls=(Wall(points=outline, thickness=0.1),),
+    )
 
 
 def analytic_ranges(x: float, y: float, angles: np.ndarray) -> np.ndarray:
@@ -23,11 +27,20 @@ def analytic_ranges(x: float, y: float, angles: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore"):
         tx = np.where(dx > 0, (FACES[1] - x) / dx, (FACES[0] - x) / dx)
         ty = np.where(dy > 0, (FACES[3] - y) / dy, (FACES[2] - y) / dy)
-    return np.minimum(np.where(np.isfinite(tx) & (tx > 0), tx, np.inf),
-                      np.where(np.isfinite(ty) & (ty > 0), ty, np.inf))
+    return np.minimum(
+        np.where(np.isfinite(tx) & (tx > 0), tx, np.inf),
+        np.where(np.isfinite(ty) & (ty > 0), ty, np.inf),
+    )
 
 
 def command(linear: float, angular: float = 0.0, seq: int = 0) -> VelocityCommand:
     """A command held for 1 s that never expires."""
-    return VelocityCommand(stamp_ns=0, frame_id="t", linear=linear, angular=angular,
-                           duration_ns=1_000_000_000, seq=seq, ttl_ns=10**18)
+    return VelocityCommand(
+        stamp_ns=0,
+        frame_id="t",
+        linear=linear,
+        angular=angular,
+        duration_ns=1_000_000_000,
+        seq=seq,
+        ttl_ns=10**18,
+    )

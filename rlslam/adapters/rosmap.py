@@ -170,8 +170,11 @@ def load_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
         raise RosMapError(f"{path}: cannot read map YAML: {exc}") from exc
     meta = parse_map_yaml(text, str(path))
     origin = meta["origin"]
-    if not (isinstance(origin, list) and len(origin) == 3
-            and all(isinstance(v, int | float) for v in origin)):
+    if not (
+        isinstance(origin, list)
+        and len(origin) == 3
+        and all(isinstance(v, int | float) for v in origin)
+    ):
         raise RosMapError(f"{path}: origin must be [x, y, yaw], got {origin!r}")
     resolution = _number(meta, "resolution", 0.0, str(path))
     if resolution <= 0:

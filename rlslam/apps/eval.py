@@ -156,19 +156,29 @@ def make_planner(spec: str, rng: np.random.Generator) -> Planner:
         return RandomPlanner(rng)
     path = Path(spec)
     if not path.is_file():
-        raise UsageError(f"no planner {spec!r}: expected {' or '.join(BUILTIN_PLANNERS)}"
-                         " or the path of a policy checkpoint file")
+        raise UsageError(
+            f"no planner {spec!r}: expected {' or '.join(BUILTIN_PLANNERS)}"
+            " or the path of a policy checkpoint file"
+        )
     return load_policy(path)
 
 
 # -- one episode ----------------------------------------------------------------------
 
 
-def run_episode(world: World, start: StartPose, planner: Planner, config: EvalConfig,
-                seed: int) -> tuple[EpisodeReport, Trace]:
+def run_episode(
+    world: World, start: StartPose, planner: Planner, config: EvalConfig, seed: int
+) -> tuple[EpisodeReport, Trace]:
     """Explore `world` from `start` with `planner` until complete, stopped or out of steps."""
-    exploration = SimExploration(world, start, make_reward("completeness"), sim=config.sim,
-                                 slam=config.slam, seed=seed, step_limit=config.max_steps)
+    exploration = SimExploration(
+        world,
+        start,
+        make_reward("completeness"),
+        sim=config.sim,
+        slam=config.slam,
+        seed=seed,
+        step_limit=config.max_steps,
+    )
     sim, explorer = exploration.sim, exploration.explorer
     began = time.perf_counter()
     planner.reset()
@@ -176,8 +186,9 @@ def run_episode(world: World, start: StartPose, planner: Planner, config: EvalCo
     mapper = exploration.mapper
     pose = mapper.pose
     true_poses, estimated = [sim.true_pose], [pose]
-    end: EndReason = "completed" if explorer.completeness >= world.completeness_threshold \
-        else "step-limit"
+    end: EndReason = (
+        "completed" if explorer.completeness >= world.completeness_threshold else "step-limit"
+    )
     while end != "completed":
         action = planner.act(mapper.grid, pose, observation)
         if action is None:
@@ -188,8 +199,9 @@ def run_episode(world: World, start: StartPose, planner: Planner, config: EvalCo
         true_poses.append(sim.true_pose)
         estimated.append(pose)
         if result.terminated or result.truncated:
-            end = "completed" if result.completeness >= world.completeness_threshold \
-                else "step-limit"
+            end = (
+                "completed" if result.completeness >= world.completeness_threshold else "step-limit"
+            )
             break
     report = EpisodeReport(
         path_length_m=round(sim.path_length_m, 3),
@@ -252,16 +264,23 @@ def _plot(path: Path, trace: Trace, title: str, margin_m: float = 1.0) -> None:
     r0, c0 = np.maximum(known.min(axis=0) - pad, 0)
     r1, c1 = known.max(axis=0) + pad + 1
     origin = (grid.origin[0] + c0 * grid.resolution, grid.origin[1] + r0 * grid.resolution)
-    save_map_png(path, grid.probabilities()[r0:r1, c0:c1], grid.resolution, origin,
-                 trajectories={"true": trace.true_poses[:, :2],
-                               "estimated": trace.estimated_poses[:, :2]},
-                 starts=[trace.start.as_tuple()], title=title)
+    save_map_png(
+        path,
+        grid.probabilities()[r0:r1, c0:c1],
+        grid.resolution,
+        origin,
+        trajectories={"true": trace.true_poses[:, :2], "estimated": trace.estimated_poses[:, :2]},
+        starts=[trace.start.as_tuple()],
+        title=title,
+    )
 
 
 def format_episodes(reports: Sequence[EpisodeReport]) -> str:
     """A plain-text table, one row per episode."""
-    head = f"{'episode':>7} {'path [m]':>9} {'done':>5} {'complete':>8} {'steps':>6} " \
-           f"{'collisions':>10} {'wall [s]':>8}  end"
+    head = (
+        f"{'episode':>7} {'path [m]':>9} {'done':>5} {'complete':>8} {'steps':>6} "
+        f"{'collisions':>10} {'wall [s]':>8}  end"
+    )
     rows = [head] + [
         f"{k:>7} {e.path_length_m:>9.2f} {'yes' if e.completed else 'no':>5} "
         f"{e.completeness:>8.3f} {e.steps:>6} {e.collisions:>10} {e.wall_s:>8.2f}  {e.end}"
@@ -307,17 +326,20 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     parser.add_argument("--slam", choices=SLAM_MODES, default="rbpf", help="SLAM back end")
     parser.add_argument("--sim", choices=SIMS, default="raster", help="simulator")
-    parser.add_argument("--max-steps", type=int, default=None,
-                        help="step limit (default: the world's)")
+    parser.add_argument(
+        "--max-steps", type=int, default=None, help="step limit (default: the world's)"
+    )
     parser.add_argument("--json", type=Path, default=None, help="write the report here")
 
 
 def _run_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=PROG, description="Evaluate an exploration planner on a world.")
-    parser.add_argument("--planner", required=True,
-                        help="frontier, random or the path of a policy checkpoint")
-    parser.add_argument("--world", required=True,
-                        help="env1, env2, env3, a world .toml or a ROS map .yaml")
+    parser.add_argument(
+        "--planner", required=True, help="frontier, random or the path of a policy checkpoint"
+    )
+    parser.add_argument(
+        "--world", required=True, help="env1, env2, env3, a world .toml or a ROS map .yaml"
+    )
     parser.add_argument("--start", default=None, help="start name or x,y,theta [m, m, rad]")
     parser.add_argument("--episodes", type=int, default=1, help="episodes (default 1)")
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the first episode")
@@ -327,11 +349,16 @@ def _run_parser() -> argparse.ArgumentParser:
 
 def _table_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=f"{PROG} table", description="Reproduce the paper's Table 1.")
-    parser.add_argument("--planners", nargs="+", default=["frontier"],
-                        help="planners to run (default: frontier)")
+    parser.add_argument(
+        "--planners", nargs="+", default=["frontier"], help="planners to run (default: frontier)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="write the markdown table here")
-    parser.add_argument("--episodes", type=int, default=1,
-                        help="episodes per cell, seeds seed..seed+N-1 (default 1)")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        default=1,
+        help="episodes per cell, seeds seed..seed+N-1 (default 1)",
+    )
     _common(parser)
     return parser
 
@@ -344,17 +371,35 @@ def _check_positive(name: str, value: int | None) -> None:
 def _run(args: argparse.Namespace) -> int:
     _check_positive("--episodes", args.episodes)
     _check_positive("--max-steps", args.max_steps)
-    config = EvalConfig(planner=args.planner, world=args.world, start=args.start,
-                        episodes=args.episodes, seed=args.seed, slam=args.slam,
-                        max_steps=args.max_steps, sim=args.sim, json=args.json, plot=args.plot)
+    config = EvalConfig(
+        planner=args.planner,
+        world=args.world,
+        start=args.start,
+        episodes=args.episodes,
+        seed=args.seed,
+        slam=args.slam,
+        max_steps=args.max_steps,
+        sim=args.sim,
+        json=args.json,
+        plot=args.plot,
+    )
     reports, trace = evaluate(config)
     print(format_episodes(reports))
     summary = summarise(reports)
-    print(f"completed {summary['completed']}/{summary['episodes']}, "
-          f"collisions {summary['collisions_total']}")
+    print(
+        f"completed {summary['completed']}/{summary['episodes']}, "
+        f"collisions {summary['collisions_total']}"
+    )
     if config.json is not None:
-        doc = {"planner": config.planner, "world": config.world, "start": config.start,
-               "slam": config.slam, "sim": config.sim, "episodes": reports, "summary": summary}
+        doc = {
+            "planner": config.planner,
+            "world": config.world,
+            "start": config.start,
+            "slam": config.slam,
+            "sim": config.sim,
+            "episodes": reports,
+            "summary": summary,
+        }
         write_atomic(config.json, msgspec.json.format(msgspec.json.encode(doc)))
     if config.plot is not None:
         _plot(config.plot, trace, f"{config.planner} on {config.world}")
@@ -368,24 +413,40 @@ def _table(args: argparse.Namespace) -> int:
     for planner in args.planners:
         ours[planner] = []
         for title, world, start in TABLE_CASES:
-            config = EvalConfig(planner=planner, world=world, start=start, seed=args.seed,
-                                episodes=args.episodes, slam=args.slam,
-                                max_steps=args.max_steps, sim=args.sim)
+            config = EvalConfig(
+                planner=planner,
+                world=world,
+                start=start,
+                seed=args.seed,
+                episodes=args.episodes,
+                slam=args.slam,
+                max_steps=args.max_steps,
+                sim=args.sim,
+            )
             reports = evaluate(config)[0]
             ours[planner].append(reports)
-            print(f"{planner:>10} {title:<20} {_path_cell(reports):>8} m  "
-                  f"collisions {sum(r.collisions for r in reports)}  "
-                  f"{sum(r.wall_s for r in reports):.1f} s", flush=True)
+            print(
+                f"{planner:>10} {title:<20} {_path_cell(reports):>8} m  "
+                f"collisions {sum(r.collisions for r in reports)}  "
+                f"{sum(r.wall_s for r in reports):.1f} s",
+                flush=True,
+            )
     text = table1_markdown(ours, args.slam, args.sim)
     print(text, end="")
     if args.out is not None:
         write_atomic(args.out, text.encode())
     if args.json is not None:
-        doc = {"slam": args.slam, "sim": args.sim, "seed": args.seed,
-               "cases": [{"title": t, "world": w, "start": s} for t, w, s in TABLE_CASES],
-               "planners": {name: [{"episodes": r, "summary": summarise(r)} for r in rows]
-                            for name, rows in ours.items()},
-               "paper": PAPER_TABLE1}
+        doc = {
+            "slam": args.slam,
+            "sim": args.sim,
+            "seed": args.seed,
+            "cases": [{"title": t, "world": w, "start": s} for t, w, s in TABLE_CASES],
+            "planners": {
+                name: [{"episodes": r, "summary": summarise(r)} for r in rows]
+                for name, rows in ours.items()
+            },
+            "paper": PAPER_TABLE1,
+        }
         write_atomic(args.json, msgspec.json.format(msgspec.json.encode(doc)))
     return 0
 

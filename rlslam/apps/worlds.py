@@ -43,8 +43,12 @@ def _parser() -> argparse.ArgumentParser:
     for name, what in (("show", "draw a world to a PNG"), ("export", "write a ROS map")):
         cmd = sub.add_parser(name, help=what)
         cmd.add_argument("world", help="env1, env2, env3, a world .toml or a ROS map .yaml")
-        cmd.add_argument("--out", type=Path, required=True,
-                         help="PNG file" if name == "show" else "output prefix (no extension)")
+        cmd.add_argument(
+            "--out",
+            type=Path,
+            required=True,
+            help="PNG file" if name == "show" else "output prefix (no extension)",
+        )
         cmd.add_argument("--start", default=None, help="start pose x,y,theta [m, m, rad]")
         cmd.add_argument("--resolution", type=float, default=0.05, help="cell size [m]")
     return parser
@@ -85,10 +89,18 @@ def show(world: World, out: Path, resolution: float) -> None:
         ax.plot(xs, ys, color="black", linewidth=0.8)
     for name, pose in world.starts.items():
         ax.plot(pose.x, pose.y, "o", color="tab:red")
-        ax.arrow(pose.x, pose.y, 0.4 * math.cos(pose.theta), 0.4 * math.sin(pose.theta),
-                 head_width=0.12, color="tab:red", length_includes_head=True)
-        ax.annotate(name, (pose.x, pose.y), textcoords="offset points", xytext=(6, 6),
-                    color="tab:red")
+        ax.arrow(
+            pose.x,
+            pose.y,
+            0.4 * math.cos(pose.theta),
+            0.4 * math.sin(pose.theta),
+            head_width=0.12,
+            color="tab:red",
+            length_includes_head=True,
+        )
+        ax.annotate(
+            name, (pose.x, pose.y), textcoords="offset points", xytext=(6, 6), color="tab:red"
+        )
     area = world.known_free_area_m2(None, resolution)
     ax.set_title(f"{world.name}: {area:.1f} m² free, {world.step_limit} steps")
     ax.set_xlabel("x [m]")

@@ -53,8 +53,20 @@ def test_frontier_episode_completes_a_small_world_and_reports_it(
     tiny_world: Path, tmp_path: Path
 ) -> None:
     report, plot = tmp_path / "out.json", tmp_path / "out.png"
-    done = run_eval("--planner", "frontier", "--world", tiny_world, "--slam", "ground-truth",
-                    "--episodes", "2", "--json", report, "--plot", plot)
+    done = run_eval(
+        "--planner",
+        "frontier",
+        "--world",
+        tiny_world,
+        "--slam",
+        "ground-truth",
+        "--episodes",
+        "2",
+        "--json",
+        report,
+        "--plot",
+        plot,
+    )
     assert done.returncode == 0, done.stderr
     doc = json.loads(report.read_text())
     assert len(doc["episodes"]) == 2
@@ -81,8 +93,18 @@ def test_frontier_completes_env1_with_the_particle_filter(tmp_path: Path) -> Non
 
 def test_not_completing_is_a_result_not_an_error(tiny_world: Path, tmp_path: Path) -> None:
     report = tmp_path / "random.json"
-    done = run_eval("--planner", "random", "--world", tiny_world, "--slam", "ground-truth",
-                    "--max-steps", "3", "--json", report)
+    done = run_eval(
+        "--planner",
+        "random",
+        "--world",
+        tiny_world,
+        "--slam",
+        "ground-truth",
+        "--max-steps",
+        "3",
+        "--json",
+        report,
+    )
     assert done.returncode == 0, done.stderr
     (episode,) = json.loads(report.read_text())["episodes"]
     assert episode["completed"] is False and episode["steps"] == 3
@@ -90,8 +112,20 @@ def test_not_completing_is_a_result_not_an_error(tiny_world: Path, tmp_path: Pat
 
 def test_start_pose_given_as_coordinates(tiny_world: Path, tmp_path: Path) -> None:
     report = tmp_path / "start.json"
-    done = run_eval("--planner", "random", "--world", tiny_world, "--slam", "ground-truth",
-                    "--start", "3.0,1.0,1.57", "--max-steps", "2", "--json", report)
+    done = run_eval(
+        "--planner",
+        "random",
+        "--world",
+        tiny_world,
+        "--slam",
+        "ground-truth",
+        "--start",
+        "3.0,1.0,1.57",
+        "--max-steps",
+        "2",
+        "--json",
+        report,
+    )
     assert done.returncode == 0, done.stderr
     assert json.loads(report.read_text())["start"] == "3.0,1.0,1.57"
 
@@ -135,8 +169,19 @@ def test_unknown_world_gives_one_line_and_exit_2() -> None:
 
 def test_table_has_the_papers_layout_and_numbers(tmp_path: Path) -> None:
     out, report = tmp_path / "table.md", tmp_path / "table.json"
-    done = run_eval("table", "--planners", "random", "--slam", "ground-truth",
-                    "--max-steps", "2", "--out", out, "--json", report)
+    done = run_eval(
+        "table",
+        "--planners",
+        "random",
+        "--slam",
+        "ground-truth",
+        "--max-steps",
+        "2",
+        "--out",
+        out,
+        "--json",
+        report,
+    )
     assert done.returncode == 0, done.stderr
     text = out.read_text()
     assert "| planner | Env-1 | Env-2 | Env-3 top-left | Env-3 bottom-right |" in text

@@ -24,8 +24,9 @@ def run(exploration: SimExploration) -> list[bytes]:
 
 def make(slam: SlamMode, seed: int) -> SimExploration:
     world = load_world("env1")
-    return SimExploration(world, world.start(), make_reward("completeness"), slam=slam,
-                          seed=seed, particles=5)
+    return SimExploration(
+        world, world.start(), make_reward("completeness"), slam=slam, seed=seed, particles=5
+    )
 
 
 @pytest.mark.parametrize("slam", ["ground-truth", "rbpf"])

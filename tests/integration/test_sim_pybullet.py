@@ -19,8 +19,10 @@ def quiet() -> RobotConfig:
 
 
 def test_importing_rlslam_and_the_sim_package_does_not_import_pybullet() -> None:
-    code = ("import sys, rlslam, rlslam.adapters.sim, rlslam.adapters.worlds;"
-            " sys.exit('pybullet' in sys.modules)")
+    code = (
+        "import sys, rlslam, rlslam.adapters.sim, rlslam.adapters.worlds;"
+        " sys.exit('pybullet' in sys.modules)"
+    )
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 
@@ -58,10 +60,18 @@ def test_pybullet_runs_are_deterministic_for_a_seed() -> None:
     assert run(1) != run(2)
 
 
-@pytest.mark.parametrize(("name", "pose"), [
-    ("env1", None), ("env1", (3.33, 2.21, 0.7)), ("env2", None), ("env2", (8.11, 5.37, -1.1)),
-    ("env3", "top-left"), ("env3", "bottom-right"), ("env3", (4.21, 1.03, 0.3)),
-])
+@pytest.mark.parametrize(
+    ("name", "pose"),
+    [
+        ("env1", None),
+        ("env1", (3.33, 2.21, 0.7)),
+        ("env2", None),
+        ("env2", (8.11, 5.37, -1.1)),
+        ("env3", "top-left"),
+        ("env3", "bottom-right"),
+        ("env3", (4.21, 1.03, 0.3)),
+    ],
+)
 def test_both_simulators_give_the_same_ranges_on_the_same_world_and_pose(name, pose, quiet):
     world = load_world(name)
     if pose is None or isinstance(pose, str):

@@ -13,8 +13,13 @@ from rlslam.adapters.worlds import load_world
 
 
 def cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "rlslam.apps.worlds", *args],
-                          capture_output=True, text=True, timeout=120, check=False)
+    return subprocess.run(
+        [sys.executable, "-m", "rlslam.apps.worlds", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
 
 
 def test_generate_writes_the_same_valid_worlds_for_a_seed(tmp_path: Path) -> None:
@@ -45,21 +50,30 @@ def test_export_writes_a_ros_map_that_loads_back_as_a_world(tmp_path: Path) -> N
     assert world.known_free_area_m2() == pytest.approx(load_world("env1").known_free_area_m2())
 
 
-@pytest.mark.parametrize("args", [
-    ("show", "env9", "--out", "x.png"),
-    ("show", "env1", "--start", "0.1,0.1,0", "--out", "x.png"),
-    ("show", "env1", "--start", "50,1,0", "--out", "x.png"),
-    ("show", "env1", "--start", "a,b", "--out", "x.png"),
-    ("show", "env1", "--out", "/no/such/folder/x.png"),
-    ("export", "missing.yaml", "--out", "m"),
-    ("generate", "--seed", "x", "--out", "d"),
-    ("generate", "--seed", "1", "--count", "0", "--out", "d"),
-    ("frobnicate",),
-    (),
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("show", "env9", "--out", "x.png"),
+        ("show", "env1", "--start", "0.1,0.1,0", "--out", "x.png"),
+        ("show", "env1", "--start", "50,1,0", "--out", "x.png"),
+        ("show", "env1", "--start", "a,b", "--out", "x.png"),
+        ("show", "env1", "--out", "/no/such/folder/x.png"),
+        ("export", "missing.yaml", "--out", "m"),
+        ("generate", "--seed", "x", "--out", "d"),
+        ("generate", "--seed", "1", "--count", "0", "--out", "d"),
+        ("frobnicate",),
+        (),
+    ],
+)
 def test_bad_input_gives_one_error_line_and_exit_status_2(args, tmp_path: Path) -> None:
-    result = subprocess.run([sys.executable, "-m", "rlslam.apps.worlds", *args], cwd=tmp_path,
-                            capture_output=True, text=True, timeout=120, check=False)
+    result = subprocess.run(
+        [sys.executable, "-m", "rlslam.apps.worlds", *args],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1

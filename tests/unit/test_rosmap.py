@@ -44,21 +44,25 @@ def test_ascii_pgm_with_comments_and_negate_loads(tmp_path: Path) -> None:
     (tmp_path / "a.pgm").write_text("P2\n# made by hand\n3 1\n15\n0 15 7\n")
     (tmp_path / "a.yaml").write_text(
         "image: a.pgm  # the picture\nresolution: 0.5\norigin: [1, 2, 0]\nnegate: 1\n"
-        "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+        "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
     m = load_ros_map(tmp_path / "a.yaml")
     assert m.image.tolist() == [[0, 255, 119]]
     assert m.trinary().tolist() == [[0, 100, -1]]
 
 
-@pytest.mark.parametrize(("yaml", "needle"), [
-    ("image: a.pgm\nresolution: 0.05\n", "missing origin"),
-    ("image: a.pgm\nresolution: 0.05\norigin: [0, 0, 0]\ncolour: red\n", "valid keys"),
-    ("image: a.pgm\nresolution: -1\norigin: [0, 0, 0]\n", "resolution"),
-    ("image: a.pgm\nresolution: 0.05\norigin: [0, 0]\n", "origin"),
-    ("image: a.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nmode: raw\n", "mode"),
-    ("just text\n", "key: value"),
-    ("image: missing.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n", "cannot read image"),
-])
+@pytest.mark.parametrize(
+    ("yaml", "needle"),
+    [
+        ("image: a.pgm\nresolution: 0.05\n", "missing origin"),
+        ("image: a.pgm\nresolution: 0.05\norigin: [0, 0, 0]\ncolour: red\n", "valid keys"),
+        ("image: a.pgm\nresolution: -1\norigin: [0, 0, 0]\n", "resolution"),
+        ("image: a.pgm\nresolution: 0.05\norigin: [0, 0]\n", "origin"),
+        ("image: a.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nmode: raw\n", "mode"),
+        ("just text\n", "key: value"),
+        ("image: missing.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n", "cannot read image"),
+    ],
+)
 def test_bad_map_files_raise_one_line(tmp_path: Path, yaml: str, needle: str) -> None:
     (tmp_path / "a.pgm").write_bytes(b"P5\n1 1\n255\n\x00")
     (tmp_path / "a.yaml").write_text(yaml)

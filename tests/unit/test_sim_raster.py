@@ -88,8 +88,9 @@ def test_turning_in_place_never_collides() -> None:
 def test_default_actions_move_a_tenth_of_a_metre_and_an_eighth_of_pi() -> None:
     sim = RasterSim(box_room(), (2.0, 1.5, 0.5))
     sim.send(command(0.1))
-    np.testing.assert_allclose(sim.true_pose, [2.0 + 0.1 * math.cos(0.5),
-                                               1.5 + 0.1 * math.sin(0.5), 0.5], atol=1e-12)
+    np.testing.assert_allclose(
+        sim.true_pose, [2.0 + 0.1 * math.cos(0.5), 1.5 + 0.1 * math.sin(0.5), 0.5], atol=1e-12
+    )
 
 
 def test_arc_motion_follows_the_unicycle_model() -> None:
@@ -100,10 +101,13 @@ def test_arc_motion_follows_the_unicycle_model() -> None:
     np.testing.assert_allclose(sim.true_pose, expected, atol=1e-12)
 
 
-@pytest.mark.parametrize(("linear", "angular", "sd_x", "sd_theta"), [
-    (0.1, 0.0, 0.02 * 0.1, math.hypot(0.01 * 0.1, 0.01 * 0.1)),
-    (0.0, math.pi / 8, 0.01 * math.pi / 8, 0.02 * math.pi / 8),
-])
+@pytest.mark.parametrize(
+    ("linear", "angular", "sd_x", "sd_theta"),
+    [
+        (0.1, 0.0, 0.02 * 0.1, math.hypot(0.01 * 0.1, 0.01 * 0.1)),
+        (0.0, math.pi / 8, 0.01 * math.pi / 8, 0.02 * math.pi / 8),
+    ],
+)
 def test_odometry_noise_follows_the_four_parameter_model(linear, angular, sd_x, sd_theta) -> None:
     sim = RasterSim(box_room(), (2.0, 1.5, 0.0), seed=11)
     errs = []
@@ -153,8 +157,9 @@ def test_stale_and_out_of_order_commands_are_dropped() -> None:
     sim = RasterSim(box_room(), (2.0, 1.5, 0.0))
     sim.send(command(0.1, seq=3))
     sim.send(command(0.1, seq=2))
-    stale = VelocityCommand(stamp_ns=0, frame_id="t", linear=0.1, angular=0.0,
-                            duration_ns=10**9, seq=4, ttl_ns=10**8)
+    stale = VelocityCommand(
+        stamp_ns=0, frame_id="t", linear=0.1, angular=0.0, duration_ns=10**9, seq=4, ttl_ns=10**8
+    )
     sim.send(stale)
     assert sim.dropped_commands == 2
     assert sim.true_pose[0] == pytest.approx(2.1)

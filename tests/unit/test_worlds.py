@@ -69,20 +69,26 @@ def test_a_valid_world_file_loads_with_defaults(tmp_path: Path) -> None:
     assert world.known_free_area_m2() == pytest.approx(3.9 * 2.9)
 
 
-@pytest.mark.parametrize(("text", "needle"), [
-    (VALID.replace("step_limit = 10", "step_limit = 0"), "step_limit"),
-    (VALID.replace("step_limit = 10", 'step_limit = "ten"'), "step_limit"),
-    (VALID + "completeness_threshold = 1.5\n", "completeness_threshold"),
-    (VALID + "colour = 3\n", "colour"),
-    (VALID.replace("x = 2.0", "x = 0.1"), "starts.middle"),
-    (VALID.replace("x = 2.0", "x = 40.0"), "outside the map"),
-    (VALID.replace("[4, 3], [0, 3], [0, 0]", "[4, 3], [0, 3]").replace("[0, 0], [4, 0]",
-                                                                         "[0.5, 0], [4, 0]"),
-     "do not enclose"),
-    (VALID + "[[boxes]]\nmin = [1, 1]\nmax = [0.5, 2]\n", "boxes[0]"),
-    (VALID + "[[walls]]\npoints = [[1, 1]]\n", "walls[1].points"),
-    ("name = \n", "w.toml"),
-])
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        (VALID.replace("step_limit = 10", "step_limit = 0"), "step_limit"),
+        (VALID.replace("step_limit = 10", 'step_limit = "ten"'), "step_limit"),
+        (VALID + "completeness_threshold = 1.5\n", "completeness_threshold"),
+        (VALID + "colour = 3\n", "colour"),
+        (VALID.replace("x = 2.0", "x = 0.1"), "starts.middle"),
+        (VALID.replace("x = 2.0", "x = 40.0"), "outside the map"),
+        (
+            VALID.replace("[4, 3], [0, 3], [0, 0]", "[4, 3], [0, 3]").replace(
+                "[0, 0], [4, 0]", "[0.5, 0], [4, 0]"
+            ),
+            "do not enclose",
+        ),
+        (VALID + "[[boxes]]\nmin = [1, 1]\nmax = [0.5, 2]\n", "boxes[0]"),
+        (VALID + "[[walls]]\npoints = [[1, 1]]\n", "walls[1].points"),
+        ("name = \n", "w.toml"),
+    ],
+)
 def test_bad_world_files_raise_one_line_naming_file_and_field(tmp_path, text, needle) -> None:
     with pytest.raises(WorldError) as info:
         load_world(write(tmp_path, text))
@@ -119,8 +125,7 @@ def test_thin_walls_still_close_a_room() -> None:
 
 def test_boxes_are_solid_and_reduce_the_free_area(tmp_path: Path) -> None:
     text = VALID + "[[boxes]]\nmin = [0.5, 0.5]\nmax = [1.0, 1.5]\n"
-    assert load_world(write(tmp_path, text)).known_free_area_m2() == pytest.approx(
-        3.9 * 2.9 - 0.5)
+    assert load_world(write(tmp_path, text)).known_free_area_m2() == pytest.approx(3.9 * 2.9 - 0.5)
 
 
 def ros_map(tmp_path: Path) -> Path:

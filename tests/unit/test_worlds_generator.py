@@ -37,8 +37,9 @@ def test_doors_are_at_least_80_cm_wide(index: int) -> None:
     for wall in world.walls[1:]:  # the first wall is the outline
         (ax, ay), (bx, by) = wall.points
         key = ("x", ax) if ax == bx else ("y", ay)
-        ends.setdefault(key, []).append((min(ay, by), max(ay, by)) if ax == bx
-                                        else (min(ax, bx), max(ax, bx)))
+        ends.setdefault(key, []).append(
+            (min(ay, by), max(ay, by)) if ax == bx else (min(ax, bx), max(ax, bx))
+        )
     gaps = []
     for pieces in ends.values():
         pieces.sort()

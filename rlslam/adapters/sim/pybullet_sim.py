@@ -38,21 +38,32 @@ def _wall_boxes(world: World, resolution: float) -> list[Box3]:
         for (ax, ay), (bx, by) in wall.segments():
             length = math.hypot(bx - ax, by - ay)
             if length > 0:
-                out.append((((ax + bx) / 2, (ay + by) / 2, z), (length / 2, half_t, z),
-                            math.atan2(by - ay, bx - ax)))
+                out.append(
+                    (
+                        ((ax + bx) / 2, (ay + by) / 2, z),
+                        (length / 2, half_t, z),
+                        math.atan2(by - ay, bx - ax),
+                    )
+                )
     for box in world.boxes:
         hx = max(box.max[0] - box.min[0], resolution) / 2
         hy = max(box.max[1] - box.min[1], resolution) / 2
-        out.append((((box.min[0] + box.max[0]) / 2, (box.min[1] + box.max[1]) / 2, z),
-                    (hx, hy, z), 0.0))
+        out.append(
+            (((box.min[0] + box.max[0]) / 2, (box.min[1] + box.max[1]) / 2, z), (hx, hy, z), 0.0)
+        )
     if world.occupancy_map is not None:
         raster = world.raster(resolution)
         x0, y0 = raster.origin
         for i, row in enumerate(raster.occupied):
             edges = np.flatnonzero(np.diff(np.concatenate([[0], row.astype(np.int8), [0]])))
             for j0, j1 in zip(edges[::2], edges[1::2], strict=True):
-                out.append(((x0 + (j0 + j1) / 2 * resolution, y0 + (i + 0.5) * resolution, z),
-                            ((j1 - j0) * resolution / 2, resolution / 2, z), 0.0))
+                out.append(
+                    (
+                        (x0 + (j0 + j1) / 2 * resolution, y0 + (i + 0.5) * resolution, z),
+                        ((j1 - j0) * resolution / 2, resolution / 2, z),
+                        0.0,
+                    )
+                )
     return out
 
 
@@ -68,8 +79,15 @@ class PybulletSim(SimRobot):
         resolution: cell size [m] for map-based worlds and the thinnest wall.
     """
 
-    def __init__(self, world: World, pose: npt.ArrayLike, config: RobotConfig | None = None,
-                 seed: int | None = 0, gui: bool = False, resolution: float = 0.05) -> None:
+    def __init__(
+        self,
+        world: World,
+        pose: npt.ArrayLike,
+        config: RobotConfig | None = None,
+        seed: int | None = 0,
+        gui: bool = False,
+        resolution: float = 0.05,
+    ) -> None:
         super().__init__(config or RobotConfig(), seed)
         self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         boxes = _wall_boxes(world, resolution)
@@ -80,15 +98,21 @@ class PybulletSim(SimRobot):
                 [pybullet.GEOM_BOX] * len(chunk),
                 halfExtents=[b[1] for b in chunk],
                 collisionFramePositions=[b[0] for b in chunk],
-                collisionFrameOrientations=[pybullet.getQuaternionFromEuler((0, 0, b[2]))
-                                            for b in chunk],
+                collisionFrameOrientations=[
+                    pybullet.getQuaternionFromEuler((0, 0, b[2])) for b in chunk
+                ],
                 physicsClientId=self.client,
             )
             self.walls.add(pybullet.createMultiBody(0, shape, physicsClientId=self.client))
-        body = pybullet.createCollisionShape(pybullet.GEOM_CYLINDER, radius=self.config.radius,
-                                             height=_BODY_HEIGHT, physicsClientId=self.client)
-        self.body = pybullet.createMultiBody(0, body, basePosition=(0, 0, _SENSOR_HEIGHT),
-                                             physicsClientId=self.client)
+        body = pybullet.createCollisionShape(
+            pybullet.GEOM_CYLINDER,
+            radius=self.config.radius,
+            height=_BODY_HEIGHT,
+            physicsClientId=self.client,
+        )
+        self.body = pybullet.createMultiBody(
+            0, body, basePosition=(0, 0, _SENSOR_HEIGHT), physicsClientId=self.client
+        )
         self.reset(pose)
 
     def close(self) -> None:
@@ -105,8 +129,9 @@ class PybulletSim(SimRobot):
 
     def _place(self, x: float, y: float, theta: float) -> None:
         quat = pybullet.getQuaternionFromEuler((0.0, 0.0, theta))
-        pybullet.resetBasePositionAndOrientation(self.body, (x, y, _SENSOR_HEIGHT), quat,
-                                                 physicsClientId=self.client)
+        pybullet.resetBasePositionAndOrientation(
+            self.body, (x, y, _SENSOR_HEIGHT), quat, physicsClientId=self.client
+        )
 
     def _moved(self) -> None:
         x, y, theta = (float(v) for v in self._pose)
@@ -119,12 +144,17 @@ class PybulletSim(SimRobot):
         for k, (x, y) in enumerate(xy):
             self._place(float(x), float(y), float(self._pose[2]))
             r = cfg.radius + reach
-            near = pybullet.getOverlappingObjects((x - r, y - r, 0.0), (x + r, y + r, 1.0),
-                                                  physicsClientId=self.client) or ()
+            near = (
+                pybullet.getOverlappingObjects(
+                    (x - r, y - r, 0.0), (x + r, y + r, 1.0), physicsClientId=self.client
+                )
+                or ()
+            )
             gap = reach
             for body in {b for b, _ in near} & self.walls:
-                points = pybullet.getClosestPoints(self.body, body, reach,
-                                                   physicsClientId=self.client)
+                points = pybullet.getClosestPoints(
+                    self.body, body, reach, physicsClientId=self.client
+                )
                 gap = min([gap, *(p[8] for p in points)])
             out[k] = gap + cfg.radius
         self._moved()
@@ -138,8 +168,9 @@ class PybulletSim(SimRobot):
         n = len(dx)
         start = np.empty((n, 3))
         start[:] = (x, y, _SENSOR_HEIGHT)
-        end = np.stack([x + cfg.range_max * dx, y + cfg.range_max * dy,
-                        np.full(n, _SENSOR_HEIGHT)], axis=1)
+        end = np.stack(
+            [x + cfg.range_max * dx, y + cfg.range_max * dy, np.full(n, _SENSOR_HEIGHT)], axis=1
+        )
         hits = pybullet.rayTestBatch(start, end, physicsClientId=self.client)
         fraction = np.array([h[2] if h[0] >= 0 else np.inf for h in hits])
         return fraction * cfg.range_max

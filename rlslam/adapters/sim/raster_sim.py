@@ -85,10 +85,8 @@ def cast_rays(occ, skip, x0, y0, res, x, y, theta, beam_cos, beam_sin, range_max
             if restart:
                 px, py = fx + dx * t, fy + dy * t
                 j, i = int(math.floor(px)), int(math.floor(py))
-                t_j = t + (((j + 1 - px) if dx > 0 else (px - j)) * t_dj if dx != 0.0
-                           else math.inf)
-                t_i = t + (((i + 1 - py) if dy > 0 else (py - i)) * t_di if dy != 0.0
-                           else math.inf)
+                t_j = t + (((j + 1 - px) if dx > 0 else (px - j)) * t_dj if dx != 0.0 else math.inf)
+                t_i = t + (((i + 1 - py) if dy > 0 else (py - i)) * t_di if dy != 0.0 else math.inf)
                 restart = False
             if i < 0 or i >= h or j < 0 or j >= w:
                 break
@@ -130,9 +128,14 @@ class RasterSim(SimRobot):
         resolution: raster cell size [m] when `world` is a World.
     """
 
-    def __init__(self, world: World | RasterWorld, pose: npt.ArrayLike,
-                 config: RobotConfig | None = None, seed: int | None = 0,
-                 resolution: float = 0.05) -> None:
+    def __init__(
+        self,
+        world: World | RasterWorld,
+        pose: npt.ArrayLike,
+        config: RobotConfig | None = None,
+        seed: int | None = 0,
+        resolution: float = 0.05,
+    ) -> None:
         super().__init__(config or RobotConfig(), seed)
         self.raster = world if isinstance(world, RasterWorld) else world.raster(resolution)
         self._occ = np.ascontiguousarray(self.raster.occupied)
@@ -147,6 +150,18 @@ class RasterSim(SimRobot):
 
     def _cast(self, x: float, y: float, theta: float) -> FloatArray:
         x0, y0 = self.raster.origin
-        return np.asarray(cast_rays(self._occ, self._skip, x0, y0, self.raster.resolution, x, y,
-                                    theta,
-                                    self.beam_cos, self.beam_sin, self.config.range_max))
+        return np.asarray(
+            cast_rays(
+                self._occ,
+                self._skip,
+                x0,
+                y0,
+                self.raster.resolution,
+                x,
+                y,
+                theta,
+                self.beam_cos,
+                self.beam_sin,
+                self.config.range_max,
+            )
+        )

@@ -64,8 +64,9 @@ class RobotConfig(msgspec.Struct, frozen=True, kw_only=True):
             if not getattr(self, name) > 0:
                 raise ValueError(f"RobotConfig.{name} must be > 0, got {getattr(self, name)}")
         if self.beams < 1 or not 0 <= self.range_min < self.range_max or self.range_noise < 0:
-            raise ValueError("RobotConfig needs beams >= 1, 0 <= range_min < range_max,"
-                             " range_noise >= 0")
+            raise ValueError(
+                "RobotConfig needs beams >= 1, 0 <= range_min < range_max, range_noise >= 0"
+            )
 
     def beam_angles(self) -> tuple[float, float, FloatArray]:
         """(angle_min [rad], angle_increment [rad], angles (beams,) [rad]) in the robot frame."""
@@ -168,8 +169,9 @@ def noisy_odometry_step(
     return out
 
 
-def unicycle_path(pose: FloatArray, linear: float, angular: float, duration: float,
-                  config: RobotConfig) -> FloatArray:
+def unicycle_path(
+    pose: FloatArray, linear: float, angular: float, duration: float, config: RobotConfig
+) -> FloatArray:
     """Poses along a constant-velocity unicycle motion, exact arcs between substeps.
 
     Args:
@@ -183,8 +185,17 @@ def unicycle_path(pose: FloatArray, linear: float, angular: float, duration: flo
     """
     dist, turn = abs(linear) * duration, abs(angular) * duration
     k = max(1, math.ceil(dist / config.substep_m), math.ceil(turn / config.substep_rad))
-    return np.asarray(_arc_path(float(pose[0]), float(pose[1]), float(pose[2]), float(linear),
-                                float(angular), float(duration), k))
+    return np.asarray(
+        _arc_path(
+            float(pose[0]),
+            float(pose[1]),
+            float(pose[2]),
+            float(linear),
+            float(angular),
+            float(duration),
+            k,
+        )
+    )
 
 
 class SimRobot:
@@ -283,11 +294,11 @@ class SimRobot:
         self._last_seq = command.seq
         cfg = self.config
         start = self._pose
-        path = unicycle_path(start, command.linear, command.angular,
-                             command.duration_ns * 1e-9, cfg)
+        path = unicycle_path(
+            start, command.linear, command.angular, command.duration_ns * 1e-9, cfg
+        )
         gaps = self._clearances(path[:, :2])
-        taken, length = _block(path, gaps, start[0], start[1], self._gap,
-                               cfg.collision_threshold)
+        taken, length = _block(path, gaps, start[0], start[1], self._gap, cfg.collision_threshold)
         if taken > 0:
             self._pose = path[taken - 1].copy()
             self._gap = float(gaps[taken - 1])
@@ -320,8 +331,12 @@ class SimRobot:
             unit = self._rng.standard_normal(dtype=np.float32, out=self._unit_noise)
             ranges = _finish_ranges(true, unit, cfg.range_noise, cfg.range_min, cfg.range_max)
             self._scan = LaserScan.from_ranges(
-                ranges, angle_min=self._angle_min, angle_increment=self._angle_inc,
-                range_min=cfg.range_min, range_max=cfg.range_max, stamp_ns=self._now_ns,
+                ranges,
+                angle_min=self._angle_min,
+                angle_increment=self._angle_inc,
+                range_min=cfg.range_min,
+                range_max=cfg.range_max,
+                stamp_ns=self._now_ns,
                 frame_id=cfg.frame_id,
             )
         return self._scan
@@ -329,5 +344,4 @@ class SimRobot:
     def read_odometry(self, timeout_s: float = 1.0) -> Odometry:
         """Odometry pose after the last command; velocities are 0 (the robot has stopped)."""
         x, y, theta = self._odom.tolist()
-        return Odometry(stamp_ns=self._now_ns, frame_id=self.config.frame_id, x=x, y=y,
-                        theta=theta)
+        return Odometry(stamp_ns=self._now_ns, frame_id=self.config.frame_id, x=x, y=y, theta=theta)

@@ -35,8 +35,10 @@ def check_walls(world: World, source: str) -> None:
     for k, wall in enumerate(world.walls):
         field = f"walls[{k}]"
         if len(wall.points) < 2:
-            raise WorldError(f"{source}: {field}.points: needs at least 2 points [x, y] in m,"
-                             f" got {len(wall.points)}")
+            raise WorldError(
+                f"{source}: {field}.points: needs at least 2 points [x, y] in m,"
+                f" got {len(wall.points)}"
+            )
         if not all(math.isfinite(v) for p in wall.points for v in p):
             raise WorldError(f"{source}: {field}.points: coordinates must be finite")
         if not (math.isfinite(wall.thickness) and wall.thickness > 0):
@@ -82,16 +84,21 @@ def check_starts(world: World, raster: RasterWorld, source: str, clearance_m: fl
             raise WorldError(f"{source}: {field}: x, y, theta must be finite")
         where = f"({pose.x:g}, {pose.y:g})"
         if not (x0 <= pose.x < x1 and y0 <= pose.y < y1):
-            raise WorldError(f"{source}: {field}: {where} is outside the map; valid: x in"
-                             f" [{x0:g}, {x1:g}), y in [{y0:g}, {y1:g}) m")
+            raise WorldError(
+                f"{source}: {field}: {where} is outside the map; valid: x in"
+                f" [{x0:g}, {x1:g}), y in [{y0:g}, {y1:g}) m"
+            )
         gap = raster.clearance(pose.x, pose.y, clearance_m)
         if gap < clearance_m:
-            raise WorldError(f"{source}: {field}: {where} is inside or {gap:.3f} m from a wall;"
-                             f" a start needs >= {clearance_m:g} m of clearance")
+            raise WorldError(
+                f"{source}: {field}: {where} is inside or {gap:.3f} m from a wall;"
+                f" a start needs >= {clearance_m:g} m of clearance"
+            )
         reach = raster.reachable(pose.x, pose.y)
         if reach[0].any() or reach[-1].any() or reach[:, 0].any() or reach[:, -1].any():
-            raise WorldError(f"{source}: {field}: {where} is outside the map: walls do not"
-                             " enclose it")
+            raise WorldError(
+                f"{source}: {field}: {where} is outside the map: walls do not enclose it"
+            )
 
 
 def check_world(world: World, source: str, clearance_m: float = 0.2) -> RasterWorld:

@@ -56,8 +56,9 @@ def _split(length: float, lo: float, hi: float, rng: np.random.Generator) -> lis
     return cuts
 
 
-def _line(fixed: float, lo: float, hi: float, doors: list[tuple[float, float]],
-          vertical: bool) -> list[Wall]:
+def _line(
+    fixed: float, lo: float, hi: float, doors: list[tuple[float, float]], vertical: bool
+) -> list[Wall]:
     """Wall pieces along a line at `fixed` from lo to hi, leaving the door gaps."""
     pieces, cur = [], lo
     for a, b in sorted(doors):
@@ -72,8 +73,9 @@ def _line(fixed: float, lo: float, hi: float, doors: list[tuple[float, float]],
     return out
 
 
-def _door(lo: float, hi: float, cfg: ApartmentConfig,
-          rng: np.random.Generator) -> tuple[float, float]:
+def _door(
+    lo: float, hi: float, cfg: ApartmentConfig, rng: np.random.Generator
+) -> tuple[float, float]:
     """A door gap inside the span [lo, hi] of a wall, 0.15 m from its ends."""
     width = _snap(rng.uniform(*cfg.door))
     a = _snap(rng.uniform(lo + 0.15, hi - 0.15 - width))
@@ -110,8 +112,11 @@ def generate_apartment(seed: int, index: int = 0, config: ApartmentConfig | None
             walls += _line(x, y0, y1, side, vertical=True)
         for a, b in itertools.pairwise(edges):
             name = f"room-{len(starts) + 1}"
-            starts[name] = StartPose(x=_snap((a + b) / 2), y=_snap((y0 + y1) / 2),
-                                     theta=round(float(rng.uniform(-math.pi, math.pi)), 4))
+            starts[name] = StartPose(
+                x=_snap((a + b) / 2),
+                y=_snap((y0 + y1) / 2),
+                theta=round(float(rng.uniform(-math.pi, math.pi)), 4),
+            )
             area += (b - a) * (y1 - y0)
     step_limit = int(math.ceil(area * cfg.steps_per_m2 / 100.0) * 100)
     return World(

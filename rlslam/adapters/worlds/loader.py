@@ -120,16 +120,22 @@ def load_world(
         world = _from_ros_map(path)
         source = str(path)
     elif path.suffix or os.sep in text:
-        raise WorldError(f"no world file {text!r}; valid: a world .toml or ROS map .yaml file,"
-                         f" or a shipped world: {', '.join(SHIPPED)}")
+        raise WorldError(
+            f"no world file {text!r}; valid: a world .toml or ROS map .yaml file,"
+            f" or a shipped world: {', '.join(SHIPPED)}"
+        )
     else:
-        raise WorldError(f"unknown world {text!r}; shipped worlds: {', '.join(SHIPPED)};"
-                         " or give a path to a world .toml or ROS map .yaml")
+        raise WorldError(
+            f"unknown world {text!r}; shipped worlds: {', '.join(SHIPPED)};"
+            " or give a path to a world .toml or ROS map .yaml"
+        )
     if start is not None:
         pose = parse_pose(start) if isinstance(start, str) else start
         world = msgspec.structs.replace(world, starts={"start": pose})
     elif not world.starts and world.occupancy_map is not None:
-        raise WorldError(f"{source}: starts: the map has no start pose; pass --start x,y,theta"
-                         f" or write {path.stem}.starts.toml next to it")
+        raise WorldError(
+            f"{source}: starts: the map has no start pose; pass --start x,y,theta"
+            f" or write {path.stem}.starts.toml next to it"
+        )
     check_world(world, source, clearance_m)
     return world

@@ -163,8 +163,9 @@ class World(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tru
             occ[np.ix_(rows, cols)] = True
         return RasterWorld(occupied=occ, origin=(x0, y0), resolution=resolution)
 
-    def known_free_area_m2(self, start: str | StartPose | None = None,
-                           resolution: float = 0.05) -> float:
+    def known_free_area_m2(
+        self, start: str | StartPose | None = None, resolution: float = 0.05
+    ) -> float:
         """Free floor area [m²] reachable from a start: the completeness denominator.
 
         A flood fill (4-connected) over the raster from the start's cell, counting
@@ -198,8 +199,9 @@ def _map_raster(yaml_path: str, resolution: float) -> RasterWorld:
         blocked = blocked[np.ix_(rows, cols)]
     framed = np.pad(blocked, 1, constant_values=True)
     x0, y0 = ros.origin
-    return RasterWorld(occupied=framed, origin=(x0 - resolution, y0 - resolution),
-                       resolution=resolution)
+    return RasterWorld(
+        occupied=framed, origin=(x0 - resolution, y0 - resolution), resolution=resolution
+    )
 
 
 def world_to_toml(world: World) -> str:
@@ -211,14 +213,23 @@ def world_to_toml(world: World) -> str:
         f"completeness_threshold = {world.completeness_threshold!r}",
     ]
     for name, pose in world.starts.items():
-        lines += ["", f"[starts.{_toml_str(name)}]",
-                  f"x = {pose.x!r}", f"y = {pose.y!r}", f"theta = {pose.theta!r}"]
+        lines += [
+            "",
+            f"[starts.{_toml_str(name)}]",
+            f"x = {pose.x!r}",
+            f"y = {pose.y!r}",
+            f"theta = {pose.theta!r}",
+        ]
     for wall in world.walls:
         pts = ", ".join(f"[{x!r}, {y!r}]" for x, y in wall.points)
         lines += ["", "[[walls]]", f"points = [{pts}]", f"thickness = {wall.thickness!r}"]
     for box in world.boxes:
-        lines += ["", "[[boxes]]", f"min = [{box.min[0]!r}, {box.min[1]!r}]",
-                  f"max = [{box.max[0]!r}, {box.max[1]!r}]"]
+        lines += [
+            "",
+            "[[boxes]]",
+            f"min = [{box.min[0]!r}, {box.min[1]!r}]",
+            f"max = [{box.max[0]!r}, {box.max[1]!r}]",
+        ]
     return "\n".join(lines) + "\n"
 
 
