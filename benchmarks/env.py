@@ -32,6 +32,7 @@ import gymnasium
 import numpy as np
 
 import rlslam  # noqa: F401 - registers the environment
+from rlslam.adapters.files import write_atomic
 from rlslam.adapters.gym import ExploreEnv
 from rlslam.domain import explorer as explorer_module
 
@@ -163,9 +164,7 @@ def main() -> None:
         "python": platform.python_version(),
         "results": rows,
     }
-    tmp = out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    os.replace(tmp, out)
+    write_atomic(out, (json.dumps(report, indent=2) + "\n").encode())
 
 
 if __name__ == "__main__":

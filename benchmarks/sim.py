@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rlslam.adapters.files import write_atomic
 from rlslam.adapters.sim import PybulletSim, RasterSim, SimRobot
 from rlslam.adapters.worlds import load_world
 from rlslam.domain.messages import VelocityCommand
@@ -96,9 +97,7 @@ def main() -> None:
         "python": platform.python_version(),
         "results": rows,
     }
-    tmp = out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    os.replace(tmp, out)
+    write_atomic(out, (json.dumps(report, indent=2) + "\n").encode())
 
 
 if __name__ == "__main__":

@@ -39,6 +39,7 @@ from rlslam.adapters.carmen import (
     read_carmen,
     write_carmen,
 )
+from rlslam.adapters.files import write_atomic
 from rlslam.domain.messages import LaserScan
 from rlslam.domain.metrics import ate_rmse, rpe
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
@@ -165,7 +166,7 @@ def main() -> None:
         "other_layouts": variants,
     }
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps(result, indent=2) + "\n")
+    write_atomic(args.output, (json.dumps(result, indent=2) + "\n").encode())
 
 
 if __name__ == "__main__":
