@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from rlslam.adapters.worlds import StartPose, Wall, World
-from rlslam.domain.messages import VelocityCommand
+from rlslam.domain.messages import LaserScan, VelocityCommand
 
 # Wall lines on the rectangle, 0.1 m thick, so the inner faces lie 0.05 m in.
 FACES = (0.05, 3.95, 0.05, 2.95)  # xmin, xmax, ymin, ymax [m]
@@ -31,6 +31,15 @@ def analytic_ranges(x: float, y: float, angles: np.ndarray) -> np.ndarray:
         np.where(np.isfinite(tx) & (tx > 0), tx, np.inf),
         np.where(np.isfinite(ty) & (ty > 0), ty, np.inf),
     )
+
+
+def assert_matches_analytic(scan: LaserScan, pose: tuple[float, float, float]) -> None:
+    """A noise-free scan from `pose` has the analytic ranges, and no return past 4 m."""
+    true = analytic_ranges(pose[0], pose[1], scan.angles() + pose[2])
+    got = scan.ranges_array().astype(np.float64)
+    inside = true <= 4.0
+    np.testing.assert_allclose(got[inside], true[inside], atol=1e-4)
+    assert np.all(np.isposinf(got[~inside]))
 
 
 def command(linear: float, angular: float = 0.0, seq: int = 0) -> VelocityCommand:

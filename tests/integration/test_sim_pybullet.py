@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from box_room import FACES, analytic_ranges, box_room, command
+from box_room import FACES, assert_matches_analytic, box_room, command
 
 from rlslam.adapters.sim import PybulletSim, RasterSim, RobotConfig
 from rlslam.adapters.worlds import load_world
@@ -30,11 +30,7 @@ def test_importing_rlslam_and_the_sim_package_does_not_import_pybullet() -> None
 def test_pybullet_lidar_matches_analytic_distances_in_a_box_room(pose, quiet) -> None:
     with PybulletSim(box_room(), pose, quiet) as sim:
         scan = sim.read_scan()
-    true = analytic_ranges(pose[0], pose[1], scan.angles() + pose[2])
-    got = scan.ranges_array().astype(np.float64)
-    inside = true <= 4.0
-    np.testing.assert_allclose(got[inside], true[inside], atol=1e-4)
-    assert np.all(np.isposinf(got[~inside]))
+    assert_matches_analytic(scan, pose)
 
 
 def test_pybullet_collision_is_exactly_at_the_threshold() -> None:

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from box_room import FACES, analytic_ranges, box_room, command
+from box_room import FACES, analytic_ranges, assert_matches_analytic, box_room, command
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -28,11 +28,7 @@ def test_raster_sim_implements_the_three_ports() -> None:
 def test_raster_lidar_matches_analytic_distances_in_a_box_room(pose) -> None:
     sim = RasterSim(box_room(), pose, RobotConfig(range_noise=0.0))
     scan = sim.read_scan()
-    true = analytic_ranges(pose[0], pose[1], scan.angles() + pose[2])
-    got = scan.ranges_array().astype(np.float64)
-    inside = true <= 4.0
-    np.testing.assert_allclose(got[inside], true[inside], atol=1e-4)
-    assert np.all(np.isposinf(got[~inside]))
+    assert_matches_analytic(scan, pose)
     assert scan.beam_count == 360
 
 
