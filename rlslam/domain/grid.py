@@ -210,7 +210,8 @@ def integrate_scans(
     origin_y: float,
     resolution: float,
     poses: npt.NDArray[np.float64],
-    angles: npt.NDArray[np.float64],
+    cos_a: npt.NDArray[np.float64],
+    sin_a: npt.NDArray[np.float64],
     ranges: npt.NDArray[np.float32],
     max_free_range: float,
     miss: int,
@@ -219,8 +220,6 @@ def integrate_scans(
     free_stride: int,
 ) -> None:
     """`integrate_scan` of one scan into each map maps[k] (N, H, W) from poses[k] (N, 3)."""
-    cos_a = np.cos(angles)
-    sin_a = np.sin(angles)
     for k in range(poses.shape[0]):
         integrate_scan(
             maps[k], origin_x, origin_y, resolution, poses[k], cos_a, sin_a, ranges,
@@ -228,34 +227,53 @@ def integrate_scans(
         )  # fmt: skip
 
 
-def free_stride(angles: npt.NDArray[np.float64], config: GridConfig) -> int:
-    """Every how many beams one marks free space, for beams `free_beam_spacing` apart."""
+def beam_stride(angles: npt.NDArray[np.float64], spacing_deg: float) -> int:
+    """Every how many beams of a scan with these `angles` come `spacing_deg` apart (>= 1)."""
     if angles.shape[0] < 2:
         return 1
     increment = abs(float(angles[1] - angles[0]))
-    return max(1, int(math.radians(config.free_beam_spacing) / increment + 1e-6))
+    return max(1, int(math.radians(spacing_deg) / increment + 1e-6))
 
 
-def scan_reach(ranges: npt.NDArray[np.float32], config: GridConfig) -> float:
-    """How far [m] from the robot one scan can change the map."""
-    reach = _farthest(ranges, config.max_free_range)
-    return min(reach, config.max_free_range) + config.resolution
+def free_stride(angles: npt.NDArray[np.float64], config: GridConfig) -> int:
+    """Every how many beams one marks free space, for beams `free_beam_spacing` apart."""
+    return beam_stride(angles, config.free_beam_spacing)
 
 
 @nb.njit(cache=True, nogil=True)
-def _farthest(ranges: npt.NDArray[np.float32], no_return: float) -> float:
-    """`no_return` if a beam reads +inf, else the largest finite range, 0 if none.
+def scan_bounds(
+    poses: npt.NDArray[np.float64],
+    cos_a: npt.NDArray[np.float64],
+    sin_a: npt.NDArray[np.float64],
+    ranges: npt.NDArray[np.float32],
+    max_free_range: float,
+    margin: float,
+) -> tuple[float, float, float, float]:
+    """World box (lo_x, lo_y, hi_x, hi_y) [m] of the cells a scan can change.
 
-    One pass with no temporaries: it runs for every scan, and the numpy form took as
-    long as the rest of a ground-truth map update's Python.
+    The box holds every pose of `poses` (N, 3) and the end points that
+    `integrate_scan` traces to from it (a no-return beam's at `max_free_range`),
+    widened by `margin` [m] on each side. A map grown to it grows only as far as
+    the beams reach: in a building that is the walls, not a square of
+    `max_free_range` around the robot, so maps stay smaller and grow less often.
     """
-    farthest = -math.inf
-    for r in ranges:
-        if r == math.inf:
-            return no_return
-        if math.isfinite(r) and r > farthest:
-            farthest = r
-    return farthest if farthest > -math.inf else 0.0
+    lo_x = lo_y = math.inf
+    hi_x = hi_y = -math.inf
+    for k in range(poses.shape[0]):
+        x, y = poses[k, 0], poses[k, 1]
+        c, s = math.cos(poses[k, 2]), math.sin(poses[k, 2])
+        lo_x, hi_x = min(lo_x, x), max(hi_x, x)
+        lo_y, hi_y = min(lo_y, y), max(hi_y, y)
+        for i in range(ranges.shape[0]):
+            r = ranges[i]
+            if r == -np.inf:
+                continue
+            d = r if r <= max_free_range else max_free_range  # +inf included
+            ex = x + d * (c * cos_a[i] - s * sin_a[i])
+            ey = y + d * (s * cos_a[i] + c * sin_a[i])
+            lo_x, hi_x = min(lo_x, ex), max(hi_x, ex)
+            lo_y, hi_y = min(lo_y, ey), max(hi_y, ey)
+    return lo_x - margin, lo_y - margin, hi_x + margin, hi_y + margin
 
 
 @nb.njit(cache=True, nogil=True)
@@ -333,6 +351,10 @@ def grow_to_fit(
     top = max(0, math.ceil((hi_y - (oy + h * resolution)) / resolution))
     if not (left or bottom or right or top):
         return cells, origin
+    # a side that grows gains at least a quarter of the grid's size: each growth
+    # copies every map, and growth in proportion to the size keeps those copies few
+    left, right = (max(n, w // 4) if n else 0 for n in (left, right))
+    bottom, top = (max(n, h // 4) if n else 0 for n in (bottom, top))
     left, bottom, right, top = (-(-n // _CHUNK) * _CHUNK for n in (left, bottom, right, top))
     pad = [(0, 0)] * (cells.ndim - 2) + [(bottom, top), (left, right)]
     grown = np.pad(cells, pad, mode="constant", constant_values=0)
@@ -402,12 +424,13 @@ class OccupancyGrid:
     ) -> None:
         """Add one scan seen from `pose` (x [m], y [m], theta [rad]) to the map."""
         pose = np.asarray(pose, dtype=np.float64)
-        reach = scan_reach(ranges, self.config)
-        x, y = float(pose[0]), float(pose[1])
-        self.ensure((x - reach, y - reach), (x + reach, y + reach))
+        cos_a, sin_a = np.cos(angles), np.sin(angles)
+        cap = self.config.max_free_range
+        lo_x, lo_y, hi_x, hi_y = scan_bounds(pose[None], cos_a, sin_a, ranges, cap, self.resolution)
+        self.ensure((lo_x, lo_y), (hi_x, hi_y))
         integrate_scan(
             self._cells, self.origin[0], self.origin[1], self.resolution, pose,
-            np.cos(angles), np.sin(angles), ranges, self.config.max_free_range, self._miss,
+            cos_a, sin_a, ranges, cap, self._miss,
             self._hit, self._clamp, self._value_counts(), free_stride(angles, self.config),
         )  # fmt: skip
 

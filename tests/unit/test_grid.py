@@ -14,7 +14,8 @@ from rlslam.domain.grid import (
     GridConfig,
     OccupancyGrid,
     grow_to_fit,
-    scan_reach,
+    integrate_scans,
+    scan_bounds,
 )
 
 
@@ -123,6 +124,14 @@ def test_grow_keeps_world_positions_of_cells() -> None:
     assert grown.sum() == 2 * 42
 
 
+def test_a_large_grid_grows_by_a_quarter_of_its_size_on_the_side_that_needs_it() -> None:
+    cells = np.zeros((1024, 512), np.int8)  # 51.2 m high, 25.6 m wide
+    grown, origin = grow_to_fit(cells, (0.0, 0.0), 0.05, (0.0, 0.0), (25.65, 51.2))
+    assert grown.shape == (1024, 512 + 128) and origin == (0.0, 0.0)
+    grown, origin = grow_to_fit(cells, (0.0, 0.0), 0.05, (0.0, -0.01), (1.0, 1.0))
+    assert grown.shape == (1024 + 256, 512) and origin == (0.0, -256 * 0.05)
+
+
 @settings(max_examples=40, deadline=None)
 @given(
     st.floats(-3, 3),
@@ -196,14 +205,38 @@ _any_range = st.one_of(
 )
 
 
+_scan_range = st.one_of(st.floats(0.0, 6.0, width=32), st.sampled_from([math.inf, -math.inf]))
+_pose = st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-math.pi, math.pi))
+
+
 @settings(max_examples=200, deadline=None)
-@given(st.lists(_any_range, min_size=1, max_size=12))
-def test_scan_reach_is_the_farthest_finite_range_or_the_cap(r: list[float]) -> None:
+@given(st.lists(_scan_range, min_size=1, max_size=24), st.lists(_pose, min_size=1, max_size=3))
+def test_scan_bounds_hold_every_cell_the_scan_changes(
+    r: list[float], poses_list: list[tuple[float, float, float]]
+) -> None:
     cfg = GridConfig(max_free_range=4.0)
+    hit, miss, clamp, _ = cfg.units()
     ranges = np.array(r, np.float32)
-    finite = ranges[np.isfinite(ranges)]
-    if np.isposinf(ranges).any():
-        farthest = cfg.max_free_range
-    else:
-        farthest = float(finite.max()) if finite.size else 0.0
-    assert scan_reach(ranges, cfg) == min(farthest, cfg.max_free_range) + cfg.resolution
+    angles = np.linspace(-math.pi / 2, math.pi / 2, len(r))
+    poses = np.array(poses_list)
+    res = cfg.resolution
+    lo_x, lo_y, hi_x, hi_y = scan_bounds(
+        poses, np.cos(angles), np.sin(angles), ranges, cfg.max_free_range, res
+    )
+    maps = np.zeros((len(poses), 400, 400), np.int8)  # 20 m square around (0, 0)
+    origin = (-10.0, -10.0)
+    integrate_scans(maps, *origin, res, poses, np.cos(angles), np.sin(angles), ranges,
+                    cfg.max_free_range, miss, hit, clamp, 1)  # fmt: skip
+    rows, cols = np.nonzero(maps.any(axis=0))
+    # every changed cell lies wholly inside the box, which holds the robots
+    assert np.all(origin[0] + cols * res >= lo_x - 1e-9)
+    assert np.all(origin[0] + (cols + 1) * res <= hi_x + 1e-9)
+    assert np.all(origin[1] + rows * res >= lo_y - 1e-9)
+    assert np.all(origin[1] + (rows + 1) * res <= hi_y + 1e-9)
+    assert lo_x <= poses[:, 0].min() - res and hi_y >= poses[:, 1].max() + res
+    # and it is tight: the farthest end point of a beam that is not too close
+    reach = np.where(ranges > cfg.max_free_range, cfg.max_free_range, ranges)[ranges > -np.inf]
+    if reach.size:
+        heading = poses[:, 2:3] + angles[ranges > -np.inf]
+        ends_x = poses[:, :1] + reach * np.cos(heading)
+        assert math.isclose(hi_x, ends_x.max().clip(poses[:, 0].max()) + res, abs_tol=1e-6)

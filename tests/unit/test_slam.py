@@ -111,7 +111,7 @@ def _room_grid(truth: np.ndarray) -> OccupancyGrid:
 def test_matching_beams_have_the_walls_normals_and_none_at_a_gap() -> None:
     angles, ranges = _room_scan(np.array([2.0, 2.0, 0.0]), beams=360)
     ranges[10] = np.inf  # no return: its neighbours lose their normals
-    bx, by, ux, uy, nx, ny = matching_beams(angles, ranges, 15.0, 400, 0.5)
+    bx, by, ux, uy, nx, ny = matching_beams(angles, ranges, 15.0, 400, 0.5, 1)
     assert len(bx) == 359  # every beam that returned
     np.testing.assert_allclose(np.hypot(ux, uy), 1.0)
     has = np.hypot(nx, ny) > 0
@@ -121,7 +121,7 @@ def test_matching_beams_have_the_walls_normals_and_none_at_a_gap() -> None:
     # in a square room every normal is along x or along y, where the wall is
     side = np.where(np.abs(bx) > np.abs(by), np.abs(nx), np.abs(ny))[has]
     assert np.sum(np.abs(side - 1) > 1e-6) <= 8  # only beams at the four corners
-    few = matching_beams(angles, ranges, 15.0, 60, 0.5)[0]
+    few = matching_beams(angles, ranges, 15.0, 60, 0.5, 1)[0]
     assert len(few) == 60
 
 
@@ -129,7 +129,7 @@ def test_refinement_pulls_each_particle_onto_its_own_map() -> None:
     truth = np.array([1.6, 2.1, 0.3])
     grid = _room_grid(truth)
     angles, ranges = _room_scan(truth)
-    beams = matching_beams(angles, ranges, 15.0, 120, 0.5)
+    beams = matching_beams(angles, ranges, 15.0, 120, 0.5, 1)
     offsets = np.array([[0.06, -0.05, 0.02], [-0.04, 0.07, -0.015], [0.0, 0.0, 0.0]])
     poses = truth + offsets
     maps = np.stack([grid.cells] * 3)

@@ -24,6 +24,8 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Beams longer than this take no part in scan matching [m]."""
     match_beams: int = 60
     """At most this many beams, evenly spaced, take part in matching and weighting."""
+    normal_beam_spacing: float = 1.0
+    """A matching beam's surface normal comes from the beams this far [deg] to either side."""
     field_distance: float = 0.5
     """The likelihood field is capped at this distance from the nearest wall [m]."""
     field_kernel: float = 0.05

@@ -20,10 +20,11 @@ import numpy.typing as npt
 
 from rlslam.domain.grid import (
     OccupancyGrid,
+    beam_stride,
     free_stride,
     grow_to_fit,
     integrate_scans,
-    scan_reach,
+    scan_bounds,
 )
 from rlslam.domain.messages import LaserScan, Odometry
 from rlslam.domain.motion import (
@@ -227,10 +228,16 @@ class RBPF:
     def update_maps(self, angles: npt.NDArray[np.float64], ranges: npt.NDArray[np.float32]) -> None:
         """Ray-cast the scan into every particle's map from its pose."""
         g = self.config.grid
-        self._grow(scan_reach(ranges, g))
+        cos_a, sin_a = np.cos(angles), np.sin(angles)
+        lo_x, lo_y, hi_x, hi_y = scan_bounds(
+            self.poses, cos_a, sin_a, ranges, g.max_free_range, g.resolution
+        )
+        self.maps, self.origin = grow_to_fit(
+            self.maps, self.origin, g.resolution, (lo_x, lo_y), (hi_x, hi_y)
+        )
         integrate_scans(
             self.maps, self.origin[0], self.origin[1], g.resolution, self.poses,
-            angles, ranges, g.max_free_range, self._miss, self._hit, self._clamp,
+            cos_a, sin_a, ranges, g.max_free_range, self._miss, self._hit, self._clamp,
             free_stride(angles, g),
         )  # fmt: skip
 
@@ -241,16 +248,11 @@ class RBPF:
     ) -> Beams | None:
         """The beams used to match (see `matching_beams`), or None if no beam returned."""
         cfg = self.config
-        beams = matching_beams(angles, ranges, cfg.match_range, cfg.match_beams, _NORMAL_REACH)
+        beams = matching_beams(
+            angles, ranges, cfg.match_range, cfg.match_beams, _NORMAL_REACH,
+            beam_stride(angles, cfg.normal_beam_spacing),
+        )  # fmt: skip
         return None if beams[0].size == 0 else beams
-
-    def _grow(self, reach: float) -> None:
-        """Grow all maps so that `reach` [m] around every particle fits."""
-        lo = self.poses[:, :2].min(axis=0) - reach
-        hi = self.poses[:, :2].max(axis=0) + reach
-        self.maps, self.origin = grow_to_fit(
-            self.maps, self.origin, self.config.grid.resolution, lo, hi
-        )
 
     def _record(self, index: int) -> None:
         k = len(self._indices)

@@ -220,14 +220,19 @@ def matching_beams(
     max_range: float,
     max_beams: int,
     normal_reach: float,
+    normal_stride: int,
 ) -> Beams:
     """(bx, by, ux, uy, nx, ny) of the beams that take part in matching and weighting.
 
     Beams that returned within `max_range` [m], at most `max_beams` of them evenly
     spaced; their end points (bx, by) [m] and unit directions (ux, uy) in the robot
     frame, and the unit surface normals (nx, ny) there, from the end points of the
-    two neighbouring beams when both returned within `normal_reach` [m] of it, else
-    (0, 0). The normal's sign does not matter.
+    beams `normal_stride` beams to either side when both returned within
+    `normal_reach` [m] of it, else (0, 0). The normal's sign does not matter.
+
+    The stride keeps the neighbours a fixed angle apart whatever the scanner: from
+    the next beam of a 0.5° scanner, range noise tilts a normal twice as much as
+    on a 1° one (or, where a log repeats each beam, the neighbour is the beam itself).
     """
     n = ranges.shape[0]
     px = np.full(n, np.nan)
@@ -242,13 +247,14 @@ def matching_beams(
     m = idx.size
     ux, uy = np.cos(angles[idx]), np.sin(angles[idx])
     nx, ny = np.zeros(m), np.zeros(m)
+    k = normal_stride
     for j in range(m):
         i = idx[j]
-        if i == 0 or i == n - 1:
+        if i < k or i >= n - k:
             continue
-        tx, ty = px[i + 1] - px[i - 1], py[i + 1] - py[i - 1]
-        near = max(math.hypot(px[i - 1] - px[i], py[i - 1] - py[i]),
-                   math.hypot(px[i + 1] - px[i], py[i + 1] - py[i]))  # fmt: skip
+        tx, ty = px[i + k] - px[i - k], py[i + k] - py[i - k]
+        near = max(math.hypot(px[i - k] - px[i], py[i - k] - py[i]),
+                   math.hypot(px[i + k] - px[i], py[i + k] - py[i]))  # fmt: skip
         length = math.hypot(tx, ty)
         if near <= normal_reach and length > 0:  # False for a neighbour without return
             nx[j], ny[j] = -ty / length, tx / length
