@@ -164,10 +164,14 @@ def refine_poses(
     would quantise the pose to the grid. Beams without a normal ((0, 0)) pull point
     to point. At most `iterations` steps per particle. This is the gmapping step
     "refine each particle by scan matching on its own map", at the cost of a few
-    observation-model passes.
+    observation-model passes. A step that would move some end point by more than
+    `window` cells ends the refinement unapplied: its pairs could not have seen
+    that far, and with few of them, all on parallel walls, Gauss–Newton has no
+    bound (a particle once jumped 14 m on the Intel log).
     """
     inv = 1.0 / resolution
     n = bx.shape[0]
+    reach = math.sqrt(np.max(bx * bx + by * by)) * inv if n else 0.0  # farthest end point [cells]
     rows_unused = (0.0, 0.0, 0.0, 0.0)
     for k in range(poses.shape[0]):
         pose = poses[k]
@@ -206,6 +210,8 @@ def refine_poses(
             for a in range(3):
                 hess[a, a] += 1e-6
             delta = solve3(hess, grad)
+            if math.hypot(delta[0], delta[1]) + abs(delta[2]) * reach > 10 * window:
+                break  # the pairs cannot vouch for a step that leaves their window
             pose[0] += delta[0] * resolution
             pose[1] += delta[1] * resolution
             pose[2] += delta[2]
