@@ -88,7 +88,7 @@ def distance_field(
 
 
 _LOSS_BINS = 32  # table entries per cell of distance, see `_cost`
-_SWEEP_MARGIN = float(__import__("os").environ.get("SWM", "0.5"))
+_SWEEP_MARGIN = 0.5  # [loss per beam] how much better a swept heading must match, see `match_field`
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -276,8 +276,9 @@ def match_field(
     The cost is sum_i log(1 + d_i²/kernel²) over beams plus the odometry prior
     sum_j (pose_j - guess_j)² / prior_sd_j² (d [m], kernel [m]). First the best of
     the offsets k·search[j] (k in -2..2 for x and y, -4..4 for theta) from `guess`,
-    then `iterations` Gauss–Newton steps with Cauchy weights. Returns the pose and
-    the number of beams that end within `kernel` of a wall there.
+    or from a heading up to 3 prior_sd[2] away that a sweep found (see below), then
+    `iterations` Gauss–Newton steps with Cauchy weights. Returns the pose and the
+    number of beams that end within `kernel` of a wall there.
     """
     inv = 1.0 / resolution
     cap = float(field.max())
@@ -291,7 +292,9 @@ def match_field(
     # the grid spans ±4 heading steps; where the motion model admits more (a turn
     # on the spot with noisy odometry is off by up to 15° on the Intel log), a
     # sweep of headings at the guessed position finds another start, and the grid
-    # around it competes with the first
+    # around it replaces the first if it matches clearly better: by a margin per
+    # beam, as a room's other walls often fit a wrong heading almost as well
+    # (without the margin a seed of the Intel log turned 27° off on a good guess)
     turns = int(3.0 * prior_sd[2] / search[2])
     if turns > 4:
         theta = _sweep_heading(field, field_x, field_y, resolution, guess, turns, bx, by,

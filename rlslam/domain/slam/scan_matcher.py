@@ -25,6 +25,8 @@ from rlslam.domain.grid import robot_in_cells
 from rlslam.domain.slam.likelihood_field import solve3
 
 _Floats = npt.NDArray[np.float64]
+_MAX_STEP_WINDOWS = 10  # see `refine_poses`
+
 Beams = tuple[_Floats, _Floats, _Floats, _Floats, _Floats, _Floats]
 """(bx, by, ux, uy, nx, ny) of the beams that match: see `matching_beams`."""
 
@@ -165,9 +167,10 @@ def refine_poses(
     to point. At most `iterations` steps per particle. This is the gmapping step
     "refine each particle by scan matching on its own map", at the cost of a few
     observation-model passes. A step that would move some end point by more than
-    `window` cells ends the refinement unapplied: its pairs could not have seen
-    that far, and with few of them, all on parallel walls, Gauss–Newton has no
-    bound (a particle once jumped 14 m on the Intel log).
+    `_MAX_STEP_WINDOWS` windows ends the refinement unapplied: with few pairs, all
+    on parallel walls, Gauss–Newton has no bound (a particle once jumped 14 m on
+    the Intel log). Steps of a few windows are real: pairs are found anew each
+    step, and a bound of one window lost several seeds of the Intel log.
     """
     inv = 1.0 / resolution
     n = bx.shape[0]
@@ -210,8 +213,8 @@ def refine_poses(
             for a in range(3):
                 hess[a, a] += 1e-6
             delta = solve3(hess, grad)
-            if math.hypot(delta[0], delta[1]) + abs(delta[2]) * reach > 10 * window:
-                break  # the pairs cannot vouch for a step that leaves their window
+            if math.hypot(delta[0], delta[1]) + abs(delta[2]) * reach > _MAX_STEP_WINDOWS * window:
+                break
             pose[0] += delta[0] * resolution
             pose[1] += delta[1] * resolution
             pose[2] += delta[2]
