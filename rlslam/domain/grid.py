@@ -249,31 +249,37 @@ def scan_bounds(
     max_free_range: float,
     margin: float,
 ) -> tuple[float, float, float, float]:
-    """World box (lo_x, lo_y, hi_x, hi_y) [m] of the cells a scan can change.
+    """World box (lo_x, lo_y, hi_x, hi_y) [m] that holds every cell a scan can change.
 
-    The box holds every pose of `poses` (N, 3) and the end points that
-    `integrate_scan` traces to from it (a no-return beam's at `max_free_range`),
-    widened by `margin` [m] on each side. A map grown to it grows only as far as
-    the beams reach: in a building that is the walls, not a square of
-    `max_free_range` around the robot, so maps stay smaller and grow less often.
+    Seen from each of `poses` (N, 3), the scan changes cells up to the end points
+    that `integrate_scan` traces to (a no-return beam's at `max_free_range`). The
+    box is exact for poses[0]; another pose moves an end point at range r by at
+    most its distance from poses[0] plus r times its heading difference, and the
+    box widens by the most of that, then by `margin` [m]. A map grown to it grows
+    only as far as the beams reach: in a building that is the walls, not a square
+    of `max_free_range` around the robot, so maps stay smaller and grow less often.
     """
-    lo_x = lo_y = math.inf
-    hi_x = hi_y = -math.inf
-    for k in range(poses.shape[0]):
-        x, y = poses[k, 0], poses[k, 1]
-        c, s = math.cos(poses[k, 2]), math.sin(poses[k, 2])
-        lo_x, hi_x = min(lo_x, x), max(hi_x, x)
-        lo_y, hi_y = min(lo_y, y), max(hi_y, y)
-        for i in range(ranges.shape[0]):
-            r = ranges[i]
-            if r == -np.inf:
-                continue
-            d = r if r <= max_free_range else max_free_range  # +inf included
-            ex = x + d * (c * cos_a[i] - s * sin_a[i])
-            ey = y + d * (s * cos_a[i] + c * sin_a[i])
-            lo_x, hi_x = min(lo_x, ex), max(hi_x, ex)
-            lo_y, hi_y = min(lo_y, ey), max(hi_y, ey)
-    return lo_x - margin, lo_y - margin, hi_x + margin, hi_y + margin
+    x, y = poses[0, 0], poses[0, 1]
+    c, s = math.cos(poses[0, 2]), math.sin(poses[0, 2])
+    lo_x, hi_x, lo_y, hi_y = x, x, y, y
+    reach = 0.0
+    for i in range(ranges.shape[0]):
+        r = ranges[i]
+        if r == -np.inf:
+            continue
+        d = r if r <= max_free_range else max_free_range  # +inf included
+        reach = max(reach, d)
+        ex = x + d * (c * cos_a[i] - s * sin_a[i])
+        ey = y + d * (s * cos_a[i] + c * sin_a[i])
+        lo_x, hi_x = min(lo_x, ex), max(hi_x, ex)
+        lo_y, hi_y = min(lo_y, ey), max(hi_y, ey)
+    spread = 0.0
+    for k in range(1, poses.shape[0]):
+        turn = abs((poses[k, 2] - poses[0, 2] + math.pi) % (2 * math.pi) - math.pi)
+        shift = math.hypot(poses[k, 0] - x, poses[k, 1] - y)
+        spread = max(spread, shift + reach * turn)
+    grow = spread + margin
+    return lo_x - grow, lo_y - grow, hi_x + grow, hi_y + grow
 
 
 @nb.njit(cache=True, nogil=True)

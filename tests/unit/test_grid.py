@@ -234,9 +234,9 @@ def test_scan_bounds_hold_every_cell_the_scan_changes(
     assert np.all(origin[1] + rows * res >= lo_y - 1e-9)
     assert np.all(origin[1] + (rows + 1) * res <= hi_y + 1e-9)
     assert lo_x <= poses[:, 0].min() - res and hi_y >= poses[:, 1].max() + res
-    # and it is tight: the farthest end point of a beam that is not too close
-    reach = np.where(ranges > cfg.max_free_range, cfg.max_free_range, ranges)[ranges > -np.inf]
-    if reach.size:
-        heading = poses[:, 2:3] + angles[ranges > -np.inf]
-        ends_x = poses[:, :1] + reach * np.cos(heading)
-        assert math.isclose(hi_x, ends_x.max().clip(poses[:, 0].max()) + res, abs_tol=1e-6)
+    # and for one pose it is tight: the farthest traced end point, or the robot
+    one = scan_bounds(poses[:1], np.cos(angles), np.sin(angles), ranges, cfg.max_free_range, 0.0)
+    traced = ranges > -np.inf
+    reach = np.minimum(ranges[traced], cfg.max_free_range)
+    ends_x = poses[0, 0] + reach * np.cos(poses[0, 2] + angles[traced])
+    assert math.isclose(one[2], max(ends_x.max(initial=-np.inf), poses[0, 0]), abs_tol=1e-6)
