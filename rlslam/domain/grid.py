@@ -327,6 +327,47 @@ def _statistics(
     return known, occupied, entropy, information
 
 
+Pads = tuple[int, int, int, int]
+"""Cells added below, above, left of and right of a grid: (bottom, top, left, right)."""
+
+
+def growth(
+    shape: tuple[int, ...],
+    origin: tuple[float, float],
+    resolution: float,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+    room: float = 0.0,
+) -> tuple[Pads, tuple[float, float]]:
+    """How a grid of `shape` (..., H, W) must grow so [lo, hi] (world, [m]) fits, and
+    its origin then; no growth is (0, 0, 0, 0).
+
+    A side that grows gains `room` [m] more than it needs, and at least a quarter
+    of the grid's size, in whole chunks of cells, so that growth is rare. An empty
+    grid is placed with its corner `room` below the box's, on multiples of the
+    resolution (cell borders where a ROS map_server map expects them).
+    """
+    lo_x, lo_y = np.asarray(lo, dtype=float)
+    hi_x, hi_y = np.asarray(hi, dtype=float)
+    h, w = shape[-2:]
+    if h == 0 or w == 0:
+        h = w = 0
+        origin = (math.floor((lo_x - room) / resolution) * resolution,
+                  math.floor((lo_y - room) / resolution) * resolution)  # fmt: skip
+    ox, oy = origin
+    left = max(0, math.ceil((ox - lo_x) / resolution))
+    bottom = max(0, math.ceil((oy - lo_y) / resolution))
+    right = max(0, math.ceil((hi_x - (ox + w * resolution)) / resolution))
+    top = max(0, math.ceil((hi_y - (oy + h * resolution)) / resolution))
+    if not (left or bottom or right or top):
+        return (0, 0, 0, 0), origin
+    extra = math.ceil(room / resolution)
+    left, right = (max(n + extra, w // 4) if n else 0 for n in (left, right))
+    bottom, top = (max(n + extra, h // 4) if n else 0 for n in (bottom, top))
+    left, bottom, right, top = (-(-n // _CHUNK) * _CHUNK for n in (left, bottom, right, top))
+    return (bottom, top, left, right), (ox - left * resolution, oy - bottom * resolution)
+
+
 def grow_to_fit(
     cells: npt.NDArray[np.int8],
     origin: tuple[float, float],
@@ -336,35 +377,16 @@ def grow_to_fit(
 ) -> tuple[npt.NDArray[np.int8], tuple[float, float]]:
     """Pad the last two axes of `cells` with unknown cells so [lo, hi] (world, [m]) fits.
 
-    Works for one grid (H, W) and for a stack of particle maps (N, H, W). Grows in
-    chunks of cells so that growth is rare; returns the (possibly same) array and
-    the new origin.
+    Works for one grid (H, W) and for a stack of maps (N, H, W); grows as `growth`
+    says. Returns the (possibly same) array and the new origin.
     """
-    lo_x, lo_y = np.asarray(lo, dtype=float)
-    hi_x, hi_y = np.asarray(hi, dtype=float)
-    h, w = cells.shape[-2:]
-    if h == 0 or w == 0:  # an empty grid starts as one chunk at the box's corner
-        cells = np.zeros((*cells.shape[:-2], _CHUNK, _CHUNK), np.int8)
-        # cell borders on multiples of the resolution, as a ROS map_server map expects
-        origin = (math.floor(lo_x / resolution) * resolution,
-                  math.floor(lo_y / resolution) * resolution)  # fmt: skip
-        h = w = _CHUNK
-    ox, oy = origin
-    # cells needed beyond each side, rounded up to whole chunks
-    left = max(0, math.ceil((ox - lo_x) / resolution))
-    bottom = max(0, math.ceil((oy - lo_y) / resolution))
-    right = max(0, math.ceil((hi_x - (ox + w * resolution)) / resolution))
-    top = max(0, math.ceil((hi_y - (oy + h * resolution)) / resolution))
-    if not (left or bottom or right or top):
+    (bottom, top, left, right), grown_origin = growth(cells.shape, origin, resolution, lo, hi)
+    if not (bottom or top or left or right):
         return cells, origin
-    # a side that grows gains at least a quarter of the grid's size: each growth
-    # copies every map, and growth in proportion to the size keeps those copies few
-    left, right = (max(n, w // 4) if n else 0 for n in (left, right))
-    bottom, top = (max(n, h // 4) if n else 0 for n in (bottom, top))
-    left, bottom, right, top = (-(-n // _CHUNK) * _CHUNK for n in (left, bottom, right, top))
-    pad = [(0, 0)] * (cells.ndim - 2) + [(bottom, top), (left, right)]
-    grown = np.pad(cells, pad, mode="constant", constant_values=0)
-    return grown, (float(ox - left * resolution), float(oy - bottom * resolution))
+    h, w = cells.shape[-2:]
+    grown = np.zeros((*cells.shape[:-2], h + bottom + top, w + left + right), cells.dtype)
+    grown[..., bottom : bottom + h, left : left + w] = cells
+    return grown, grown_origin
 
 
 class OccupancyGrid:

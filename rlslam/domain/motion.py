@@ -56,7 +56,9 @@ class Step(NamedTuple):
 def wrap_angle(angle: npt.ArrayLike) -> FloatArray:
     """Wrap angles [rad] to (−π, π]; same shape as the input."""
     a = np.asarray(angle, dtype=np.float64)
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    wrapped = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    # np.mod rounds a tiny negative remainder up to 2π itself, which would give -π
+    return np.where(wrapped <= -np.pi, np.pi, wrapped)
 
 
 def decompose(p0: npt.ArrayLike, p1: npt.ArrayLike) -> Step:

@@ -15,6 +15,8 @@ is the odometry frame at the first scan.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
@@ -22,7 +24,7 @@ from rlslam.domain.grid import (
     OccupancyGrid,
     beam_stride,
     free_stride,
-    grow_to_fit,
+    growth,
     integrate_scans,
     scan_bounds,
 )
@@ -51,6 +53,7 @@ from rlslam.domain.slam.scan_matcher import (
 )
 
 _NORMAL_REACH = 0.5  # [m] see `matching_beams`
+_GROWTH_ROOM = 10.0  # [m] maps grow this much beyond what a scan needs, see `grow_to_fit`
 
 
 class RBPF:
@@ -64,6 +67,7 @@ class RBPF:
         self.log_weights = np.zeros(n)
         self.maps = np.zeros((n, 0, 0), np.int8)
         self.origin = (0.0, 0.0)
+        self._written = (0, 0, 0, 0)  # rows r0:r1, columns c0:c1 of the maps scans changed
         self.resamples = 0
         self._hit, self._miss, self._clamp, self._threshold = self.config.grid.units()
         self._history = np.zeros((n, 64, 3))
@@ -220,7 +224,8 @@ class RBPF:
         if effective_sample_size(weights) >= self.config.particles / 2:
             return
         slots = assign_slots(systematic_resample(weights, self._rng))
-        for array in (self.poses, self.maps, self._history):
+        r0, r1, c0, c1 = self._written  # outside it every map is unknown
+        for array in (self.poses, self.maps[:, r0:r1, c0:c1], self._history):
             copy_slots(array, slots)
         self.log_weights[:] = 0.0
         self.resamples += 1
@@ -232,9 +237,7 @@ class RBPF:
         lo_x, lo_y, hi_x, hi_y = scan_bounds(
             self.poses, cos_a, sin_a, ranges, g.max_free_range, g.resolution
         )
-        self.maps, self.origin = grow_to_fit(
-            self.maps, self.origin, g.resolution, (lo_x, lo_y), (hi_x, hi_y)
-        )
+        self._grow((lo_x, lo_y), (hi_x, hi_y))
         integrate_scans(
             self.maps, self.origin[0], self.origin[1], g.resolution, self.poses,
             cos_a, sin_a, ranges, g.max_free_range, self._miss, self._hit, self._clamp,
@@ -253,6 +256,36 @@ class RBPF:
             beam_stride(angles, cfg.normal_beam_spacing),
         )  # fmt: skip
         return None if beams[0].size == 0 else beams
+
+    def _grow(self, lo: tuple[float, float], hi: tuple[float, float]) -> None:
+        """Grow the maps so that the world box [lo, hi] [m] fits, and mark it written.
+
+        A growth copies only the written part of the maps: its new memory is
+        faulted in page by page as it is first written, which is most of the cost
+        of a growth (on this machine 15-100 ms for 50 maps of 50 m², more when the
+        kernel compacts memory for huge pages), so unexplored parts cost nothing.
+        """
+        res = self.config.grid.resolution
+        n, h, w = self.maps.shape
+        (bottom, top, left, right), origin = growth(
+            self.maps.shape, self.origin, res, lo, hi, _GROWTH_ROOM
+        )
+        r0, r1, c0, c1 = self._written
+        if bottom or top or left or right:
+            grown = np.zeros((n, h + bottom + top, w + left + right), np.int8)
+            grown[:, r0 + bottom : r1 + bottom, c0 + left : c1 + left] = self.maps[:, r0:r1, c0:c1]
+            self.maps, self.origin = grown, origin
+            r0, r1, c0, c1 = r0 + bottom, r1 + bottom, c0 + left, c1 + left
+        ox, oy = self.origin
+        h, w = self.maps.shape[1:]
+        box = (
+            max(0, math.floor((lo[1] - oy) / res)), min(h, math.ceil((hi[1] - oy) / res)),
+            max(0, math.floor((lo[0] - ox) / res)), min(w, math.ceil((hi[0] - ox) / res)),
+        )  # fmt: skip
+        if r1 == r0:  # nothing written yet
+            self._written = box
+        else:
+            self._written = (min(r0, box[0]), max(r1, box[1]), min(c0, box[2]), max(c1, box[3]))
 
     def _record(self, index: int) -> None:
         k = len(self._indices)
