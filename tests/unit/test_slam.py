@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rlslam.adapters.carmen import noisy_odometry, odometry_messages, read_carmen
-from rlslam.domain.grid import OccupancyGrid
+from rlslam.domain.grid import OccupancyGrid, beam_stride
 from rlslam.domain.slam import RBPF, SlamConfig
 from rlslam.domain.slam.likelihood_field import distance_field, match_field
 from rlslam.domain.slam.resampling import (
@@ -101,6 +101,26 @@ def test_field_match_recovers_a_known_offset_in_a_synthetic_room() -> None:
     assert inliers > 0.9 * len(bx)
 
 
+def test_field_match_sweeps_the_headings_that_the_motion_model_admits() -> None:
+    truth = np.array([1.6, 2.1, 0.3])
+    grid = _room_grid(truth)
+    angles, ranges = _room_scan(truth)
+    bx, by = (ranges * np.cos(angles)).astype(float), (ranges * np.sin(angles)).astype(float)
+    h, w = grid.shape
+    res = grid.resolution
+    field = distance_field(grid.cells, 0, 0, w, h, grid.config.units()[3], 10.0)
+    centre = (grid.origin[0] + 0.5 * res, grid.origin[1] + 0.5 * res)
+    guess = truth + np.array([0.03, -0.02, 0.45])  # 26°, far beyond the grid's ±0.12 rad
+
+    def match(heading_sd: float) -> np.ndarray:
+        sd = np.array([0.05, 0.05, heading_sd])
+        return match_field(field, *centre, res, guess, bx, by, 0.05, sd,
+                           np.array([0.05, 0.05, 0.03]), 10)[0]  # fmt: skip
+
+    assert abs(match(0.2)[2] - truth[2]) < 0.01  # 3 sd = 0.6 rad: swept, found
+    assert abs(match(0.04)[2] - truth[2]) > 0.1  # 3 sd = 0.12 rad: the grid alone, lost
+
+
 def _room_grid(truth: np.ndarray) -> OccupancyGrid:
     grid = OccupancyGrid()
     for pose in (truth, truth + np.array([0.4, -0.3, 0.5]), truth + np.array([-0.3, 0.2, -0.4])):
@@ -123,6 +143,43 @@ def test_matching_beams_have_the_walls_normals_and_none_at_a_gap() -> None:
     assert np.sum(np.abs(side - 1) > 1e-6) <= 8  # only beams at the four corners
     few = matching_beams(angles, ranges, 15.0, 60, 0.5, 1)[0]
     assert len(few) == 60
+
+
+def test_normals_come_from_beams_a_degree_apart_whatever_the_scanner() -> None:
+    angles, ranges = _room_scan(np.array([1.3, 2.2, 0.2]), beams=360)
+    # the same scan as a 0.5° scanner that repeats each beam would log it
+    fine = np.repeat(angles, 2) + np.tile([0.0, np.radians(0.5)], 360)
+    assert beam_stride(fine, 1.0) == 2
+    coarse = matching_beams(angles, ranges, 15.0, 400, 0.5, 1)
+    dense = matching_beams(fine, np.repeat(ranges, 2), 15.0, 800, 0.5, 2)
+    for a, b in zip(coarse[4:], dense[4:], strict=True):  # nx, ny of the even beams
+        np.testing.assert_allclose(b[:-2:2][1:], a[1:-1], atol=1e-12)
+
+
+def test_refinement_does_not_jump_along_a_lone_wall() -> None:
+    """A few beams on one straight wall leave Gauss–Newton without a bound along it."""
+    rng = np.random.default_rng(0)
+    truth = np.array([0.0, 0.0, np.pi / 2])  # facing the wall y = 1 m
+
+    def wall_scan(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        angles = np.linspace(-0.6, 0.6, 7)
+        ranges = (1.0 - pose[1]) / np.sin(angles + pose[2]) + rng.normal(0, 0.001, 7)
+        return angles, ranges.astype(np.float32)
+
+    grid = OccupancyGrid()
+    for dx in np.linspace(-1, 1, 9):
+        pose = truth + np.array([dx, 0.0, 0.0])
+        grid.integrate(pose, *wall_scan(pose))
+    moves = []
+    for _ in range(200):
+        beams = matching_beams(*wall_scan(truth), 15.0, 60, 0.5, 1)
+        poses = truth + rng.normal(0, [0.05, 0.03, 0.01])
+        before = poses.copy()
+        refine_poses(grid.cells[None].copy(), *grid.origin, grid.resolution, poses[None], *beams,
+                     grid.config.units()[3], 2, 2)  # fmt: skip
+        moves.append(np.hypot(*(poses[:2] - before[:2])))
+    # at most 2 steps of at most 10 windows of 2 cells (an unbounded one jumped 20 m)
+    assert max(moves) < 2 * 10 * 2 * grid.resolution
 
 
 def test_refinement_pulls_each_particle_onto_its_own_map() -> None:
@@ -152,6 +209,16 @@ def _run(seed: int, scans: int = 40) -> RBPF:
     ):
         filt.update(scan, msg)
     return filt
+
+
+def test_maps_stay_unknown_outside_the_written_box_that_growth_and_resampling_copy() -> None:
+    filt = _run(3)
+    r0, r1, c0, c1 = filt._written
+    assert filt.resamples > 0 and r1 - r0 < filt.maps.shape[1]
+    outside = filt.maps.copy()
+    outside[:, r0:r1, c0:c1] = 0
+    assert not outside.any()
+    assert filt.maps[:, r0:r1, c0:c1].any(axis=(1, 2)).all()
 
 
 def test_same_seed_gives_identical_trajectory_and_map() -> None:
