@@ -58,7 +58,7 @@ def wrap_angle(angle: npt.ArrayLike) -> FloatArray:
     a = np.asarray(angle, dtype=np.float64)
     wrapped = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
     # np.mod rounds a tiny negative remainder up to 2π itself, which would give -π
-    return np.where(wrapped <= -np.pi, np.pi, wrapped)
+    return wrapped + (wrapped <= -np.pi) * (2.0 * np.pi)
 
 
 def decompose(p0: npt.ArrayLike, p1: npt.ArrayLike) -> Step:
