@@ -115,12 +115,14 @@ def _trace(
         fx += step_x
         fy += step_y
         if inside or (0 <= x < w and 0 <= y < h):
-            old = cells[y, x]
+            # unsigned: numba then skips its check for negative (from the end) indices
+            ux, uy = np.uint64(x), np.uint64(y)
+            old = cells[uy, ux]
             new = max(old + miss, -clamp)
             if counts is not None and new != old:  # clamped cells stay, most often
                 counts[old + 128] -= 1
                 counts[new + 128] += 1
-            cells[y, x] = new
+            cells[uy, ux] = new
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
