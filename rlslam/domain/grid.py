@@ -251,37 +251,31 @@ def scan_bounds(
     max_free_range: float,
     margin: float,
 ) -> tuple[float, float, float, float]:
-    """World box (lo_x, lo_y, hi_x, hi_y) [m] that holds every cell a scan can change.
+    """World box (lo_x, lo_y, hi_x, hi_y) [m] of the cells a scan can change.
 
-    Seen from each of `poses` (N, 3), the scan changes cells up to the end points
-    that `integrate_scan` traces to (a no-return beam's at `max_free_range`). The
-    box is exact for poses[0]; another pose moves an end point at range r by at
-    most its distance from poses[0] plus r times its heading difference, and the
-    box widens by the most of that, then by `margin` [m]. A map grown to it grows
-    only as far as the beams reach: in a building that is the walls, not a square
-    of `max_free_range` around the robot, so maps stay smaller and grow less often.
+    The box holds every pose of `poses` (N, 3) and the end points that
+    `integrate_scan` traces to from it (a no-return beam's at `max_free_range`),
+    widened by `margin` [m] on each side. A map grown to it grows only as far as
+    the beams reach: in a building that is the walls, not a square of
+    `max_free_range` around the robot, so maps stay smaller and grow less often.
     """
-    x, y = poses[0, 0], poses[0, 1]
-    c, s = math.cos(poses[0, 2]), math.sin(poses[0, 2])
-    lo_x, hi_x, lo_y, hi_y = x, x, y, y
-    reach = 0.0
-    for i in range(ranges.shape[0]):
-        r = ranges[i]
-        if r == -np.inf:
-            continue
-        d = r if r <= max_free_range else max_free_range  # +inf included
-        reach = max(reach, d)
-        ex = x + d * (c * cos_a[i] - s * sin_a[i])
-        ey = y + d * (s * cos_a[i] + c * sin_a[i])
-        lo_x, hi_x = min(lo_x, ex), max(hi_x, ex)
-        lo_y, hi_y = min(lo_y, ey), max(hi_y, ey)
-    spread = 0.0
-    for k in range(1, poses.shape[0]):
-        turn = abs((poses[k, 2] - poses[0, 2] + math.pi) % (2 * math.pi) - math.pi)
-        shift = math.hypot(poses[k, 0] - x, poses[k, 1] - y)
-        spread = max(spread, shift + reach * turn)
-    grow = spread + margin
-    return lo_x - grow, lo_y - grow, hi_x + grow, hi_y + grow
+    lo_x = lo_y = math.inf
+    hi_x = hi_y = -math.inf
+    for k in range(poses.shape[0]):
+        x, y = poses[k, 0], poses[k, 1]
+        c, s = math.cos(poses[k, 2]), math.sin(poses[k, 2])
+        lo_x, hi_x = min(lo_x, x), max(hi_x, x)
+        lo_y, hi_y = min(lo_y, y), max(hi_y, y)
+        for i in range(ranges.shape[0]):
+            r = ranges[i]
+            if r == -np.inf:
+                continue
+            d = r if r <= max_free_range else max_free_range  # +inf included
+            ex = x + d * (c * cos_a[i] - s * sin_a[i])
+            ey = y + d * (s * cos_a[i] + c * sin_a[i])
+            lo_x, hi_x = min(lo_x, ex), max(hi_x, ex)
+            lo_y, hi_y = min(lo_y, ey), max(hi_y, ey)
+    return lo_x - margin, lo_y - margin, hi_x + margin, hi_y + margin
 
 
 @nb.njit(cache=True, nogil=True)
@@ -339,23 +333,22 @@ def growth(
     resolution: float,
     lo: npt.ArrayLike,
     hi: npt.ArrayLike,
-    room: float = 0.0,
 ) -> tuple[Pads, tuple[float, float]]:
     """How a grid of `shape` (..., H, W) must grow so [lo, hi] (world, [m]) fits, and
     its origin then; no growth is (0, 0, 0, 0).
 
-    A side that grows gains `room` [m] more than it needs, and at least a quarter
-    of the grid's size, in whole chunks of cells, so that growth is rare. An empty
-    grid is placed with its corner `room` below the box's, on multiples of the
-    resolution (cell borders where a ROS map_server map expects them).
+    A side that grows gains at least a quarter of the grid's size, in whole chunks
+    of cells, so that growth is rare. An empty grid starts at the box's corner, on
+    multiples of the resolution (cell borders where a ROS map_server map expects
+    them).
     """
     lo_x, lo_y = np.asarray(lo, dtype=float)
     hi_x, hi_y = np.asarray(hi, dtype=float)
     h, w = shape[-2:]
     if h == 0 or w == 0:
         h = w = 0
-        origin = (math.floor((lo_x - room) / resolution) * resolution,
-                  math.floor((lo_y - room) / resolution) * resolution)  # fmt: skip
+        origin = (math.floor(lo_x / resolution) * resolution,
+                  math.floor(lo_y / resolution) * resolution)  # fmt: skip
     ox, oy = origin
     left = max(0, math.ceil((ox - lo_x) / resolution))
     bottom = max(0, math.ceil((oy - lo_y) / resolution))
@@ -363,9 +356,8 @@ def growth(
     top = max(0, math.ceil((hi_y - (oy + h * resolution)) / resolution))
     if not (left or bottom or right or top):
         return (0, 0, 0, 0), origin
-    extra = math.ceil(room / resolution)
-    left, right = (max(n + extra, w // 4) if n else 0 for n in (left, right))
-    bottom, top = (max(n + extra, h // 4) if n else 0 for n in (bottom, top))
+    left, right = (max(n, w // 4) if n else 0 for n in (left, right))
+    bottom, top = (max(n, h // 4) if n else 0 for n in (bottom, top))
     left, bottom, right, top = (-(-n // _CHUNK) * _CHUNK for n in (left, bottom, right, top))
     return (bottom, top, left, right), (ox - left * resolution, oy - bottom * resolution)
 
@@ -376,18 +368,23 @@ def grow_to_fit(
     resolution: float,
     lo: npt.ArrayLike,
     hi: npt.ArrayLike,
+    written: tuple[int, int, int, int] | None = None,
 ) -> tuple[npt.NDArray[np.int8], tuple[float, float]]:
     """Pad the last two axes of `cells` with unknown cells so [lo, hi] (world, [m]) fits.
 
     Works for one grid (H, W) and for a stack of maps (N, H, W); grows as `growth`
     says. Returns the (possibly same) array and the new origin.
+    `written` (rows r0:r1, columns c0:c1), when given, bounds the cells that are
+    not unknown, and only those are copied: the new array's memory is faulted in
+    page by page as it is first written, which is most of the cost of a growth.
     """
     (bottom, top, left, right), grown_origin = growth(cells.shape, origin, resolution, lo, hi)
     if not (bottom or top or left or right):
         return cells, origin
     h, w = cells.shape[-2:]
+    r0, r1, c0, c1 = (0, h, 0, w) if written is None else written
     grown = np.zeros((*cells.shape[:-2], h + bottom + top, w + left + right), cells.dtype)
-    grown[..., bottom : bottom + h, left : left + w] = cells
+    grown[..., r0 + bottom : r1 + bottom, c0 + left : c1 + left] = cells[..., r0:r1, c0:c1]
     return grown, grown_origin
 
 

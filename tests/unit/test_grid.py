@@ -124,6 +124,15 @@ def test_grow_keeps_world_positions_of_cells() -> None:
     assert grown.sum() == 2 * 42
 
 
+def test_growth_copies_only_the_written_cells() -> None:
+    cells = np.zeros((2, 64, 64), np.int8)
+    cells[:, 10, 20] = 5  # written
+    cells[:, 60, 60] = 9  # outside the box said to be written: not copied
+    grown, origin = grow_to_fit(cells, (0.0, 0.0), 0.05, (-0.1, 0.0), (1.0, 1.0), (0, 20, 0, 30))
+    assert origin == (-64 * 0.05, 0.0) and grown.shape == (2, 64, 128)  # a chunk to the left
+    assert (grown[:, 10, 20 + 64] == 5).all() and grown.sum() == 2 * 5
+
+
 def test_a_large_grid_grows_by_a_quarter_of_its_size_on_the_side_that_needs_it() -> None:
     cells = np.zeros((1024, 512), np.int8)  # 51.2 m high, 25.6 m wide
     grown, origin = grow_to_fit(cells, (0.0, 0.0), 0.05, (0.0, 0.0), (25.65, 51.2))

@@ -24,7 +24,7 @@ from rlslam.domain.grid import (
     OccupancyGrid,
     beam_stride,
     free_stride,
-    growth,
+    grow_to_fit,
     integrate_scans,
     scan_bounds,
 )
@@ -53,7 +53,6 @@ from rlslam.domain.slam.scan_matcher import (
 )
 
 _NORMAL_REACH = 0.5  # [m] see `matching_beams`
-_GROWTH_ROOM = 10.0  # [m] maps grow this much beyond what a scan needs, see `grow_to_fit`
 
 
 class RBPF:
@@ -260,32 +259,26 @@ class RBPF:
     def _grow(self, lo: tuple[float, float], hi: tuple[float, float]) -> None:
         """Grow the maps so that the world box [lo, hi] [m] fits, and mark it written.
 
-        A growth copies only the written part of the maps: its new memory is
-        faulted in page by page as it is first written, which is most of the cost
-        of a growth (on this machine 15-100 ms for 50 maps of 50 m², more when the
-        kernel compacts memory for huge pages), so unexplored parts cost nothing.
+        Growth copies only the written part of the maps (see `grow_to_fit`): on this
+        machine a growth of 50 maps of a 50 m square took 15-100 ms, more when the
+        kernel compacted memory for huge pages, nearly all of it first writes.
         """
         res = self.config.grid.resolution
-        n, h, w = self.maps.shape
-        (bottom, top, left, right), origin = growth(
-            self.maps.shape, self.origin, res, lo, hi, _GROWTH_ROOM
-        )
-        r0, r1, c0, c1 = self._written
-        if bottom or top or left or right:
-            grown = np.zeros((n, h + bottom + top, w + left + right), np.int8)
-            grown[:, r0 + bottom : r1 + bottom, c0 + left : c1 + left] = self.maps[:, r0:r1, c0:c1]
-            self.maps, self.origin = grown, origin
-            r0, r1, c0, c1 = r0 + bottom, r1 + bottom, c0 + left, c1 + left
-        ox, oy = self.origin
+        (ox, oy), (r0, r1, c0, c1) = self.origin, self._written
+        self.maps, self.origin = grow_to_fit(self.maps, self.origin, res, lo, hi, self._written)
         h, w = self.maps.shape[1:]
         box = (
-            max(0, math.floor((lo[1] - oy) / res)), min(h, math.ceil((hi[1] - oy) / res)),
-            max(0, math.floor((lo[0] - ox) / res)), min(w, math.ceil((hi[0] - ox) / res)),
-        )  # fmt: skip
+            max(0, math.floor((lo[1] - self.origin[1]) / res)),
+            min(h, math.ceil((hi[1] - self.origin[1]) / res)),
+            max(0, math.floor((lo[0] - self.origin[0]) / res)),
+            min(w, math.ceil((hi[0] - self.origin[0]) / res)),
+        )
         if r1 == r0:  # nothing written yet
             self._written = box
-        else:
-            self._written = (min(r0, box[0]), max(r1, box[1]), min(c0, box[2]), max(c1, box[3]))
+            return
+        dr, dc = round((oy - self.origin[1]) / res), round((ox - self.origin[0]) / res)
+        self._written = (min(r0 + dr, box[0]), max(r1 + dr, box[1]),
+                         min(c0 + dc, box[2]), max(c1 + dc, box[3]))  # fmt: skip
 
     def _record(self, index: int) -> None:
         k = len(self._indices)
