@@ -194,66 +194,40 @@ def _grid_search(
     loss: npt.NDArray[np.float64],
     prior_w: npt.NDArray[np.float64],
     search: npt.NDArray[np.float64],
+    steps: int,
+    turns: int,
 ) -> tuple[npt.NDArray[np.float64], float]:
-    """(best pose, its cost) of the poses guess[:2] + (i, j)·search[:2] (i, j in -2..2)
-    with heading theta + k·search[2] (k in -4..4); costs as in `match_field`, the
-    prior from `guess`. The beams are turned once per heading for its 25 positions.
+    """(best pose, its cost) of the poses guess[:2] + (i, j)·search[:2] (i, j in
+    -steps..steps) with heading theta + k·search[2] (k in -turns..turns); costs as
+    in `match_field`, the prior from `guess`. The beams are turned once per heading
+    for all its positions.
     """
     inv = 1.0 / resolution
-    costs = np.empty((5, 5, 9))
+    side, headings = 2 * steps + 1, 2 * turns + 1
+    costs = np.empty((side, side, headings))
     trial = np.empty(3)
     rx, ry = np.empty(bx.shape[0]), np.empty(bx.shape[0])
-    for it in range(-4, 5):
+    for it in range(-turns, turns + 1):
         trial[2] = theta + it * search[2]
         _rotate(bx, by, trial[2], inv, rx, ry)
         prior_theta = (trial[2] - guess[2]) ** 2 * prior_w[2]
-        for ix in range(-2, 3):
-            for iy in range(-2, 3):
+        for ix in range(-steps, steps + 1):
+            for iy in range(-steps, steps + 1):
                 trial[0] = guess[0] + ix * search[0]
                 trial[1] = guess[1] + iy * search[1]
                 px = (trial[0] - field_x) / resolution  # as `robot_in_cells` has it
                 py = (trial[1] - field_y) / resolution
                 dx, dy = trial[0] - guess[0], trial[1] - guess[1]
                 prior = dx**2 * prior_w[0] + dy**2 * prior_w[1]
-                costs[ix + 2, iy + 2, it + 4] = (
+                costs[ix + steps, iy + steps, it + turns] = (
                     _cost(field, px, py, rx, ry, cap, loss) + prior + prior_theta
                 )
     k = np.argmin(costs)  # the first of equal costs in (x, y, theta) order
     best = guess.copy()
-    best[0] += (k // 45 - 2) * search[0]
-    best[1] += (k // 9 % 5 - 2) * search[1]
-    best[2] = theta + (k % 9 - 4) * search[2]
+    best[0] += (k // (side * headings) - steps) * search[0]
+    best[1] += (k // headings % side - steps) * search[1]
+    best[2] = theta + (k % headings - turns) * search[2]
     return best, costs.ravel()[k]
-
-
-@nb.njit(cache=True, nogil=True)
-def _sweep_heading(
-    field: npt.NDArray[np.float32],
-    field_x: float,
-    field_y: float,
-    resolution: float,
-    guess: npt.NDArray[np.float64],
-    turns: int,
-    bx: npt.NDArray[np.float64],
-    by: npt.NDArray[np.float64],
-    cap: float,
-    loss: npt.NDArray[np.float64],
-    prior_w: npt.NDArray[np.float64],
-    step: float,
-) -> float:
-    """The heading guess[2] + k·step (k in -turns..turns) of least cost at guess's position."""
-    inv = 1.0 / resolution
-    rx, ry = np.empty(bx.shape[0]), np.empty(bx.shape[0])
-    px = (guess[0] - field_x) / resolution
-    py = (guess[1] - field_y) / resolution
-    best, best_cost = guess[2], np.inf
-    for k in range(-turns, turns + 1):
-        theta = guess[2] + k * step
-        _rotate(bx, by, theta, inv, rx, ry)
-        cost = _cost(field, px, py, rx, ry, cap, loss) + (k * step) ** 2 * prior_w[2]
-        if cost < best_cost:
-            best, best_cost = theta, cost
-    return best
 
 
 @nb.njit(cache=True, nogil=True)
@@ -287,8 +261,8 @@ def match_field(
     prior_w = np.empty(3)
     for j in range(3):
         prior_w[j] = 1.0 / max(prior_sd[j], 1e-9) ** 2
-    pose, cost = _grid_search(field, field_x, field_y, resolution, guess, guess[2], bx, by,
-                              cap, loss, prior_w, search)  # fmt: skip
+    grid = (field, field_x, field_y, resolution)
+    pose, cost = _grid_search(*grid, guess, guess[2], bx, by, cap, loss, prior_w, search, 2, 4)
     # the grid spans ±4 heading steps; where the motion model admits more (a turn
     # on the spot with noisy odometry is off by up to 15° on the Intel log), a
     # sweep of headings at the guessed position finds another start, and the grid
@@ -297,11 +271,13 @@ def match_field(
     # (without the margin a seed of the Intel log turned 27° off on a good guess)
     turns = int(3.0 * prior_sd[2] / search[2])
     if turns > 4:
-        theta = _sweep_heading(field, field_x, field_y, resolution, guess, turns, bx, by,
-                               cap, loss, prior_w, search[2])  # fmt: skip
-        if abs(theta - guess[2]) > 4 * search[2]:
-            other, other_cost = _grid_search(field, field_x, field_y, resolution, guess, theta,
-                                             bx, by, cap, loss, prior_w, search)  # fmt: skip
+        swept, _ = _grid_search(
+            *grid, guess, guess[2], bx, by, cap, loss, prior_w, search, 0, turns
+        )
+        if abs(swept[2] - guess[2]) > 4 * search[2]:
+            other, other_cost = _grid_search(
+                *grid, guess, swept[2], bx, by, cap, loss, prior_w, search, 2, 4
+            )
             if other_cost < cost - _SWEEP_MARGIN * bx.shape[0]:
                 pose = other
     inliers = 0
