@@ -13,7 +13,7 @@ original's nearest), read back as a user would, and run with the largest particl
 count. Prints a table and writes benchmarks/results/slam.json.
 
     python benchmarks/slam.py [--log PATH] [--particles 10 30 50] [--seeds 0 1] [--scans K]
-                              [--repeats 3]
+                              [--repeats 5]
 """
 
 from __future__ import annotations
@@ -119,7 +119,7 @@ def main() -> None:
     parser.add_argument("--particles", type=int, nargs="+", default=[10, 30, 50])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--scans", type=int, default=0, help="use only the first K scans")
-    parser.add_argument("--repeats", type=int, default=3, help="timed runs per row (fastest)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed runs per row (fastest)")
     parser.add_argument("--output", type=Path, default=RESULTS)
     args = parser.parse_args()
     log = read_carmen(args.log)
