@@ -139,6 +139,23 @@ def robot_in_cells(
     )
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def turn(c: float, s: float, x: float, y: float) -> tuple[float, float]:
+    """(x, y) turned by the angle whose cos and sin are (c, s)."""
+    return c * x - s * y, s * x + c * y
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _traced_length(r: float, max_free_range: float) -> tuple[float, bool]:
+    """(how far [m] a beam of range `r` marks the map, whether it ends in a hit).
+
+    A finite range up to `max_free_range` is a hit there; +inf (no return) and
+    longer ranges mark free space up to `max_free_range`. The caller skips -inf.
+    """
+    hit = r != np.inf and r <= max_free_range
+    return (r if hit else max_free_range), hit
+
+
 @nb.njit(cache=True, nogil=True)
 def integrate_scan(
     cells: npt.NDArray[np.int8],
@@ -182,12 +199,10 @@ def integrate_scan(
         r = ranges[i]
         if r == -np.inf:
             continue
-        hit = r != np.inf and r <= max_free_range
-        d = r if hit else max_free_range
+        d, hit = _traced_length(r, max_free_range)
         # cos and sin of pose[2] + angles[i], from the sum formulas: two trig calls
         # per scan instead of two per beam
-        dx = c * cos_a[i] - s * sin_a[i]
-        dy = s * cos_a[i] + c * sin_a[i]
+        dx, dy = turn(c, s, cos_a[i], sin_a[i])
         ex = px + d * inv * dx
         ey = py + d * inv * dy
         if hit:
@@ -270,9 +285,10 @@ def scan_bounds(
             r = ranges[i]
             if r == -np.inf:
                 continue
-            d = r if r <= max_free_range else max_free_range  # +inf included
-            ex = x + d * (c * cos_a[i] - s * sin_a[i])
-            ey = y + d * (s * cos_a[i] + c * sin_a[i])
+            d, _ = _traced_length(r, max_free_range)
+            dx, dy = turn(c, s, cos_a[i], sin_a[i])
+            ex = x + d * dx
+            ey = y + d * dy
             lo_x, hi_x = min(lo_x, ex), max(hi_x, ex)
             lo_y, hi_y = min(lo_y, ey), max(hi_y, ey)
     return lo_x - margin, lo_y - margin, hi_x + margin, hi_y + margin

@@ -20,7 +20,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
-from rlslam.domain.grid import robot_in_cells
+from rlslam.domain.grid import robot_in_cells, turn
 
 
 @nb.njit(cache=True, nogil=True)
@@ -95,7 +95,7 @@ _SWEEP_MARGIN = 0.5  # [loss per beam] how much better a swept heading must matc
 def _lookup(field: npt.NDArray[np.float32], u: float, v: float) -> tuple[float, float, float]:
     """(distance, d/du, d/dv) bilinear at (u, v) [cells, cell centres at integers].
 
-    Outside the field the distance is the cap (the field's maximum) with no slope.
+    Outside the field the distance is -1, which the callers count as the cap.
     """
     h, w = field.shape
     iu = int(math.floor(u))
@@ -127,8 +127,8 @@ def _cost(
     """Sum over beams of the Cauchy loss log(1 + d²/kernel²), d [cells].
 
     Seen from (px, py) [field cells], the beams' end points offset by (rx, ry)
-    [cells], already rotated to the pose's heading: the grid search tries 25
-    positions per heading, and rotates the beams once for all of them.
+    [cells], already rotated to the pose's heading: the grid search tries all its
+    positions per heading, and rotates the beams once for them.
     loss[round(d · _LOSS_BINS)] holds the loss: a table lookup instead of a
     logarithm per beam and pose.
     """
@@ -176,8 +176,8 @@ def _rotate(
     """(rx, ry) = the end points (bx, by) [m] turned by `theta`, in cells (1 / inv m)."""
     c, s = math.cos(theta), math.sin(theta)
     for i in range(bx.shape[0]):
-        rx[i] = (c * bx[i] - s * by[i]) * inv
-        ry[i] = (s * bx[i] + c * by[i]) * inv
+        x, y = turn(c, s, bx[i], by[i])
+        rx[i], ry[i] = x * inv, y * inv
 
 
 @nb.njit(cache=True, nogil=True)
@@ -287,8 +287,8 @@ def match_field(
         grad = np.zeros(3)
         inliers = 0
         for i in range(bx.shape[0]):
-            rx = (c * bx[i] - s * by[i]) * inv
-            ry = (s * bx[i] + c * by[i]) * inv
+            rx, ry = turn(c, s, bx[i], by[i])
+            rx, ry = rx * inv, ry * inv
             d, du, dv = _lookup(field, px + rx, py + ry)
             if d < 0 or d >= cap:
                 continue

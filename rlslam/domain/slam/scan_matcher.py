@@ -21,7 +21,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
-from rlslam.domain.grid import robot_in_cells
+from rlslam.domain.grid import robot_in_cells, turn
 from rlslam.domain.slam.likelihood_field import solve3
 
 _Floats = npt.NDArray[np.float64]
@@ -101,11 +101,9 @@ def log_likelihood(
     r2 = resolution * resolution
     loglik = 0.0
     for i in range(bx.shape[0]):
-        ex = px + (c * bx[i] - s * by[i]) * inv
-        ey = py + (s * bx[i] + c * by[i]) * inv
-        fx = c * ux[i] - s * uy[i]
-        fy = s * ux[i] + c * uy[i]
-        d2, _, _ = _nearest_match(cells, ex, ey, fx, fy, threshold, window)
+        rx, ry = turn(c, s, bx[i], by[i])
+        fx, fy = turn(c, s, ux[i], uy[i])
+        d2, _, _ = _nearest_match(cells, px + rx * inv, py + ry * inv, fx, fy, threshold, window)
         if d2 >= 0:
             loglik -= d2 * r2 / likelihood_sigma2
         else:
@@ -184,12 +182,10 @@ def refine_poses(
             grad = np.zeros(3)
             matched = 0
             for i in range(n):
-                rx = (c * bx[i] - s * by[i]) * inv
-                ry = (s * bx[i] + c * by[i]) * inv
-                d2, qx, qy = _nearest_match(
-                    maps[k], px + rx, py + ry, c * ux[i] - s * uy[i], s * ux[i] + c * uy[i],
-                    threshold, window,
-                )  # fmt: skip
+                rx, ry = turn(c, s, bx[i], by[i])
+                rx, ry = rx * inv, ry * inv
+                fx, fy = turn(c, s, ux[i], uy[i])
+                d2, qx, qy = _nearest_match(maps[k], px + rx, py + ry, fx, fy, threshold, window)
                 if d2 < 0:
                     continue
                 matched += 1
@@ -199,8 +195,7 @@ def refine_poses(
                     rows = ((1.0, 0.0, -ry, ex), (0.0, 1.0, rx, ey))
                     count = 2
                 else:  # point to line: slide freely along the wall
-                    mx = c * nx[i] - s * ny[i]
-                    my = s * nx[i] + c * ny[i]
+                    mx, my = turn(c, s, nx[i], ny[i])
                     rows = ((mx, my, -mx * ry + my * rx, mx * ex + my * ey), rows_unused)
                     count = 1
                 for j in range(count):
