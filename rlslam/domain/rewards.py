@@ -74,49 +74,43 @@ Reward = Callable[[MapProgress, MapProgress], float]
 """A reward: (progress at t−1, progress at t) → r_t."""
 
 
-def _terminal(config: RewardConfig, current: MapProgress) -> float | None:
-    """The shared cases of eq. 6: completed wins over crashed; None when neither holds."""
-    if current.completed:
-        return config.map_completed
-    if current.collided:
-        return config.crashed
-    return None
+class _TerminalFirst:
+    """The shared part of eqs. 6, 7 and 9: r_mapCompleted when the map is complete,
+    else r_crashed after a collision, else the reward's own `shaping` of the step."""
+
+    def __init__(self, config: RewardConfig | None = None) -> None:
+        self.config = config or RewardConfig()
+
+    def __call__(self, previous: MapProgress, current: MapProgress) -> float:
+        if current.completed:  # completed wins over crashed
+            return self.config.map_completed
+        if current.collided:
+            return self.config.crashed
+        return self.shaping(previous, current)
+
+    def shaping(self, previous: MapProgress, current: MapProgress) -> float:
+        """The reward of a step that neither completes the map nor collides."""
+        raise NotImplementedError
 
 
-class SparseReward:
+class SparseReward(_TerminalFirst):
     """Eq. 6: r_mapCompleted, r_crashed, else 0."""
 
-    def __init__(self, config: RewardConfig | None = None) -> None:
-        self.config = config or RewardConfig()
-
-    def __call__(self, previous: MapProgress, current: MapProgress) -> float:
-        terminal = _terminal(self.config, current)
-        return 0.0 if terminal is None else terminal
+    def shaping(self, previous: MapProgress, current: MapProgress) -> float:
+        return 0.0
 
 
-class CompletenessReward:
+class CompletenessReward(_TerminalFirst):
     """Eq. 7: r_mapCompleted, r_crashed, else completeness_scale · (c_t − c_{t−1})."""
 
-    def __init__(self, config: RewardConfig | None = None) -> None:
-        self.config = config or RewardConfig()
-
-    def __call__(self, previous: MapProgress, current: MapProgress) -> float:
-        terminal = _terminal(self.config, current)
-        if terminal is not None:
-            return terminal
+    def shaping(self, previous: MapProgress, current: MapProgress) -> float:
         return self.config.completeness_scale * (current.completeness - previous.completeness)
 
 
-class InformationGainReward:
+class InformationGainReward(_TerminalFirst):
     """Eq. 9, standard sign: r_mapCompleted, r_crashed, else the scaled H_{t−1} − H_t."""
 
-    def __init__(self, config: RewardConfig | None = None) -> None:
-        self.config = config or RewardConfig()
-
-    def __call__(self, previous: MapProgress, current: MapProgress) -> float:
-        terminal = _terminal(self.config, current)
-        if terminal is not None:
-            return terminal
+    def shaping(self, previous: MapProgress, current: MapProgress) -> float:
         gain = current.information - previous.information
         return self.config.information_scale * gain / current.information_max
 
