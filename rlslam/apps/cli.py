@@ -120,9 +120,10 @@ def run_tool(
             reported like `UsageError` and `OSError`.
     """
     args = list(sys.argv[1:] if argv is None else argv)
+    bad_input: tuple[type[BaseException], ...] = (UsageError, OSError, *errors)
     try:
         return body(args)
-    except (UsageError, OSError, *errors) as exc:
+    except bad_input as exc:
         print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
