@@ -21,6 +21,7 @@ from rlslam.adapters.worlds import StartPose, World
 from rlslam.domain.explorer import ActionConfig, CollisionMode, EpisodeConfig, Explorer
 from rlslam.domain.grid import GridConfig
 from rlslam.domain.messages import Odometry
+from rlslam.domain.ports import TruthPort
 from rlslam.domain.rewards import Reward
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 from rlslam.domain.state import StateConfig
@@ -32,17 +33,28 @@ SIMS: tuple[SimKind, ...] = ("raster", "pybullet")
 
 
 class TrueOdometry:
-    """An odometry port that reports a simulator's true pose (ground-truth mapping)."""
+    """An odometry port that reports a simulator's true pose (ground-truth mapping).
 
-    def __init__(self, sim: SimRobot) -> None:
-        self.sim = sim
+    `truth` is any `TruthPort`: the simulator itself, or a link to a remote one.
+    """
 
-    def read_odometry(self, timeout_s: float = 1.0) -> Odometry:
-        """The true pose after the last command, stamped with the simulated clock."""
-        x, y, theta = self.sim.true_pose.tolist()
-        return Odometry(
-            stamp_ns=self.sim.now_ns(), frame_id=self.sim.config.frame_id, x=x, y=y, theta=theta
-        )
+    def __init__(self, truth: TruthPort) -> None:
+        self.truth = truth
+
+    def read_odometry(self, timeout_s: float = 1.0, at_ns: int = -1) -> Odometry:
+        """The true pose paired with the scan stamped `at_ns`."""
+        t = self.truth.read_truth(timeout_s, at_ns)
+        return Odometry(stamp_ns=t.stamp_ns, frame_id=t.frame_id, x=t.x, y=t.y, theta=t.theta)
+
+
+def sim_seeds(seed: int) -> tuple[int, np.random.Generator]:
+    """(the simulator's int seed, the SLAM filter's generator) of an episode `seed`.
+
+    One place for the split, so a robot served in another process (`rlslam-robot`)
+    draws the same noise as the in-process simulator for the same seed.
+    """
+    sim_seq, slam_seq = np.random.SeedSequence(seed).spawn(2)
+    return int(sim_seq.generate_state(1)[0]), np.random.default_rng(slam_seq)
 
 
 def make_sim(kind: SimKind, world: World, pose: StartPose, robot: RobotConfig) -> SimRobot:
@@ -112,15 +124,14 @@ class SimExploration:
         self.explorer = Explorer(
             self.sim, reward, episode, actions, state,
             odometry=TrueOdometry(self.sim) if slam == "ground-truth" else None,
-            collision_source=lambda: self.sim.collided, clock=self.sim,
+            clock=self.sim,
         )  # fmt: skip
         self.reseed(seed)
 
     def reseed(self, seed: int) -> None:
         """Restart the simulator's noise and the filter's generator from `seed`."""
-        sim_seq, slam_seq = np.random.SeedSequence(seed).spawn(2)
-        self.sim.reseed(int(sim_seq.generate_state(1)[0]))
-        self._slam_rng = np.random.default_rng(slam_seq)
+        sim_seed, self._slam_rng = sim_seeds(seed)
+        self.sim.reseed(sim_seed)
 
     def reset(self) -> npt.NDArray[np.float32]:
         """Put the robot at its start with a fresh mapper; returns the first observation.

@@ -4,10 +4,20 @@
     → SLAM update (any `Mapper`) → completeness and information → reward → state
 
 The explorer knows the robot only through its ports, so the same step runs against
-a simulator, a remote robot or a replay. A collision is something the robot
-reports: the explorer asks `collision_source` after each command (a simulator's
-`collided` flag; a real robot's adapter gives its bumper or safety stop). Without
-one, no collision is ever seen.
+a simulator, a remote robot or a replay. After each command it waits for the
+robot's status to acknowledge the command's seq, then reads the scan stamped at or
+after that status and the odometry paired with the scan's stamp: the observation
+that follows the command, in lockstep and in real time alike. A collision is what
+the robot reports on that status (a simulator's blocked motion, a real bumper).
+
+Waiting: each read waits `LinkConfig.wait_periods` control periods and is retried
+`LinkConfig.retries` times (the status after a command also gets the command's own
+duration). When the budget is spent, or the robot reports a fault, the explorer
+sends a stop command and raises `RobotUnresponsive` or `RobotFault`: it never hangs.
+
+Without a floor plan (`EpisodeConfig.known_free_area_m2` None) completeness is 0
+and never completes the map; the episode ends at the step limit or when the
+planner has no frontier left. Rewards that need the area (`needs_area`) refuse it.
 
 Collision handling (`EpisodeConfig.collision`): "no-reset" (default, the paper's
 better one) gives the r_crashed penalty and the episode goes on (the robot itself
@@ -16,18 +26,19 @@ blocks the motion); "reset" gives the penalty and terminates the episode.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 from enum import IntEnum
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, TypeVar
 
 import msgspec
 import numpy as np
 import numpy.typing as npt
 
 from rlslam.domain.grid import OccupancyGrid
-from rlslam.domain.messages import LaserScan, Odometry, VelocityCommand
-from rlslam.domain.ports import Clock, OdometryPort, Robot
+from rlslam.domain.messages import LaserScan, Odometry, RobotStatus, VelocityCommand
+from rlslam.domain.ports import Clock, OdometryPort, PortTimeout, Robot
 from rlslam.domain.rewards import MapProgress, Reward
 from rlslam.domain.slam import Mapper
 from rlslam.domain.state import (
@@ -39,6 +50,7 @@ from rlslam.domain.state import (
 )
 
 CollisionMode = Literal["no-reset", "reset"]
+_T = TypeVar("_T")
 _LOG2 = math.log(2.0)
 COLLISION_MODES: tuple[CollisionMode, ...] = ("no-reset", "reset")
 
@@ -78,11 +90,35 @@ class ActionConfig(msgspec.Struct, frozen=True, kw_only=True):
         return ((v, 0.0), (-v, 0.0), (0.0, w), (0.0, -w))[int(action)]
 
 
+class RobotUnresponsive(PortTimeout):
+    """The robot did not answer within the explorer's retry budget (it was sent a stop)."""
+
+
+class RobotFault(RuntimeError):
+    """The robot reported a fault on its status (it was sent a stop)."""
+
+
+class LinkConfig(msgspec.Struct, frozen=True, kw_only=True):
+    """How long the explorer waits for the robot, in control periods."""
+
+    wait_periods: float = 0.5
+    """One read waits this many control periods before it is retried."""
+    retries: int = 4
+    """Reads retried after a timeout before the robot counts as unresponsive."""
+
+    def __post_init__(self) -> None:
+        if not self.wait_periods > 0:
+            raise ValueError(f"LinkConfig.wait_periods must be > 0, got {self.wait_periods}")
+        if self.retries < 0:
+            raise ValueError(f"LinkConfig.retries must be >= 0, got {self.retries}")
+
+
 class EpisodeConfig(msgspec.Struct, frozen=True, kw_only=True):
     """The world-dependent end and scale of an episode."""
 
-    known_free_area_m2: float
-    """Free floor area of the world [m²]: the completeness denominator."""
+    known_free_area_m2: float | None = None
+    """Free floor area [m²]: the completeness denominator; None when unknown (no
+    floor plan: completeness stays 0 and the map never counts as complete)."""
     step_limit: int
     """Steps per episode; the episode is truncated after this many."""
     completeness_threshold: float = 0.95
@@ -91,7 +127,7 @@ class EpisodeConfig(msgspec.Struct, frozen=True, kw_only=True):
     """"no-reset": penalty, go on; "reset": penalty, terminate."""
 
     def __post_init__(self) -> None:
-        if not self.known_free_area_m2 > 0:
+        if self.known_free_area_m2 is not None and not self.known_free_area_m2 > 0:
             raise ValueError(
                 f"EpisodeConfig.known_free_area_m2 must be > 0 [m²], got {self.known_free_area_m2}"
             )
@@ -132,13 +168,17 @@ class StepResult(NamedTuple):
 
 
 def map_progress(grid: OccupancyGrid, episode: EpisodeConfig, collided: bool) -> MapProgress:
-    """Completeness and information of `grid` for the rewards (the grid keeps its counts)."""
-    cell_area = grid.resolution**2
-    completeness = grid.completeness(episode.known_free_area_m2)
+    """Completeness and information of `grid` for the rewards (the grid keeps its counts).
+
+    Without a known area, completeness is 0 and I_max is NaN (rewards that need them
+    are refused by the explorer).
+    """
+    area = episode.known_free_area_m2
+    completeness = 0.0 if area is None else grid.completeness(area)
     return MapProgress(
         completeness=completeness,
         information=grid.information(),
-        information_max=episode.known_free_area_m2 / cell_area * _LOG2,
+        information_max=math.nan if area is None else area / grid.resolution**2 * _LOG2,
         completed=completeness >= episode.completeness_threshold,
         collided=collided,
     )
@@ -155,9 +195,12 @@ class Explorer:
         state: how observations are built.
         odometry: where the mapper's odometry comes from; the robot's by default (a
             source of true poses gives ground-truth mapping).
-        collision_source: returns True when the last command ended in a collision.
         clock: stamps the commands; without one, a command carries the stamp of the
             last odometry read (the robot's own time base).
+        link: how long to wait for the robot (see the module docstring).
+
+    Raises:
+        ValueError: the reward needs a known free area and the episode has none.
 
     `reset(mapper)` starts an episode and must come before `step`.
     """
@@ -170,17 +213,22 @@ class Explorer:
         actions: ActionConfig | None = None,
         state: StateConfig | None = None,
         odometry: OdometryPort | None = None,
-        collision_source: Callable[[], bool] | None = None,
         clock: Clock | None = None,
+        link: LinkConfig | None = None,
     ) -> None:
+        if episode.known_free_area_m2 is None and getattr(reward, "needs_area", True):
+            raise ValueError(
+                f"the {getattr(reward, 'name', 'chosen')} reward needs the free area of the world"
+                " (EpisodeConfig.known_free_area_m2, --area); without one use the sparse reward"
+            )
         self.robot = robot
         self.reward = reward
         self.episode = episode
         self.actions = actions or ActionConfig()
         self.state = state or StateConfig()
         self._odometry = odometry or robot
-        self._collided = collision_source or (lambda: False)
         self._clock = clock
+        self.link = link or LinkConfig()
         self._seq = 0  # increases across episodes: robots drop commands with an old seq
         self._stamp_ns = 0
         self._mapper: Mapper | None = None
@@ -212,7 +260,9 @@ class Explorer:
         self._mapper = mapper
         self.steps = 0
         self.collisions = 0
-        scan, odom = self._sense()
+        status, scan, odom = self._sense(-1, 0.0)
+        # a robot that served another explorer drops our commands until seq passes its own
+        self._seq = max(self._seq, status.last_seq + 1)
         mapper.update(scan, odom)
         self._progress = map_progress(mapper.grid, self.episode, collided=False)
         first = np.empty(state_size(self.state.beams or scan.beam_count), np.float32)
@@ -225,16 +275,11 @@ class Explorer:
         mapper = self.mapper
         assert self._window is not None and self._progress is not None
         linear, angular = self.actions.velocities(action)
-        self.robot.send(VelocityCommand(
-            stamp_ns=self._clock.now_ns() if self._clock else self._stamp_ns,
-            frame_id="explorer", linear=linear, angular=angular,
-            duration_ns=round(self.actions.control_period * 1e9), seq=self._seq,
-        ))  # fmt: skip
-        self._seq += 1
+        seq = self._send(linear, angular)
         self.steps += 1
-        collided = self._collided()
+        status, scan, odom = self._sense(seq, self.actions.control_period)
+        collided = status.collided
         self.collisions += collided
-        scan, odom = self._sense()
         mapper.update(scan, odom)
         progress = map_progress(mapper.grid, self.episode, collided)
         reward = self.reward(self._progress, progress)
@@ -258,11 +303,63 @@ class Explorer:
         low, high = state_bounds(self.state.beams or beam_count)
         return np.tile(low, self.state.window), np.tile(high, self.state.window)
 
-    def _sense(self) -> tuple[LaserScan, Odometry]:
-        scan = self.robot.read_scan()
-        odom = self._odometry.read_odometry()
+    def _send(self, linear: float, angular: float) -> int:
+        """Send one command held for a control period; returns its seq."""
+        seq = self._seq
+        self._seq += 1
+        self.robot.send(VelocityCommand(
+            stamp_ns=self._clock.now_ns() if self._clock else self._stamp_ns,
+            frame_id="explorer", linear=linear, angular=angular,
+            duration_ns=round(self.actions.control_period * 1e9), seq=seq,
+        ), self._wait_s())  # fmt: skip
+        return seq
+
+    def _wait_s(self) -> float:
+        return self.link.wait_periods * self.actions.control_period
+
+    def _sense(self, min_seq: int, busy_s: float) -> tuple[RobotStatus, LaserScan, Odometry]:
+        """The status acknowledging `min_seq`, then the scan and odometry that follow it.
+
+        `busy_s` [s]: how long the robot may take to execute the command, on top of
+        the read budget. Stops the robot and raises on a spent budget or a fault.
+        """
+        try:
+            status = self._retry(
+                "status", lambda t: self.robot.read_status(t, min_seq=min_seq), busy_s
+            )
+            if status.state == "fault":
+                raise RobotFault(f"robot reports a fault: {status.detail or 'no detail'}")
+            scan = self._retry(
+                "scan", lambda t: self.robot.read_scan(t, after_ns=status.stamp_ns), 0.0
+            )
+            odom = self._retry(
+                "odometry", lambda t: self._odometry.read_odometry(t, at_ns=scan.stamp_ns), 0.0
+            )
+        except Exception:
+            self._stop()
+            raise
         self._stamp_ns = odom.stamp_ns
-        return scan, odom
+        return status, scan, odom
+
+    def _retry(self, what: str, read: Callable[[float], _T], busy_s: float) -> _T:
+        """`read(timeout)` tried 1 + retries times; RobotUnresponsive when all time out."""
+        wait = self._wait_s()
+        tries = 1 + self.link.retries
+        for k in range(tries):
+            try:
+                return read(wait + (busy_s if k == 0 else 0.0))
+            except PortTimeout:
+                continue
+        total = busy_s + tries * wait
+        raise RobotUnresponsive(
+            f"no {what} from the robot within {total:.2f} s ({tries} tries of {wait:.2f} s"
+            f" after the command's {busy_s:.2f} s); the robot was sent a stop"
+        )
+
+    def _stop(self) -> None:
+        """Best effort: a zero-velocity command (the link may be what failed)."""
+        with contextlib.suppress(Exception):  # the error that brought us here is the one to raise
+            self._send(0.0, 0.0)
 
     def _observe(self, scan: LaserScan, previous_action: int) -> npt.NDArray[np.float32]:
         assert self._window is not None

@@ -1,4 +1,4 @@
-"""Messages that cross the ports: LiDAR scans, odometry and velocity commands.
+"""Messages that cross the ports: LiDAR scans, odometry, velocity commands, robot status.
 
 They are `msgspec.Struct`s so that the same bytes (msgpack) travel through the
 simulator, a Zenoh link and an MCAP log. Validation runs in `__post_init__`, which
@@ -11,7 +11,7 @@ NaN is never allowed.
 from __future__ import annotations
 
 import math
-from typing import TypeVar
+from typing import Literal, TypeVar
 
 import msgspec
 import numba as nb
@@ -123,7 +123,10 @@ class VelocityCommand(msgspec.Struct, frozen=True, kw_only=True):
         linear: forward velocity [m/s]. angular: yaw rate [rad/s].
         duration_ns: how long to hold the command [ns], > 0.
         seq: sequence number, increasing per sender, so stale commands can be dropped.
-        ttl_ns: the command is void if it arrives later than stamp + ttl [ns], > 0.
+        ttl_ns: time-to-live [ns], > 0. A lockstep robot drops a command stamped more
+            than ttl before its clock; a real-time robot holds a command only while
+            the last copy of it arrived less than ttl ago (a sender repeats it), and
+            stops on its watchdog otherwise.
     """
 
     stamp_ns: int
@@ -146,7 +149,62 @@ class VelocityCommand(msgspec.Struct, frozen=True, kw_only=True):
             raise MessageError(f"VelocityCommand.ttl_ns must be > 0, got {self.ttl_ns}")
 
 
-Message = LaserScan | Odometry | VelocityCommand
+RobotState = Literal["running", "stopped-by-watchdog", "fault"]
+ROBOT_STATES: tuple[RobotState, ...] = ("running", "stopped-by-watchdog", "fault")
+
+
+class RobotStatus(msgspec.Struct, frozen=True, kw_only=True):
+    """What the robot reports it did: a real robot's acknowledgement of the commands.
+
+    A robot publishes one after each executed command (lockstep) or at a fixed rate
+    (real time). The explorer waits for the status whose `last_seq` reaches its
+    command's seq, then reads the scan and odometry stamped at or after its stamp.
+
+    Attributes:
+        stamp_ns: time of the status [ns], in the robot's time base.
+        frame_id: robot id.
+        last_seq: seq of the last command the robot finished executing (held for its
+            duration, or cut short by a collision or the watchdog); -1 before any.
+        collided: the bumper or safety stop fired during that command.
+        state: "running" (accepting commands), "stopped-by-watchdog" (no fresh command
+            within the commands' time-to-live: the robot stands still) or "fault".
+        detail: why, for "fault" (one line); else empty.
+    """
+
+    stamp_ns: int
+    frame_id: str
+    last_seq: int
+    collided: bool = False
+    state: RobotState = "running"
+    detail: str = ""
+
+
+class GroundTruth(msgspec.Struct, frozen=True, kw_only=True):
+    """A simulator's true pose and driven path: an optional extra no real robot has.
+
+    Only ground-truth mapping and path-length reports read it; the explorer never needs it.
+
+    Attributes:
+        stamp_ns: time [ns], the stamp of the scan and odometry taken at this pose.
+        frame_id: robot id.
+        x, y: true position [m] in the world frame. theta: true heading [rad].
+        path_length_m: length of the true path driven since the robot was reset [m].
+    """
+
+    stamp_ns: int
+    frame_id: str
+    x: float
+    y: float
+    theta: float
+    path_length_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("x", "y", "theta", "path_length_m"):
+            if not math.isfinite(getattr(self, name)):
+                raise MessageError(f"GroundTruth.{name} must be finite, got {getattr(self, name)}")
+
+
+Message = LaserScan | Odometry | VelocityCommand | RobotStatus | GroundTruth
 
 
 @nb.njit(cache=True, nogil=True)

@@ -76,7 +76,14 @@ Reward = Callable[[MapProgress, MapProgress], float]
 
 class _TerminalFirst:
     """The shared part of eqs. 6, 7 and 9: r_mapCompleted when the map is complete,
-    else r_crashed after a collision, else the reward's own `shaping` of the step."""
+    else r_crashed after a collision, else the reward's own `shaping` of the step.
+
+    `needs_area`: the reward needs the world's free area (completeness or I_max); an
+    episode without a floor plan refuses it. `name`: the reward's name in errors.
+    """
+
+    needs_area = True
+    name = "this"
 
     def __init__(self, config: RewardConfig | None = None) -> None:
         self.config = config or RewardConfig()
@@ -94,7 +101,10 @@ class _TerminalFirst:
 
 
 class SparseReward(_TerminalFirst):
-    """Eq. 6: r_mapCompleted, r_crashed, else 0."""
+    """Eq. 6: r_mapCompleted, r_crashed, else 0 (without an area: only r_crashed)."""
+
+    needs_area = False
+    name = "sparse"
 
     def shaping(self, previous: MapProgress, current: MapProgress) -> float:
         return 0.0
@@ -103,12 +113,16 @@ class SparseReward(_TerminalFirst):
 class CompletenessReward(_TerminalFirst):
     """Eq. 7: r_mapCompleted, r_crashed, else completeness_scale · (c_t − c_{t−1})."""
 
+    name = "completeness"
+
     def shaping(self, previous: MapProgress, current: MapProgress) -> float:
         return self.config.completeness_scale * (current.completeness - previous.completeness)
 
 
 class InformationGainReward(_TerminalFirst):
     """Eq. 9, standard sign: r_mapCompleted, r_crashed, else the scaled H_{t−1} − H_t."""
+
+    name = "information-gain"
 
     def shaping(self, previous: MapProgress, current: MapProgress) -> float:
         gain = current.information - previous.information

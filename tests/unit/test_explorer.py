@@ -8,10 +8,25 @@ from typing import Any
 import numpy as np
 import pytest
 
-from rlslam.domain.explorer import ActionConfig, CollisionMode, EpisodeConfig, Explorer
+from rlslam.domain.explorer import (
+    ActionConfig,
+    CollisionMode,
+    EpisodeConfig,
+    Explorer,
+    LinkConfig,
+    RobotFault,
+    RobotUnresponsive,
+)
 from rlslam.domain.grid import GridConfig
-from rlslam.domain.messages import LaserScan, Odometry, VelocityCommand
-from rlslam.domain.rewards import CompletenessReward, Reward, RewardConfig, SparseReward
+from rlslam.domain.messages import LaserScan, Odometry, RobotStatus, VelocityCommand
+from rlslam.domain.ports import PortTimeout
+from rlslam.domain.rewards import (
+    CompletenessReward,
+    InformationGainReward,
+    Reward,
+    RewardConfig,
+    SparseReward,
+)
 from rlslam.domain.slam import GroundTruthMapper, SlamConfig
 from rlslam.domain.state import StateConfig
 
@@ -23,16 +38,36 @@ REWARDS = RewardConfig(map_completed=50.0, crashed=-5.0, completeness_scale=1.0)
 
 
 class FakeRobot:
-    """A point robot with exact kinematics and ranges; stops 0.2 m short of a wall."""
+    """A point robot with exact kinematics and ranges; stops 0.2 m short of a wall.
+
+    It acknowledges every command on its status in lockstep, unless `mute` (it then
+    never acknowledges) or `fault` (it reports a fault) is set.
+    """
 
     def __init__(self, pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
         self.pose = np.array(pose, dtype=float)
         self.commands: list[VelocityCommand] = []
         self.collided = False
         self.now = 0
+        self.last_seq = -1
+        self.mute = False
+        self.fault = ""
+        self.timeouts: list[float] = []
+
+    def read_status(self, timeout_s: float = 1.0, min_seq: int = -1) -> RobotStatus:
+        if self.mute or self.last_seq < min_seq:
+            self.timeouts.append(timeout_s)
+            raise PortTimeout("no status")
+        return RobotStatus(
+            stamp_ns=self.now, frame_id="fake", last_seq=self.last_seq, collided=self.collided,
+            state="fault" if self.fault else "running", detail=self.fault,
+        )  # fmt: skip
 
     def send(self, command: VelocityCommand, timeout_s: float = 1.0) -> None:
         self.commands.append(command)
+        if self.mute:
+            return
+        self.last_seq = command.seq
         dt = command.duration_ns * 1e-9
         theta = self.pose[2] + command.angular * dt
         x = self.pose[0] + command.linear * dt * math.cos(theta)
@@ -43,7 +78,8 @@ class FakeRobot:
         self.pose[2] = math.atan2(math.sin(theta), math.cos(theta))
         self.now += command.duration_ns
 
-    def read_scan(self, timeout_s: float = 1.0) -> LaserScan:
+    def read_scan(self, timeout_s: float = 1.0, after_ns: int = -1) -> LaserScan:
+        assert after_ns <= self.now
         angles = self.pose[2] + np.linspace(-math.pi, math.pi, BEAMS, endpoint=False)
         c, s = np.cos(angles), np.sin(angles)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -60,7 +96,8 @@ class FakeRobot:
             stamp_ns=self.now,
         )
 
-    def read_odometry(self, timeout_s: float = 1.0) -> Odometry:
+    def read_odometry(self, timeout_s: float = 1.0, at_ns: int = -1) -> Odometry:
+        assert at_ns <= self.now
         x, y, theta = (float(v) for v in self.pose)
         return Odometry(stamp_ns=self.now, frame_id="fake", x=x, y=y, theta=theta)
 
@@ -71,7 +108,7 @@ class ShiftedOdometry:
     def __init__(self, robot: FakeRobot) -> None:
         self.robot = robot
 
-    def read_odometry(self, timeout_s: float = 1.0) -> Odometry:
+    def read_odometry(self, timeout_s: float = 1.0, at_ns: int = -1) -> Odometry:
         x, y, theta = (float(v) for v in self.robot.pose)
         return Odometry(stamp_ns=self.robot.now, frame_id="fake", x=x + 1.0, y=y, theta=theta)
 
@@ -94,13 +131,7 @@ def explorer(
         completeness_threshold=threshold,
         collision=collision,
     )
-    return Explorer(
-        robot,
-        reward or CompletenessReward(REWARDS),
-        episode,
-        collision_source=lambda: robot.collided,
-        **kw,
-    )
+    return Explorer(robot, reward or CompletenessReward(REWARDS), episode, **kw)
 
 
 def test_each_action_is_one_velocity_command_held_for_a_control_period() -> None:
@@ -206,3 +237,58 @@ def test_unknown_action_is_rejected() -> None:
     ex.reset(mapper())
     with pytest.raises(ValueError, match=r"0\.\.3"):
         ex.step(4)
+
+
+def test_a_robot_that_served_another_explorer_gets_seqs_above_its_last_one() -> None:
+    robot = FakeRobot()
+    robot.last_seq = 41
+    ex = explorer(robot)
+    ex.reset(mapper())
+    ex.step(2)
+    assert robot.commands[0].seq == 42
+
+
+def test_an_unacknowledged_command_is_retried_within_the_budget_then_the_robot_is_stopped() -> None:
+    robot = FakeRobot()
+    link = LinkConfig(wait_periods=0.25, retries=2)
+    ex = explorer(robot, actions=ActionConfig(control_period=0.4), link=link)
+    ex.reset(mapper())
+    robot.mute = True
+    with pytest.raises(RobotUnresponsive, match=r"no status .*\(3 tries of 0\.10 s"):
+        ex.step(0)
+    # first try also waits out the command's own duration, then two retries
+    assert robot.timeouts == pytest.approx([0.5, 0.1, 0.1])
+    stop = robot.commands[-1]
+    assert (stop.linear, stop.angular, stop.seq) == (0.0, 0.0, 1)
+
+
+def test_a_fault_on_the_status_stops_the_robot_and_says_why() -> None:
+    robot = FakeRobot()
+    ex = explorer(robot)
+    ex.reset(mapper())
+    robot.fault = "motor driver over temperature"
+    with pytest.raises(RobotFault, match="over temperature"):
+        ex.step(0)
+    assert robot.commands[-1].linear == 0.0 and len(robot.commands) == 2
+
+
+def test_collisions_come_from_the_robot_status() -> None:
+    robot = FakeRobot((HALF - 0.25, 0.0, 0.0))
+    ex = explorer(robot, reward=SparseReward(REWARDS))
+    ex.reset(mapper())
+    assert ex.step(0).collided
+
+
+def test_without_a_floor_plan_completeness_stays_zero_and_the_map_never_completes() -> None:
+    episode = EpisodeConfig(step_limit=3)
+    ex = Explorer(FakeRobot(), SparseReward(REWARDS), episode)
+    ex.reset(mapper())
+    results = [ex.step(2) for _ in range(3)]
+    assert [r.completeness for r in results] == [0.0, 0.0, 0.0]
+    assert [r.terminated for r in results] == [False] * 3 and results[-1].truncated
+
+
+@pytest.mark.parametrize("reward", [CompletenessReward(REWARDS), InformationGainReward(REWARDS)])
+def test_rewards_that_need_the_free_area_refuse_an_episode_without_one(reward: Reward) -> None:
+    with pytest.raises(ValueError, match="needs the free area"):
+        Explorer(FakeRobot(), reward, EpisodeConfig(step_limit=3))

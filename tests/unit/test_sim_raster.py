@@ -14,14 +14,43 @@ from rlslam.adapters.sim import RasterSim, RobotConfig
 from rlslam.adapters.sim.robot import noisy_odometry_step
 from rlslam.domain import motion
 from rlslam.domain.messages import VelocityCommand
-from rlslam.domain.ports import LidarPort, OdometryPort, VelocityPort
+from rlslam.domain.ports import (
+    LidarPort,
+    OdometryPort,
+    PortTimeout,
+    StatusPort,
+    TruthPort,
+    VelocityPort,
+)
 
 
-def test_raster_sim_implements_the_three_ports() -> None:
+def test_raster_sim_implements_the_robot_ports_and_the_truth_extra() -> None:
     sim = RasterSim(box_room(), (2.0, 1.5, 0.0))
-    assert isinstance(sim, LidarPort)
-    assert isinstance(sim, OdometryPort)
-    assert isinstance(sim, VelocityPort)
+    for port in (LidarPort, OdometryPort, VelocityPort, StatusPort, TruthPort):
+        assert isinstance(sim, port)
+
+
+def test_the_status_acknowledges_executed_commands_only() -> None:
+    sim = RasterSim(box_room(), (2.0, 1.5, 0.0))
+    assert sim.read_status().last_seq == -1
+    sim.send(command(0.1, seq=3))
+    status = sim.read_status(min_seq=3)
+    assert (status.last_seq, status.stamp_ns, status.collided, status.state) == (
+        3, 10**9, False, "running",
+    )  # fmt: skip
+    sim.send(command(0.1, seq=2))  # out of order: dropped, never acknowledged
+    with pytest.raises(PortTimeout):
+        sim.read_status(min_seq=4)
+    with pytest.raises(PortTimeout):
+        sim.read_scan(after_ns=10**9 + 1)  # nothing newer than the clock
+    truth = sim.read_truth(at_ns=10**9)
+    assert (truth.x, truth.path_length_m) == (pytest.approx(2.1), pytest.approx(0.1))
+
+
+def test_a_collision_shows_on_the_status() -> None:
+    sim = RasterSim(box_room(), (2.0, 1.5, 0.0))
+    sim.send(command(FACES[1] - 0.2 - 2.0 + 0.05, seq=0))
+    assert sim.read_status().collided
 
 
 @pytest.mark.parametrize("pose", [(2.0, 1.5, 0.0), (1.23, 0.87, 0.4), (3.1, 2.2, -2.0)])

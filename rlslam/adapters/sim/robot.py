@@ -25,7 +25,8 @@ import numpy as np
 import numpy.typing as npt
 
 from rlslam.domain import motion
-from rlslam.domain.messages import LaserScan, Odometry, VelocityCommand
+from rlslam.domain.messages import GroundTruth, LaserScan, Odometry, RobotStatus, VelocityCommand
+from rlslam.domain.ports import PortTimeout
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -199,7 +200,11 @@ def unicycle_path(
 
 
 class SimRobot:
-    """A simulated differential-drive robot behind the LiDAR, odometry and velocity ports.
+    """A simulated differential-drive robot behind the LiDAR, odometry, velocity and status
+    ports, with the true pose as an optional extra (`read_truth`).
+
+    It executes each command in lockstep: `send` returns after the motion, and the
+    status, scan and odometry that follow are all stamped with the simulated clock.
 
     Args:
         config: the robot model.
@@ -320,8 +325,9 @@ class SimRobot:
         unit = self._rng.standard_normal(3)
         return noisy_odometry_step(p0, p1, self._odom, self._noise, unit)
 
-    def read_scan(self, timeout_s: float = 1.0) -> LaserScan:
+    def read_scan(self, timeout_s: float = 1.0, after_ns: int = -1) -> LaserScan:
         """The scan at the current pose (REP 117: +inf no return, -inf too close)."""
+        self._check_stamp("scan", after_ns)
         if self._scan is None:
             cfg = self.config
             x, y, theta = self._pose.tolist()
@@ -341,7 +347,36 @@ class SimRobot:
             )
         return self._scan
 
-    def read_odometry(self, timeout_s: float = 1.0) -> Odometry:
+    def read_odometry(self, timeout_s: float = 1.0, at_ns: int = -1) -> Odometry:
         """Odometry pose after the last command; velocities are 0 (the robot has stopped)."""
+        self._check_stamp("odometry", at_ns)
         x, y, theta = self._odom.tolist()
         return Odometry(stamp_ns=self._now_ns, frame_id=self.config.frame_id, x=x, y=y, theta=theta)
+
+    def read_status(self, timeout_s: float = 1.0, min_seq: int = -1) -> RobotStatus:
+        """The last executed command's seq and collision; PortTimeout if below `min_seq`.
+
+        A command the robot dropped (old seq, stale stamp) is never acknowledged.
+        """
+        if self._last_seq < min_seq:
+            raise PortTimeout(f"command {min_seq} was not executed (last {self._last_seq})")
+        return RobotStatus(
+            stamp_ns=self._now_ns,
+            frame_id=self.config.frame_id,
+            last_seq=self._last_seq,
+            collided=self.collided,
+        )
+
+    def read_truth(self, timeout_s: float = 1.0, at_ns: int = -1) -> GroundTruth:
+        """The true pose and the path driven since `reset`, stamped with the simulated clock."""
+        self._check_stamp("true pose", at_ns)
+        x, y, theta = self._pose.tolist()
+        return GroundTruth(
+            stamp_ns=self._now_ns, frame_id=self.config.frame_id, x=x, y=y, theta=theta,
+            path_length_m=self.path_length_m,
+        )  # fmt: skip
+
+    def _check_stamp(self, what: str, after_ns: int) -> None:
+        """PortTimeout for a reading asked for after the simulated clock (never in lockstep)."""
+        if after_ns > self._now_ns:
+            raise PortTimeout(f"no {what} at or after {after_ns} ns (clock at {self._now_ns} ns)")
