@@ -3,6 +3,8 @@
 Uses matplotlib's object API (`Figure` on the Agg canvas), so no display, no pyplot
 state and no global backend switch. Occupied cells are black, free white, unknown
 grey; the grid's row index is y and its column index x, so the picture has y up.
+matplotlib is imported on the first drawing, not with this module: a tool that
+refuses a bad flag should not spend seconds loading it.
 """
 
 from __future__ import annotations
@@ -12,13 +14,15 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from rlslam.adapters.files import write_atomic
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 _DPI = 100
 _INCHES = (4.0, 16.0)  # smallest and largest side of the figure [in]
@@ -61,6 +65,8 @@ def save_map_png(
         raise ValueError(f"probabilities must have shape (H, W), got {grid.shape}")
     if not resolution > 0:
         raise ValueError(f"resolution must be > 0 [m], got {resolution}")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     fig = _figure(grid, resolution, origin, trajectories or {}, starts or [], title)
     png = io.BytesIO()
     FigureCanvasAgg(fig).print_png(png)
@@ -77,6 +83,8 @@ def _figure(
     starts: Sequence[tuple[float, float, float]],
     title: str | None,
 ) -> Figure:
+    from matplotlib.figure import Figure
+
     h, w = grid.shape
     x0, y0 = origin
     extent = (x0, x0 + w * resolution, y0, y0 + h * resolution)

@@ -2,17 +2,28 @@
 
 Every tool reports bad input the same way: one line `PROG: error: ...` on stderr and
 exit status 2, before any long work starts. `Parser` turns argparse's two-line usage
-message into a `UsageError`; the `*_int` / `*_float` / `output_path` converters check
+message into a `UsageError`; the `*_int` / `*_float` / `output_*` converters check
 values while the command line is parsed, so a run never starts with a flag that
 would fail at its end; `run_tool` prints the one line and picks the exit status.
+
+A tool is written as::
+
+    def _body(argv: Sequence[str]) -> int:
+        args = parser().parse_args(argv)   # UsageError on a bad flag
+        ...                                # long work; may raise the tool's errors
+        return 0
+
+    def main(argv: Sequence[str] | None = None) -> int:
+        return run_tool(PROG, _body, argv, errors=(WorldError,))
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import os
+import re
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
@@ -20,6 +31,9 @@ from typing import NoReturn
 EXIT_USAGE = 2
 """Exit status of bad input (a flag, a file, a message)."""
 EXIT_INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT), as shells report it."""
+
+_ARGUMENT_PREFIX = re.compile(r"argument (?P<names>[^:]+): (?P<rest>.*)", re.DOTALL)
 
 
 class UsageError(Exception):
@@ -27,10 +41,22 @@ class UsageError(Exception):
 
 
 class Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are `UsageError`s (one line, no usage dump)."""
+    """An ArgumentParser whose errors are `UsageError`s (one line, no usage dump).
+
+    Its subparsers (`add_subparsers`) are `Parser`s too: argparse makes them of the
+    parent's class.
+    """
 
     def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
+        """Raise the message as a `UsageError`, without argparse's repeated flag name.
+
+        argparse writes a converter's message as `argument --seed: <message>`; when
+        the message names the flag itself (ours do), the prefix is dropped.
+        """
+        match = _ARGUMENT_PREFIX.fullmatch(message)
+        if match and any(match["rest"].startswith(n) for n in match["names"].split("/")):
+            message = match["rest"]
+        raise UsageError(" ".join(message.split()))
 
 
 def bounded_int(low: int, flag: str) -> Callable[[str], int]:
@@ -68,31 +94,78 @@ def positive_float(flag: str) -> Callable[[str], float]:
     return parse
 
 
+def _check_writable(folder: Path, flag: str, shown: str) -> None:
+    """UsageError unless a file can be created in the existing folder `folder`.
+
+    It creates (and removes) a file rather than asking `os.access`, which says yes
+    to root everywhere, also on read-only and virtual file systems.
+    """
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".rlslam-check-"):
+            pass
+    except OSError as exc:
+        raise UsageError(
+            f"{flag}: output folder {shown!r} is not writable ({exc.strerror or exc})"
+        ) from None
+
+
 def check_output(path: Path | None, flag: str) -> None:
-    """UsageError unless `path`'s folder exists and can be written (checked before a run)."""
+    """UsageError unless `path` can be written as a file (checked before a run).
+
+    Its folder must exist and take new files (outputs are written atomically: a
+    temporary file beside the target, then a rename), and `path` must not be a folder.
+    """
     if path is None:
         return
     folder = path.resolve().parent
+    shown = str(path.parent)
+    if not folder.exists():
+        raise UsageError(f"{flag}: output folder {shown!r} does not exist")
     if not folder.is_dir():
-        raise UsageError(f"{flag}: output folder {str(path.parent)!r} does not exist")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise UsageError(f"{flag}: output folder {str(path.parent)!r} is not writable")
+        raise UsageError(f"{flag}: {shown!r} is a file, not a folder")
     if path.is_dir():
         raise UsageError(f"{flag}: {str(path)!r} is a folder, not a file")
+    _check_writable(folder, flag, shown)
 
 
-def output_path(flag: str) -> Callable[[str], Path]:
-    """A converter for `flag`: a file path whose folder exists and is writable."""
+def check_output_dir(path: Path | None, flag: str) -> None:
+    """UsageError unless `path` is, or can be created as, a writable folder.
+
+    A missing folder is fine when its nearest existing parent is a writable folder
+    (the tool creates it with `mkdir(parents=True)`); nothing is created here.
+    """
+    if path is None:
+        return
+    existing = path.resolve()
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UsageError(f"{flag}: {str(existing)!r} is a file, not a folder")
+    _check_writable(existing, flag, str(path))
+
+
+def _converter(check: Callable[[Path, str], None], flag: str) -> Callable[[str], Path]:
+    """`check` as an argparse converter: the path, or ArgumentTypeError."""
 
     def parse(text: str) -> Path:
         path = Path(text)
         try:
-            check_output(path, flag)
+            check(path, flag)
         except UsageError as exc:
-            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{flag}: ")) from None
+            raise argparse.ArgumentTypeError(str(exc)) from None
         return path
 
     return parse
+
+
+def output_path(flag: str) -> Callable[[str], Path]:
+    """A converter for `flag`: a file path whose folder exists and is writable."""
+    return _converter(check_output, flag)
+
+
+def output_dir(flag: str) -> Callable[[str], Path]:
+    """A converter for `flag`: a folder that exists or can be created, and is writable."""
+    return _converter(check_output_dir, flag)
 
 
 def one_line(exc: BaseException) -> str:

@@ -11,7 +11,6 @@ Bad input gives one line on stderr and exit status 2.
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from collections.abc import Sequence
@@ -25,6 +24,7 @@ from tqdm import tqdm
 from rlslam.adapters.gym import ExploreEnv
 from rlslam.adapters.plots import save_map_png
 from rlslam.adapters.worlds import WorldError
+from rlslam.apps.cli import Parser, bounded_int, output_dir, run_tool, seed_int
 from rlslam.domain.explorer import Action
 from rlslam.domain.grid import OccupancyGrid
 
@@ -134,17 +134,17 @@ def run(config: DemoConfig) -> int:
     return 0
 
 
-def parse_args(argv: Sequence[str] | None) -> DemoConfig:
-    """The run described by the command line; exits with status 2 on bad input."""
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
-    parser.add_argument("--out", type=Path, required=True, help="folder for map.png")
-    parser.add_argument("--steps", type=int, default=300, help="most steps (default 300)")
+def parse_args(argv: Sequence[str]) -> DemoConfig:
+    """The run described by the command line; UsageError (one line) on bad input."""
+    parser = Parser(prog=PROG, description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=output_dir("--out"), required=True, help="folder for map.png")
+    parser.add_argument(
+        "--steps", type=bounded_int(1, "--steps"), default=300, help="most steps (default 300)"
+    )
     parser.add_argument("--world", default="env1", help="world name or file (default env1)")
-    parser.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed (default 0)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
-    if args.steps < 1:
-        parser.error(f"--steps must be >= 1, got {args.steps}")
     return DemoConfig(
         out=args.out,
         steps=args.steps,
@@ -155,13 +155,8 @@ def parse_args(argv: Sequence[str] | None) -> DemoConfig:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of `rlslam-demo`."""
-    config = parse_args(argv)
-    try:
-        return run(config)
-    except (WorldError, OSError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
+    """Entry point of `rlslam-demo`; returns the exit status (2 on bad input)."""
+    return run_tool(PROG, lambda args: run(parse_args(args)), argv, errors=(WorldError,))
 
 
 if __name__ == "__main__":

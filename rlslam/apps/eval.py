@@ -23,7 +23,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, NoReturn
+from typing import Literal
 
 import msgspec
 import numpy as np
@@ -33,6 +33,7 @@ from rlslam.adapters.exploration import SIMS, SLAM_MODES, SimExploration, SimKin
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.plots import save_map_png
 from rlslam.adapters.worlds import StartPose, World, WorldError, load_world, parse_pose
+from rlslam.apps.cli import Parser, UsageError, bounded_int, output_path, run_tool, seed_int
 from rlslam.domain.frontier import FrontierPlanner
 from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.planning import Planner, RandomPlanner
@@ -57,10 +58,6 @@ PAPER_TABLE1: dict[str, tuple[str, str, str, str]] = {
     "frontier (explore-lite)": ("3.9", "20.2", "14.8", "15.5"),
 }
 """Botteghi et al. 2020, Table 1: path length [m], * = map not completed."""
-
-
-class UsageError(Exception):
-    """Bad command-line input; the message is one line."""
 
 
 class EpisodeReport(msgspec.Struct, frozen=True, kw_only=True):
@@ -148,19 +145,29 @@ def load_policy(path: Path) -> Planner:
     raise UsageError(f"{str(path)!r}: learned policies are not supported by rlslam-eval yet")
 
 
+def _no_planner(spec: str) -> str:
+    return (
+        f"no planner {spec!r}: expected {' or '.join(BUILTIN_PLANNERS)}"
+        " or the path of a policy checkpoint file"
+    )
+
+
+def planner_spec(spec: str) -> str:
+    """A converter for `--planner(s)`: a built-in name or an existing checkpoint file."""
+    if spec not in BUILTIN_PLANNERS and not Path(spec).is_file():
+        raise argparse.ArgumentTypeError(_no_planner(spec))
+    return spec
+
+
 def make_planner(spec: str, rng: np.random.Generator) -> Planner:
     """The planner named by `spec`: "frontier", "random" or a checkpoint path."""
     if spec == "frontier":
         return FrontierPlanner()
     if spec == "random":
         return RandomPlanner(rng)
-    path = Path(spec)
-    if not path.is_file():
-        raise UsageError(
-            f"no planner {spec!r}: expected {' or '.join(BUILTIN_PLANNERS)}"
-            " or the path of a policy checkpoint file"
-        )
-    return load_policy(path)
+    if not Path(spec).is_file():
+        raise UsageError(_no_planner(spec))
+    return load_policy(Path(spec))
 
 
 # -- one episode ----------------------------------------------------------------------
@@ -317,45 +324,58 @@ def table1_markdown(ours: dict[str, list[list[EpisodeReport]]], slam: str, sim: 
 # -- command line ---------------------------------------------------------------------
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
-
-
 def _common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed of the first episode")
     parser.add_argument("--slam", choices=SLAM_MODES, default="rbpf", help="SLAM back end")
     parser.add_argument("--sim", choices=SIMS, default="raster", help="simulator")
     parser.add_argument(
-        "--max-steps", type=int, default=None, help="step limit (default: the world's)"
+        "--max-steps",
+        type=bounded_int(1, "--max-steps"),
+        default=None,
+        help="step limit (default: the world's)",
     )
-    parser.add_argument("--json", type=Path, default=None, help="write the report here")
+    parser.add_argument(
+        "--json", type=output_path("--json"), default=None, help="write the report here"
+    )
 
 
 def _run_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description="Evaluate an exploration planner on a world.")
+    parser = Parser(prog=PROG, description="Evaluate an exploration planner on a world.")
     parser.add_argument(
-        "--planner", required=True, help="frontier, random or the path of a policy checkpoint"
+        "--planner",
+        type=planner_spec,
+        required=True,
+        help="frontier, random or the path of a policy checkpoint",
     )
     parser.add_argument(
         "--world", required=True, help="env1, env2, env3, a world .toml or a ROS map .yaml"
     )
     parser.add_argument("--start", default=None, help="start name or x,y,theta [m, m, rad]")
-    parser.add_argument("--episodes", type=int, default=1, help="episodes (default 1)")
-    parser.add_argument("--plot", type=Path, default=None, help="PNG of the first episode")
+    parser.add_argument(
+        "--episodes", type=bounded_int(1, "--episodes"), default=1, help="episodes (default 1)"
+    )
+    parser.add_argument(
+        "--plot", type=output_path("--plot"), default=None, help="PNG of the first episode"
+    )
     _common(parser)
     return parser
 
 
 def _table_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=f"{PROG} table", description="Reproduce the paper's Table 1.")
+    parser = Parser(prog=f"{PROG} table", description="Reproduce the paper's Table 1.")
     parser.add_argument(
-        "--planners", nargs="+", default=["frontier"], help="planners to run (default: frontier)"
+        "--planners",
+        nargs="+",
+        type=planner_spec,
+        default=["frontier"],
+        help="planners to run (default: frontier)",
     )
-    parser.add_argument("--out", type=Path, default=None, help="write the markdown table here")
+    parser.add_argument(
+        "--out", type=output_path("--out"), default=None, help="write the markdown table here"
+    )
     parser.add_argument(
         "--episodes",
-        type=int,
+        type=bounded_int(1, "--episodes"),
         default=1,
         help="episodes per cell, seeds seed..seed+N-1 (default 1)",
     )
@@ -363,14 +383,7 @@ def _table_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _check_positive(name: str, value: int | None) -> None:
-    if value is not None and value < 1:
-        raise UsageError(f"{name} must be >= 1, got {value}")
-
-
 def _run(args: argparse.Namespace) -> int:
-    _check_positive("--episodes", args.episodes)
-    _check_positive("--max-steps", args.max_steps)
     config = EvalConfig(
         planner=args.planner,
         world=args.world,
@@ -407,8 +420,8 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _table(args: argparse.Namespace) -> int:
-    _check_positive("--max-steps", args.max_steps)
-    _check_positive("--episodes", args.episodes)
+    for spec in args.planners:  # every planner loads before the first episode runs
+        make_planner(spec, np.random.default_rng(args.seed))
     ours: dict[str, list[list[EpisodeReport]]] = {}
     for planner in args.planners:
         ours[planner] = []
@@ -451,19 +464,15 @@ def _table(args: argparse.Namespace) -> int:
     return 0
 
 
+def _body(argv: Sequence[str]) -> int:
+    if argv[:1] == ["table"]:
+        return _table(_table_parser().parse_args(argv[1:]))
+    return _run(_run_parser().parse_args(argv))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of `rlslam-eval`; returns the exit status."""
-    args_in = list(sys.argv[1:] if argv is None else argv)
-    try:
-        if args_in[:1] == ["table"]:
-            return _table(_table_parser().parse_args(args_in[1:]))
-        return _run(_run_parser().parse_args(args_in))
-    except (UsageError, WorldError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"{PROG}: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
+    """Entry point of `rlslam-eval`; returns the exit status (2 on bad input)."""
+    return run_tool(PROG, _body, argv, errors=(WorldError,))
 
 
 if __name__ == "__main__":

@@ -18,10 +18,9 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NoReturn
 
 import msgspec
 import numpy as np
@@ -31,6 +30,15 @@ from rlslam.adapters.carmen import CarmenFormatError, noisy_odometry, odometry_m
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.plots import save_map_png
 from rlslam.adapters.rosmap import RosMapError, save_ros_map
+from rlslam.apps.cli import (
+    Parser,
+    bounded_int,
+    check_output,
+    output_path,
+    positive_float,
+    run_tool,
+    seed_int,
+)
 from rlslam.domain.messages import LaserScan, MessageError, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
@@ -38,10 +46,6 @@ from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 PROG = "rlslam-slam"
 DEFAULT_NOISE = (0.05, 0.05, 0.05, 0.05)
 _WARM_UP_SCANS = 10  # scans a throwaway mapper sees first, so numba compiles untimed
-
-
-class UsageError(Exception):
-    """Bad command-line input; the message is one line."""
 
 
 @dataclass(frozen=True)
@@ -92,11 +96,6 @@ class Report(msgspec.Struct, frozen=True, kw_only=True):
     ms_per_scan: float
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
-
-
 def _noise(text: str) -> tuple[float, float, float, float]:
     try:
         values = tuple(float(v) for v in text.split(","))
@@ -110,35 +109,12 @@ def _noise(text: str) -> tuple[float, float, float, float]:
     return srr, srt, s_rt, stt
 
 
-def _bounded_int(low: int, what: str) -> Callable[[str], int]:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{what} must be an integer, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"{what} must be >= {low}, got {value}")
-        return value
-
-    return parse
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number of metres, got {text!r}")
-    return value
-
-
 def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     """Command line → RunConfig; UsageError (one line) on bad input."""
-    p = _Parser(prog=PROG, description=__doc__.split("\n\n")[0] if __doc__ else None)
+    p = Parser(prog=PROG, description=__doc__.split("\n\n")[0] if __doc__ else None)
     p.add_argument("log", type=Path, help="CARMEN log (.log or .log.gz)")
-    p.add_argument("--particles", type=_bounded_int(1, "--particles"), default=50)
-    p.add_argument("--seed", type=_bounded_int(0, "--seed"), default=0)
+    p.add_argument("--particles", type=bounded_int(1, "--particles"), default=50)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument(
         "--odom-noise",
         type=_noise,
@@ -148,14 +124,14 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     )
     p.add_argument(
         "--no-return",
-        type=_positive_float,
+        type=positive_float("--no-return"),
         default=None,
         metavar="METRES",
         help="the log's no-return reading (default: detected)",
     )
-    p.add_argument("--map", type=Path, dest="map_png", metavar="OUT.png")
-    p.add_argument("--ros-map", type=Path, metavar="OUT_PREFIX")
-    p.add_argument("--report", type=Path, metavar="OUT.json")
+    p.add_argument("--map", type=output_path("--map"), dest="map_png", metavar="OUT.png")
+    p.add_argument("--ros-map", type=output_path("--ros-map"), metavar="OUT_PREFIX")
+    p.add_argument("--report", type=output_path("--report"), metavar="OUT.json")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--ground-truth", action="store_true", help="map with the reference poses, no filter"
@@ -176,10 +152,10 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
 
 
 def _check_outputs(config: RunConfig) -> None:
-    """UsageError if an output's folder is missing, before the long run."""
-    for path in (config.map_png, config.ros_map, config.report):
-        if path is not None and not path.resolve().parent.is_dir():
-            raise UsageError(f"output folder {str(path.parent)!r} does not exist")
+    """UsageError if an output cannot be written, before the long run."""
+    for path, flag in ((config.map_png, "--map"), (config.ros_map, "--ros-map"),
+                       (config.report, "--report")):  # fmt: skip
+        check_output(path, flag)
 
 
 def run(config: RunConfig) -> Report:
@@ -187,7 +163,7 @@ def run(config: RunConfig) -> Report:
 
     Raises:
         CarmenFormatError: the log cannot be read.
-        UsageError: an output folder does not exist.
+        UsageError: an output cannot be written.
         OSError: an output cannot be written.
     """
     _check_outputs(config)
@@ -282,19 +258,14 @@ def _summary(report: Report) -> str:
     )
 
 
+def _body(argv: Sequence[str]) -> int:
+    print(_summary(run(parse_args(argv))))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `rlslam-slam`; returns the exit status (0, 2 on bad input)."""
-    try:
-        report = run(parse_args(argv))
-    except (UsageError, CarmenFormatError, MessageError, RosMapError, OSError) as exc:
-        message = " ".join(str(exc).split())
-        print(f"{PROG}: error: {message}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return 130
-    print(_summary(report))
-    return 0
+    return run_tool(PROG, _body, argv, errors=(CarmenFormatError, MessageError, RosMapError))
 
 
 if __name__ == "__main__":

@@ -1,10 +1,12 @@
 """`rlslam-worlds`: generate random apartments, draw a world, export it as a ROS map.
 
     rlslam-worlds generate --seed N --count K --out DIR
-    rlslam-worlds show WORLD --out world.png [--start x,y,theta]
-    rlslam-worlds export WORLD --out PREFIX [--start x,y,theta]
+    rlslam-worlds show WORLD --out world.png [--start x,y,theta] [--resolution 0.05]
+    rlslam-worlds export WORLD --out PREFIX [--start x,y,theta] [--resolution 0.05]
 
 WORLD is a shipped name (env1, env2, env3), a world TOML file or a ROS map YAML.
+`show` draws a ROS map without start poses as it is; `export` needs a start (the
+free floor is what a start reaches), from `--start` or the map's side file.
 Errors print one line `rlslam-worlds: error: ...` on stderr and exit with status 2.
 """
 
@@ -16,41 +18,47 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
 
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.worlds import World, WorldError, load_world, world_to_toml
+from rlslam.apps.cli import (
+    Parser,
+    bounded_int,
+    output_dir,
+    output_path,
+    positive_float,
+    run_tool,
+    seed_int,
+)
 
 PROG = "rlslam-worlds"
 
 
-class UsageError(Exception):
-    """Bad command-line input; the text is the one-line message."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
-
-
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description="Generate, draw and export rlslam worlds.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = Parser(prog=PROG, description="Generate, draw and export rlslam worlds.")
+    sub = parser.add_subparsers(dest="command", required=True)
     gen = sub.add_parser("generate", help="write random apartments as world TOML files")
-    gen.add_argument("--seed", type=int, required=True, help="base seed")
-    gen.add_argument("--count", type=int, default=1, help="number of worlds (default 1)")
-    gen.add_argument("--out", type=Path, required=True, help="output folder")
+    gen.add_argument("--seed", type=seed_int, required=True, help="base seed")
+    gen.add_argument(
+        "--count", type=bounded_int(1, "--count"), default=1, help="number of worlds (default 1)"
+    )
+    gen.add_argument("--out", type=output_dir("--out"), required=True, help="output folder")
     for name, what in (("show", "draw a world to a PNG"), ("export", "write a ROS map")):
         cmd = sub.add_parser(name, help=what)
         cmd.add_argument("world", help="env1, env2, env3, a world .toml or a ROS map .yaml")
         cmd.add_argument(
             "--out",
-            type=Path,
+            type=output_path("--out"),
             required=True,
             help="PNG file" if name == "show" else "output prefix (no extension)",
         )
         cmd.add_argument("--start", default=None, help="start pose x,y,theta [m, m, rad]")
-        cmd.add_argument("--resolution", type=float, default=0.05, help="cell size [m]")
+        cmd.add_argument(
+            "--resolution",
+            type=positive_float("--resolution"),
+            default=0.05,
+            help="cell size [m]",
+        )
     return parser
 
 
@@ -58,8 +66,6 @@ def generate(seed: int, count: int, out: Path) -> list[Path]:
     """Write apartments `index` 0..count-1 of `seed` to `out/apartment-SEED-INDEX.toml`."""
     from rlslam.adapters.worlds.generator import generate_apartment
 
-    if count < 1:
-        raise UsageError(f"--count must be >= 1, got {count}")
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for index in range(count):
@@ -72,7 +78,11 @@ def generate(seed: int, count: int, out: Path) -> list[Path]:
 
 
 def show(world: World, out: Path, resolution: float) -> None:
-    """Draw the world's raster, walls and start poses (arrows for headings) to a PNG."""
+    """Draw the world's raster, walls and start poses (arrows for headings) to a PNG.
+
+    A world without start poses (a ROS map) is drawn without them and without the
+    free area, which is counted from a start.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -101,8 +111,11 @@ def show(world: World, out: Path, resolution: float) -> None:
         ax.annotate(
             name, (pose.x, pose.y), textcoords="offset points", xytext=(6, 6), color="tab:red"
         )
-    area = world.known_free_area_m2(None, resolution)
-    ax.set_title(f"{world.name}: {area:.1f} m² free, {world.step_limit} steps")
+    if world.starts:
+        area = world.known_free_area_m2(None, resolution)
+        ax.set_title(f"{world.name}: {area:.1f} m² free, {world.step_limit} steps")
+    else:
+        ax.set_title(f"{world.name}: no start pose")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
@@ -123,40 +136,26 @@ def export(world: World, prefix: Path, resolution: float) -> tuple[Path, Path]:
     return save_ros_map_array(prefix, trinary, resolution, raster.origin)
 
 
-def _folder_of(path: Path) -> Path:
-    folder = path.parent if str(path.parent) else Path()
-    if not folder.is_dir():
-        raise UsageError(f"output folder {str(folder)!r} does not exist")
-    return folder
-
-
-def run(args: argparse.Namespace) -> None:
-    """Execute a parsed command; raises UsageError or WorldError on bad input."""
+def _body(argv: Sequence[str]) -> int:
+    """Execute the command line; raises UsageError or WorldError on bad input."""
+    args = _parser().parse_args(argv)
     if args.command == "generate":
         for path in generate(args.seed, args.count, args.out):
             print(path)
-        return
-    if not args.resolution > 0:
-        raise UsageError(f"--resolution must be > 0, got {args.resolution}")
-    world = load_world(args.world, start=args.start)
-    _folder_of(args.out)
+        return 0
+    world = load_world(args.world, start=args.start, need_start=args.command == "export")
     if args.command == "show":
         show(world, args.out, args.resolution)
         print(args.out)
     else:
         for path in export(world, args.out, args.resolution):
             print(path)
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console entry point; returns the exit status (0, or 2 on bad input)."""
-    try:
-        run(_parser().parse_args(argv))
-    except (UsageError, WorldError, OSError) as exc:
-        text = str(exc).replace("\n", " ")
-        print(f"{PROG}: error: {text}", file=sys.stderr)
-        return 2
-    return 0
+    return run_tool(PROG, _body, argv, errors=(WorldError,))
 
 
 if __name__ == "__main__":

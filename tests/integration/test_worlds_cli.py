@@ -50,6 +50,16 @@ def test_export_writes_a_ros_map_that_loads_back_as_a_world(tmp_path: Path) -> N
     assert world.known_free_area_m2() == pytest.approx(load_world("env1").known_free_area_m2())
 
 
+def test_a_ros_map_without_starts_is_drawn_but_not_exported(tmp_path: Path) -> None:
+    assert cli("export", "env1", "--out", str(tmp_path / "env1")).returncode == 0
+    drawn = cli("show", str(tmp_path / "env1.yaml"), "--out", str(tmp_path / "map.png"))
+    assert drawn.returncode == 0, drawn.stderr
+    assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    again = cli("export", str(tmp_path / "env1.yaml"), "--out", str(tmp_path / "again"))
+    assert again.returncode == 2
+    assert "the map has no start pose; pass --start x,y,theta" in again.stderr
+
+
 @pytest.mark.parametrize(
     "args",
     [

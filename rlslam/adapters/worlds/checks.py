@@ -101,8 +101,14 @@ def check_starts(world: World, raster: RasterWorld, source: str, clearance_m: fl
             )
 
 
-def check_world(world: World, source: str, clearance_m: float = 0.2) -> RasterWorld:
-    """Run every check on `world`; return its raster (0.05 m) for reuse."""
+def check_world(
+    world: World, source: str, clearance_m: float = 0.2, need_start: bool = True
+) -> RasterWorld:
+    """Run every check on `world`; return its raster (0.05 m) for reuse.
+
+    With `need_start` False a world without start poses passes (a map to draw);
+    start poses it has are still checked.
+    """
     check_name(world, source)
     check_step_limit(world, source)
     check_completeness_threshold(world, source)
@@ -110,5 +116,6 @@ def check_world(world: World, source: str, clearance_m: float = 0.2) -> RasterWo
     check_boxes(world, source)
     check_geometry(world, source)
     raster = world.raster()
-    check_starts(world, raster, source, clearance_m)
+    if world.starts or need_start:
+        check_starts(world, raster, source, clearance_m)
     return raster

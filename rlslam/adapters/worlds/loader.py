@@ -91,6 +91,7 @@ def load_world(
     name_or_path: str | os.PathLike[str],
     start: StartPose | str | None = None,
     clearance_m: float = 0.2,
+    need_start: bool = True,
 ) -> World:
     """Load and validate a world.
 
@@ -100,6 +101,8 @@ def load_world(
         start: if given, a pose (or "x,y,theta" text) that becomes the world's only
             start, named "start".
         clearance_m: the least distance [m] between a start and a wall.
+        need_start: refuse a ROS map without start poses; False lets one through
+            with no starts (to draw it: nothing to explore from).
 
     Returns:
         The validated world; a map's path is absolute.
@@ -132,10 +135,10 @@ def load_world(
     if start is not None:
         pose = parse_pose(start) if isinstance(start, str) else start
         world = msgspec.structs.replace(world, starts={"start": pose})
-    elif not world.starts and world.occupancy_map is not None:
+    elif need_start and not world.starts and world.occupancy_map is not None:
         raise WorldError(
             f"{source}: starts: the map has no start pose; pass --start x,y,theta"
             f" or write {path.stem}.starts.toml next to it"
         )
-    check_world(world, source, clearance_m)
+    check_world(world, source, clearance_m, need_start)
     return world

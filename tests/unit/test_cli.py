@@ -1,0 +1,197 @@
+"""`rlslam.apps.cli`: the parser, converters, output checks and exit statuses every tool shares."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+from rlslam.apps.cli import (
+    EXIT_INTERRUPTED,
+    EXIT_USAGE,
+    Parser,
+    UsageError,
+    bounded_int,
+    check_output,
+    check_output_dir,
+    one_line,
+    output_dir,
+    output_path,
+    positive_float,
+    run_tool,
+    seed_int,
+)
+
+UNWRITABLE = Path("/proc")  # no file can be created there, not even by root
+
+
+def parser() -> Parser:
+    p = Parser(prog="tool")
+    p.add_argument("--seed", type=seed_int, default=0)
+    p.add_argument("--steps", type=bounded_int(1, "--steps"), default=1)
+    p.add_argument("-r", "--rate", type=positive_float("--rate"), default=1.0)
+    p.add_argument("--json", type=output_path("--json"))
+    p.add_argument("--out", type=output_dir("--out"))
+    sub = p.add_subparsers(dest="command")
+    sub.add_parser("go").add_argument("--count", type=int, required=True)
+    return p
+
+
+def usage_error(*argv: str) -> str:
+    with pytest.raises(UsageError) as caught:
+        parser().parse_args(argv)
+    message = str(caught.value)
+    assert "\n" not in message and not message.startswith("usage:")
+    return message
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (("--seed", "-1"), "--seed must be >= 0, got -1"),
+        (("--seed", "x"), "--seed must be an integer, got 'x'"),
+        (("--steps", "0"), "--steps must be >= 1, got 0"),
+        (("--rate", "0"), "--rate must be a positive number, got '0'"),
+        (("-r", "nan"), "--rate must be a positive number, got 'nan'"),
+        (("--rate", "inf"), "--rate must be a positive number, got 'inf'"),
+        (("--rate", "-2"), "--rate must be a positive number, got '-2'"),
+        (("--bogus",), "unrecognized arguments: --bogus"),
+        (("--seed",), "argument --seed: expected one argument"),
+        (("go",), "the following arguments are required: --count"),  # a subparser is a Parser
+        (("go", "--count", "a"), "argument --count: invalid int value: 'a'"),
+    ],
+)
+def test_a_bad_flag_is_one_line_without_the_flag_named_twice(argv, message) -> None:
+    assert usage_error(*argv) == message
+
+
+def test_good_values_pass_through(tmp_path: Path) -> None:
+    args = parser().parse_args(
+        ["--seed", "0", "--steps", "1", "--rate", "0.5", "--json", str(tmp_path / "a.json")]
+    )
+    assert (args.seed, args.steps, args.rate, args.json) == (0, 1, 0.5, tmp_path / "a.json")
+    assert list(tmp_path.iterdir()) == []  # the writability probe leaves nothing behind
+
+
+@pytest.mark.parametrize(
+    ("where", "fragment"),
+    [
+        ("missing/a.json", "output folder '{t}/missing' does not exist"),
+        ("file.txt/a.json", "'{t}/file.txt' is a file, not a folder"),
+        ("folder", "'{t}/folder' is a folder, not a file"),
+    ],
+)
+def test_check_output_refuses_what_cannot_be_written(tmp_path: Path, where, fragment) -> None:
+    (tmp_path / "file.txt").write_text("x")
+    (tmp_path / "folder").mkdir()
+    with pytest.raises(UsageError) as caught:
+        check_output(tmp_path / where, "--json")
+    assert str(caught.value) == "--json: " + fragment.format(t=tmp_path)
+
+
+def test_check_output_refuses_a_folder_that_takes_no_files() -> None:
+    with pytest.raises(UsageError, match=r"^--plot: output folder '/proc' is not writable \("):
+        check_output(UNWRITABLE / "x.png", "--plot")
+
+
+def test_check_output_accepts_a_new_file_a_bare_name_and_none(tmp_path: Path, monkeypatch) -> None:
+    check_output(tmp_path / "new.json", "--json")
+    check_output(None, "--json")
+    monkeypatch.chdir(tmp_path)
+    check_output(Path("here.json"), "--json")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_check_output_dir_accepts_a_folder_to_be_created_and_creates_nothing(
+    tmp_path: Path,
+) -> None:
+    check_output_dir(tmp_path / "a" / "b", "--out")
+    check_output_dir(tmp_path, "--out")
+    check_output_dir(None, "--out")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("where", "message"),
+    [
+        ("file.txt/sub", "--out: '{t}/file.txt' is a file, not a folder"),
+        ("file.txt", "--out: '{t}/file.txt' is a file, not a folder"),
+    ],
+)
+def test_check_output_dir_refuses_a_file_in_the_way(tmp_path: Path, where, message) -> None:
+    (tmp_path / "file.txt").write_text("x")
+    with pytest.raises(UsageError) as caught:
+        check_output_dir(tmp_path / where, "--out")
+    assert str(caught.value) == message.format(t=tmp_path)
+
+
+def test_check_output_dir_refuses_an_unwritable_parent() -> None:
+    with pytest.raises(UsageError, match=r"^--out: output folder '/proc/new' is not writable"):
+        check_output_dir(UNWRITABLE / "new", "--out")
+
+
+def test_output_converters_report_through_the_parser(tmp_path: Path) -> None:
+    missing = tmp_path / "no" / "a.json"
+    assert usage_error("--json", str(missing)) == (
+        f"--json: output folder '{missing.parent}' does not exist"
+    )
+    assert usage_error("--out", str(UNWRITABLE)).startswith("--out: output folder '/proc'")
+
+
+def test_one_line() -> None:
+    assert one_line(FileNotFoundError(2, "No such file or directory", "a.log")) == (
+        "a.log: No such file or directory"
+    )
+    assert one_line(PermissionError(13, "Permission denied")) == "Permission denied"
+    assert one_line(ValueError("first\n  second")) == "first second"
+    assert one_line(ValueError()) == "ValueError"
+
+
+class ToolError(Exception):
+    pass
+
+
+def _raise(exc: BaseException):
+    def body(argv):
+        raise exc
+
+    return body
+
+
+@pytest.mark.parametrize(
+    ("exc", "line"),
+    [
+        (UsageError("--x must be >= 1"), "tool: error: --x must be >= 1"),
+        (FileNotFoundError(2, "No such file or directory", "m.yaml"),
+         "tool: error: m.yaml: No such file or directory"),
+        (ToolError("w.toml: walls:\nbad"), "tool: error: w.toml: walls: bad"),
+    ],
+)  # fmt: skip
+def test_run_tool_turns_bad_input_into_one_line_and_status_2(exc, line, capsys) -> None:
+    assert run_tool("tool", _raise(exc), [], errors=(ToolError,)) == EXIT_USAGE
+    captured = capsys.readouterr()
+    assert captured.err == line + "\n" and captured.out == ""
+
+
+def test_run_tool_reports_an_interrupt_with_status_130(capsys) -> None:
+    assert run_tool("tool", _raise(KeyboardInterrupt()), []) == EXIT_INTERRUPTED == 130
+    assert capsys.readouterr().err == "tool: interrupted\n"
+
+
+def test_run_tool_lets_a_bug_through() -> None:
+    with pytest.raises(ToolError):  # not declared as bad input: a traceback, not exit 2
+        run_tool("tool", _raise(ToolError("bug")), [])
+
+
+def test_run_tool_passes_argv_and_the_status(monkeypatch) -> None:
+    seen: list[list[str]] = []
+
+    def body(argv):
+        seen.append(list(argv))
+        return 3
+
+    assert run_tool("tool", body, ["a", "b"]) == 3
+    monkeypatch.setattr(sys, "argv", ["tool", "c"])
+    assert run_tool("tool", body, None) == 3
+    assert seen == [["a", "b"], ["c"]]
