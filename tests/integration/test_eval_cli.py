@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
+from clitools import assert_one_line_error, run_cli
 
 EPISODE_KEYS = {"path_length_m", "completed", "completeness", "steps", "collisions", "wall_s"}
 
@@ -36,10 +37,17 @@ thickness = 0.1
 
 
 def run_eval(*args: str | Path, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "rlslam.apps.eval", *map(str, args)],
-        capture_output=True, text=True, timeout=timeout, check=False,
-    )  # fmt: skip
+    return run_cli("rlslam-eval", *args, timeout=timeout)
+
+
+def random_ground_truth(world: Path, report: Path, *args: str) -> dict[str, Any]:
+    """The JSON report of one random-planner episode on `world`, mapped with true poses."""
+    done = run_eval(
+        "--planner", "random", "--world", world, "--slam", "ground-truth", "--json", report, *args
+    )
+    assert done.returncode == 0, done.stderr
+    doc: dict[str, Any] = json.loads(report.read_text())
+    return doc
 
 
 @pytest.fixture
@@ -92,42 +100,15 @@ def test_frontier_completes_env1_with_the_particle_filter(tmp_path: Path) -> Non
 
 
 def test_not_completing_is_a_result_not_an_error(tiny_world: Path, tmp_path: Path) -> None:
-    report = tmp_path / "random.json"
-    done = run_eval(
-        "--planner",
-        "random",
-        "--world",
-        tiny_world,
-        "--slam",
-        "ground-truth",
-        "--max-steps",
-        "3",
-        "--json",
-        report,
-    )
-    assert done.returncode == 0, done.stderr
-    (episode,) = json.loads(report.read_text())["episodes"]
+    doc = random_ground_truth(tiny_world, tmp_path / "random.json", "--max-steps", "3")
+    (episode,) = doc["episodes"]
     assert episode["completed"] is False and episode["steps"] == 3
 
 
 def test_start_pose_given_as_coordinates(tiny_world: Path, tmp_path: Path) -> None:
-    report = tmp_path / "start.json"
-    done = run_eval(
-        "--planner",
-        "random",
-        "--world",
-        tiny_world,
-        "--slam",
-        "ground-truth",
-        "--start",
-        "3.0,1.0,1.57",
-        "--max-steps",
-        "2",
-        "--json",
-        report,
-    )
-    assert done.returncode == 0, done.stderr
-    assert json.loads(report.read_text())["start"] == "3.0,1.0,1.57"
+    start = ("--start", "3.0,1.0,1.57", "--max-steps", "2")
+    doc = random_ground_truth(tiny_world, tmp_path / "start.json", *start)
+    assert doc["start"] == "3.0,1.0,1.57"
 
 
 @pytest.mark.parametrize(
@@ -145,10 +126,7 @@ def test_bad_planner_gives_one_line_and_exit_2(
     if content is not None:
         path.write_bytes(content)
     done = run_eval("--planner", path, "--world", "env1", "--max-steps", "1")
-    assert done.returncode == 2
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("rlslam-eval: error: ")
-    assert "Traceback" not in done.stderr
+    assert_one_line_error(done, "rlslam-eval", path.name)
 
 
 def test_a_torch_file_that_is_no_rlslam_checkpoint_is_refused(tmp_path: Path) -> None:
@@ -157,14 +135,12 @@ def test_a_torch_file_that_is_no_rlslam_checkpoint_is_refused(tmp_path: Path) ->
     path = tmp_path / "weights.pt"
     torch.save({"weights": torch.zeros(3)}, path)
     done = run_eval("--planner", path, "--world", "env1")
-    assert done.returncode == 2
-    assert "not an rlslam policy checkpoint" in done.stderr and "Traceback" not in done.stderr
+    assert_one_line_error(done, "rlslam-eval", "not an rlslam policy checkpoint")
 
 
 def test_unknown_world_gives_one_line_and_exit_2() -> None:
     done = run_eval("--planner", "frontier", "--world", "env9")
-    assert done.returncode == 2
-    assert done.stderr.startswith("rlslam-eval: error: ") and "Traceback" not in done.stderr
+    assert_one_line_error(done, "rlslam-eval", "unknown world 'env9'")
 
 
 def test_table_has_the_papers_layout_and_numbers(tmp_path: Path) -> None:

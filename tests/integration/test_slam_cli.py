@@ -5,9 +5,9 @@ from __future__ import annotations
 import gzip
 import json
 import subprocess
-import sys
 from pathlib import Path
 
+import clitools
 import numpy as np
 import pytest
 
@@ -26,23 +26,11 @@ REPORT_KEYS = {
 
 
 def slam(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "rlslam.apps.slam", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-    )
+    return clitools.run_cli("rlslam-slam", *args, timeout=timeout)
 
 
 def assert_one_line_error(result: subprocess.CompletedProcess[str], *fragments: str) -> None:
-    assert result.returncode == 2, result.stderr
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("rlslam-slam: error: "), lines[0]
-    for fragment in fragments:
-        assert fragment in lines[0]
+    clitools.assert_one_line_error(result, "rlslam-slam", *fragments)
 
 
 def test_missing_file(tmp_path: Path) -> None:

@@ -7,12 +7,11 @@ Empty stdout shows the refusal came before the run: the tools print as they go.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import pytest
+from clitools import assert_one_line_error, run_cli
 
 from rlslam.apps import demo, slam, worlds
 from rlslam.apps import eval as eval_app
@@ -20,10 +19,6 @@ from rlslam.apps import eval as eval_app
 INTEL_200 = str(Path(__file__).parent.parent / "data" / "intel-first200.log.gz")
 UNWRITABLE = "/proc"  # no file can be created there, not even by root
 EVAL = ("--planner", "frontier", "--world", "env1")
-
-
-def script(tool: str) -> str:
-    return str(Path(sys.executable).with_name(tool))
 
 
 @pytest.mark.parametrize(
@@ -53,15 +48,9 @@ def script(tool: str) -> str:
 def test_a_bad_flag_is_one_line_and_exit_2_before_the_run(
     tmp_path: Path, tool: str, args: Sequence[str], message: str
 ) -> None:
-    argv = [a.format(tmp=tmp_path) for a in args]
-    done = subprocess.run(
-        [script(tool), *argv], capture_output=True, text=True, timeout=120, check=False
-    )
-    assert done.returncode == 2, done.stderr
+    done = run_cli(tool, *(a.format(tmp=tmp_path) for a in args), timeout=120)
+    assert_one_line_error(done, tool, message.format(tmp=tmp_path))
     assert done.stdout == ""
-    (line,) = done.stderr.splitlines()
-    assert line.startswith(f"{tool}: error: ")
-    assert message.format(tmp=tmp_path) in line
     assert not (tmp_path / "d").exists() and not (tmp_path / "g").exists()
 
 

@@ -3,23 +3,17 @@
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from clitools import assert_one_line_error, run_cli
 
 from rlslam.adapters.rosmap import load_ros_map
 from rlslam.adapters.worlds import load_world
 
 
-def cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "rlslam.apps.worlds", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+def cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return run_cli("rlslam-worlds", *args, cwd=cwd, timeout=120)
 
 
 def test_generate_writes_the_same_valid_worlds_for_a_seed(tmp_path: Path) -> None:
@@ -56,8 +50,7 @@ def test_a_ros_map_without_starts_is_drawn_but_not_exported(tmp_path: Path) -> N
     assert drawn.returncode == 0, drawn.stderr
     assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     again = cli("export", str(tmp_path / "env1.yaml"), "--out", str(tmp_path / "again"))
-    assert again.returncode == 2
-    assert "the map has no start pose; pass --start x,y,theta" in again.stderr
+    assert_one_line_error(again, "rlslam-worlds", "the map has no start pose; pass --start")
 
 
 @pytest.mark.parametrize(
@@ -76,24 +69,11 @@ def test_a_ros_map_without_starts_is_drawn_but_not_exported(tmp_path: Path) -> N
     ],
 )
 def test_bad_input_gives_one_error_line_and_exit_status_2(args, tmp_path: Path) -> None:
-    result = subprocess.run(
-        [sys.executable, "-m", "rlslam.apps.worlds", *args],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert result.returncode == 2
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1
-    assert lines[0].startswith("rlslam-worlds: error: ")
-    assert "Traceback" not in result.stderr
+    assert_one_line_error(cli(*args, cwd=tmp_path), "rlslam-worlds")
 
 
 def test_a_malformed_world_file_is_reported_with_its_name(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text("name = 'b'\nstep_limit = [1, 2]\n")
     result = cli("show", str(bad), "--out", str(tmp_path / "b.png"))
-    assert result.returncode == 2
-    assert "bad.toml" in result.stderr and "step_limit" in result.stderr
+    assert_one_line_error(result, "rlslam-worlds", "bad.toml", "step_limit")
