@@ -36,7 +36,7 @@ PROG = "rlslam-worlds"
 
 def _parser() -> argparse.ArgumentParser:
     parser = Parser(prog=PROG, description="Generate, draw and export rlslam worlds.")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="{generate,show,export}")
     gen = sub.add_parser("generate", help="write random apartments as world TOML files")
     gen.add_argument("--seed", type=seed_int, required=True, help="base seed")
     gen.add_argument(
