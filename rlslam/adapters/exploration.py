@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rlslam.adapters.sim import RasterSim, RobotConfig, SimRobot
-from rlslam.adapters.worlds import StartPose, World
+from rlslam.adapters.worlds import StartPose, World, load_world, parse_pose
 from rlslam.domain.explorer import ActionConfig, CollisionMode, EpisodeConfig, Explorer
 from rlslam.domain.grid import GridConfig
 from rlslam.domain.messages import Odometry
@@ -55,6 +55,36 @@ def sim_seeds(seed: int) -> tuple[int, np.random.Generator]:
     """
     sim_seq, slam_seq = np.random.SeedSequence(seed).spawn(2)
     return int(sim_seq.generate_state(1)[0]), np.random.default_rng(slam_seq)
+
+
+def slam_config(robot: RobotConfig, particles: int = 50) -> SlamConfig:
+    """SLAM settings for `robot`'s LiDAR.
+
+    The sensor's range bounds what a scan can map or match (the defaults suit 12 m
+    logs; a no-return beam is free space up to range_max, not beyond).
+    """
+    return SlamConfig(
+        particles=particles, grid=GridConfig(max_free_range=robot.range_max),
+        match_range=robot.range_max,
+    )  # fmt: skip
+
+
+def make_mapper(slam: SlamMode, config: SlamConfig, rng: np.random.Generator) -> Mapper:
+    """A fresh mapper: the particle filter (drawing from `rng`) or ground-truth mapping."""
+    if slam == "ground-truth":
+        return GroundTruthMapper(config)
+    return RBPF(config, rng)
+
+
+def world_and_start(world: str, start: str | None) -> tuple[World, StartPose]:
+    """The world `world` and the start `start` (a name, "x,y,theta" or None for the first).
+
+    Raises:
+        WorldError: an unknown world or start, or a bad pose.
+    """
+    pose = parse_pose(start) if start and "," in start else None
+    loaded = load_world(world, start=pose)
+    return loaded, loaded.start(None if pose else start)
 
 
 def make_sim(kind: SimKind, world: World, pose: StartPose, robot: RobotConfig) -> SimRobot:
@@ -108,12 +138,7 @@ class SimExploration:
         self.world = world
         self.start = start
         self.slam: SlamMode = slam
-        # the sensor's range bounds what a scan can map or match (the defaults suit 12 m
-        # logs; a no-return beam is free space up to range_max, not beyond)
-        self.slam_config = SlamConfig(
-            particles=particles, grid=GridConfig(max_free_range=robot.range_max),
-            match_range=robot.range_max,
-        )  # fmt: skip
+        self.slam_config = slam_config(robot, particles)
         self.sim = make_sim(sim, world, start, robot)
         episode = EpisodeConfig(
             known_free_area_m2=world.known_free_area_m2(start),
@@ -153,6 +178,4 @@ class SimExploration:
             close()
 
     def _mapper(self) -> Mapper:
-        if self.slam == "ground-truth":
-            return GroundTruthMapper(self.slam_config)
-        return RBPF(self.slam_config, self._slam_rng)
+        return make_mapper(self.slam, self.slam_config, self._slam_rng)

@@ -196,7 +196,7 @@ class GroundTruth(msgspec.Struct, frozen=True, kw_only=True):
     x: float
     y: float
     theta: float
-    path_length_m: float = 0.0
+    path_length_m: float
 
     def __post_init__(self) -> None:
         for name in ("x", "y", "theta", "path_length_m"):

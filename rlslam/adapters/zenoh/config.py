@@ -1,0 +1,67 @@
+"""Zenoh session configuration: the embedded peer-to-peer default, or a JSON5 file.
+
+The default needs no router and sends no multicast: the robot listens on explicit
+endpoints, the agent connects to them (`mode: peer`, scouting off). The link lease is
+short (`LEASE_MS`) so that a frozen peer (SIGSTOP, a hung process) is declared gone,
+and its liveliness token with it, within about a second instead of zenoh's 10 s.
+
+A `--config FILE` (zenoh's own JSON5 format, see deploy/) replaces the default;
+endpoints given on the command line are then set on top of it.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import zenoh
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+LEASE_MS = 1000
+"""Link lease [ms]: a silent peer is dropped after this long (keep-alives every quarter)."""
+
+
+class ConfigError(ValueError):
+    """A Zenoh configuration file or endpoint was rejected; the text says which."""
+
+
+def session_config(
+    *,
+    listen: Sequence[str] = (),
+    connect: Sequence[str] = (),
+    file: Path | None = None,
+    lease_ms: int = LEASE_MS,
+) -> zenoh.Config:
+    """The session's configuration: `file` if given, else the embedded peer default.
+
+    Args:
+        listen: endpoints to listen on (e.g. "tcp/127.0.0.1:7447").
+        connect: endpoints to connect to.
+        file: a zenoh JSON5 configuration file.
+        lease_ms: link lease [ms] of the embedded default (a file keeps its own).
+    """
+    try:
+        if file is not None:
+            conf = zenoh.Config.from_json5(file.read_text())
+        else:
+            scouting = {"multicast": {"enabled": False}, "gossip": {"enabled": False}}
+            link = {"tx": {"lease": lease_ms, "keep_alive": 4}}
+            default = {"mode": "peer", "scouting": scouting, "transport": {"link": link}}
+            conf = zenoh.Config.from_json5(json.dumps(default))
+        if listen:
+            conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+        if connect:
+            conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    except zenoh.ZError as exc:
+        where = f"{file}: " if file is not None else ""
+        raise ConfigError(f"{where}bad zenoh configuration: {' '.join(str(exc).split())}") from exc
+    return conf
+
+
+def open_session(conf: zenoh.Config) -> zenoh.Session:
+    """`zenoh.open(conf)`, with a failure (e.g. a port in use) as a one-line ConfigError."""
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        raise ConfigError(f"cannot open a zenoh session: {' '.join(str(exc).split())}") from exc

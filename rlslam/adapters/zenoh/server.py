@@ -1,0 +1,201 @@
+"""Robot side of the link: serve a simulated robot's ports over Zenoh.
+
+The server holds the robot's liveliness token and publishes what the robot senses
+(scan, odometry, the simulator's true pose) and does (status) with the same
+msgspec bytes the agent decodes. Commands arrive on cmd_vel; a bad payload is
+dropped, counted and logged (`Rejects`), never executed.
+
+Two modes:
+
+- lockstep: each new command (seq above the last executed one) is executed at
+  once in simulated time, then the scan, odometry, truth and status that follow
+  it are published, all stamped with the simulated clock. While no command comes,
+  the latest ones are published again every `IDLE_REPUBLISH_S` for late joiners.
+  Deterministic: the same seed and commands give the same bytes as in-process.
+- realtime: a loop at `scan_hz` executes the latest command for one tick of wall
+  time and publishes a scan, odometry, truth and status stamped with the wall
+  clock. A command is held until its duration is up, as long as copies of it keep
+  arriving: when none came within its `ttl_ns` the robot stops (the watchdog) and
+  says "stopped-by-watchdog" on its status until a new command arrives.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from typing import Literal
+
+import msgspec
+import zenoh
+
+from rlslam.adapters.sim.robot import SimRobot
+from rlslam.adapters.zenoh.inbox import Rejects, decoder
+from rlslam.adapters.zenoh.keys import keys
+from rlslam.domain.messages import RobotState, RobotStatus, VelocityCommand, encode
+
+Mode = Literal["lockstep", "realtime"]
+MODES: tuple[Mode, ...] = ("lockstep", "realtime")
+IDLE_REPUBLISH_S = 0.1
+"""Period [s] of republishing the latest messages while a lockstep robot waits."""
+
+
+class RobotServer:
+    """Serves `sim` as robot `robot_id` on `session` until `stop()` (see the module docstring).
+
+    Args:
+        session: an open Zenoh session (the caller closes it).
+        sim: the simulated robot, already reset at its start pose.
+        robot_id: the robot's id in the key names.
+        mode: "lockstep" or "realtime".
+        scan_hz: scans per second in realtime mode [Hz].
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        sim: SimRobot,
+        robot_id: str = "r1",
+        mode: Mode = "lockstep",
+        scan_hz: float = 10.0,
+    ) -> None:
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(MODES)}")
+        if not scan_hz > 0:
+            raise ValueError(f"scan_hz must be > 0, got {scan_hz}")
+        self.sim = sim
+        self.mode: Mode = mode
+        self.scan_hz = scan_hz
+        self.keys = keys(robot_id)
+        self.rejects = Rejects()
+        self.executed = 0
+        self.published_scans = 0
+        self._commands: queue.SimpleQueue[VelocityCommand] = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._last_seq = -1
+        self._state: RobotState = "running"
+        self._collided = sim.collided
+        handle = decoder(self.keys.cmd_vel, VelocityCommand, self.rejects, self._commands.put)
+        self._pubs = {
+            name: session.declare_publisher(
+                getattr(self.keys, name), congestion_control=zenoh.CongestionControl.BLOCK
+            )
+            for name in ("scan", "odom", "truth", "status")
+        }
+        self._sub = session.declare_subscriber(
+            self.keys.cmd_vel, lambda s: handle(s.payload.to_bytes())
+        )
+        self._token = session.liveliness().declare_token(self.keys.alive)
+
+    def stop(self) -> None:
+        """Ask `serve` to return (thread-safe; e.g. from a signal handler)."""
+        self._stop.set()
+
+    def serve(self) -> None:
+        """Run the robot until `stop()`."""
+        if self.mode == "lockstep":
+            self._lockstep()
+        else:
+            self._realtime()
+
+    def close(self) -> None:
+        """Withdraw the liveliness token and undeclare everything (the session stays open)."""
+        self._token.undeclare()
+        self._sub.undeclare()
+        for pub in self._pubs.values():
+            pub.undeclare()
+
+    # lockstep ----------------------------------------------------------------------------
+    def _lockstep(self) -> None:
+        frame = self._frame(self.sim.now_ns())
+        self._publish(frame)
+        while not self._stop.is_set():
+            try:
+                command = self._commands.get(timeout=IDLE_REPUBLISH_S)
+            except queue.Empty:
+                self._publish(frame)
+                continue
+            if command.seq <= self._last_seq:
+                continue  # a repeated copy, or an old command
+            self.sim.send(command)
+            if self.sim.read_status().last_seq != command.seq:
+                continue  # the robot dropped it (stale stamp)
+            self._last_seq, self._collided = command.seq, self.sim.collided
+            self.executed += 1
+            frame = self._frame(self.sim.now_ns())
+            self._publish(frame)
+
+    # realtime ----------------------------------------------------------------------------
+    def _realtime(self) -> None:
+        tick = 1.0 / self.scan_hz
+        current: VelocityCommand | None = None
+        started = heard = last = time.monotonic()
+        collided = False
+        while not self._stop.is_set():
+            now = time.monotonic()
+            while True:  # take the latest command; copies of the current one refresh it
+                try:
+                    command = self._commands.get_nowait()
+                except queue.Empty:
+                    break
+                if current is not None and command.seq == current.seq:
+                    heard = now
+                elif command.seq > max(self._last_seq, current.seq if current else -1):
+                    current, started, heard, collided = command, now, now, False
+                    self._state = "running"
+            if current is not None:
+                if now - heard > current.ttl_ns * 1e-9:
+                    self._state = "stopped-by-watchdog"
+                    self._finish(current, collided)
+                    current = None
+                else:
+                    hold = min(now - last, started + current.duration_ns * 1e-9 - last)
+                    if hold > 0:
+                        self._drive(current, hold)
+                        collided = collided or self.sim.collided
+                    if now - started >= current.duration_ns * 1e-9:
+                        self._finish(current, collided)
+                        current = None
+            last = now
+            moving = current if current is not None else None
+            self._publish(self._frame(time.time_ns(), moving))
+            self._stop.wait(max(0.0, tick - (time.monotonic() - now)))
+
+    def _drive(self, command: VelocityCommand, hold_s: float) -> None:
+        """Hold `command`'s velocity for `hold_s` [s] of simulated motion."""
+        self.sim.send(
+            msgspec.structs.replace(
+                command,
+                stamp_ns=self.sim.now_ns(),
+                duration_ns=max(1, round(hold_s * 1e9)),
+                seq=self.executed,
+            )
+        )
+        self.executed += 1
+
+    def _finish(self, command: VelocityCommand, collided: bool) -> None:
+        self._last_seq, self._collided = command.seq, collided
+
+    # messages ----------------------------------------------------------------------------
+    def _frame(self, stamp_ns: int, moving: VelocityCommand | None = None) -> list[bytes]:
+        """Encoded scan, odometry, truth and status, all stamped `stamp_ns` [ns]."""
+        replace = msgspec.structs.replace
+        odom = self.sim.read_odometry()
+        if moving is not None:
+            odom = replace(odom, linear=moving.linear, angular=moving.angular)
+        status = RobotStatus(
+            stamp_ns=stamp_ns, frame_id=self.sim.config.frame_id, last_seq=self._last_seq,
+            collided=self._collided, state=self._state,
+        )  # fmt: skip
+        return [
+            encode(replace(self.sim.read_scan(), stamp_ns=stamp_ns)),
+            encode(replace(odom, stamp_ns=stamp_ns)),
+            encode(replace(self.sim.read_truth(), stamp_ns=stamp_ns)),
+            encode(status),
+        ]
+
+    def _publish(self, frame: list[bytes]) -> None:
+        """Scan, odometry and truth first: the status that acknowledges them comes last."""
+        for name, payload in zip(("scan", "odom", "truth", "status"), frame, strict=True):
+            self._pubs[name].put(payload)
+        self.published_scans += 1

@@ -1,0 +1,398 @@
+"""`rlslam-agent`: SLAM and a planner driving a robot, in-process or over Zenoh.
+
+    rlslam-agent --transport sim|zenoh [--sim pybullet|raster] [--seed S]
+                 [--connect tcp/127.0.0.1:7447] [--config zenoh.json5] [--robot-id r1]
+                 --planner frontier|random|POLICY [--world W | --area M2] [--start S]
+                 [--slam rbpf|ground-truth] [--max-steps N] [--map OUT.png]
+                 [--ros-map PREFIX] [--json OUT.json] [--reconnect [SECONDS]]
+
+The same explorer, mapper and planner run against either transport: `sim` builds the
+simulator in this process, `zenoh` drives a robot served by `rlslam-robot` (or a real
+one on the same keys). With the same seed, world and planner, a lockstep robot over
+Zenoh gives the same actions, trajectory and map as `sim`, bit for bit.
+
+`--world` gives the completeness denominator (its free area), the step limit and the
+threshold; `--area M2` gives only the denominator; with neither, the episode ends
+when no reachable frontier is left or at `--max-steps` (default 500), and the reward
+is the sparse one (the others need the area). The JSON has `rlslam-eval`'s episode
+keys, plus the actions, the estimated trajectory, a hash of the map and the link's
+dropped payloads. `path_length_m` is the simulator's true path when the robot
+publishes it (`path_source: truth`), else the estimated trajectory's length.
+
+Exit status: 0 when the episode ran (complete or not), 2 on bad input, 3 when the
+robot is lost, stops answering or reports a fault: one line on stderr, the map so
+far saved. `--reconnect` waits for a lost robot (up to SECONDS, default 600) instead.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import numpy as np
+import numpy.typing as npt
+
+from rlslam.adapters.exploration import (
+    SIMS,
+    SLAM_MODES,
+    SimKind,
+    SlamMode,
+    TrueOdometry,
+    make_mapper,
+    make_sim,
+    sim_seeds,
+    slam_config,
+    world_and_start,
+)
+from rlslam.adapters.files import write_atomic
+from rlslam.adapters.sim import RobotConfig
+from rlslam.adapters.worlds import StartPose, World, WorldError
+from rlslam.apps.cli import (
+    Parser,
+    UsageError,
+    bounded_int,
+    output_path,
+    positive_float,
+    run_tool,
+    seed_int,
+)
+from rlslam.apps.eval import EpisodeReport, make_planner, summarise
+from rlslam.domain.explorer import EpisodeConfig, Explorer, RobotFault, RobotUnresponsive
+from rlslam.domain.frontier import FrontierPlanner
+from rlslam.domain.grid import OccupancyGrid
+from rlslam.domain.planning import Planner
+from rlslam.domain.ports import PortTimeout, Robot, RobotLost, TruthPort
+from rlslam.domain.rewards import make_reward
+
+PROG = "rlslam-agent"
+TRANSPORTS = ("sim", "zenoh")
+EXIT_ROBOT_LOST = 3
+DEFAULT_STEP_LIMIT = 500
+FRONTIER_CHECK_EVERY = 10
+"""Steps between checks for a reachable frontier (non-frontier planners, no area)."""
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """One `rlslam-agent` run (see the module docstring for each flag)."""
+
+    planner: str
+    transport: str = "sim"
+    sim: SimKind = "pybullet"
+    seed: int = 0
+    connect: tuple[str, ...] = ()
+    config: Path | None = None
+    robot_id: str = "r1"
+    world: str | None = None
+    start: str | None = None
+    area: float | None = None
+    slam: SlamMode = "rbpf"
+    max_steps: int | None = None
+    map: Path | None = None
+    ros_map: Path | None = None
+    json: Path | None = None
+    reconnect_s: float = 0.0
+    wait_s: float = 10.0
+
+
+@dataclass
+class Link:
+    """A transport's robot ports, its optional truth extra, and how to close it."""
+
+    robot: Robot
+    truth: TruthPort | None
+    close: Callable[[], None]
+    dropped: Callable[[], dict[str, int]] = field(default=lambda: {})
+
+
+def _sim_link(config: AgentConfig, world: World | None, start: StartPose | None) -> Link:
+    if world is None or start is None:
+        raise UsageError("--transport sim needs --world (the simulator needs a floor plan)")
+    sim = make_sim(config.sim, world, start, RobotConfig())
+    sim.reseed(sim_seeds(config.seed)[0])
+    sim.reset(start.as_tuple())
+    return Link(sim, sim, getattr(sim, "close", lambda: None))
+
+
+def _zenoh_link(config: AgentConfig, world: World | None, start: StartPose | None) -> Link:
+    from rlslam.adapters.zenoh.config import DEFAULT_ENDPOINT, open_session, session_config
+    from rlslam.adapters.zenoh.link import ZenohRobot
+
+    connect = config.connect or (() if config.config else (DEFAULT_ENDPOINT,))
+    session = open_session(session_config(connect=connect, file=config.config))
+    waiting = (
+        f"; waiting up to {config.reconnect_s:g} s (--reconnect)" if config.reconnect_s else ""
+    )
+    # without --reconnect a loss ends the run, and the run's last line says so
+    on_link = (lambda s: _say(s + waiting)) if config.reconnect_s > 0 else None
+    robot = ZenohRobot(session, config.robot_id, config.reconnect_s, on_link)
+
+    def close() -> None:
+        robot.close()
+        session.close()
+
+    try:
+        robot.wait_for_robot(config.wait_s)
+    except RobotLost:
+        close()
+        raise
+    return Link(robot, robot, close, robot.rejects.summary)
+
+
+LINKS: dict[str, Callable[[AgentConfig, World | None, StartPose | None], Link]] = {
+    "sim": _sim_link,
+    "zenoh": _zenoh_link,
+}
+"""How each transport is built."""
+
+
+def _say(line: str) -> None:
+    print(f"{PROG}: {line}", file=sys.stderr, flush=True)
+
+
+@dataclass
+class Episode:
+    """What one run did: its report, actions, estimated poses (K, 3), map and error line."""
+
+    report: EpisodeReport
+    actions: list[int]
+    poses: npt.NDArray[np.float64]
+    grid: OccupancyGrid
+    path_source: str
+    error: str | None = None
+
+
+def explore(
+    config: AgentConfig, link: Link, planner: Planner, world: World | None, start: StartPose | None
+) -> Episode:
+    """Run one episode of `planner` over `link`; a lost robot ends it with `error` set."""
+    area = config.area or (world.known_free_area_m2(start) if world and start else None)
+    episode = EpisodeConfig(
+        known_free_area_m2=area,
+        step_limit=config.max_steps or (world.step_limit if world else DEFAULT_STEP_LIMIT),
+        completeness_threshold=world.completeness_threshold if world else 0.95,
+    )
+    reward = make_reward("completeness" if area else "sparse")
+    odometry = TrueOdometry(link.truth) if config.slam == "ground-truth" and link.truth else None
+    if config.slam == "ground-truth" and odometry is None:
+        raise UsageError("--slam ground-truth needs a robot that publishes its true pose")
+    explorer = Explorer(link.robot, reward, episode, odometry=odometry)
+    oracle = None if isinstance(planner, FrontierPlanner) or area else FrontierPlanner()
+    mapper = make_mapper(config.slam, slam_config(RobotConfig()), sim_seeds(config.seed)[1])
+    began = time.perf_counter()
+    actions: list[int] = []
+    poses: list[npt.NDArray[np.float64]] = []
+    end, error = "step-limit", None
+    try:
+        planner.reset()
+        observation = explorer.reset(mapper)
+        poses.append(mapper.pose)
+        end = "completed" if _complete(explorer, episode) else "step-limit"
+        while end != "completed":
+            action = planner.act(mapper.grid, mapper.pose, observation)
+            if action is None or (
+                oracle and explorer.steps % FRONTIER_CHECK_EVERY == 0
+                and oracle.act(mapper.grid, mapper.pose) is None
+            ):  # fmt: skip
+                end = "no-frontier"
+                break
+            result = explorer.step(action)
+            actions.append(int(action))
+            observation = result.observation
+            poses.append(result.pose_estimate)
+            if result.terminated or result.truncated:
+                end = "completed" if _complete(explorer, episode) else "step-limit"
+                break
+    except (RobotLost, RobotUnresponsive, RobotFault) as exc:
+        end, error = "robot-lost", str(exc)
+    track = np.asarray(poses).reshape(-1, 3)
+    path, source = _path_length(link, track)
+    report = EpisodeReport(
+        path_length_m=round(path, 3),
+        completed=end == "completed",
+        completeness=round(explorer.completeness if poses else 0.0, 4),
+        steps=explorer.steps,
+        collisions=explorer.collisions,
+        wall_s=round(time.perf_counter() - began, 3),
+        end=end,
+        seed=config.seed,
+    )
+    grid = explorer.mapper.grid if poses else mapper.grid
+    return Episode(report, actions, track, grid, source, error)
+
+
+def _complete(explorer: Explorer, episode: EpisodeConfig) -> bool:
+    return episode.known_free_area_m2 is not None and (
+        explorer.completeness >= episode.completeness_threshold
+    )
+
+
+def _path_length(link: Link, poses: npt.NDArray[np.float64]) -> tuple[float, str]:
+    """The true path length if the robot publishes it, else the estimate's [m]."""
+    if link.truth is not None:
+        try:
+            return link.truth.read_truth(0.5).path_length_m, "truth"
+        except (PortTimeout, RobotLost):
+            pass
+    steps = np.diff(poses[:, :2], axis=0)
+    return float(np.hypot(steps[:, 0], steps[:, 1]).sum()), "estimate"
+
+
+def map_digest(grid: OccupancyGrid) -> str:
+    """sha256 of the map's shape, origin and log-odds cells: equal maps, equal digests."""
+    h = hashlib.sha256(np.asarray(grid.shape, np.int64).tobytes())
+    h.update(np.asarray(grid.origin, np.float64).tobytes())
+    h.update(np.ascontiguousarray(grid.cells).tobytes())
+    return h.hexdigest()
+
+
+def _save(config: AgentConfig, episode: Episode, dropped: dict[str, int]) -> None:
+    """Write the map, ROS map and JSON that were asked for (atomically)."""
+    grid = episode.grid
+    if config.map is not None:
+        from rlslam.adapters.plots import save_map_png
+
+        save_map_png(
+            config.map, grid.probabilities(), grid.resolution, grid.origin,
+            {"estimated": episode.poses[:, :2]},
+            starts=[tuple(episode.poses[0])] if len(episode.poses) else None,
+            title=f"{config.planner} over {config.transport}: {episode.report.end}",
+        )  # fmt: skip
+    if config.ros_map is not None:
+        from rlslam.adapters.rosmap import save_ros_map
+
+        save_ros_map(config.ros_map, grid)
+    if config.json is not None:
+        doc: dict[str, Any] = {
+            "planner": config.planner, "world": config.world, "start": config.start,
+            "area_m2": config.area, "slam": config.slam, "sim": config.sim,
+            "transport": config.transport, "robot_id": config.robot_id,
+            "episodes": [episode.report], "summary": summarise([episode.report]),
+            "path_source": episode.path_source, "actions": episode.actions,
+            "trajectory": episode.poses.tolist(), "map_sha256": map_digest(grid),
+            "dropped_payloads": dropped, "error": episode.error,
+        }  # fmt: skip
+        write_atomic(config.json, msgspec.json.format(msgspec.json.encode(doc)) + b"\n")
+
+
+def run(config: AgentConfig) -> int:
+    """Build the transport, run the episode, save the outputs; returns the exit status."""
+    world: World | None = None
+    start: StartPose | None = None
+    if config.world is not None:
+        world, start = world_and_start(config.world, config.start)
+    if config.transport not in LINKS:
+        raise UsageError(f"unknown transport {config.transport!r}; valid: {', '.join(LINKS)}")
+    planner = make_planner(config.planner, np.random.default_rng(config.seed))
+    try:
+        link = LINKS[config.transport](config, world, start)
+    except RobotLost as exc:
+        _say(f"error: {exc}")
+        return EXIT_ROBOT_LOST
+    try:
+        episode = explore(config, link, planner, world, start)
+        dropped = link.dropped()
+    finally:
+        link.close()
+    _save(config, episode, dropped)
+    r = episode.report
+    if episode.error is not None:
+        saved = [str(p) for p in (config.map, config.ros_map, config.json) if p is not None]
+        where = f"; saved {', '.join(saved)}" if saved else ""
+        _say(f"stopped after {r.steps} step(s): {episode.error}{where}")
+        return EXIT_ROBOT_LOST
+    print(f"{r.end}: {r.steps} steps, path {r.path_length_m:.2f} m ({episode.path_source}),"
+          f" completeness {r.completeness:.3f}, collisions {r.collisions},"
+          f" dropped payloads {sum(dropped.values())}", flush=True)  # fmt: skip
+    return 0
+
+
+def _parser() -> Parser:
+    p = Parser(prog=PROG, description="Drive a robot with SLAM and a planner.")
+    p.add_argument("--transport", choices=TRANSPORTS, default="sim", help="sim or zenoh")
+    p.add_argument("--sim", choices=SIMS, default="pybullet", help="simulator of --transport sim")
+    p.add_argument("--seed", type=seed_int, default=0, help="seed (the robot's --seed too)")
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=None,
+        metavar="ENDPOINT",
+        help="endpoint of the robot, repeatable (default tcp/127.0.0.1:7447)",
+    )
+    p.add_argument("--config", type=Path, default=None, help="zenoh JSON5 configuration file")
+    p.add_argument("--robot-id", default="r1", help="the robot's id in the key names")
+    p.add_argument("--planner", required=True, help="frontier, random or a policy checkpoint")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--world", default=None, help="env1, env2, env3, a world .toml or .yaml")
+    where.add_argument(
+        "--area",
+        type=positive_float("--area"),
+        default=None,
+        help="free floor area [m²] when there is no floor plan",
+    )
+    p.add_argument("--start", default=None, help="start name or x,y,theta (with --world)")
+    p.add_argument("--slam", choices=SLAM_MODES, default="rbpf", help="SLAM back end")
+    p.add_argument(
+        "--max-steps",
+        type=bounded_int(1, "--max-steps"),
+        default=None,
+        help=f"step limit (default: the world's, else {DEFAULT_STEP_LIMIT})",
+    )
+    p.add_argument("--map", type=output_path("--map"), default=None, help="PNG of the map")
+    p.add_argument(
+        "--ros-map",
+        type=output_path("--ros-map"),
+        default=None,
+        metavar="PREFIX",
+        help="ROS map_server PGM + YAML",
+    )
+    p.add_argument("--json", type=output_path("--json"), default=None, help="JSON report")
+    p.add_argument(
+        "--reconnect",
+        type=positive_float("--reconnect"),
+        nargs="?",
+        const=600.0,
+        default=0.0,
+        metavar="SECONDS",
+        help="wait for a lost robot (default 600 s)",
+    )
+    p.add_argument(
+        "--wait",
+        type=positive_float("--wait"),
+        default=10.0,
+        metavar="SECONDS",
+        help="how long to wait for the robot at the start (default 10 s)",
+    )
+    return p  # fmt: skip
+
+
+def _body(argv: Sequence[str]) -> int:
+    args = _parser().parse_args(argv)
+    if args.start is not None and args.world is None:
+        raise UsageError("--start needs --world")
+    return run(AgentConfig(
+        planner=args.planner, transport=args.transport, sim=args.sim, seed=args.seed,
+        connect=tuple(args.connect or ()), config=args.config, robot_id=args.robot_id,
+        world=args.world, start=args.start, area=args.area, slam=args.slam,
+        max_steps=args.max_steps, map=args.map, ros_map=args.ros_map, json=args.json,
+        reconnect_s=args.reconnect, wait_s=args.wait,
+    ))  # fmt: skip
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of `rlslam-agent`; returns the exit status."""
+    from rlslam.adapters.rosmap import RosMapError
+    from rlslam.apps.eval import UsageError as EvalUsageError
+
+    # ValueError: a bad robot id, a zenoh ConfigError
+    return run_tool(PROG, _body, argv, (WorldError, RosMapError, EvalUsageError, ValueError))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""The Zenoh link with two real processes on loopback: rlslam-robot and rlslam-agent."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+from link_procs import agent, endpoint, free_port, report, robot_process, stop_robot
+
+from rlslam.apps.agent import main as agent_main
+from rlslam.apps.robot import main as robot_main
+
+STEPS = "12"
+
+
+@pytest.mark.parametrize("sim,slam", [("raster", "rbpf"), ("pybullet", "ground-truth")])
+def test_lockstep_over_zenoh_equals_in_process_bit_for_bit(
+    tmp_path: Path, sim: str, slam: str
+) -> None:
+    common = ["--world", "env1", "--planner", "frontier", "--seed", "3", "--slam", slam,
+              "--max-steps", STEPS, "--sim", sim]  # fmt: skip
+    assert agent_main(["--transport", "sim", *common, "--json", str(tmp_path / "sim.json")]) == 0
+    port = free_port()
+    with robot_process("--world", "env1", "--sim", sim, "--seed", "3", "--listen",
+                       endpoint(port)) as robot:  # fmt: skip
+        remote = agent("--transport", "zenoh", "--connect", endpoint(port), *common,
+                       "--json", str(tmp_path / "zenoh.json"))  # fmt: skip
+        summary = stop_robot(robot)
+    assert remote.returncode == 0, remote.stderr
+    a, b = report(tmp_path / "sim.json"), report(tmp_path / "zenoh.json")
+    assert len(a["actions"]) == int(STEPS)
+    assert b["actions"] == a["actions"]
+    assert b["trajectory"] == a["trajectory"]  # JSON floats round-trip exactly
+    assert b["map_sha256"] == a["map_sha256"]
+    same = ("path_length_m", "completeness", "steps", "collisions", "end")
+    assert {k: b["episodes"][0][k] for k in same} == {k: a["episodes"][0][k] for k in same}
+    assert f"executed {STEPS} command(s)" in summary
+    assert b["dropped_payloads"] == {}
+
+
+def test_without_a_floor_plan_or_with_an_area_and_a_second_agent_after_the_first(
+    tmp_path: Path,
+) -> None:
+    port = free_port()
+    with robot_process("--world", "env1", "--sim", "raster", "--listen", endpoint(port)) as robot:
+        bare = agent("--transport", "zenoh", "--connect", endpoint(port), "--planner", "random",
+                     "--max-steps", "5", "--json", str(tmp_path / "r.json"),
+                     "--ros-map", str(tmp_path / "map"))  # fmt: skip
+        area = agent("--transport", "zenoh", "--connect", endpoint(port), "--planner",
+                     "frontier", "--area", "1000", "--max-steps", "3",
+                     "--json", str(tmp_path / "a.json"))  # fmt: skip
+        summary = stop_robot(robot)
+    assert bare.returncode == 0, bare.stderr
+    doc = report(tmp_path / "r.json")
+    assert doc["episodes"][0]["completeness"] == 0.0 and doc["episodes"][0]["steps"] == 5
+    assert doc["episodes"][0]["end"] == "step-limit" and doc["path_source"] == "truth"
+    assert (tmp_path / "map.pgm").stat().st_size > 0
+    # the second agent's commands carry seqs above the first one's, so the robot runs them
+    assert area.returncode == 0, area.stderr
+    assert "executed 8 command(s)" in summary
+    c = report(tmp_path / "a.json")["episodes"][0]["completeness"]
+    assert 0 < c < 0.05  # env1's 22 m² seen from near its start, over 1000 m²
+
+
+def test_no_robot_at_the_endpoint_is_one_line_and_exit_3(tmp_path: Path) -> None:
+    began = time.monotonic()
+    run = agent("--transport", "zenoh", "--connect", endpoint(free_port()), "--planner",
+                "frontier", "--wait", "1")  # fmt: skip
+    assert run.returncode == 3
+    assert time.monotonic() - began < 20
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no robot 'r1' seen within 1 s" in lines[0], run.stderr
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--transport", "sim", "--planner", "frontier"], "needs --world"),
+        (["--planner", "frontier", "--world", "env1", "--area", "3"], "not allowed with"),
+        (["--planner", "nowhere.pt", "--world", "env1"], "no planner 'nowhere.pt'"),
+        (["--planner", "frontier", "--world", "mars"], "mars"),
+        (["--planner", "frontier", "--transport", "zenoh", "--robot-id", "a/b"], "robot id"),
+        (["--planner", "frontier", "--max-steps", "0"], "--max-steps must be >= 1"),
+    ],
+)
+def test_bad_agent_input_is_one_line_and_exit_2(
+    args: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert agent_main(args) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and message in err, err
+
+
+def test_bad_robot_input_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert robot_main(["--world", "env1", "--start", "1,2,x"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "bad start pose '1,2,x'" in err, err
