@@ -18,7 +18,7 @@ from pathlib import Path
 import zenoh
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-LEASE_MS = 1000
+LEASE_MS = 600
 """Link lease [ms]: a silent peer is dropped after this long (keep-alives every quarter)."""
 
 
