@@ -388,10 +388,9 @@ def _body(argv: Sequence[str]) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `rlslam-agent`; returns the exit status."""
     from rlslam.adapters.rosmap import RosMapError
-    from rlslam.apps.eval import UsageError as EvalUsageError
 
     # ValueError: a bad robot id, a zenoh ConfigError
-    return run_tool(PROG, _body, argv, (WorldError, RosMapError, EvalUsageError, ValueError))
+    return run_tool(PROG, _body, argv, (WorldError, RosMapError, ValueError))
 
 
 if __name__ == "__main__":
