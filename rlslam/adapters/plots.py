@@ -128,3 +128,49 @@ def _figure(
         ax.set_title(title)
     fig.tight_layout()
     return fig
+
+
+def save_curve_png(
+    path: str | os.PathLike[str],
+    completeness: Sequence[float],
+    evaluations: Sequence[tuple[int, float]] = (),
+    title: str | None = None,
+    window: int = 20,
+) -> Path:
+    """A learning curve, as the paper's Fig. 2–3: map completeness over training episodes.
+
+    Args:
+        path: the PNG to write (atomically).
+        completeness: final completeness of each training episode, in order.
+        evaluations: (training episodes so far, greedy completeness) per evaluation.
+        title: figure title.
+        window: episodes in the running mean drawn over the raw values.
+
+    Returns:
+        The path written.
+    """
+    fig = Figure(figsize=(6.0, 3.6), dpi=_DPI)
+    ax = fig.add_subplot()
+    c = np.asarray(completeness, dtype=np.float64)
+    episodes = np.arange(1, len(c) + 1)
+    if len(c):
+        ax.plot(episodes, c, color="tab:blue", alpha=0.3, linewidth=0.8, label="episode")
+        k = max(1, min(window, len(c)))
+        mean = np.convolve(c, np.ones(k) / k, mode="valid")
+        ax.plot(episodes[k - 1 :], mean, color="tab:blue", linewidth=1.5, label=f"mean of {k}")
+    if evaluations:
+        e = np.asarray(evaluations, dtype=np.float64)
+        ax.plot(e[:, 0], e[:, 1], "o", color="tab:red", markersize=3, label="greedy evaluation")
+    ax.set_xlabel("training episode")
+    ax.set_ylabel("map completeness")
+    ax.set_ylim(0.0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize="small")
+    if title:
+        ax.set_title(title)
+    fig.tight_layout()
+    png = io.BytesIO()
+    FigureCanvasAgg(fig).print_png(png)
+    target = Path(path)
+    write_atomic(target, png.getvalue())
+    return target

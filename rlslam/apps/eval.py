@@ -34,7 +34,7 @@ from rlslam.adapters.files import write_atomic
 from rlslam.adapters.plots import save_map_png
 from rlslam.adapters.worlds import StartPose, World, WorldError, load_world, parse_pose
 from rlslam.apps.cli import Parser, UsageError, bounded_int, output_path, run_tool, seed_int
-from rlslam.domain.frontier import FrontierPlanner
+from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
 from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.planning import Planner, RandomPlanner
 from rlslam.domain.rewards import make_reward
@@ -99,6 +99,7 @@ class EvalConfig:
         sim: "raster" or "pybullet".
         json: where to write the report, or None.
         plot: where to draw the first episode's map and trajectories, or None.
+        frontier_weights: the frontier planner's (distance_scale, gain_scale).
     """
 
     planner: str
@@ -111,6 +112,7 @@ class EvalConfig:
     sim: SimKind = "raster"
     json: Path | None = None
     plot: Path | None = None
+    frontier_weights: tuple[float, float] = (3.0, 1.0)
 
 
 @dataclass
@@ -127,22 +129,21 @@ class Trace:
 
 
 def load_policy(path: Path) -> Planner:
-    """A learned policy from a checkpoint (torch.load(weights_only=True)).
+    """A learned policy from a policy file (read with torch.load(weights_only=True)).
+
+    The planner carries its observation config (`state_config`: beams, window), which
+    `run_episode` uses to build the observations it was trained on.
 
     Raises:
-        UsageError: the file is missing, unreadable or not an rlslam checkpoint; and,
-            until learned policies land, for every checkpoint.
+        UsageError: the file is unreadable, truncated or not an rlslam policy.
     """
-    import torch
+    from rlslam.adapters.checkpoints import load_policy_file
+    from rlslam.domain.policy.documents import DocumentError
 
     try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for a bad file
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise UsageError(f"cannot read policy checkpoint {str(path)!r}: {reason}") from exc
-    if not isinstance(checkpoint, dict) or "config" not in checkpoint:
-        raise UsageError(f"{str(path)!r} is not an rlslam policy checkpoint (no config inside)")
-    raise UsageError(f"{str(path)!r}: learned policies are not supported by rlslam-eval yet")
+        return load_policy_file(path)
+    except DocumentError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _no_planner(spec: str) -> str:
@@ -159,10 +160,16 @@ def planner_spec(spec: str) -> str:
     return spec
 
 
-def make_planner(spec: str, rng: np.random.Generator) -> Planner:
-    """The planner named by `spec`: "frontier", "random" or a checkpoint path."""
+def make_planner(
+    spec: str, rng: np.random.Generator, frontier_weights: tuple[float, float] = (3.0, 1.0)
+) -> Planner:
+    """The planner named by `spec`: "frontier", "random" or a policy file path.
+
+    `frontier_weights` are the frontier planner's (distance_scale, gain_scale).
+    """
     if spec == "frontier":
-        return FrontierPlanner()
+        distance, gain = frontier_weights
+        return FrontierPlanner(FrontierConfig(distance_scale=distance, gain_scale=gain))
     if spec == "random":
         return RandomPlanner(rng)
     if not Path(spec).is_file():
@@ -185,6 +192,7 @@ def run_episode(
         slam=config.slam,
         seed=seed,
         step_limit=config.max_steps,
+        state=getattr(planner, "state_config", None),
     )
     sim, explorer = exploration.sim, exploration.explorer
     began = time.perf_counter()
@@ -249,7 +257,7 @@ def evaluate(config: EvalConfig) -> tuple[list[EpisodeReport], Trace]:
     except WorldError as exc:
         raise UsageError(str(exc)) from exc
     rng = np.random.default_rng(config.seed)
-    planner = make_planner(config.planner, rng)
+    planner = make_planner(config.planner, rng, config.frontier_weights)
     reports, traces = [], []
     for k in range(config.episodes):
         report, trace = run_episode(world, pose, planner, config, config.seed + k)
@@ -324,6 +332,21 @@ def table1_markdown(ours: dict[str, list[list[EpisodeReport]]], slam: str, sim: 
 # -- command line ---------------------------------------------------------------------
 
 
+def frontier_weights(text: str) -> tuple[float, float]:
+    """A converter for `--frontier-weights DISTANCE,GAIN`: two numbers >= 0, not both 0."""
+    try:
+        distance, gain = (float(p) for p in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--frontier-weights must be DISTANCE,GAIN (two numbers), got {text!r}"
+        ) from None
+    if not (np.isfinite([distance, gain]).all() and min(distance, gain) >= 0 < distance + gain):
+        raise argparse.ArgumentTypeError(
+            f"--frontier-weights must be finite, >= 0 and not both 0, got {text!r}"
+        )
+    return distance, gain
+
+
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=seed_int, default=0, help="seed of the first episode")
     parser.add_argument("--slam", choices=SLAM_MODES, default="rbpf", help="SLAM back end")
@@ -337,6 +360,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--json", type=output_path("--json"), default=None, help="write the report here"
     )
+    parser.add_argument(
+        "--frontier-weights", type=frontier_weights, default=(3.0, 1.0), metavar="DISTANCE,GAIN",
+        help="the frontier planner's cost weights (default 3,1, explore-lite's)",
+    )  # fmt: skip
 
 
 def _run_parser() -> argparse.ArgumentParser:
@@ -395,6 +422,7 @@ def _run(args: argparse.Namespace) -> int:
         sim=args.sim,
         json=args.json,
         plot=args.plot,
+        frontier_weights=args.frontier_weights,
     )
     reports, trace = evaluate(config)
     print(format_episodes(reports))
@@ -410,6 +438,7 @@ def _run(args: argparse.Namespace) -> int:
             "start": config.start,
             "slam": config.slam,
             "sim": config.sim,
+            "frontier_weights": list(config.frontier_weights),
             "episodes": reports,
             "summary": summary,
         }
@@ -435,6 +464,7 @@ def _table(args: argparse.Namespace) -> int:
                 slam=args.slam,
                 max_steps=args.max_steps,
                 sim=args.sim,
+                frontier_weights=args.frontier_weights,
             )
             reports = evaluate(config)[0]
             ours[planner].append(reports)
@@ -453,6 +483,7 @@ def _table(args: argparse.Namespace) -> int:
             "slam": args.slam,
             "sim": args.sim,
             "seed": args.seed,
+            "frontier_weights": list(args.frontier_weights),
             "cases": [{"title": t, "world": w, "start": s} for t, w, s in TABLE_CASES],
             "planners": {
                 name: [{"episodes": r, "summary": summarise(r)} for r in rows]

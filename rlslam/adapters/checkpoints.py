@@ -1,0 +1,61 @@
+"""Policy files and checkpoints on disk: torch's format, written atomically, read safely.
+
+Writing serialises the document to bytes first and then renames a complete file over
+the old one (`write_atomic`), so a kill at any moment leaves the previous file or the
+new one, never a torn one. Reading uses `torch.load(weights_only=True)`, which runs
+no pickled code; a truncated, corrupt or foreign file raises `DocumentError` with
+one line.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from rlslam.adapters.files import write_atomic
+from rlslam.domain.policy.actor import PolicyPlanner
+from rlslam.domain.policy.documents import (
+    DocumentError,
+    check_document,
+    policy_from_document,
+)
+
+
+def write_document(path: Path, doc: dict[str, Any]) -> None:
+    """Save `doc` (builtins and tensors) to `path` atomically."""
+    buffer = io.BytesIO()
+    torch.save(doc, buffer)
+    write_atomic(path, buffer.getvalue())
+
+
+def read_document(path: Path, expected: str) -> dict[str, Any]:
+    """The document in `path`, checked to be of format `expected`; DocumentError otherwise."""
+    source = str(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise DocumentError(f"{source}: {exc.strerror or exc}") from None
+    try:
+        doc = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for a bad file (zip, pickle, EOF ...)
+        raise DocumentError(f"{source}: not a readable torch file ({_reason(exc)})") from None
+    return check_document(doc, expected, source)
+
+
+def _reason(exc: Exception) -> str:
+    """The informative line of a torch.load error (the unpickler's, when there is one)."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    for line in lines:
+        if line.startswith("WeightsUnpickler error:"):
+            return line.removeprefix("WeightsUnpickler error:").strip().split(". ")[0]
+    return (lines[0][:160] if lines else "") or type(exc).__name__
+
+
+def load_policy_file(path: Path) -> PolicyPlanner:
+    """The greedy planner saved in a policy file; DocumentError when it is not one."""
+    from rlslam.domain.policy.documents import POLICY_FORMAT
+
+    return policy_from_document(read_document(path, POLICY_FORMAT), str(path))

@@ -1,0 +1,128 @@
+"""`rlslam-train`: train a Q-policy (DQN, DDQN, DRQN) to explore and map.
+
+    rlslam-train [--config FILE.toml] [--world W ...] [--generated N --generated-seed S]
+                 [--reward sparse|completeness|information-gain] [--algo dqn|ddqn|drqn]
+                 [--policy paper] [--slam rbpf|ground-truth] [--collision no-reset|reset]
+                 [--steps N] [--envs N] [--seed S] --out RUN_DIR [--resume] [--no-progress]
+
+Every hyperparameter is in the config (`rlslam.domain.policy.config.TrainConfig`;
+TOML tables `[env]`, `[learn]`, `[run]`, `[reward]`); flags override it. `--resume`
+continues the run in RUN_DIR from its checkpoint with the checkpoint's config (only
+`--steps` may change). Outputs: RUN_DIR/metrics.csv, curve.png, policy.pt (the best
+greedy evaluation), checkpoint.pt (see `rlslam.apps.training`). Bad input (an
+unknown key or a wrong type in the config, a bad flag, an unreadable checkpoint)
+prints one line `rlslam-train: error: ...` and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import msgspec
+
+from rlslam.apps.cli import Parser, UsageError, bounded_int, run_tool, seed_int
+
+PROG = "rlslam-train"
+_OVERRIDES = ("world", "generated", "generated_seed", "reward", "algo", "slam", "collision",
+              "envs", "seed")  # fmt: skip
+
+
+def load_config(path: Path | None) -> object:
+    """The TrainConfig of a TOML file (defaults without one); UsageError naming the bad key."""
+    from rlslam.domain.policy.config import TrainConfig
+
+    if path is None:
+        return TrainConfig()
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise UsageError(f"--config {str(path)!r}: {exc.strerror or exc}") from None
+    try:
+        return msgspec.toml.decode(data, type=TrainConfig)
+    except (msgspec.ValidationError, msgspec.DecodeError) as exc:
+        raise UsageError(f"{path}: {' '.join(str(exc).split())}") from None
+
+
+def _parser() -> Parser:
+    p = Parser(prog=PROG, description="Train a Q-policy to explore and map.")
+    p.add_argument("--config", type=Path, default=None, help="TOML config (all hyperparameters)")
+    p.add_argument("--world", nargs="+", default=None, help="training worlds (names or files)")
+    p.add_argument("--generated", type=bounded_int(0, "--generated"), default=None,
+                   help="generated apartments added to the training worlds")  # fmt: skip
+    p.add_argument("--generated-seed", type=seed_int, default=None, help="their seed")
+    p.add_argument("--reward", choices=("sparse", "completeness", "information-gain"), default=None)
+    p.add_argument("--algo", choices=("dqn", "ddqn", "drqn"), default=None)
+    p.add_argument("--policy", choices=("paper",), default="paper",
+                   help="network family (the paper's vector state)")  # fmt: skip
+    p.add_argument("--slam", choices=("rbpf", "ground-truth"), default=None)
+    p.add_argument("--collision", choices=("no-reset", "reset"), default=None)
+    p.add_argument("--steps", type=bounded_int(1, "--steps"), default=None, help="env steps")
+    p.add_argument("--envs", type=bounded_int(1, "--envs"), default=None, help="parallel envs")
+    p.add_argument("--seed", type=seed_int, default=None)
+    p.add_argument("--out", type=Path, required=True, help="run folder")
+    p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoint.pt")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def _with_flags(config: object, args: argparse.Namespace) -> object:
+    from rlslam.domain.policy.config import TrainConfig
+
+    assert isinstance(config, TrainConfig)
+    env = {"worlds": tuple(args.world) if args.world else None, "generated": args.generated,
+           "generated_seed": args.generated_seed, "reward": args.reward, "slam": args.slam,
+           "collision": args.collision, "envs": args.envs}  # fmt: skip
+    if args.generated and not args.world:
+        env["worlds"] = ()
+    learn = {"algo": args.algo, "steps": args.steps}
+    doc = msgspec.to_builtins(config)
+    doc["env"].update({k: v for k, v in env.items() if v is not None})
+    doc["learn"].update({k: v for k, v in learn.items() if v is not None})
+    if args.seed is not None:
+        doc["run"]["seed"] = args.seed
+    try:
+        return msgspec.convert(doc, TrainConfig)
+    except msgspec.ValidationError as exc:
+        raise UsageError(" ".join(str(exc).split())) from None
+
+
+def _body(argv: Sequence[str]) -> int:
+    args = _parser().parse_args(argv)
+    from rlslam.adapters.worlds import WorldError
+    from rlslam.apps.training import CHECKPOINT, Trainer, load_checkpoint
+
+    if args.resume:
+        given = [f"--{n.replace('_', '-')}" for n in _OVERRIDES if getattr(args, n) is not None]
+        if given or args.config is not None:
+            raise UsageError(f"--resume takes the run's config from its checkpoint; drop {' '.join(given) or '--config'}")
+        if not (args.out / CHECKPOINT).is_file():
+            raise UsageError(f"--resume: no {CHECKPOINT} in {str(args.out)!r}")
+        config, doc = load_checkpoint(args.out, args.steps)
+        trainer = Trainer(config, args.out, progress=not args.no_progress, checkpoint=doc)
+    else:
+        config = _with_flags(load_config(args.config), args)
+        if (args.out / CHECKPOINT).exists():
+            raise UsageError(f"--out {str(args.out)!r} holds a run already; --resume it or pick another folder")
+        try:
+            trainer = Trainer(config, args.out, progress=not args.no_progress)  # type: ignore[arg-type]
+        except WorldError as exc:
+            raise UsageError(str(exc)) from None
+    trainer.run()
+    best = trainer.best
+    print(f"{trainer.env_steps} steps; best greedy completeness "
+          f"{best[0] if best else float('nan'):.3f}; {args.out / 'policy.pt'}")  # fmt: skip
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of `rlslam-train`; returns the exit status."""
+    from rlslam.domain.policy.documents import DocumentError
+
+    return run_tool(PROG, _body, argv, errors=(DocumentError,))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

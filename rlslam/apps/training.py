@@ -1,0 +1,356 @@
+"""One training run: actors step the environments, the learner updates, outputs appear.
+
+    loop:  ε(step) → actor acts on every env's observation (frozen network copy)
+           → envs start stepping (in workers: concurrently with the next line)
+           → learner: train_every steps per update, sampled from replay
+           → outcomes: replay gets s_t, a_t, r_t, done; finished episodes are logged
+           → periodic greedy evaluation (best → policy.pt), periodic checkpoint
+
+Outputs in RUN_DIR: `metrics.csv` (a row per training episode and per evaluation
+episode, flushed as it happens), `curve.png` (completeness over episodes, as the
+paper's Fig. 2–3), `policy.pt` (the best evaluated policy), `checkpoint.pt`.
+
+Resume: the checkpoint holds the config, the step counters, both generators' states,
+the replay buffer, the learner (online and target networks, Adam), the actor's
+weights, and for each environment its episode number and the actions of the episode
+under way. A resumed run rebuilds each episode by replaying those actions from the
+episode's seed (episodes are deterministic), truncates `metrics.csv` to the rows the
+checkpoint had seen, and continues: the same steps as an uninterrupted run, bit for bit.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import numpy as np
+import torch
+
+from rlslam.adapters.actors import EnvPool, EnvSpec, TrainingEnv, episode_seed
+from rlslam.adapters.checkpoints import read_document, write_document
+from rlslam.adapters.files import write_atomic
+from rlslam.adapters.worlds import World, load_world
+from rlslam.adapters.worlds.generator import generate_apartment
+from rlslam.domain.policy.actor import Actor, PolicyPlanner
+from rlslam.domain.policy.config import TrainConfig
+from rlslam.domain.policy.documents import (
+    CHECKPOINT_FORMAT,
+    FORMAT_VERSION,
+    DocumentError,
+    decode_config,
+    policy_document,
+    state_config,
+    versions,
+)
+from rlslam.domain.policy.learner import Learner, epsilon
+from rlslam.domain.policy.replay import ReplayBuffer
+
+COLUMNS = ("kind", "env_steps", "episode", "env", "world", "completeness", "return", "steps",
+           "path_length_m", "collisions", "epsilon", "loss", "wall_s")  # fmt: skip
+CHECKPOINT = "checkpoint.pt"
+POLICY = "policy.pt"
+METRICS = "metrics.csv"
+CURVE = "curve.png"
+_EVAL_STREAM = 1 << 30  # evaluation episode seeds: far from any training environment index
+
+
+def training_cases(config: TrainConfig) -> tuple[tuple[World, str], ...]:
+    """(world, start) pairs to train on: every start of every listed and generated world."""
+    worlds = [load_world(w) for w in config.env.worlds]
+    worlds += [generate_apartment(config.env.generated_seed, i) for i in range(config.env.generated)]
+    return tuple((w, s) for w in worlds for s in w.starts)
+
+
+def validation_cases(config: TrainConfig) -> tuple[tuple[World, str], ...]:
+    """Greedy-evaluation cases: held-back apartments (first start), else the first training world's starts."""
+    env = config.env
+    if env.validation:
+        worlds = [generate_apartment(env.generated_seed, env.generated + j)
+                  for j in range(env.validation)]  # fmt: skip
+        return tuple((w, next(iter(w.starts))) for w in worlds)
+    first = training_cases(config)[0][0]
+    return tuple((first, s) for s in first.starts)
+
+
+def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
+    """A generator's state: a dict of str and int (weights_only reads Python's big ints)."""
+    return dict(rng.bit_generator.state)
+
+
+def _set_rng_state(rng: np.random.Generator, state: dict[str, Any]) -> None:
+    rng.bit_generator.state = state
+
+
+class Trainer:
+    """A run in `out`: fresh, or resumed from `out/checkpoint.pt` when `resume`.
+
+    Args:
+        config: the run (for a resumed run, the checkpoint's, with the new step count).
+        out: the run folder (created if missing).
+        progress: show a tqdm bar on stderr.
+    """
+
+    def __init__(self, config: TrainConfig, out: Path, progress: bool = True,
+                 checkpoint: dict[str, Any] | None = None) -> None:  # fmt: skip
+        self.config, self.out, self.progress = config, out, progress
+        learn, run = config.learn, config.run
+        torch.set_num_threads(run.threads)
+        out.mkdir(parents=True, exist_ok=True)
+        actor_seq, replay_seq, net_seq = np.random.SeedSequence(run.seed).spawn(3)
+        self.spec = EnvSpec(training_cases(config), config.env, config.reward,
+                            state_config(config), config.env.envs)  # fmt: skip
+        self.eval_spec = EnvSpec(validation_cases(config), config.env, config.reward,
+                                 state_config(config), 1)  # fmt: skip
+        self.pool = EnvPool(self.spec, processes=config.env.envs > 1)
+        n = config.env.envs
+        self.episodes = [0] * n
+        self.episode_actions: list[list[int]] = [[] for _ in range(n)]
+        self.returns = [0.0] * n
+        self.obs = [self.pool.reset(k, self._seed(k, 0), 0) for k in range(n)]
+        self.window = learn.effective_window
+        self.observation_size = int(self.obs[0].shape[0])
+        self.learner = Learner(learn, self.observation_size, int(net_seq.generate_state(1)[0]))
+        self.actor = Actor(self.learner.online, np.random.default_rng(actor_seq))
+        self.replay_rng = np.random.default_rng(replay_seq)
+        self.replay = ReplayBuffer(learn.buffer_size, self.observation_size // self.window,
+                                   self.window, streams=n)  # fmt: skip
+        self.env_steps = 0
+        self.credit = 0  # env steps not yet paid for with updates
+        self.loss = math.nan
+        self.best: tuple[float, float] | None = None  # (completeness, -path) of policy.pt
+        self.rows: list[dict[str, Any]] = []
+        self.began = time.perf_counter()
+        if checkpoint is not None:
+            self._restore(checkpoint)
+        self._metrics = (out / METRICS).open("a", newline="")
+        self._writer = csv.DictWriter(self._metrics, fieldnames=COLUMNS)
+        if not self.rows:
+            self._writer.writeheader()
+
+    def _seed(self, k: int, episode: int) -> int:
+        return episode_seed(self.config.run.seed, k, episode)
+
+    # -- the loop -------------------------------------------------------------------
+
+    def run(self) -> None:
+        """Train until `learn.steps` environment steps, then evaluate and checkpoint."""
+        from tqdm import tqdm
+
+        learn, run = self.config.learn, self.config.run
+        bar = tqdm(total=learn.steps, initial=self.env_steps, disable=not self.progress,
+                   unit="step", desc="rlslam-train", dynamic_ncols=True)  # fmt: skip
+        last_c = math.nan
+        try:
+            while self.env_steps < learn.steps:
+                eps = epsilon(self.env_steps, learn)
+                before = self.env_steps
+                finished = self.step(eps)
+                if finished:
+                    last_c = finished[-1]["completeness"]
+                bar.update(self.env_steps - before)
+                bar.set_postfix(eps=f"{eps:.3f}", c=f"{last_c:.3f}", loss=f"{self.loss:.4g}",
+                                refresh=False)  # fmt: skip
+                if run.eval_every and self.env_steps // run.eval_every > before // run.eval_every:
+                    self.evaluate()
+                if self.env_steps // run.checkpoint_every > before // run.checkpoint_every:
+                    self.save_checkpoint()
+            # the checkpoint first: a resumed, longer run must not see this final evaluation
+            self.save_checkpoint()
+            self.evaluate()
+        finally:
+            bar.close()
+            self.close()
+
+    def step(self, eps: float) -> list[dict[str, Any]]:
+        """One step of every environment (and the updates it pays for); finished episodes' rows."""
+        learn = self.config.learn
+        n = self.pool.size
+        observations = np.stack(self.obs)
+        actions = self.actor.act(observations, eps)
+        self.pool.step_async(actions)
+        self.credit += n
+        if self.env_steps + n > learn.effective_learning_starts and self.replay.sampleable():
+            while self.credit >= learn.train_every:
+                self.credit -= learn.train_every
+                self.loss = self.learner.update(self.replay.sample(learn.batch_size, self.replay_rng))
+                if self.learner.updates % learn.actor_sync == 0:
+                    self.actor.load_weights(self.learner.online.state_dict())
+        else:
+            self.credit = 0
+        outcomes = self.pool.step_wait()
+        self.env_steps += n
+        d = self.observation_size // self.window
+        finished = []
+        for k, (a, o) in enumerate(zip(actions.tolist(), outcomes, strict=True)):
+            self.replay.add(k, observations[k, -d:], a, o.reward, o.done, o.steps - 1)
+            self.returns[k] += o.reward
+            if o.done:
+                finished.append(self._log("train", k, o, eps))
+                self.episodes[k] += 1
+                self.episode_actions[k] = []
+                self.returns[k] = 0.0
+                self.obs[k] = self.pool.reset(k, self._seed(k, self.episodes[k]), self.episodes[k])
+            else:
+                self.episode_actions[k].append(a)
+                self.obs[k] = o.observation
+        return finished
+
+    def _log(self, kind: str, k: int, o: Any, eps: float, world: str = "",
+             ret: float | None = None, episode: int = 0) -> dict[str, Any]:  # fmt: skip
+        """Append one metrics row (training episode k, or evaluation case k)."""
+        if not world:
+            from rlslam.adapters.actors import case_index
+
+            world = self.spec.cases[case_index(self.spec, k, self.episodes[k])][0].name
+        row = {
+            "kind": kind, "env_steps": self.env_steps,
+            "episode": self.episodes[k] if kind == "train" else episode, "env": k,
+            "world": world, "completeness": round(o.completeness, 4),
+            "return": round(self.returns[k] if ret is None else ret, 4), "steps": o.steps,
+            "path_length_m": round(o.path_length_m, 3), "collisions": o.collisions,
+            "epsilon": round(eps, 4), "loss": f"{self.loss:.5g}",
+            "wall_s": round(time.perf_counter() - self.began, 1),
+        }  # fmt: skip
+        self.rows.append(row)
+        self._writer.writerow(row)
+        self._metrics.flush()
+        return row
+
+    # -- evaluation -----------------------------------------------------------------
+
+    def greedy_planner(self) -> PolicyPlanner:
+        """The learner's current network as a greedy planner (a copy)."""
+        import copy
+
+        return PolicyPlanner(copy.deepcopy(self.learner.online), state_config(self.config))
+
+    def evaluate(self) -> tuple[float, float]:
+        """Greedy episodes on the validation cases; writes policy.pt when the best so far.
+
+        Returns:
+            (mean completeness, mean path length [m]).
+        """
+        planner = self.greedy_planner()
+        env = TrainingEnv(self.eval_spec)
+        results = []
+        try:
+            for case, (world, _) in enumerate(self.eval_spec.cases):
+                for i in range(self.config.run.eval_episodes):
+                    observation = env.reset(episode_seed(self.config.run.seed, _EVAL_STREAM + case, i), case)
+                    ret = 0.0
+                    while True:
+                        o = env.step(planner.act_batch(observation[None, :])[0])
+                        ret += o.reward
+                        observation = o.observation
+                        if o.done:
+                            break
+                    results.append(o)
+                    self._log("eval", case, o, 0.0, world=world.name, ret=ret, episode=i)
+        finally:
+            env.close()
+        c = float(np.mean([o.completeness for o in results]))
+        path = float(np.mean([o.path_length_m for o in results]))
+        score = (round(c, 3), -path)
+        if self.best is None or score > self.best:
+            self.best = score
+            metrics = {"env_steps": self.env_steps, "completeness_mean": c, "path_length_m_mean": path,
+                       "collisions": sum(o.collisions for o in results), "episodes": len(results)}  # fmt: skip
+            doc = policy_document(self.config, self.observation_size,
+                                  self.learner.online.state_dict(), metrics)  # fmt: skip
+            write_document(self.out / POLICY, doc)
+        self.plot()
+        return c, path
+
+    def plot(self) -> None:
+        """curve.png: completeness per training episode (and its running mean), evaluations."""
+        from rlslam.adapters.plots import save_curve_png
+
+        train = [r for r in self.rows if r["kind"] == "train"]
+        evals = [r for r in self.rows if r["kind"] == "eval"]
+        save_curve_png(
+            self.out / CURVE,
+            [float(r["completeness"]) for r in train],
+            [(sum(1 for t in train if t["env_steps"] <= r["env_steps"]), float(r["completeness"]))
+             for r in evals],
+            title=f"{self.config.learn.algo}, {self.config.env.reward}, "
+            f"{'+'.join(self.config.env.worlds) or 'generated'}",
+        )  # fmt: skip
+
+    # -- checkpoints ----------------------------------------------------------------
+
+    def save_checkpoint(self) -> None:
+        """Write checkpoint.pt atomically (see the module docstring for what it holds)."""
+        doc = {
+            "format": CHECKPOINT_FORMAT, "version": FORMAT_VERSION, "versions": versions(),
+            "config": msgspec.to_builtins(self.config), "env_steps": self.env_steps,
+            "credit": self.credit, "loss": self.loss, "rows": len(self.rows),
+            "best": None if self.best is None else list(self.best),
+            "learner": self.learner.state_dict(), "actor": self.actor.network.state_dict(),
+            "actor_rng": _rng_state(self.actor.rng), "replay_rng": _rng_state(self.replay_rng),
+            "replay": {k: torch.from_numpy(v.copy()) for k, v in self.replay.state_dict().items()},
+            "episodes": list(self.episodes), "episode_actions": [list(a) for a in self.episode_actions],
+            "returns": list(self.returns), "observation_size": self.observation_size,
+        }  # fmt: skip
+        write_document(self.out / CHECKPOINT, doc)
+
+    def _restore(self, doc: dict[str, Any]) -> None:
+        source = str(self.out / CHECKPOINT)
+        try:
+            if doc["observation_size"] != self.observation_size:
+                raise DocumentError(f"{source}: observation size differs from this run's")
+            self.learner.load_state_dict(doc["learner"])
+            self.actor.load_weights(doc["actor"])
+            _set_rng_state(self.actor.rng, doc["actor_rng"])
+            _set_rng_state(self.replay_rng, doc["replay_rng"])
+            self.replay.load_state_dict({k: v.numpy() for k, v in doc["replay"].items()})
+            self.env_steps, self.credit = int(doc["env_steps"]), int(doc["credit"])
+            self.loss = float(doc["loss"])
+            self.best = None if doc["best"] is None else tuple(doc["best"])  # type: ignore[assignment]
+            self.episodes = [int(e) for e in doc["episodes"]]
+            self.episode_actions = [[int(a) for a in acts] for acts in doc["episode_actions"]]
+            self.returns = [float(r) for r in doc["returns"]]
+            rows = int(doc["rows"])
+        except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
+            if isinstance(exc, DocumentError):
+                raise
+            raise DocumentError(f"{source}: does not fit this run ({' '.join(str(exc).split())[:160]})") from None
+        for k in range(self.pool.size):
+            self.obs[k] = self.pool.replay(k, self._seed(k, self.episodes[k]), self.episodes[k],
+                                           self.episode_actions[k])  # fmt: skip
+        self.rows = _read_rows(self.out / METRICS)[:rows]
+        text = io.StringIO()
+        writer = csv.DictWriter(text, fieldnames=COLUMNS)
+        writer.writeheader()
+        writer.writerows(self.rows)
+        write_atomic(self.out / METRICS, text.getvalue().encode())
+
+    def close(self) -> None:
+        """Stop the environments and close metrics.csv."""
+        self.pool.close()
+        if not self._metrics.closed:
+            self._metrics.close()
+
+
+def _read_rows(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        rows: list[dict[str, Any]] = list(csv.DictReader(f))
+    for r in rows:
+        r["env_steps"] = int(r["env_steps"])
+    return rows
+
+
+def load_checkpoint(out: Path, steps: int | None) -> tuple[TrainConfig, dict[str, Any]]:
+    """The checkpoint in `out` and its config (with `steps` as the new total, if given)."""
+    path = out / CHECKPOINT
+    doc = read_document(path, CHECKPOINT_FORMAT)
+    config = decode_config(doc, str(path))
+    if steps is not None:
+        config = msgspec.structs.replace(config, learn=msgspec.structs.replace(config.learn, steps=steps))
+    return config, doc

@@ -1,0 +1,78 @@
+"""Acting: ε-greedy actors on a frozen copy of the learner's network, and the greedy
+`PolicyPlanner` that evaluation, the gym env and a robot link call like any planner.
+
+An `Actor` owns its network copy and its generator; the learner's weights reach it
+only through `load_weights`, so an actor can live in another process (or on a Ray
+worker) and receive weights as a state dict.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from torch import nn
+
+from rlslam.domain.grid import OccupancyGrid
+from rlslam.domain.planning import FloatArray, Observation
+from rlslam.domain.policy.learner import greedy_actions
+from rlslam.domain.state import ACTIONS, StateConfig
+
+
+class Actor:
+    """ε-greedy actions for a batch of environments from a frozen network copy.
+
+    Args:
+        network: copied; the copy never trains.
+        rng: draws the exploration; each call draws the same amount whatever ε is.
+    """
+
+    def __init__(self, network: nn.Module, rng: np.random.Generator) -> None:
+        self.network = copy.deepcopy(network)
+        self.network.requires_grad_(False)
+        self.rng = rng
+
+    def load_weights(self, state: dict[str, torch.Tensor]) -> None:
+        """Take the learner's current weights."""
+        self.network.load_state_dict(state)
+
+    def act(self, observations: npt.NDArray[np.float32], epsilon: float) -> npt.NDArray[np.int64]:
+        """One action per row of observations (N, D): random with probability ε, else greedy."""
+        n = observations.shape[0]
+        explore = self.rng.random(n) < epsilon
+        random = self.rng.integers(ACTIONS, size=n)
+        return np.where(explore, random, greedy_actions(self.network, observations))
+
+
+class PolicyPlanner:
+    """A trained Q-network as a `Planner`: the greedy action of the observation.
+
+    Args:
+        network: the Q-network (evaluation mode, no gradients).
+        state: the observation it was trained on (beams, window); whoever drives it
+            must build observations with this config.
+        name: what to call it in reports.
+    """
+
+    def __init__(self, network: nn.Module, state: StateConfig, name: str = "policy") -> None:
+        self.network = network.eval()
+        self.network.requires_grad_(False)
+        self.state_config = state
+        self.name = name
+
+    def reset(self) -> None:
+        """Nothing to forget: the network sees only the observation window."""
+
+    def act(
+        self, grid: OccupancyGrid, pose: FloatArray, observation: Observation | None = None
+    ) -> int:
+        """argmax_a Q(observation, a); ValueError without an observation."""
+        if observation is None:
+            raise ValueError(f"{self.name} acts on the RL state; no observation was given")
+        return int(self.act_batch(observation[None, :])[0])
+
+    def act_batch(self, observations: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
+        """Greedy actions (N,) for the observations (N, D) of N environments."""
+        return greedy_actions(self.network, observations)

@@ -1,0 +1,198 @@
+"""Every hyperparameter of a training run, in one config (TOML on disk, msgspec here).
+
+Defaults are the paper's Table 2 where it gives a value (ε 0.6 × 0.9997 per step down
+to 0.1, Adam, learning rate 1e-3 for DQN and 1e-4 for DRQN, L2 1e-2, γ 0.99, batch
+64, 500,000 steps, LSTM window 5); the rest (replay size, train frequency, target
+sync, LSTM width, loss) the paper leaves open, and each field says what was chosen.
+Every Struct forbids unknown fields, so a misspelt key in a config file is an error
+naming it, not a silently ignored setting.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import msgspec
+
+from rlslam.domain.rewards import RewardConfig
+
+Algo = Literal["dqn", "ddqn", "drqn"]
+ALGOS: tuple[Algo, ...] = ("dqn", "ddqn", "drqn")
+Loss = Literal["mse", "huber"]
+
+
+def _positive(owner: str, **values: float) -> None:
+    for name, value in values.items():
+        if not value > 0:
+            raise ValueError(f"{owner}.{name} must be > 0, got {value}")
+
+
+class LearnConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """The Q-learner: network, optimiser, replay, ε-greedy exploration."""
+
+    algo: Algo = "dqn"
+    """dqn: 2 × FC → 4, targets from the online network (paper eq. 5); ddqn: the same
+    with a target network and double-Q targets; drqn: LSTM → FC → 4 over the window,
+    with a target network and double-Q targets."""
+    steps: int = 500_000
+    """Environment steps of the run (all environments together)."""
+    learning_rate: float | None = None
+    """Adam step size; None: 1e-3 for dqn/ddqn, 1e-4 for drqn (Table 2)."""
+    weight_decay: float = 1e-2
+    """L2 regularisation coefficient (Adam's weight_decay, Table 2)."""
+    gamma: float = 0.99
+    """Discount factor γ."""
+    batch_size: int = 64
+    """Transitions (dqn/ddqn) or windows (drqn) per update."""
+    buffer_size: int = 50_000
+    """Replay capacity [steps]; each step stores one state, windows are rebuilt from it."""
+    learning_starts: int | None = None
+    """Steps collected before the first update; None: batch_size (dqn/ddqn) or
+    batch_size · window (drqn), as the paper's Fig. 3 describes."""
+    train_every: int = 4
+    """Environment steps per gradient update (the paper does not say; SB3's default)."""
+    target_sync: int = 250
+    """Updates between copies of the online network into the target network (ddqn, drqn)."""
+    actor_sync: int = 1
+    """Updates between copies of the learner's weights into the actors' frozen network."""
+    hidden: int = 512
+    """Width of the fully connected layers (Table 2's networks: 512)."""
+    lstm_hidden: int = 256
+    """Width of the DRQN's LSTM (the paper does not say)."""
+    window: int | None = None
+    """States per observation (eq. 11); None: 1 for dqn/ddqn, 5 for drqn."""
+    loss: Loss = "mse"
+    """TD loss: mse (paper eq. 5) or huber (smooth L1, bounded gradients)."""
+    max_grad_norm: float = 10.0
+    """Gradients are clipped to this global norm."""
+    epsilon_start: float = 0.6
+    """ε at step 0 (Table 2)."""
+    epsilon_decay: float = 0.9997
+    """ε is multiplied by this per environment step (Table 2)."""
+    epsilon_min: float = 0.1
+    """ε never falls below this (Table 2)."""
+
+    def __post_init__(self) -> None:
+        _positive("learn", steps=self.steps, batch_size=self.batch_size,
+                  buffer_size=self.buffer_size, train_every=self.train_every,
+                  target_sync=self.target_sync, actor_sync=self.actor_sync,
+                  hidden=self.hidden, lstm_hidden=self.lstm_hidden,
+                  max_grad_norm=self.max_grad_norm)  # fmt: skip
+        if self.learning_rate is not None:
+            _positive("learn", learning_rate=self.learning_rate)
+        if self.window is not None and self.window < 1:
+            raise ValueError(f"learn.window must be >= 1, got {self.window}")
+        if not 0 <= self.gamma <= 1:
+            raise ValueError(f"learn.gamma must be in [0, 1], got {self.gamma}")
+        if self.weight_decay < 0:
+            raise ValueError(f"learn.weight_decay must be >= 0, got {self.weight_decay}")
+        if not 0 <= self.epsilon_min <= self.epsilon_start <= 1:
+            raise ValueError("learn: need 0 <= epsilon_min <= epsilon_start <= 1")
+        if not 0 < self.epsilon_decay <= 1:
+            raise ValueError(f"learn.epsilon_decay must be in (0, 1], got {self.epsilon_decay}")
+        if self.buffer_size < 2 * self.effective_window + 2:
+            raise ValueError("learn.buffer_size must hold at least two windows")
+
+    @property
+    def recurrent(self) -> bool:
+        """Whether the network is the DRQN's LSTM."""
+        return self.algo == "drqn"
+
+    @property
+    def double(self) -> bool:
+        """Whether targets come from a target network with double-Q action choice."""
+        return self.algo in ("ddqn", "drqn")
+
+    @property
+    def effective_window(self) -> int:
+        """The window w actually used."""
+        return self.window if self.window is not None else (5 if self.recurrent else 1)
+
+    @property
+    def effective_learning_rate(self) -> float:
+        """The Adam step size actually used."""
+        if self.learning_rate is not None:
+            return self.learning_rate
+        return 1e-4 if self.recurrent else 1e-3
+
+    @property
+    def effective_learning_starts(self) -> int:
+        """Steps before the first update."""
+        if self.learning_starts is not None:
+            return self.learning_starts
+        return self.batch_size * (self.effective_window if self.recurrent else 1)
+
+
+class EnvConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """The training worlds and how an episode runs in them."""
+
+    worlds: tuple[str, ...] = ("env1",)
+    """Shipped world names or world files; environment k trains on world k mod len."""
+    generated: int = 0
+    """Generated apartments added to the training worlds (0: none)."""
+    generated_seed: int = 0
+    """Seed of the generated apartments."""
+    validation: int = 0
+    """Generated apartments held back for the periodic greedy evaluation (seed
+    generated_seed, indices after the training ones); 0: evaluate on the first world."""
+    reward: Literal["sparse", "completeness", "information-gain"] = "completeness"
+    """Reward (paper eqs. 6, 7, 9)."""
+    slam: Literal["rbpf", "ground-truth"] = "ground-truth"
+    """Mapping during training: ground-truth poses (fast) or the particle filter."""
+    collision: Literal["no-reset", "reset"] = "no-reset"
+    """Collision handling (paper §5.1.1)."""
+    sim: Literal["raster", "pybullet"] = "raster"
+    """Simulator."""
+    beams: int | None = None
+    """Beams in the state (a divisor of the LiDAR's 360); None: all."""
+    particles: int = 50
+    """RBPF particles (slam = rbpf)."""
+    step_limit: int | None = None
+    """Steps per episode; None: each world's own."""
+    envs: int = 1
+    """Environments stepped side by side (subprocesses when > 1)."""
+
+    def __post_init__(self) -> None:
+        if not self.worlds and not self.generated:
+            raise ValueError("env: no training world (worlds is empty and generated = 0)")
+        _positive("env", envs=self.envs, particles=self.particles)
+        if self.generated < 0 or self.validation < 0:
+            raise ValueError("env.generated and env.validation must be >= 0")
+        if self.step_limit is not None:
+            _positive("env", step_limit=self.step_limit)
+
+
+class RunConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """Seeding, evaluation and checkpoints of a run."""
+
+    seed: int = 0
+    """Seeds the network, the replay sampling, ε-greedy and every episode."""
+    eval_every: int = 5_000
+    """Environment steps between greedy evaluations (0: only at the end)."""
+    eval_episodes: int = 1
+    """Greedy episodes per evaluation (per validation world)."""
+    checkpoint_every: int = 10_000
+    """Environment steps between checkpoints (and one at the end)."""
+    threads: int = 1
+    """Torch threads of the learner (the machine's cores are shared with the envs)."""
+
+    def __post_init__(self) -> None:
+        if self.seed < 0:
+            raise ValueError(f"run.seed must be >= 0, got {self.seed}")
+        _positive("run", eval_episodes=self.eval_episodes,
+                  checkpoint_every=self.checkpoint_every, threads=self.threads)  # fmt: skip
+        if self.eval_every < 0:
+            raise ValueError(f"run.eval_every must be >= 0, got {self.eval_every}")
+
+
+class RewardSettings(RewardConfig, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """The reward values and scales (see `rlslam.domain.rewards.RewardConfig`)."""
+
+
+class TrainConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """One training run: `[env]`, `[learn]`, `[run]` and `[reward]` of the TOML file."""
+
+    env: EnvConfig = EnvConfig()
+    learn: LearnConfig = LearnConfig()
+    run: RunConfig = RunConfig()
+    reward: RewardSettings = RewardSettings()
