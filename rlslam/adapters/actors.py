@@ -14,6 +14,7 @@ episode's seed and replay its actions (`EnvPool.replay`).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 from collections.abc import Sequence
 from multiprocessing.connection import Connection
@@ -208,10 +209,8 @@ class EnvPool:
         for env in self._local:
             env.close()
         for conn in self._conns:
-            try:
+            with contextlib.suppress(OSError):  # a worker that died has no pipe left
                 conn.send(("close", ()))
-            except (BrokenPipeError, OSError):
-                pass
         for proc in self._procs:
             proc.join(timeout=5)
             if proc.is_alive():

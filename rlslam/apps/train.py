@@ -24,16 +24,15 @@ from pathlib import Path
 import msgspec
 
 from rlslam.apps.cli import Parser, UsageError, bounded_int, run_tool, seed_int
+from rlslam.domain.policy.config import TrainConfig
 
 PROG = "rlslam-train"
 _OVERRIDES = ("world", "generated", "generated_seed", "reward", "algo", "slam", "collision",
               "envs", "seed")  # fmt: skip
 
 
-def load_config(path: Path | None) -> object:
+def load_config(path: Path | None) -> TrainConfig:
     """The TrainConfig of a TOML file (defaults without one); UsageError naming the bad key."""
-    from rlslam.domain.policy.config import TrainConfig
-
     if path is None:
         return TrainConfig()
     try:
@@ -68,10 +67,8 @@ def _parser() -> Parser:
     return p
 
 
-def _with_flags(config: object, args: argparse.Namespace) -> object:
-    from rlslam.domain.policy.config import TrainConfig
-
-    assert isinstance(config, TrainConfig)
+def _with_flags(config: TrainConfig, args: argparse.Namespace) -> TrainConfig:
+    """`config` with the flags given on the command line put in."""
     env = {"worlds": tuple(args.world) if args.world else None, "generated": args.generated,
            "generated_seed": args.generated_seed, "reward": args.reward, "slam": args.slam,
            "collision": args.collision, "envs": args.envs}  # fmt: skip
@@ -97,7 +94,8 @@ def _body(argv: Sequence[str]) -> int:
     if args.resume:
         given = [f"--{n.replace('_', '-')}" for n in _OVERRIDES if getattr(args, n) is not None]
         if given or args.config is not None:
-            raise UsageError(f"--resume takes the run's config from its checkpoint; drop {' '.join(given) or '--config'}")
+            drop = " ".join(given) or "--config"
+            raise UsageError(f"--resume takes the run's config from its checkpoint; drop {drop}")
         if not (args.out / CHECKPOINT).is_file():
             raise UsageError(f"--resume: no {CHECKPOINT} in {str(args.out)!r}")
         config, doc = load_checkpoint(args.out, args.steps)
@@ -105,9 +103,11 @@ def _body(argv: Sequence[str]) -> int:
     else:
         config = _with_flags(load_config(args.config), args)
         if (args.out / CHECKPOINT).exists():
-            raise UsageError(f"--out {str(args.out)!r} holds a run already; --resume it or pick another folder")
+            raise UsageError(
+                f"--out {str(args.out)!r} holds a run already; --resume it or pick another folder"
+            )
         try:
-            trainer = Trainer(config, args.out, progress=not args.no_progress)  # type: ignore[arg-type]
+            trainer = Trainer(config, args.out, progress=not args.no_progress)
         except WorldError as exc:
             raise UsageError(str(exc)) from None
     trainer.run()

@@ -62,12 +62,15 @@ _EVAL_STREAM = 1 << 30  # evaluation episode seeds: far from any training enviro
 def training_cases(config: TrainConfig) -> tuple[tuple[World, str], ...]:
     """(world, start) pairs to train on: every start of every listed and generated world."""
     worlds = [load_world(w) for w in config.env.worlds]
-    worlds += [generate_apartment(config.env.generated_seed, i) for i in range(config.env.generated)]
+    worlds += [
+        generate_apartment(config.env.generated_seed, i) for i in range(config.env.generated)
+    ]
     return tuple((w, s) for w in worlds for s in w.starts)
 
 
 def validation_cases(config: TrainConfig) -> tuple[tuple[World, str], ...]:
-    """Greedy-evaluation cases: held-back apartments (first start), else the first training world's starts."""
+    """Greedy-evaluation cases: the held-back apartments (first start each), else the
+    first training world's starts."""
     env = config.env
     if env.validation:
         worlds = [generate_apartment(env.generated_seed, env.generated + j)
@@ -124,6 +127,7 @@ class Trainer:
         self.loss = math.nan
         self.best: tuple[float, float] | None = None  # (completeness, -path) of policy.pt
         self.rows: list[dict[str, Any]] = []
+        self._evaluated_at = -1
         self.began = time.perf_counter()
         if checkpoint is not None:
             self._restore(checkpoint)
@@ -161,7 +165,8 @@ class Trainer:
                     self.save_checkpoint()
             # the checkpoint first: a resumed, longer run must not see this final evaluation
             self.save_checkpoint()
-            self.evaluate()
+            if self._evaluated_at != self.env_steps:
+                self.evaluate()
         finally:
             bar.close()
             self.close()
@@ -177,7 +182,9 @@ class Trainer:
         if self.env_steps + n > learn.effective_learning_starts and self.replay.sampleable():
             while self.credit >= learn.train_every:
                 self.credit -= learn.train_every
-                self.loss = self.learner.update(self.replay.sample(learn.batch_size, self.replay_rng))
+                self.loss = self.learner.update(
+                    self.replay.sample(learn.batch_size, self.replay_rng)
+                )
                 if self.learner.updates % learn.actor_sync == 0:
                     self.actor.load_weights(self.learner.online.state_dict())
         else:
@@ -235,13 +242,16 @@ class Trainer:
         Returns:
             (mean completeness, mean path length [m]).
         """
+        self._evaluated_at = self.env_steps
         planner = self.greedy_planner()
         env = TrainingEnv(self.eval_spec)
         results = []
         try:
             for case, (world, _) in enumerate(self.eval_spec.cases):
                 for i in range(self.config.run.eval_episodes):
-                    observation = env.reset(episode_seed(self.config.run.seed, _EVAL_STREAM + case, i), case)
+                    observation = env.reset(
+                        episode_seed(self.config.run.seed, _EVAL_STREAM + case, i), case
+                    )
                     ret = 0.0
                     while True:
                         o = env.step(planner.act_batch(observation[None, :])[0])
@@ -258,8 +268,10 @@ class Trainer:
         score = (round(c, 3), -path)
         if self.best is None or score > self.best:
             self.best = score
-            metrics = {"env_steps": self.env_steps, "completeness_mean": c, "path_length_m_mean": path,
-                       "collisions": sum(o.collisions for o in results), "episodes": len(results)}  # fmt: skip
+            metrics = {
+                "env_steps": self.env_steps, "completeness_mean": c, "path_length_m_mean": path,
+                "collisions": sum(o.collisions for o in results), "episodes": len(results),
+            }  # fmt: skip
             doc = policy_document(self.config, self.observation_size,
                                   self.learner.online.state_dict(), metrics)  # fmt: skip
             write_document(self.out / POLICY, doc)
@@ -293,7 +305,8 @@ class Trainer:
             "learner": self.learner.state_dict(), "actor": self.actor.network.state_dict(),
             "actor_rng": _rng_state(self.actor.rng), "replay_rng": _rng_state(self.replay_rng),
             "replay": {k: torch.from_numpy(v.copy()) for k, v in self.replay.state_dict().items()},
-            "episodes": list(self.episodes), "episode_actions": [list(a) for a in self.episode_actions],
+            "episodes": list(self.episodes),
+            "episode_actions": [list(a) for a in self.episode_actions],
             "returns": list(self.returns), "observation_size": self.observation_size,
         }  # fmt: skip
         write_document(self.out / CHECKPOINT, doc)
@@ -310,7 +323,8 @@ class Trainer:
             self.replay.load_state_dict({k: v.numpy() for k, v in doc["replay"].items()})
             self.env_steps, self.credit = int(doc["env_steps"]), int(doc["credit"])
             self.loss = float(doc["loss"])
-            self.best = None if doc["best"] is None else tuple(doc["best"])  # type: ignore[assignment]
+            best = doc["best"]
+            self.best = None if best is None else (float(best[0]), float(best[1]))
             self.episodes = [int(e) for e in doc["episodes"]]
             self.episode_actions = [[int(a) for a in acts] for acts in doc["episode_actions"]]
             self.returns = [float(r) for r in doc["returns"]]
@@ -318,7 +332,9 @@ class Trainer:
         except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
             if isinstance(exc, DocumentError):
                 raise
-            raise DocumentError(f"{source}: does not fit this run ({' '.join(str(exc).split())[:160]})") from None
+            raise DocumentError(
+                f"{source}: does not fit this run ({' '.join(str(exc).split())[:160]})"
+            ) from None
         for k in range(self.pool.size):
             self.obs[k] = self.pool.replay(k, self._seed(k, self.episodes[k]), self.episodes[k],
                                            self.episode_actions[k])  # fmt: skip
@@ -352,5 +368,7 @@ def load_checkpoint(out: Path, steps: int | None) -> tuple[TrainConfig, dict[str
     doc = read_document(path, CHECKPOINT_FORMAT)
     config = decode_config(doc, str(path))
     if steps is not None:
-        config = msgspec.structs.replace(config, learn=msgspec.structs.replace(config.learn, steps=steps))
+        config = msgspec.structs.replace(
+            config, learn=msgspec.structs.replace(config.learn, steps=steps)
+        )
     return config, doc

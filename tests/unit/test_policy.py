@@ -50,9 +50,11 @@ def test_target_network_follows_the_online_network_every_target_sync_updates() -
     assert learner.target is not None
     buffer, rng = _filled(6), np.random.default_rng(1)
 
+    target = learner.target
+
     def same() -> bool:
-        return all(torch.equal(a, b) for a, b in
-                   zip(learner.online.state_dict().values(), learner.target.state_dict().values()))  # fmt: skip
+        pairs = zip(learner.online.state_dict().values(), target.state_dict().values(), strict=True)
+        return all(torch.equal(a, b) for a, b in pairs)
 
     assert same()
     learner.update(buffer.sample(8, rng))
@@ -103,7 +105,9 @@ def test_windows_never_cross_an_episode_boundary() -> None:
     for stream in range(2):
         for e, n in enumerate(lengths):
             for t in range(n):
-                buffer.add(stream, np.array([100 * stream + e, t], np.float32), 0, 0.0, t == n - 1, t)
+                buffer.add(
+                    stream, np.array([100 * stream + e, t], np.float32), 0, 0.0, t == n - 1, t
+                )
     batch = buffer.sample(2000, np.random.default_rng(3))
     obs = batch.observations.reshape(-1, window, 2)
     nxt = batch.next_observations.reshape(-1, window, 2)
@@ -119,7 +123,7 @@ def test_windows_never_cross_an_episode_boundary() -> None:
 def test_replay_rebuilds_the_observations_the_actor_saw() -> None:
     rng, window, d = np.random.default_rng(5), 3, 4
     buffer, seen = ReplayBuffer(100, d, window), []
-    for e in range(3):
+    for _ in range(3):
         states = rng.random((6, d), dtype=np.float32)
         w = StateWindow(d, window)
         for t in range(6):

@@ -57,7 +57,9 @@ class RecurrentQNetwork(nn.Module):
             raise ValueError(f"observation size {observation_size} is not a multiple of {window}")
         self.window = window
         self.lstm = nn.LSTM(observation_size // window, lstm_hidden, batch_first=True)
-        self.head = nn.Sequential(nn.Linear(lstm_hidden, hidden), nn.ReLU(), nn.Linear(hidden, ACTIONS))
+        self.head = nn.Sequential(
+            nn.Linear(lstm_hidden, hidden), nn.ReLU(), nn.Linear(hidden, ACTIONS)
+        )
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         """Q-values (B, 4) of observations (B, w · d)."""
@@ -69,7 +71,8 @@ class RecurrentQNetwork(nn.Module):
 def build_network(
     observation_size: int, *, recurrent: bool, window: int, hidden: int, lstm_hidden: int, seed: int
 ) -> nn.Module:
-    """A freshly initialised Q-network; `seed` fixes its weights without touching torch's global RNG."""
+    """A freshly initialised Q-network; `seed` fixes its weights (torch's global RNG
+    is left as it was)."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         if recurrent:

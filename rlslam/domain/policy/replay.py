@@ -125,9 +125,7 @@ class ReplayBuffer:
             dones=dones.astype(np.float32),
         )
 
-    def windows(
-        self, stream: npt.NDArray[np.int64], position: npt.NDArray[np.int64]
-    ) -> FloatArray:
+    def windows(self, stream: npt.NDArray[np.int64], position: npt.NDArray[np.int64]) -> FloatArray:
         """Observations (B, w · d) of the steps at logical `position`s of `stream`s."""
         per = self.per_stream
         step = self.steps[stream, position % per]

@@ -1,0 +1,167 @@
+"""`rlslam-train` end to end: config errors, learning, exact resume, kill -9, eval of the result."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from rlslam.adapters.checkpoints import read_document
+from rlslam.apps import eval as eval_app
+from rlslam.apps import train
+from rlslam.domain.policy.documents import CHECKPOINT_FORMAT
+
+CORRIDOR = Path(__file__).resolve().parents[1] / "data" / "worlds" / "corridor.toml"
+TINY = f"""
+[env]
+worlds = ["{CORRIDOR}"]
+slam = "ground-truth"
+beams = 36
+[learn]
+algo = "ddqn"
+hidden = 32
+batch_size = 16
+buffer_size = 3000
+train_every = 4
+target_sync = 50
+weight_decay = 0.0
+[run]
+eval_every = 0
+checkpoint_every = 100
+[reward]
+crashed = -1.0
+"""
+
+
+@pytest.fixture
+def config(tmp_path: Path) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    return path
+
+
+def _train(*args: str | Path) -> int:
+    return train.main([*map(str, args), "--no-progress"])
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[learn]\nbatch_sise = 64\n", "unknown field `batch_sise` - at `$.learn`"),
+        ('[learn]\nbatch_size = "64"\n', "Expected `int`, got `str` - at `$.learn.batch_size`"),
+        ("[reward]\ncrashed = 5.0\n", "crashed must be < 0"),
+        ("[env\n", "(at line 1, column 5)"),
+    ],
+)
+def test_a_bad_config_is_one_line_naming_the_key_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str
+) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    assert _train("--config", bad, "--out", tmp_path / "run") == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rlslam-train: error: ") and err.count("\n") == 1
+    assert message in err and str(bad) in err
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_short_seeded_run_learns_to_beat_random(config: Path, tmp_path: Path) -> None:
+    """1,500 steps on a 10 m corridor: the greedy policy drives down it; random maps ~half."""
+    assert _train("--config", config, "--steps", "1500", "--out", tmp_path / "run") == 0
+    policy = tmp_path / "run" / "policy.pt"
+    reports = {}
+    for planner in (str(policy), "random"):
+        cfg = eval_app.EvalConfig(planner=planner, world=str(CORRIDOR), slam="ground-truth",
+                                  episodes=3)  # fmt: skip
+        reports[planner] = eval_app.evaluate(cfg)[0]
+    learned = np.mean([r.completeness for r in reports[str(policy)]])
+    random = np.mean([r.completeness for r in reports["random"]])
+    assert random < 0.7
+    assert learned > random + 0.2
+    assert all(r.completed for r in reports[str(policy)])
+    rows = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
+    assert rows[0].startswith("kind,env_steps,episode") and len(rows) > 10
+    assert (tmp_path / "run" / "curve.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_resumed_run_takes_the_same_next_1000_steps(config: Path, tmp_path: Path) -> None:
+    whole, split = tmp_path / "whole", tmp_path / "split"
+    assert _train("--config", config, "--steps", "1300", "--out", whole) == 0
+    assert _train("--config", config, "--steps", "300", "--out", split) == 0
+    assert _train("--resume", "--steps", "1300", "--out", split) == 0
+
+    def rows(run: Path) -> list[str]:  # everything but the wall-clock column
+        return [r.rsplit(",", 1)[0] for r in (run / "metrics.csv").read_text().splitlines()]
+
+    assert rows(whole) == rows(split) and len(rows(whole)) > 8
+    a = read_document(whole / "checkpoint.pt", CHECKPOINT_FORMAT)
+    b = read_document(split / "checkpoint.pt", CHECKPOINT_FORMAT)
+    assert a["env_steps"] == b["env_steps"] == 1300
+    for part in ("online", "target"):
+        for k, v in a["learner"][part].items():
+            assert torch.equal(v, b["learner"][part][k]), (part, k)
+    for k, v in a["replay"].items():
+        assert torch.equal(v, b["replay"][k]), k
+    assert a["actor_rng"] == b["actor_rng"] and a["replay_rng"] == b["replay_rng"]
+    assert (whole / "policy.pt").read_bytes() == (split / "policy.pt").read_bytes()
+
+
+def test_resume_refuses_new_settings_and_a_missing_checkpoint(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _train("--resume", "--algo", "drqn", "--out", tmp_path) == 2
+    assert "drop --algo" in capsys.readouterr().err
+    assert _train("--resume", "--out", tmp_path) == 2
+    assert "no checkpoint.pt" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "foreign"])
+def test_a_damaged_checkpoint_is_one_line_and_exit_2(
+    config: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], damage: str
+) -> None:
+    run = tmp_path / "run"
+    assert _train("--config", config, "--steps", "100", "--out", run) == 0
+    path = run / "checkpoint.pt"
+    data = path.read_bytes()
+    if damage == "truncated":
+        path.write_bytes(data[: len(data) // 2])
+    elif damage == "garbage":
+        path.write_bytes(b"not a checkpoint at all")
+    else:
+        torch.save({"format": "someone-else", "weights": torch.zeros(3)}, path)
+    capsys.readouterr()
+    assert _train("--resume", "--steps", "200", "--out", run) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rlslam-train: error: ") and err.count("\n") == 1 and str(path) in err
+
+
+def test_kill_9_at_any_moment_leaves_a_loadable_checkpoint(config: Path, tmp_path: Path) -> None:
+    """A real child process, killed at seeded random moments while it checkpoints every 100 steps."""
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "rlslam.apps.train", "--config", str(config), "--steps",
+           "100000", "--out", str(run), "--no-progress"]  # fmt: skip
+    rng = np.random.default_rng(0)
+    for kill in range(3):
+        child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            deadline = time.monotonic() + 120
+            path = run / "checkpoint.pt"
+            while not path.exists() or (kill and path.stat().st_mtime <= started):
+                assert time.monotonic() < deadline and child.poll() is None
+                time.sleep(0.05)
+            time.sleep(float(rng.uniform(0.0, 1.5)))  # somewhere between checkpoints, or in one
+        finally:
+            os.kill(child.pid, signal.SIGKILL)
+            child.wait()
+        started = path.stat().st_mtime
+        doc = read_document(path, CHECKPOINT_FORMAT)
+        assert doc["env_steps"] % 100 == 0 and doc["env_steps"] > 0
+        cmd = [sys.executable, "-m", "rlslam.apps.train", "--resume", "--steps", "100000",
+               "--out", str(run), "--no-progress"]  # fmt: skip
