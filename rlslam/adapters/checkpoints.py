@@ -24,10 +24,19 @@ from rlslam.domain.policy.documents import (
 )
 
 
+def versions() -> dict[str, str]:
+    """Library versions recorded in every file written."""
+    import numpy as np
+
+    from rlslam import __version__
+
+    return {"rlslam": __version__, "torch": str(torch.__version__), "numpy": np.__version__}
+
+
 def write_document(path: Path, doc: dict[str, Any]) -> None:
-    """Save `doc` (builtins and tensors) to `path` atomically."""
+    """Save `doc` (builtins and tensors) to `path` atomically, with the library versions."""
     buffer = io.BytesIO()
-    torch.save(doc, buffer)
+    torch.save({**doc, "versions": versions()}, buffer)
     write_atomic(path, buffer.getvalue())
 
 

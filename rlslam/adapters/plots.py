@@ -65,9 +65,14 @@ def save_map_png(
         raise ValueError(f"probabilities must have shape (H, W), got {grid.shape}")
     if not resolution > 0:
         raise ValueError(f"resolution must be > 0 [m], got {resolution}")
+    fig = _figure(grid, resolution, origin, trajectories or {}, starts or [], title)
+    return _write_png(path, fig)
+
+
+def _write_png(path: str | os.PathLike[str], fig: Figure) -> Path:
+    """Render `fig` on the Agg canvas and write it to `path` atomically."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    fig = _figure(grid, resolution, origin, trajectories or {}, starts or [], title)
     png = io.BytesIO()
     FigureCanvasAgg(fig).print_png(png)
     target = Path(path)
@@ -149,6 +154,8 @@ def save_curve_png(
     Returns:
         The path written.
     """
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(6.0, 3.6), dpi=_DPI)
     ax = fig.add_subplot()
     c = np.asarray(completeness, dtype=np.float64)
@@ -169,8 +176,4 @@ def save_curve_png(
     if title:
         ax.set_title(title)
     fig.tight_layout()
-    png = io.BytesIO()
-    FigureCanvasAgg(fig).print_png(png)
-    target = Path(path)
-    write_atomic(target, png.getvalue())
-    return target
+    return _write_png(path, fig)

@@ -45,7 +45,6 @@ from rlslam.domain.policy.documents import (
     decode_config,
     policy_document,
     state_config,
-    versions,
 )
 from rlslam.domain.policy.learner import Learner, epsilon
 from rlslam.domain.policy.replay import ReplayBuffer
@@ -298,7 +297,7 @@ class Trainer:
     def save_checkpoint(self) -> None:
         """Write checkpoint.pt atomically (see the module docstring for what it holds)."""
         doc = {
-            "format": CHECKPOINT_FORMAT, "version": FORMAT_VERSION, "versions": versions(),
+            "format": CHECKPOINT_FORMAT, "version": FORMAT_VERSION,
             "config": msgspec.to_builtins(self.config), "env_steps": self.env_steps,
             "credit": self.credit, "loss": self.loss, "rows": len(self.rows),
             "best": None if self.best is None else list(self.best),

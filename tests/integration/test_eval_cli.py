@@ -7,6 +7,7 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from clitools import assert_one_line_error, run_cli
 
@@ -135,7 +136,7 @@ def test_a_torch_file_that_is_no_rlslam_checkpoint_is_refused(tmp_path: Path) ->
     path = tmp_path / "weights.pt"
     torch.save({"weights": torch.zeros(3)}, path)
     done = run_eval("--planner", path, "--world", "env1")
-    assert_one_line_error(done, "rlslam-eval", "not an rlslam policy checkpoint")
+    assert_one_line_error(done, "rlslam-eval", "not an rlslam policy")
 
 
 def test_unknown_world_gives_one_line_and_exit_2() -> None:
@@ -167,3 +168,15 @@ def test_table_has_the_papers_layout_and_numbers(tmp_path: Path) -> None:
     doc = json.loads(report.read_text())
     assert len(doc["planners"]["random"]) == 4
     assert set(doc["planners"]["random"][0]["episodes"][0]) >= EPISODE_KEYS
+
+
+def test_frontier_weights_reach_the_planner_and_bad_ones_are_one_line() -> None:
+    from rlslam.apps.eval import make_planner
+    from rlslam.domain.frontier import FrontierPlanner
+
+    planner = make_planner("frontier", np.random.default_rng(0), (1.0, 2.5))
+    assert isinstance(planner, FrontierPlanner)
+    assert (planner.config.distance_scale, planner.config.gain_scale) == (1.0, 2.5)
+    for bad in ("3", "a,b", "-1,1", "0,0"):
+        done = run_eval("--planner", "frontier", "--world", "env1", "--frontier-weights", bad)
+        assert_one_line_error(done, "rlslam-eval", "--frontier-weights")

@@ -143,11 +143,11 @@ def test_a_damaged_checkpoint_is_one_line_and_exit_2(
 
 
 def test_kill_9_at_any_moment_leaves_a_loadable_checkpoint(config: Path, tmp_path: Path) -> None:
-    """A real child process, killed at seeded random moments while it checkpoints every 100 steps."""
+    """A real child, killed at seeded random moments while it checkpoints every 100 steps."""
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "rlslam.apps.train", "--config", str(config), "--steps",
            "100000", "--out", str(run), "--no-progress"]  # fmt: skip
-    rng = np.random.default_rng(0)
+    rng, started = np.random.default_rng(0), 0.0
     for kill in range(3):
         child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:

@@ -14,7 +14,6 @@ from __future__ import annotations
 from typing import Any
 
 import msgspec
-import numpy as np
 import torch
 
 from rlslam.domain.policy.actor import PolicyPlanner
@@ -29,13 +28,6 @@ FORMAT_VERSION = 1
 
 class DocumentError(ValueError):
     """A policy or checkpoint document that is not what it claims; one-line message."""
-
-
-def versions() -> dict[str, str]:
-    """Library versions recorded in every document."""
-    from rlslam import __version__
-
-    return {"rlslam": __version__, "torch": str(torch.__version__), "numpy": np.__version__}
 
 
 def state_config(config: TrainConfig) -> StateConfig:
@@ -72,7 +64,6 @@ def policy_document(
     return {
         "format": POLICY_FORMAT,
         "version": FORMAT_VERSION,
-        "versions": versions(),
         "config": msgspec.to_builtins(config),
         "observation_size": observation_size,
         "weights": {k: v.detach().clone() for k, v in weights.items()},
