@@ -1,26 +1,33 @@
-"""SLAM speed and accuracy on a CARMEN log (default: the full Intel log).
+"""SLAM speed and accuracy on the CARMEN logs bundled in tests/data/carmen/.
 
-Speed: ms per scan of the RBPF with 10, 30 and 50 particles and of ground-truth
-mapping, timed in the same run (one core: NUMBA_NUM_THREADS=1 is set before numba
-loads). Accuracy: ATE, RPE and dead-reckoning ATE per particle count and seed, with
-odometry derived from the reference poses with the default noise (0.05 for all four
-parameters), seeded as `rlslam-slam --seed` does. Each row runs `--repeats` times
-and reports the fastest (every repeat does the same work; see `run_mapper`).
+Every bundled log by default (Intel, ACES, Freiburg 079; see tests/data/README.md),
+or the logs named with `--logs` (a bundled name or a path). Per log: ground-truth
+mapping (one core) and the RBPF with each particle count and seed, timed on one
+core and on two (`numba.set_num_threads` in the same run, so the rows compare).
+Accuracy: ATE, RPE and dead-reckoning ATE, with odometry derived from the
+reference poses with `--odom-noise` (default 0.05 for all four parameters), seeded
+as `rlslam-slam --seed` does; the filter's motion model is `--motion-noise`
+(default: the odometry's). A run is lost when its ATE exceeds 10 % of dead
+reckoning's. Each row runs `--repeats` times per thread count and reports the
+fastest (every repeat does the same work; see `run_mapper`).
+
 Other CARMEN logs differ in beam count, no-return reading and timestamps: the
-log is also rewritten as two other scanners would have written it (361 beams with
-no-return 50.0 m, 360 beams with 32.76 m, timestamps all zero; each beam the
-original's nearest), read back as a user would, and run with the largest particle
-count. Prints a table and writes benchmarks/results/slam.json.
+first log is also rewritten as two other scanners would have written it (361
+beams with no-return 50.0 m, 360 beams with 32.76 m, timestamps all zero; each
+beam the original's nearest), read back as a user would, and run with the largest
+particle count (`--no-layouts` skips this). Prints a table and writes
+benchmarks/results/slam.json.
 
-    python benchmarks/slam.py [--log PATH] [--particles 10 30 50] [--seeds 0 1] [--scans K]
-                              [--repeats 5]
+    python benchmarks/slam.py [--logs intel aces freiburg-079] [--particles 50]
+        [--seeds 0 1] [--threads 1 2] [--repeats 3] [--scans K]
+        [--odom-noise 0.05,0.05,0.05,0.05] [--motion-noise ...] [--no-layouts]
 """
 
 from __future__ import annotations
 
 import os
 
-os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+os.environ.setdefault("NUMBA_NUM_THREADS", "2")  # the most any row uses; see --threads
 
 import argparse
 import json
@@ -29,6 +36,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from rlslam.adapters.carmen import (
@@ -44,12 +52,16 @@ from rlslam.domain.messages import LaserScan
 from rlslam.domain.metrics import ate_rmse, rpe
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 
-INTEL = (
-    Path(__file__).parent.parent.parent / "shared" / "data" / "carmen" / "intel-corrected.log.gz"
-)
+ROOT = Path(__file__).resolve().parent.parent
+BUNDLED = {
+    name: ROOT / "tests" / "data" / "carmen" / f"{name}-corrected.log.gz"
+    for name in ("intel", "aces", "freiburg-079")
+}
 RESULTS = Path(__file__).parent / "results" / "slam.json"
-ODOM_NOISE = (0.05, 0.05, 0.05, 0.05)
+NOISE = (0.05, 0.05, 0.05, 0.05)
+LOST = 0.1  # a run is lost when its ATE exceeds this fraction of dead reckoning's
 VARIANTS = ((361, 50.0), (360, 32.76))  # beams, no-return reading [m]
+Noise = tuple[float, float, float, float]
 
 
 def other_layout(log: CarmenLog, beams: int, no_return: float, path: Path) -> CarmenLog:
@@ -71,99 +83,162 @@ def other_layout(log: CarmenLog, beams: int, no_return: float, path: Path) -> Ca
 
 
 def run_mapper(
-    log: CarmenLog, particles: int, seed: int, repeats: int = 1
-) -> dict[str, float | int | list[float]]:
+    log: CarmenLog,
+    particles: int,
+    seed: int,
+    *,
+    threads: tuple[int, ...] = (1,),
+    repeats: int = 1,
+    odom_noise: Noise = NOISE,
+    motion_noise: Noise | None = None,
+) -> dict[str, object]:
     """Run a mapper over the log; particles 0 is ground-truth mapping.
 
-    The same seeded run `repeats` times: a run is deterministic, so every repeat
-    does the same work and the fastest is the one least disturbed by other work on
-    the machine (as `timeit` reports). Returns the metrics, the fastest ms per scan
-    and every repeat's.
+    The same seeded run `repeats` times on each thread count: a run is
+    deterministic (whatever the thread count; checked here), so every repeat does
+    the same work and the fastest is the one least disturbed by other work on the
+    machine (as `timeit` reports). Returns the metrics and, per thread count, the
+    fastest ms per scan and every repeat's.
     """
-    timings = []
+    timings: dict[int, list[float]] = {}
     trajectories = []
-    for _ in range(repeats):
-        odom_rng, filter_rng = np.random.default_rng(seed).spawn(2)
-        odometry = noisy_odometry(log.reference_poses, ODOM_NOISE, rng=odom_rng)
-        mapper: Mapper
-        if particles == 0:
-            mapper = GroundTruthMapper(SlamConfig())
-            messages = odometry_messages(log.reference_poses, log.scans)
-        else:
-            mapper = RBPF(SlamConfig(particles=particles), rng=filter_rng)
-            messages = odometry_messages(odometry, log.scans)
-        start = time.perf_counter()
-        for scan, odom in zip(log.scans, messages, strict=True):
-            mapper.update(scan, odom)
-        timings.append(1000.0 * (time.perf_counter() - start) / len(log.scans))
-        trajectories.append(mapper.trajectory())
+    for t in threads:
+        numba.set_num_threads(t)
+        for _ in range(repeats):
+            odom_rng, filter_rng = np.random.default_rng(seed).spawn(2)
+            odometry = noisy_odometry(log.reference_poses, odom_noise, rng=odom_rng)
+            mapper: Mapper
+            if particles == 0:
+                mapper = GroundTruthMapper(SlamConfig())
+                messages = odometry_messages(log.reference_poses, log.scans)
+            else:
+                config = SlamConfig(particles=particles, motion_noise=motion_noise or odom_noise)
+                mapper = RBPF(config, rng=filter_rng)
+                messages = odometry_messages(odometry, log.scans)
+            start = time.perf_counter()
+            for scan, odom in zip(log.scans, messages, strict=True):
+                mapper.update(scan, odom)
+            timings.setdefault(t, []).append(
+                1000.0 * (time.perf_counter() - start) / len(log.scans)
+            )
+            trajectories.append(mapper.trajectory())
     indices, estimate = trajectories[0]
-    assert all(np.array_equal(estimate, t[1]) for t in trajectories), "runs must repeat"
+    assert all(np.array_equal(estimate, e) for _, e in trajectories), "runs must repeat"
     reference = log.reference_poses[indices]
     rpe_trans, rpe_rot = rpe(estimate, reference)
+    ate = ate_rmse(estimate, reference)
+    dead_reckoning = ate_rmse(odometry, log.reference_poses)
     return {
         "particles": particles,
         "seed": seed,
-        "ms_per_scan": min(timings),
-        "ms_per_scan_repeats": timings,
-        "ate_rmse_m": ate_rmse(estimate, reference),
+        "ms_per_scan": {str(t): min(ms) for t, ms in timings.items()},
+        "ms_per_scan_repeats": {str(t): ms for t, ms in timings.items()},
+        "ate_rmse_m": ate,
         "rpe_trans_m": rpe_trans,
         "rpe_rot_deg": rpe_rot,
-        "dead_reckoning_ate_rmse_m": ate_rmse(odometry, log.reference_poses),
+        "dead_reckoning_ate_rmse_m": dead_reckoning,
+        "lost": ate > LOST * dead_reckoning,
     }
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--log", type=Path, default=INTEL)
-    parser.add_argument("--particles", type=int, nargs="+", default=[10, 30, 50])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
-    parser.add_argument("--scans", type=int, default=0, help="use only the first K scans")
-    parser.add_argument("--repeats", type=int, default=5, help="timed runs per row (fastest)")
-    parser.add_argument("--output", type=Path, default=RESULTS)
-    args = parser.parse_args()
-    log = read_carmen(args.log)
-    if args.scans:
-        log = CarmenLog(log.path, log.scans[: args.scans], log.reference_poses[: args.scans],
-                        log.no_return)  # fmt: skip
-    short = CarmenLog(log.path, log.scans[:5], log.reference_poses[:5], log.no_return)
-    run_mapper(short, 2, 0)  # numba compiles outside the timings
-    run_mapper(short, 0, 0)
-    rows = [run_mapper(log, 0, 0, args.repeats)]
-    rows += [run_mapper(log, n, seed, args.repeats) for n in args.particles for seed in args.seeds]
-    gt_ms = float(rows[0]["ms_per_scan"])
-    print(f"{args.log.name}: {len(log.scans)} scans, ground-truth mapping {gt_ms:.2f} ms/scan")
-    print(f"{'N':>3} {'seed':>4} {'ATE m':>7} {'RPE m':>7} {'RPE deg':>7} {'DR ATE m':>8} "
-          f"{'ms/scan':>7} {'x GT':>6}")  # fmt: skip
-    for row in rows[1:]:
-        row["speed_ratio_to_ground_truth"] = float(row["ms_per_scan"]) / gt_ms
-        print(f"{row['particles']:>3} {row['seed']:>4} {row['ate_rmse_m']:7.3f} "
+def _noise(text: str) -> Noise:
+    srr, srt, s_rt, stt = (float(v) for v in text.split(","))
+    return srr, srt, s_rt, stt
+
+
+def _log(name: str, scans: int) -> CarmenLog:
+    log = read_carmen(BUNDLED.get(name, Path(name)))
+    if scans:
+        log = CarmenLog(log.path, log.scans[:scans], log.reference_poses[:scans], log.no_return)
+    return log
+
+
+def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str, object]:
+    """Ground truth and every (particles, seed) row of one log; prints its table."""
+    options = {"repeats": args.repeats, "odom_noise": args.odom_noise,
+               "motion_noise": args.motion_noise}  # fmt: skip
+    ground_truth = run_mapper(log, 0, 0, **options)  # type: ignore[arg-type]
+    gt_ms = ground_truth["ms_per_scan"]["1"]  # type: ignore[index]
+    rows = [run_mapper(log, n, seed, threads=tuple(args.threads), **options)  # type: ignore[arg-type]
+            for n in args.particles for seed in args.seeds]  # fmt: skip
+    beams = len(log.scans[0].ranges_array())
+    print(f"{name}: {len(log.scans)} scans of {beams} beams, "
+          f"ground-truth mapping {gt_ms:.2f} ms/scan")  # fmt: skip
+    threads = "".join(f" {f'ms {t}T':>7} {f'x GT {t}T':>7}" for t in args.threads)
+    print(f"{'N':>4} {'seed':>4} {'ATE m':>7} {'RPE m':>7} {'RPE deg':>7} {'DR ATE m':>8}"
+          f"{threads} lost")  # fmt: skip
+    for row in rows:
+        ms: dict[str, float] = row["ms_per_scan"]  # type: ignore[assignment]
+        row["speed_ratio_to_ground_truth"] = {t: v / gt_ms for t, v in ms.items()}
+        timing = "".join(f" {ms[str(t)]:7.2f} {ms[str(t)] / gt_ms:7.1f}" for t in args.threads)
+        print(f"{row['particles']:>4} {row['seed']:>4} {row['ate_rmse_m']:7.3f} "
               f"{row['rpe_trans_m']:7.3f} {row['rpe_rot_deg']:7.2f} "
-              f"{row['dead_reckoning_ate_rmse_m']:8.3f} {row['ms_per_scan']:7.2f} "
-              f"{row['speed_ratio_to_ground_truth']:6.1f}")  # fmt: skip
+              f"{row['dead_reckoning_ate_rmse_m']:8.3f}{timing} {'LOST' if row['lost'] else ''}")  # fmt: skip
+    for n in args.particles:
+        ates = [float(r["ate_rmse_m"]) for r in rows if r["particles"] == n]  # type: ignore[arg-type]
+        lost = sum(bool(r["lost"]) for r in rows if r["particles"] == n)
+        print(f"{name}, {n} particles: mean ATE {np.mean(ates):.3f} m "
+              f"({min(ates):.3f}-{max(ates):.3f}), {lost} of {len(ates)} lost")  # fmt: skip
+    path = BUNDLED.get(name, Path(name)).resolve()
+    return {
+        "name": name,
+        "path": str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path),
+        "scans": len(log.scans),
+        "beams": beams,
+        "ground_truth_ms_per_scan": gt_ms,
+        "runs": rows,
+    }
+
+
+def _layouts(log: CarmenLog, args: argparse.Namespace) -> list[dict[str, object]]:
+    """The log rewritten as two other scanners would have written it, largest N."""
     variants = []
     with tempfile.TemporaryDirectory() as tmp:
         for beams, no_return in VARIANTS:
             other = other_layout(log, beams, no_return, Path(tmp) / f"{beams}.log")
-            runs = [run_mapper(other, max(args.particles), seed, args.repeats)
+            runs = [run_mapper(other, max(args.particles), seed, repeats=args.repeats,
+                               odom_noise=args.odom_noise, motion_noise=args.motion_noise)
                     for seed in args.seeds]  # fmt: skip
             variants.append({"beams": beams, "no_return_m": other.no_return, "runs": runs})
             for run in runs:
                 print(f"{beams} beams, no return {other.no_return} m, zero timestamps: "
                       f"N {run['particles']} seed {run['seed']} ATE {run['ate_rmse_m']:.3f} m, "
                       f"DR {run['dead_reckoning_ate_rmse_m']:.3f} m, "
-                      f"{run['ms_per_scan']:.2f} ms/scan")  # fmt: skip
+                      f"{run['ms_per_scan']['1']:.2f} ms/scan")  # type: ignore[index]  # fmt: skip
+    return variants
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--logs", nargs="+", default=list(BUNDLED), help="bundled names or paths")
+    parser.add_argument("--particles", type=int, nargs="+", default=[50])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], choices=[1, 2])
+    parser.add_argument("--scans", type=int, default=0, help="use only the first K scans")
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs per row (fastest)")
+    parser.add_argument("--odom-noise", type=_noise, default=NOISE, metavar="SRR,SRT,STR,STT")
+    parser.add_argument("--motion-noise", type=_noise, default=None, metavar="SRR,SRT,STR,STT",
+                        help="the filter's motion model (default: --odom-noise)")  # fmt: skip
+    parser.add_argument("--no-layouts", action="store_true", help="skip the scanner rewrites")
+    parser.add_argument("--output", type=Path, default=RESULTS)
+    args = parser.parse_args()
+    logs = {name: _log(name, args.scans) for name in args.logs}
+    first = next(iter(logs.values()))
+    short = CarmenLog(first.path, first.scans[:5], first.reference_poses[:5], first.no_return)
+    run_mapper(short, 2, 0, threads=tuple(args.threads))  # numba compiles outside the timings
+    run_mapper(short, 0, 0)
+    results = [_bench_log(name, log, args) for name, log in logs.items()]
     result = {
-        "log": str(args.log),
-        "scans": len(log.scans),
-        "odom_noise": ODOM_NOISE,
+        "odom_noise": args.odom_noise,
+        "motion_noise": args.motion_noise or args.odom_noise,
         "machine": platform.processor() or platform.machine(),
-        "numba_threads": os.environ["NUMBA_NUM_THREADS"],
+        "cores": os.cpu_count(),
+        "threads": args.threads,
         "repeats": args.repeats,
         "load_average_1min": round(os.getloadavg()[0], 2),
-        "ground_truth_ms_per_scan": gt_ms,
-        "runs": rows[1:],
-        "other_layouts": variants,
+        "lost_above_dead_reckoning_fraction": LOST,
+        "logs": results,
+        "other_layouts": [] if args.no_layouts else _layouts(first, args),
     }
     args.output.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(args.output, (json.dumps(result, indent=2) + "\n").encode())

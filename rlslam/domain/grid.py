@@ -220,7 +220,7 @@ def integrate_scan(
         cells[hit_y[k], hit_x[k]] = new
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def integrate_scans(
     maps: npt.NDArray[np.int8],
     origin_x: float,
@@ -236,8 +236,12 @@ def integrate_scans(
     clamp: int,
     free_stride: int,
 ) -> None:
-    """`integrate_scan` of one scan into each map maps[k] (N, H, W) from poses[k] (N, 3)."""
-    for k in range(poses.shape[0]):
+    """`integrate_scan` of one scan into each map maps[k] (N, H, W) from poses[k] (N, 3).
+
+    Maps spread over numba's threads (`numba.set_num_threads`); each thread writes
+    only its own maps, so the result does not depend on the thread count.
+    """
+    for k in nb.prange(poses.shape[0]):
         integrate_scan(
             maps[k], origin_x, origin_y, resolution, poses[k], cos_a, sin_a, ranges,
             max_free_range, miss, hit_units, clamp, None, free_stride,
@@ -301,11 +305,11 @@ def value_counts(cells: npt.NDArray[np.int8]) -> npt.NDArray[np.int64]:
     Four interleaved histograms: mostly-unknown maps put run after run of cells in
     one bin, and a single histogram would wait on each increment of it (3x slower).
     """
-    flat = cells.ravel()
-    n = flat.size
     lanes = np.zeros((4, 256), np.int64)
-    for i in range(n):
-        lanes[i & 3, flat[i] + 128] += 1
+    for r in range(cells.shape[0]):  # row by row: a window of a larger map counts too
+        row = cells[r]
+        for i in range(row.shape[0]):
+            lanes[i & 3, row[i] + 128] += 1
     return lanes.sum(axis=0)
 
 
@@ -424,10 +428,12 @@ class OccupancyGrid:
         config: GridConfig | None = None,
         cells: npt.NDArray[np.int8] | None = None,
         origin: tuple[float, float] = (0.0, 0.0),
+        counts: npt.NDArray[np.int64] | None = None,
     ) -> None:
+        """`counts`, when given, must be `value_counts(cells)` (it saves a recount)."""
         self.config = config or GridConfig()
         self._cells = np.zeros((0, 0), np.int8) if cells is None else cells
-        self._counts: npt.NDArray[np.int64] | None = None  # value_counts, None: recount
+        self._counts = counts  # value_counts, None: recount
         self.origin = origin
         self._hit, self._miss, self._clamp, self._threshold = self.config.units()
 

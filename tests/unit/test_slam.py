@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 
@@ -221,9 +222,44 @@ def test_maps_stay_unknown_outside_the_written_box_that_growth_and_resampling_co
     assert filt.maps[:, r0:r1, c0:c1].any(axis=(1, 2)).all()
 
 
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread here")
+def test_two_threads_give_the_same_trajectory_and_maps_as_one() -> None:
+    numba.set_num_threads(1)
+    one = _run(3)
+    numba.set_num_threads(2)
+    try:
+        two = _run(3)
+    finally:
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    assert np.array_equal(one.trajectory()[1], two.trajectory()[1])
+    assert np.array_equal(one.maps, two.maps)
+    assert np.array_equal(one.log_weights, two.log_weights)
+
+
 def test_same_seed_gives_identical_trajectory_and_map() -> None:
     a, b = _run(3), _run(3)
     assert np.array_equal(a.trajectory()[1], b.trajectory()[1])
     assert np.array_equal(a.grid.cells, b.grid.cells)
     c = _run(4)
     assert not np.array_equal(a.trajectory()[1], c.trajectory()[1])
+
+
+def test_best_map_statistics_stay_right_after_updates_and_resampling() -> None:
+    """`RBPF.grid` counts its cells once per update (over the written box only)."""
+    log = read_carmen(INTEL_200)
+    odom = noisy_odometry(log.reference_poses[:60], rng=np.random.default_rng(3))
+    filt = RBPF(SlamConfig(particles=8), rng=np.random.default_rng(3))
+    checked = set()
+    for scan, msg in zip(log.scans[:60], odometry_messages(odom, log.scans[:60]), strict=True):
+        resamples = filt.resamples
+        filt.update(scan, msg)
+        grid = filt.grid
+        assert filt.grid is grid  # read twice in one step: counted once
+        recount = OccupancyGrid(grid.config, filt.maps[filt._best].copy(), filt.origin)
+        assert grid.statistics() == recount.statistics()
+        assert grid.information() == recount.information()
+        checked.add("resampled" if filt.resamples > resamples else "weighed")
+    assert checked == {"resampled", "weighed"}
+    before = filt.grid.statistics()
+    filt.update(log.scans[60], odometry_messages(odom[[0]] + [5.0, 0.0, 0.0], log.scans[:1])[0])
+    assert filt.grid.statistics() != before  # a scan from 5 m away adds known cells

@@ -27,6 +27,7 @@ from rlslam.domain.grid import (
     grow_to_fit,
     integrate_scans,
     scan_bounds,
+    value_counts,
 )
 from rlslam.domain.messages import LaserScan, Odometry
 from rlslam.domain.motion import (
@@ -64,6 +65,7 @@ class RBPF:
         n = self.config.particles
         self.poses = np.zeros((n, 3))
         self.log_weights = np.zeros(n)
+        self.scores = np.zeros(n)  # tempered log-likelihood of each whole trajectory
         self.maps = np.zeros((n, 0, 0), np.int8)
         self.origin = (0.0, 0.0)
         self._written = (0, 0, 0, 0)  # rows r0:r1, columns c0:c1 of the maps scans changed
@@ -74,6 +76,7 @@ class RBPF:
         self._calls = 0
         self._best = 0
         self._last_odom: npt.NDArray[np.float64] | None = None
+        self._grid: tuple[tuple[object, ...], OccupancyGrid] | None = None  # see `grid`
 
     # -- public interface -------------------------------------------------------------
 
@@ -116,8 +119,21 @@ class RBPF:
 
     @property
     def grid(self) -> OccupancyGrid:
-        """Best particle's map; a view that the next `update` may change."""
-        return OccupancyGrid(self.config.grid, self.maps[self._best], self.origin)
+        """Best particle's map: a view that the next `update` may change, so read it anew.
+
+        One grid per update and best particle, its statistics counted once over the
+        cells scans wrote (outside them every cell is unknown): the explorer and
+        the evaluator read it several times a step, and a count of every cell of a
+        building-sized map takes about a millisecond.
+        """
+        key = (self._calls, self._best, self.maps.shape)
+        if self._grid is None or self._grid[0] != key:
+            cells = self.maps[self._best]
+            r0, r1, c0, c1 = self._written
+            counts = value_counts(cells[r0:r1, c0:c1])
+            counts[128] += cells.size - (r1 - r0) * (c1 - c0)
+            self._grid = key, OccupancyGrid(self.config.grid, cells, self.origin, counts)
+        return self._grid[1]
 
     def trajectory(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
         """(indices of processed `update` calls (K,), best particle's poses there (K, 3))."""
@@ -215,7 +231,8 @@ class RBPF:
         gain = 1.0 / (cfg.likelihood_temperature * cfg.particles)
         self.log_weights += gain * loglik
         self.log_weights -= self.log_weights.max()
-        self._best = int(np.argmax(self.log_weights))
+        self.scores += gain * loglik
+        self._best = int(np.argmax(self.scores))
 
     def resample(self) -> None:
         """Systematic resampling when N_eff < N/2; copies state into the slots of the dead."""
@@ -224,7 +241,7 @@ class RBPF:
             return
         slots = assign_slots(systematic_resample(weights, self._rng))
         r0, r1, c0, c1 = self._written  # outside it every map is unknown
-        for array in (self.poses, self.maps[:, r0:r1, c0:c1], self._history):
+        for array in (self.poses, self.maps[:, r0:r1, c0:c1], self._history, self.scores):
             copy_slots(array, slots)
         self.log_weights[:] = 0.0
         self.resamples += 1

@@ -111,7 +111,7 @@ def log_likelihood(
     return loglik
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def log_likelihoods(
     maps: npt.NDArray[np.int8],
     origin_x: float,
@@ -127,10 +127,14 @@ def log_likelihoods(
     likelihood_sigma2: float,
     no_hit: float,
 ) -> npt.NDArray[np.float64]:
-    """Log-likelihood of the beams for each particle k, seen from poses[k] on maps[k]."""
+    """Log-likelihood of the beams for each particle k, seen from poses[k] on maps[k].
+
+    Particles spread over numba's threads (`numba.set_num_threads`); each writes
+    only its own entry, so the result does not depend on the thread count.
+    """
     n = poses.shape[0]
     out = np.empty(n)
-    for k in range(n):
+    for k in nb.prange(n):
         out[k] = log_likelihood(
             maps[k], origin_x, origin_y, resolution, poses[k], bx, by, ux, uy,
             threshold, window, likelihood_sigma2, no_hit,
@@ -138,7 +142,7 @@ def log_likelihoods(
     return out
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def refine_poses(
     maps: npt.NDArray[np.int8],
     origin_x: float,
@@ -169,12 +173,13 @@ def refine_poses(
     on parallel walls, Gauss–Newton has no bound (a particle once jumped 14 m on
     the Intel log). Steps of a few windows are real: pairs are found anew each
     step, and a bound of one window lost several seeds of the Intel log.
+    Particles spread over numba's threads; each changes only its own pose.
     """
     inv = 1.0 / resolution
     n = bx.shape[0]
     reach = math.sqrt(np.max(bx * bx + by * by)) * inv if n else 0.0  # farthest end point [cells]
     rows_unused = (0.0, 0.0, 0.0, 0.0)
-    for k in range(poses.shape[0]):
+    for k in nb.prange(poses.shape[0]):
         pose = poses[k]
         for _ in range(iterations):
             px, py, c, s = robot_in_cells(origin_x, origin_y, resolution, pose)
