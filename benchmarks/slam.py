@@ -3,7 +3,7 @@
 Every bundled log by default (Intel, ACES, Freiburg 079; see tests/data/README.md),
 or the logs named with `--logs` (a bundled name or a path). Per log: ground-truth
 mapping (one core) and the RBPF with each particle count and seed, timed on one
-core and on two (`numba.set_num_threads` in the same run, so the rows compare).
+core and on two (`SlamConfig.threads`, in the same run, so the rows compare).
 Accuracy: ATE, RPE and dead-reckoning ATE, with odometry derived from the
 reference poses with `--odom-noise` (default 0.05 for all four parameters), seeded
 as `rlslam-slam --seed` does; the filter's motion model is `--motion-noise`
@@ -34,9 +34,9 @@ import json
 import platform
 import tempfile
 import time
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import numba
 import numpy as np
 
 from rlslam.adapters.carmen import (
@@ -82,6 +82,22 @@ def other_layout(log: CarmenLog, beams: int, no_return: float, path: Path) -> Ca
     return read_carmen(path)
 
 
+@dataclass
+class Run:
+    """One row: a mapper over a log; ms per scan keyed by thread count."""
+
+    particles: int
+    seed: int
+    ms_per_scan: dict[str, float]
+    ms_per_scan_repeats: dict[str, list[float]]
+    ate_rmse_m: float
+    rpe_trans_m: float
+    rpe_rot_deg: float
+    dead_reckoning_ate_rmse_m: float
+    lost: bool
+    speed_ratio_to_ground_truth: dict[str, float] = field(default_factory=dict)
+
+
 def run_mapper(
     log: CarmenLog,
     particles: int,
@@ -91,19 +107,17 @@ def run_mapper(
     repeats: int = 1,
     odom_noise: Noise = NOISE,
     motion_noise: Noise | None = None,
-) -> dict[str, object]:
+) -> Run:
     """Run a mapper over the log; particles 0 is ground-truth mapping.
 
     The same seeded run `repeats` times on each thread count: a run is
     deterministic (whatever the thread count; checked here), so every repeat does
     the same work and the fastest is the one least disturbed by other work on the
-    machine (as `timeit` reports). Returns the metrics and, per thread count, the
-    fastest ms per scan and every repeat's.
+    machine (as `timeit` reports).
     """
-    timings: dict[int, list[float]] = {}
+    timings: dict[str, list[float]] = {}
     trajectories = []
     for t in threads:
-        numba.set_num_threads(t)
         for _ in range(repeats):
             odom_rng, filter_rng = np.random.default_rng(seed).spawn(2)
             odometry = noisy_odometry(log.reference_poses, odom_noise, rng=odom_rng)
@@ -112,15 +126,15 @@ def run_mapper(
                 mapper = GroundTruthMapper(SlamConfig())
                 messages = odometry_messages(log.reference_poses, log.scans)
             else:
-                config = SlamConfig(particles=particles, motion_noise=motion_noise or odom_noise)
+                config = SlamConfig(particles=particles, motion_noise=motion_noise or odom_noise,
+                                    threads=t)  # fmt: skip
                 mapper = RBPF(config, rng=filter_rng)
                 messages = odometry_messages(odometry, log.scans)
             start = time.perf_counter()
             for scan, odom in zip(log.scans, messages, strict=True):
                 mapper.update(scan, odom)
-            timings.setdefault(t, []).append(
-                1000.0 * (time.perf_counter() - start) / len(log.scans)
-            )
+            elapsed = 1000.0 * (time.perf_counter() - start) / len(log.scans)
+            timings.setdefault(str(t), []).append(elapsed)
             trajectories.append(mapper.trajectory())
     indices, estimate = trajectories[0]
     assert all(np.array_equal(estimate, e) for _, e in trajectories), "runs must repeat"
@@ -128,17 +142,17 @@ def run_mapper(
     rpe_trans, rpe_rot = rpe(estimate, reference)
     ate = ate_rmse(estimate, reference)
     dead_reckoning = ate_rmse(odometry, log.reference_poses)
-    return {
-        "particles": particles,
-        "seed": seed,
-        "ms_per_scan": {str(t): min(ms) for t, ms in timings.items()},
-        "ms_per_scan_repeats": {str(t): ms for t, ms in timings.items()},
-        "ate_rmse_m": ate,
-        "rpe_trans_m": rpe_trans,
-        "rpe_rot_deg": rpe_rot,
-        "dead_reckoning_ate_rmse_m": dead_reckoning,
-        "lost": ate > LOST * dead_reckoning,
-    }
+    return Run(
+        particles=particles,
+        seed=seed,
+        ms_per_scan={t: min(ms) for t, ms in timings.items()},
+        ms_per_scan_repeats=timings,
+        ate_rmse_m=ate,
+        rpe_trans_m=rpe_trans,
+        rpe_rot_deg=rpe_rot,
+        dead_reckoning_ate_rmse_m=dead_reckoning,
+        lost=ate > LOST * dead_reckoning,
+    )
 
 
 def _noise(text: str) -> Noise:
@@ -157,9 +171,8 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
     """Ground truth and every (particles, seed) row of one log; prints its table."""
     options = {"repeats": args.repeats, "odom_noise": args.odom_noise,
                "motion_noise": args.motion_noise}  # fmt: skip
-    ground_truth = run_mapper(log, 0, 0, **options)  # type: ignore[arg-type]
-    gt_ms = ground_truth["ms_per_scan"]["1"]  # type: ignore[index]
-    rows = [run_mapper(log, n, seed, threads=tuple(args.threads), **options)  # type: ignore[arg-type]
+    gt_ms = run_mapper(log, 0, 0, **options).ms_per_scan["1"]
+    rows = [run_mapper(log, n, seed, threads=tuple(args.threads), **options)
             for n in args.particles for seed in args.seeds]  # fmt: skip
     beams = len(log.scans[0].ranges_array())
     print(f"{name}: {len(log.scans)} scans of {beams} beams, "
@@ -168,15 +181,16 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
     print(f"{'N':>4} {'seed':>4} {'ATE m':>7} {'RPE m':>7} {'RPE deg':>7} {'DR ATE m':>8}"
           f"{threads} lost")  # fmt: skip
     for row in rows:
-        ms: dict[str, float] = row["ms_per_scan"]  # type: ignore[assignment]
-        row["speed_ratio_to_ground_truth"] = {t: v / gt_ms for t, v in ms.items()}
-        timing = "".join(f" {ms[str(t)]:7.2f} {ms[str(t)] / gt_ms:7.1f}" for t in args.threads)
-        print(f"{row['particles']:>4} {row['seed']:>4} {row['ate_rmse_m']:7.3f} "
-              f"{row['rpe_trans_m']:7.3f} {row['rpe_rot_deg']:7.2f} "
-              f"{row['dead_reckoning_ate_rmse_m']:8.3f}{timing} {'LOST' if row['lost'] else ''}")  # fmt: skip
+        row.speed_ratio_to_ground_truth = {t: v / gt_ms for t, v in row.ms_per_scan.items()}
+        ratio = row.speed_ratio_to_ground_truth
+        timing = "".join(f" {row.ms_per_scan[str(t)]:7.2f} {ratio[str(t)]:7.1f}"
+                         for t in args.threads)  # fmt: skip
+        print(f"{row.particles:>4} {row.seed:>4} {row.ate_rmse_m:7.3f} {row.rpe_trans_m:7.3f} "
+              f"{row.rpe_rot_deg:7.2f} {row.dead_reckoning_ate_rmse_m:8.3f}{timing} "
+              f"{'LOST' if row.lost else ''}")  # fmt: skip
     for n in args.particles:
-        ates = [float(r["ate_rmse_m"]) for r in rows if r["particles"] == n]  # type: ignore[arg-type]
-        lost = sum(bool(r["lost"]) for r in rows if r["particles"] == n)
+        ates = [r.ate_rmse_m for r in rows if r.particles == n]
+        lost = sum(r.lost for r in rows if r.particles == n)
         print(f"{name}, {n} particles: mean ATE {np.mean(ates):.3f} m "
               f"({min(ates):.3f}-{max(ates):.3f}), {lost} of {len(ates)} lost")  # fmt: skip
     path = BUNDLED.get(name, Path(name)).resolve()
@@ -186,7 +200,7 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
         "scans": len(log.scans),
         "beams": beams,
         "ground_truth_ms_per_scan": gt_ms,
-        "runs": rows,
+        "runs": [asdict(row) for row in rows],
     }
 
 
@@ -199,12 +213,13 @@ def _layouts(log: CarmenLog, args: argparse.Namespace) -> list[dict[str, object]
             runs = [run_mapper(other, max(args.particles), seed, repeats=args.repeats,
                                odom_noise=args.odom_noise, motion_noise=args.motion_noise)
                     for seed in args.seeds]  # fmt: skip
-            variants.append({"beams": beams, "no_return_m": other.no_return, "runs": runs})
+            variants.append({"beams": beams, "no_return_m": other.no_return,
+                             "runs": [asdict(run) for run in runs]})  # fmt: skip
             for run in runs:
                 print(f"{beams} beams, no return {other.no_return} m, zero timestamps: "
-                      f"N {run['particles']} seed {run['seed']} ATE {run['ate_rmse_m']:.3f} m, "
-                      f"DR {run['dead_reckoning_ate_rmse_m']:.3f} m, "
-                      f"{run['ms_per_scan']['1']:.2f} ms/scan")  # type: ignore[index]  # fmt: skip
+                      f"N {run.particles} seed {run.seed} ATE {run.ate_rmse_m:.3f} m, "
+                      f"DR {run.dead_reckoning_ate_rmse_m:.3f} m, "
+                      f"{run.ms_per_scan['1']:.2f} ms/scan")  # fmt: skip
     return variants
 
 

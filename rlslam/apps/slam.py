@@ -1,13 +1,16 @@
 """`rlslam-slam`: run the particle filter over a CARMEN log and measure its accuracy.
 
     rlslam-slam LOG [--particles 50] [--seed 0] [--odom-noise SRR,SRT,STR,STT]
-                    [--no-return METRES] [--map OUT.png] [--ros-map OUT_PREFIX]
-                    [--report OUT.json] [--no-progress] [--ground-truth]
+                    [--motion-noise SRR,SRT,STR,STT] [--no-return METRES]
+                    [--map OUT.png] [--ros-map OUT_PREFIX] [--report OUT.json]
+                    [--no-progress] [--ground-truth]
 
 The log's reference poses give odometry with seeded motion noise; the filter runs on
 the scans and that odometry, and its final best particle's trajectory is compared with
 the reference poses (ATE after a rigid alignment, RPE over consecutive processed
-scans), as is the noisy odometry alone (dead reckoning). `--ground-truth` maps with
+scans), as is the noisy odometry alone (dead reckoning). The filter's motion model
+is `--motion-noise`, by default the odometry's noise: a real robot's odometry noise is
+not ours to choose, so the two are set apart. `--ground-truth` maps with
 the reference poses instead (no particles). Bad input gives one line on stderr and
 exit status 2.
 """
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -32,6 +36,7 @@ from rlslam.adapters.plots import save_map_png
 from rlslam.adapters.rosmap import RosMapError, save_ros_map
 from rlslam.apps.cli import (
     Parser,
+    UsageError,
     bounded_int,
     check_output,
     output_path,
@@ -39,9 +44,10 @@ from rlslam.apps.cli import (
     run_tool,
     seed_int,
 )
+from rlslam.domain.grid import scan_bounds
 from rlslam.domain.messages import LaserScan, MessageError, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe
-from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
+from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig, memory_bytes
 
 PROG = "rlslam-slam"
 DEFAULT_NOISE = (0.05, 0.05, 0.05, 0.05)
@@ -58,6 +64,7 @@ class RunConfig:
         seed: seeds the odometry noise and the filter (independent streams).
         odom_noise: motion noise added to the odometry (srr [m/m], srt [m/rad],
             str [rad/m], stt [rad/rad]).
+        motion_noise: the filter's motion model, same units; None: `odom_noise`.
         no_return: the log's "no return" reading [m]; None detects it.
         map_png: where to draw the map and trajectories, or None.
         ros_map: prefix of the ROS map (`.pgm` + `.yaml`) to write, or None.
@@ -70,6 +77,7 @@ class RunConfig:
     particles: int = 50
     seed: int = 0
     odom_noise: tuple[float, float, float, float] = DEFAULT_NOISE
+    motion_noise: tuple[float, float, float, float] | None = None
     no_return: float | None = None
     map_png: Path | None = None
     ros_map: Path | None = None
@@ -88,6 +96,7 @@ class Report(msgspec.Struct, frozen=True, kw_only=True):
     particles: int
     seed: int
     odom_noise: tuple[float, float, float, float]
+    motion_noise: tuple[float, float, float, float]
     no_return_m: float | None
     ate_rmse_m: float
     rpe_trans_m: float | None
@@ -123,6 +132,13 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         help="motion noise added to the odometry (default 0.05 each)",
     )
     p.add_argument(
+        "--motion-noise",
+        type=_noise,
+        default=None,
+        metavar="SRR,SRT,STR,STT",
+        help="the filter's motion model (default: --odom-noise)",
+    )
+    p.add_argument(
         "--no-return",
         type=positive_float("--no-return"),
         default=None,
@@ -142,6 +158,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         particles=a.particles,
         seed=a.seed,
         odom_noise=a.odom_noise,
+        motion_noise=a.motion_noise,
         no_return=a.no_return,
         map_png=a.map_png,
         ros_map=a.ros_map,
@@ -163,7 +180,7 @@ def run(config: RunConfig) -> Report:
 
     Raises:
         CarmenFormatError: the log cannot be read.
-        UsageError: an output cannot be written.
+        UsageError: an output cannot be written, or the filter would not fit in memory.
         OSError: an output cannot be written.
     """
     _check_outputs(config)
@@ -171,7 +188,10 @@ def run(config: RunConfig) -> Report:
     reference = log.reference_poses
     odom_rng, filter_rng = np.random.default_rng(config.seed).spawn(2)
     odometry = noisy_odometry(reference, config.odom_noise, rng=odom_rng)
-    slam_config = SlamConfig(particles=config.particles)
+    motion_noise = config.motion_noise or config.odom_noise
+    slam_config = SlamConfig(particles=config.particles, motion_noise=motion_noise)
+    if not config.ground_truth:
+        _check_memory(slam_config, log.scans, reference)
     mapper: Mapper
     if config.ground_truth:
         mapper = GroundTruthMapper(slam_config)
@@ -198,6 +218,7 @@ def run(config: RunConfig) -> Report:
         particles=0 if config.ground_truth else config.particles,
         seed=config.seed,
         odom_noise=config.odom_noise,
+        motion_noise=motion_noise,
         no_return_m=log.no_return,
         ate_rmse_m=ate_rmse(estimate, reference[indices]),
         rpe_trans_m=rpe_trans,
@@ -207,6 +228,30 @@ def run(config: RunConfig) -> Report:
     )
     _write_outputs(config, mapper, report, reference[indices], estimate, odometry)
     return report
+
+
+def _check_memory(config: SlamConfig, scans: list[LaserScan], poses: np.ndarray) -> None:
+    """UsageError, before the run, if the filter's maps and histories over the area the
+    scans cover (seen from the reference poses) would not fit in this machine's memory."""
+    cap = config.grid.max_free_range
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+    for scan, pose in zip(scans, poses, strict=True):
+        angles = scan.angles()
+        box = scan_bounds(pose[None], np.cos(angles), np.sin(angles), scan.ranges_array(), cap, 0.0)
+        lo, hi = np.minimum(lo, box[:2]), np.maximum(hi, box[2:])
+    width, height = hi - lo
+    needed = memory_bytes(config, float(width), float(height), len(scans))
+    total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if needed > total:
+        raise UsageError(
+            f"--particles {config.particles}: the filter would need at least {_gb(needed)} "
+            f"(a map of {width:.0f} m x {height:.0f} m per particle), "
+            f"this machine has {_gb(total)} of memory"
+        )
+
+
+def _gb(size: int) -> str:
+    return f"{size / 1e9:,.1f} GB"
 
 
 def _warm_up(ground_truth: bool, scans: list[LaserScan], messages: list[Odometry]) -> None:

@@ -72,6 +72,7 @@ def test_malformed_line_names_file_and_line(tmp_path: Path) -> None:
         ("--odom-noise", "a,b,c,d"),
         ("--odom-noise", "0.1,-0.1,0.1,0.1"),
         ("--odom-noise", "nan,0,0,0"),
+        ("--motion-noise", "0.1,0.1"),
         ("--particles", "0"),
         ("--particles", "many"),
         ("--seed", "-1"),
@@ -81,6 +82,28 @@ def test_malformed_line_names_file_and_line(tmp_path: Path) -> None:
 )
 def test_bad_flag_values(args: tuple[str, ...]) -> None:
     assert_one_line_error(slam(INTEL_200, "--no-progress", *args), args[0])
+
+
+def test_too_many_particles_for_this_machine_say_how_much_memory() -> None:
+    result = slam(INTEL_200, "--no-progress", "--particles", "100000000", timeout=60)
+    assert_one_line_error(result, "--particles 100000000", "GB", "this machine has")
+
+
+def test_motion_model_defaults_to_the_odometry_noise_and_is_its_own_setting(
+    tmp_path: Path,
+) -> None:
+    reports = []
+    for name, extra in [("same", ()), ("wide", ("--motion-noise", "0.2,0.2,0.2,0.2"))]:
+        out = tmp_path / f"{name}.json"
+        result = slam(INTEL_200, "--no-progress", "--particles", "5",
+                      "--report", out, *extra)  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        reports.append(json.loads(out.read_text()))
+    same, wide = reports
+    assert same["motion_noise"] == same["odom_noise"] == [0.05] * 4
+    assert wide["motion_noise"] == [0.2] * 4 and wide["odom_noise"] == [0.05] * 4
+    assert wide["dead_reckoning_ate_rmse_m"] == same["dead_reckoning_ate_rmse_m"]
+    assert wide["ate_rmse_m"] != same["ate_rmse_m"]
 
 
 def test_missing_output_folder(tmp_path: Path) -> None:

@@ -201,10 +201,10 @@ def test_refinement_pulls_each_particle_onto_its_own_map() -> None:
     np.testing.assert_array_equal(stuck, truth + offsets)  # an empty map pulls nowhere
 
 
-def _run(seed: int, scans: int = 40) -> RBPF:
+def _run(seed: int, scans: int = 40, threads: int = 1) -> RBPF:
     log = read_carmen(INTEL_200)
     odom = noisy_odometry(log.reference_poses[:scans], rng=np.random.default_rng(seed))
-    filt = RBPF(SlamConfig(particles=8), rng=np.random.default_rng(seed))
+    filt = RBPF(SlamConfig(particles=8, threads=threads), rng=np.random.default_rng(seed))
     for scan, msg in zip(
         log.scans[:scans], odometry_messages(odom, log.scans[:scans]), strict=True
     ):
@@ -224,16 +224,11 @@ def test_maps_stay_unknown_outside_the_written_box_that_growth_and_resampling_co
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread here")
 def test_two_threads_give_the_same_trajectory_and_maps_as_one() -> None:
-    numba.set_num_threads(1)
-    one = _run(3)
-    numba.set_num_threads(2)
-    try:
-        two = _run(3)
-    finally:
-        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    one, two = _run(3), _run(3, threads=2)
     assert np.array_equal(one.trajectory()[1], two.trajectory()[1])
     assert np.array_equal(one.maps, two.maps)
     assert np.array_equal(one.log_weights, two.log_weights)
+    assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS  # put back
 
 
 def test_same_seed_gives_identical_trajectory_and_map() -> None:

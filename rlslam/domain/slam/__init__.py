@@ -11,7 +11,7 @@ from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.messages import LaserScan, Odometry
 from rlslam.domain.slam.config import SlamConfig
 from rlslam.domain.slam.ground_truth import GroundTruthMapper
-from rlslam.domain.slam.rbpf import RBPF
+from rlslam.domain.slam.rbpf import RBPF, memory_bytes
 
 
 class Mapper(Protocol):
@@ -28,4 +28,4 @@ class Mapper(Protocol):
     def trajectory(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]: ...
 
 
-__all__ = ["RBPF", "GroundTruthMapper", "Mapper", "SlamConfig"]
+__all__ = ["RBPF", "GroundTruthMapper", "Mapper", "SlamConfig", "memory_bytes"]

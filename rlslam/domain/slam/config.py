@@ -53,13 +53,22 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Observation model: log-likelihood per beam -d²/likelihood_sigma [m²]."""
     no_hit_likelihood: float = -0.5
     """Log-likelihood of a beam with no matching cell, times 1/likelihood_sigma."""
+    likelihood_window: int = 1
+    """A weighing beam matches the nearest wall cell at most this many cells away."""
+    resample_fraction: float = 0.5
+    """Resample when N_eff < this fraction of N."""
     likelihood_temperature: float = 3.0
     """Weights use log-likelihood / (temperature * N) to keep particles diverse."""
+    threads: int = 1
+    """Threads of the per-particle kernels (particles are independent between
+    resamplings; at most numba's NUMBA_NUM_THREADS). Same results for any count."""
 
     def __post_init__(self) -> None:
         if self.particles < 1:
             raise ValueError(f"SlamConfig.particles must be >= 1, got {self.particles}")
         if any(s < 0 for s in self.motion_noise):
             raise ValueError(f"SlamConfig.motion_noise must be >= 0, got {self.motion_noise}")
+        if self.threads < 1:
+            raise ValueError(f"SlamConfig.threads must be >= 1, got {self.threads}")
         if self.match_beams < 1:
             raise ValueError(f"SlamConfig.match_beams must be >= 1, got {self.match_beams}")

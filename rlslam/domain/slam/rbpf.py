@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 import numpy.typing as npt
 
@@ -56,6 +57,15 @@ from rlslam.domain.slam.scan_matcher import (
 _NORMAL_REACH = 0.5  # [m] see `matching_beams`
 
 
+def memory_bytes(config: SlamConfig, width: float, height: float, scans: int) -> int:
+    """Least memory [bytes] the filter takes over a map `width` x `height` [m] and
+    `scans` processed scans: an int8 map per particle and each particle's history of
+    poses (three float64 per scan). Growth and resampling copy on top of this."""
+    res = config.grid.resolution
+    cells = math.ceil(width / res) * math.ceil(height / res)
+    return config.particles * (cells + 3 * 8 * (max(scans, 64) + 2))
+
+
 class RBPF:
     """Particle filter over trajectories, each particle with its own occupancy map."""
 
@@ -65,7 +75,6 @@ class RBPF:
         n = self.config.particles
         self.poses = np.zeros((n, 3))
         self.log_weights = np.zeros(n)
-        self.scores = np.zeros(n)  # tempered log-likelihood of each whole trajectory
         self.maps = np.zeros((n, 0, 0), np.int8)
         self.origin = (0.0, 0.0)
         self._written = (0, 0, 0, 0)  # rows r0:r1, columns c0:c1 of the maps scans changed
@@ -86,6 +95,14 @@ class RBPF:
         A scan is processed when the odometry moved at least `process_translation`
         or turned `process_rotation` since the last processed scan.
         """
+        previous = nb.get_num_threads()
+        nb.set_num_threads(min(self.config.threads, nb.config.NUMBA_NUM_THREADS))
+        try:
+            return self._update(scan, odom)
+        finally:
+            nb.set_num_threads(previous)
+
+    def _update(self, scan: LaserScan, odom: Odometry) -> bool:
         index = self._calls
         self._calls += 1
         angles, ranges = scan.angles(), scan.ranges_array()
@@ -225,23 +242,22 @@ class RBPF:
             return
         loglik = log_likelihoods(
             self.maps, self.origin[0], self.origin[1], cfg.grid.resolution, self.poses,
-            *beams[:4], self._threshold, 1, cfg.likelihood_sigma,
+            *beams[:4], self._threshold, cfg.likelihood_window, cfg.likelihood_sigma,
             cfg.no_hit_likelihood / cfg.likelihood_sigma,
         )  # fmt: skip
         gain = 1.0 / (cfg.likelihood_temperature * cfg.particles)
         self.log_weights += gain * loglik
         self.log_weights -= self.log_weights.max()
-        self.scores += gain * loglik
-        self._best = int(np.argmax(self.scores))
+        self._best = int(np.argmax(self.log_weights))
 
     def resample(self) -> None:
         """Systematic resampling when N_eff < N/2; copies state into the slots of the dead."""
         weights = self.weights()
-        if effective_sample_size(weights) >= self.config.particles / 2:
+        if effective_sample_size(weights) >= self.config.resample_fraction * self.config.particles:
             return
         slots = assign_slots(systematic_resample(weights, self._rng))
         r0, r1, c0, c1 = self._written  # outside it every map is unknown
-        for array in (self.poses, self.maps[:, r0:r1, c0:c1], self._history, self.scores):
+        for array in (self.poses, self.maps[:, r0:r1, c0:c1], self._history):
             copy_slots(array, slots)
         self.log_weights[:] = 0.0
         self.resamples += 1
