@@ -96,7 +96,7 @@ class RBPF:
         or turned `process_rotation` since the last processed scan.
         """
         previous = nb.get_num_threads()
-        nb.set_num_threads(min(self.config.threads, nb.config.NUMBA_NUM_THREADS))
+        nb.set_num_threads(min(self.config.threads, nb.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
         try:
             return self._update(scan, odom)
         finally:
