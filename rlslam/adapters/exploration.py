@@ -11,7 +11,8 @@ filter's generator; the simulator takes an int seed, drawn from its child sequen
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Callable
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -21,7 +22,7 @@ from rlslam.adapters.worlds import StartPose, World, load_world, parse_pose
 from rlslam.domain.explorer import ActionConfig, CollisionMode, EpisodeConfig, Explorer
 from rlslam.domain.grid import GridConfig
 from rlslam.domain.messages import Odometry
-from rlslam.domain.ports import TruthPort
+from rlslam.domain.ports import OdometryPort, Robot, TruthPort
 from rlslam.domain.rewards import Reward
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 from rlslam.domain.state import StateConfig
@@ -116,6 +117,8 @@ class SimExploration:
         actions: what the actions command.
         state: how the observation is built.
         robot: the simulated robot model.
+        tee: wraps each port the explorer reads and writes (e.g. `sinks.PortTee`, to
+            record or show the traffic); None: the explorer talks to the simulator.
     """
 
     def __init__(
@@ -133,6 +136,7 @@ class SimExploration:
         actions: ActionConfig | None = None,
         state: StateConfig | None = None,
         robot: RobotConfig | None = None,
+        tee: Callable[[Any], Robot] | None = None,
     ) -> None:
         robot = robot or RobotConfig()
         self.world = world
@@ -146,16 +150,18 @@ class SimExploration:
             completeness_threshold=world.completeness_threshold,
             collision=collision,
         )
+        ports: Robot = self.sim
+        odometry: OdometryPort | None = TrueOdometry(self.sim) if slam == "ground-truth" else None
+        if tee is not None:
+            ports, odometry = tee(ports), (tee(odometry) if odometry is not None else None)
         self.explorer = Explorer(
-            self.sim, reward, episode, actions, state,
-            odometry=TrueOdometry(self.sim) if slam == "ground-truth" else None,
-            clock=self.sim,
+            ports, reward, episode, actions, state, odometry=odometry, clock=self.sim,
         )  # fmt: skip
         self.reseed(seed)
 
     def reseed(self, seed: int) -> None:
         """Restart the simulator's noise and the filter's generator from `seed`."""
-        sim_seed, self._slam_rng = sim_seeds(seed)
+        sim_seed, self.slam_rng = sim_seeds(seed)  # each rbpf episode's filter draws from it
         self.sim.reseed(sim_seed)
 
     def reset(self) -> npt.NDArray[np.float32]:
@@ -178,4 +184,4 @@ class SimExploration:
             close()
 
     def _mapper(self) -> Mapper:
-        return make_mapper(self.slam, self.slam_config, self._slam_rng)
+        return make_mapper(self.slam, self.slam_config, self.slam_rng)

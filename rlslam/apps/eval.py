@@ -32,14 +32,18 @@ import numpy.typing as npt
 from rlslam.adapters.exploration import SIMS, SLAM_MODES, SimExploration, SimKind, SlamMode
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.plots import save_map_png
+from rlslam.adapters.sinks import PortTee, RunSink, StepView, generator_state
 from rlslam.adapters.worlds import StartPose, World, WorldError, load_world, parse_pose
 from rlslam.apps.cli import Parser, UsageError, bounded_int, output_path, run_tool, seed_int
+from rlslam.apps.monitoring import add_monitor_flags, open_sinks, settings_entries
 from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
 from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.planning import Planner, RandomPlanner
 from rlslam.domain.rewards import make_reward
 
 PROG = "rlslam-eval"
+REWARD = "completeness"
+"""The reward an evaluation reports (and a recording stores)."""
 BUILTIN_PLANNERS = ("frontier", "random")
 EndReason = Literal["completed", "no-frontier", "step-limit"]
 
@@ -181,26 +185,41 @@ def make_planner(
 
 
 def run_episode(
-    world: World, start: StartPose, planner: Planner, config: EvalConfig, seed: int
+    world: World,
+    start: StartPose,
+    planner: Planner,
+    config: EvalConfig,
+    seed: int,
+    sinks: Sequence[RunSink] = (),
 ) -> tuple[EpisodeReport, Trace]:
-    """Explore `world` from `start` with `planner` until complete, stopped or out of steps."""
+    """Explore `world` from `start` with `planner` until complete, stopped or out of steps.
+
+    `sinks` (a recorder, a Rerun viewer) see every port message and each step's outputs.
+    """
     exploration = SimExploration(
         world,
         start,
-        make_reward("completeness"),
+        make_reward(REWARD),
         sim=config.sim,
         slam=config.slam,
         seed=seed,
         step_limit=config.max_steps,
         state=getattr(planner, "state_config", None),
+        tee=(lambda port: PortTee(port, sinks)) if sinks else None,
     )
     sim, explorer = exploration.sim, exploration.explorer
+    episode = seed - config.seed
+    if sinks:
+        _begin_sinks(sinks, exploration, config, episode)
     began = time.perf_counter()
     planner.reset()
     observation = exploration.reset()
     mapper = exploration.mapper
     pose = mapper.pose
     true_poses, estimated = [sim.true_pose], [pose]
+    for sink in sinks:
+        sink.step(StepView(0, mapper, pose, sim.true_pose, completeness=explorer.completeness,
+                           planner=planner))  # fmt: skip
     end: EndReason = (
         "completed" if explorer.completeness >= world.completeness_threshold else "step-limit"
     )
@@ -213,6 +232,9 @@ def run_episode(
         observation, pose = result.observation, result.pose_estimate
         true_poses.append(sim.true_pose)
         estimated.append(pose)
+        for sink in sinks:
+            sink.step(StepView(explorer.steps, mapper, pose, sim.true_pose, action, result.reward,
+                               result.completeness, result.collided, planner))  # fmt: skip
         if result.terminated or result.truncated:
             end = (
                 "completed" if result.completeness >= world.completeness_threshold else "step-limit"
@@ -228,6 +250,8 @@ def run_episode(
         end=end,
         seed=seed,
     )
+    for sink in sinks:
+        sink.end(episode, explorer.steps, end)
     exploration.close()
     return report, Trace(mapper.grid.copy(), np.asarray(true_poses), np.asarray(estimated), start)
 
@@ -248,7 +272,27 @@ def summarise(episodes: Sequence[EpisodeReport]) -> dict[str, float | int]:
     }
 
 
-def evaluate(config: EvalConfig) -> tuple[list[EpisodeReport], Trace]:
+def _begin_sinks(
+    sinks: Sequence[RunSink], exploration: SimExploration, config: EvalConfig, episode: int
+) -> None:
+    """Tell the sinks the run's settings (first episode) and that an episode begins."""
+    if episode == 0:
+        ex = exploration.explorer
+        settings = settings_entries(
+            kind="explore", slam_mode=config.slam, slam=exploration.slam_config,
+            episode=ex.episode, actions=ex.actions, state=ex.state, reward=REWARD,
+            planner=config.planner, world=config.world, seed=str(config.seed),
+        )  # fmt: skip
+        for sink in sinks:
+            sink.configure(settings)
+    state = generator_state(exploration.slam_rng) if config.slam == "rbpf" else None
+    for sink in sinks:
+        sink.begin(episode, config.seed + episode, state)
+
+
+def evaluate(
+    config: EvalConfig, sinks: Sequence[RunSink] = ()
+) -> tuple[list[EpisodeReport], Trace]:
     """Run `config.episodes` episodes; the trace is the first episode's."""
     try:
         start = parse_pose(config.start) if config.start and "," in config.start else None
@@ -260,7 +304,7 @@ def evaluate(config: EvalConfig) -> tuple[list[EpisodeReport], Trace]:
     planner = make_planner(config.planner, rng, config.frontier_weights)
     reports, traces = [], []
     for k in range(config.episodes):
-        report, trace = run_episode(world, pose, planner, config, config.seed + k)
+        report, trace = run_episode(world, pose, planner, config, config.seed + k, sinks)
         reports.append(report)
         traces.append(trace)
     return reports, traces[0]
@@ -385,6 +429,7 @@ def _run_parser() -> argparse.ArgumentParser:
         "--plot", type=output_path("--plot"), default=None, help="PNG of the first episode"
     )
     _common(parser)
+    add_monitor_flags(parser)
     return parser
 
 
@@ -424,7 +469,8 @@ def _run(args: argparse.Namespace) -> int:
         plot=args.plot,
         frontier_weights=args.frontier_weights,
     )
-    reports, trace = evaluate(config)
+    with open_sinks(args, PROG, config.__dict__) as sinks:
+        reports, trace = evaluate(config, sinks)
     print(format_episodes(reports))
     summary = summarise(reports)
     print(

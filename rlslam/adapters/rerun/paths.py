@@ -1,0 +1,26 @@
+"""Entity paths and timelines of an rlslam Rerun recording (all in the map frame)."""
+
+from __future__ import annotations
+
+MAP = "world/map"
+PARTICLES = "world/particles"
+ESTIMATED = "world/trajectory/estimated"
+TRUE = "world/trajectory/true"
+ROBOT = "world/robot"
+SCAN = "world/scan"
+TARGET = "world/target"
+Q_VALUES = "policy/q_values"
+REWARD = "metrics/reward"
+COMPLETENESS = "metrics/completeness"
+LOSS = "metrics/loss"
+CONFIG = "config"
+
+STEP = "step"
+"""Sequence timeline: steps counted over the whole run (episodes follow each other)."""
+EPISODE = "episode"
+"""Sequence timeline: the episode index."""
+WALL = "wall_time"
+"""Timestamp timeline: wall-clock time of the step."""
+
+ENTITIES = (MAP, PARTICLES, ESTIMATED, TRUE, ROBOT, SCAN, TARGET, Q_VALUES, REWARD,
+            COMPLETENESS, LOSS)  # fmt: skip
