@@ -469,7 +469,9 @@ def _run(args: argparse.Namespace) -> int:
         plot=args.plot,
         frontier_weights=args.frontier_weights,
     )
-    with open_sinks(args, PROG, config.__dict__) as sinks:
+    with open_sinks(
+        PROG, config, record=args.record, rerun=args.rerun, rerun_save=args.rerun_save
+    ) as sinks:
         reports, trace = evaluate(config, sinks)
     print(format_episodes(reports))
     summary = summarise(reports)

@@ -12,14 +12,19 @@ leaves a complete, indexed log).
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import msgspec
+import numpy as np
+import numpy.typing as npt
 
-from rlslam.adapters.sinks import RunSink
+from rlslam.adapters.sinks import RunSink, StepView
 from rlslam.apps.cli import output_path
+from rlslam.domain.messages import LaserScan, Odometry
+from rlslam.domain.slam import Mapper
 
 
 def add_monitor_flags(parser: argparse.ArgumentParser) -> None:
@@ -39,29 +44,59 @@ def add_monitor_flags(parser: argparse.ArgumentParser) -> None:
 
 @contextmanager
 def open_sinks(
-    args: argparse.Namespace, tool: str, run: Mapping[str, Any]
+    tool: str,
+    run: Any,
+    *,
+    record: Path | None = None,
+    rerun: bool = False,
+    rerun_save: Path | None = None,
 ) -> Iterator[list[RunSink]]:
-    """The sinks the flags ask for; closed when the block ends.
+    """The sinks the flags ask for (see `add_monitor_flags`); closed when the block ends.
 
     Args:
-        args: parsed flags (see `add_monitor_flags`).
         tool: the tool's name (the log's `tool` entry, the Rerun application id).
         run: the run's own settings (JSON-able), stored as the log's `run` entry.
+        record, rerun, rerun_save: the flags' values.
     """
     sinks: list[RunSink] = []
     try:
-        if args.record is not None:
+        if record is not None:
             from rlslam.adapters.mcap.writer import Recorder
 
-            sinks.append(Recorder(args.record, {"tool": tool, "run": to_json(run)}))
-        if args.rerun or args.rerun_save is not None:
+            sinks.append(Recorder(record, {"tool": tool, "run": to_json(run)}))
+        if rerun or rerun_save is not None:
             from rlslam.adapters.rerun.monitor import RerunMonitor
 
-            sinks.append(RerunMonitor(tool, spawn=args.rerun, save=args.rerun_save))
+            sinks.append(RerunMonitor(tool, spawn=rerun, save=rerun_save))
         yield sinks
     finally:
         for sink in sinks:
             sink.close()
+
+
+def feed_mapper(
+    mapper: Mapper,
+    scans: Iterable[LaserScan],
+    odometry: Sequence[Odometry],
+    sinks: Sequence[RunSink],
+    truth: npt.NDArray[np.float64] | None = None,
+) -> None:
+    """Run `mapper` over scans and odometry, showing each pair and step to the sinks.
+
+    `truth`: reference poses (K, 3) where the log has them. Step i is scan i.
+    """
+    steps = 0
+    for i, (scan, odom) in enumerate(zip(scans, odometry, strict=True)):
+        for sink in sinks:
+            sink.port(scan)
+            sink.port(odom)
+        mapper.update(scan, odom)
+        view = StepView(i, mapper, mapper.pose, None if truth is None else truth[i])
+        for sink in sinks:
+            sink.step(view)
+        steps = i + 1
+    for sink in sinks:
+        sink.end(0, steps, "end of log")
 
 
 def to_json(value: Any) -> str:

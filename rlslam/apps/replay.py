@@ -21,13 +21,14 @@ what changed). A bad log gives one line naming the file and what is wrong, exit 
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import msgspec
 import numpy as np
 
 from rlslam.apps.cli import Parser, UsageError, output_path, run_tool
+from rlslam.domain.planning import Planner
 
 PROG = "rlslam-replay"
 EXIT_DIVERGED = 1
@@ -92,13 +93,13 @@ def _export(source: Path, target: Path) -> int:
     return 0
 
 
-def planner_factory(log_config: dict[str, str], spec: str):  # type: ignore[no-untyped-def]
+def planner_factory(log_config: dict[str, str], spec: str) -> Callable[[], Planner]:
     """A factory of the planner `spec`, seeded like the recorded run (`seed` entry)."""
     from rlslam.apps.eval import make_planner
 
     seed = int(log_config.get("seed", "0") or 0)
 
-    def build():  # type: ignore[no-untyped-def]
+    def build() -> Planner:
         try:
             return make_planner(spec, np.random.default_rng(seed))
         except Exception as exc:  # the planner's own one-line usage errors

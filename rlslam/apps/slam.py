@@ -25,6 +25,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import msgspec
 import numpy as np
@@ -34,6 +35,7 @@ from rlslam.adapters.carmen import CarmenFormatError, noisy_odometry, odometry_m
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.plots import save_map_png
 from rlslam.adapters.rosmap import RosMapError, save_ros_map
+from rlslam.adapters.sinks import RunSink, generator_state
 from rlslam.apps.cli import (
     Parser,
     UsageError,
@@ -44,6 +46,7 @@ from rlslam.apps.cli import (
     run_tool,
     seed_int,
 )
+from rlslam.apps.monitoring import add_monitor_flags, feed_mapper, open_sinks, settings_entries
 from rlslam.domain.grid import scan_bounds
 from rlslam.domain.messages import LaserScan, MessageError, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe
@@ -71,6 +74,8 @@ class RunConfig:
         report: where to write the JSON report, or None.
         progress: show a progress bar on stderr.
         ground_truth: map with the reference poses instead of running the filter.
+        record, rerun, rerun_save: record the run to an MCAP log, show it in Rerun,
+            save the Rerun recording (see `rlslam.apps.monitoring`).
     """
 
     log: Path
@@ -84,6 +89,9 @@ class RunConfig:
     report: Path | None = None
     progress: bool = True
     ground_truth: bool = False
+    record: Path | None = None
+    rerun: bool = False
+    rerun_save: Path | None = None
 
 
 class Report(msgspec.Struct, frozen=True, kw_only=True):
@@ -152,6 +160,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     p.add_argument(
         "--ground-truth", action="store_true", help="map with the reference poses, no filter"
     )
+    add_monitor_flags(p)
     a = p.parse_args(argv)
     return RunConfig(
         log=a.log,
@@ -165,6 +174,9 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         report=a.report,
         progress=not a.no_progress,
         ground_truth=a.ground_truth,
+        record=a.record,
+        rerun=a.rerun,
+        rerun_save=a.rerun_save,
     )
 
 
@@ -187,6 +199,7 @@ def run(config: RunConfig) -> Report:
     log = read_carmen(config.log, no_return=config.no_return)
     reference = log.reference_poses
     odom_rng, filter_rng = np.random.default_rng(config.seed).spawn(2)
+    filter_state = generator_state(None if config.ground_truth else filter_rng)
     odometry = noisy_odometry(reference, config.odom_noise, rng=odom_rng)
     motion_noise = config.motion_noise or config.odom_noise
     slam_config = SlamConfig(particles=config.particles, motion_noise=motion_noise)
@@ -202,10 +215,17 @@ def run(config: RunConfig) -> Report:
     messages = odometry_messages(poses_in, log.scans)
 
     _warm_up(config.ground_truth, log.scans[:_WARM_UP_SCANS], messages[:_WARM_UP_SCANS])
-    start = time.perf_counter()
     scans = tqdm(log.scans, disable=not config.progress, unit="scan", file=sys.stderr)
-    for scan, odom in zip(scans, messages, strict=True):
-        mapper.update(scan, odom)
+    with open_sinks(
+        PROG, config, record=config.record, rerun=config.rerun, rerun_save=config.rerun_save
+    ) as sinks:
+        start = time.perf_counter()  # the sinks' imports and set-up are not the run's
+        if sinks:
+            _begin_sinks(sinks, config, slam_config, filter_state)
+            feed_mapper(mapper, scans, messages, sinks, reference)
+        else:
+            for scan, odom in zip(scans, messages, strict=True):
+                mapper.update(scan, odom)
     elapsed = time.perf_counter() - start
 
     indices, estimate = mapper.trajectory()
@@ -252,6 +272,17 @@ def _check_memory(config: SlamConfig, scans: list[LaserScan], poses: np.ndarray)
 
 def _gb(size: int) -> str:
     return f"{size / 1e9:,.1f} GB"
+
+
+def _begin_sinks(
+    sinks: Sequence[RunSink], config: RunConfig, slam: SlamConfig, state: dict[str, Any] | None
+) -> None:
+    """Tell the sinks the run's settings and that its one episode begins."""
+    mode = "ground-truth" if config.ground_truth else "rbpf"
+    settings = settings_entries(kind="slam", slam_mode=mode, slam=slam, seed=str(config.seed))
+    for sink in sinks:
+        sink.configure(settings)
+        sink.begin(0, config.seed, state)
 
 
 def _warm_up(ground_truth: bool, scans: list[LaserScan], messages: list[Odometry]) -> None:
