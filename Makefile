@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 OUT ?= out
 
-.PHONY: install demo test lint bench clean
+.PHONY: install demo test lint bench fixtures clean
 
 install: $(VENV)/.installed
 
@@ -32,6 +32,11 @@ bench: install
 	$(BIN)/python benchmarks/slam.py
 	$(BIN)/python benchmarks/sim.py
 	$(BIN)/python benchmarks/env.py
+
+# Re-record the replay regression fixtures after an intended change of SLAM, planner or
+# simulator output; `git diff tests/replay/*.info.txt` shows what changed.
+fixtures: install
+	$(BIN)/rlslam-replay record-fixtures
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache

@@ -16,9 +16,9 @@ fields of Foxglove's schemas (foxglove/foxglove-sdk, schemas/jsonschema); their
 msgspec JSON schemas, with references inlined, are the schemas written.
 
 Conventions: beams with no return (+inf) and too-close beams (-inf) get range 0
-(JSON has no infinity; Foxglove draws them at the sensor). A map cell holds its
-occupancy probability in percent (INT8, 0..100) and -1 where unknown, as
-`nav_msgs/OccupancyGrid` does.
+(JSON has no infinity; Foxglove draws them at the sensor). A map cell holds 0
+(free), 100 (occupied) or -1 (unknown), INT8, as `nav_msgs/OccupancyGrid` does, by
+the default occupancy thresholds (`GridConfig`).
 """
 
 from __future__ import annotations
@@ -159,13 +159,11 @@ def _pose(x: float, y: float, theta: float) -> Pose:
 def _grid(snapshot: ch.MapSnapshot, time: Time) -> Grid:
     cells = np.frombuffer(snapshot.cells, np.int8).reshape(snapshot.height, snapshot.width)
     grid = OccupancyGrid(GridConfig(resolution=snapshot.resolution), cells.copy())
-    percent = np.rint(grid.probabilities() * 100).astype(np.int8)
-    percent[cells == 0] = -1  # never observed
     return Grid(
         timestamp=time, frame_id=FRAME, pose=_pose(snapshot.origin_x, snapshot.origin_y, 0.0),
         column_count=snapshot.width, cell_size=Vector2(snapshot.resolution, snapshot.resolution),
         row_stride=snapshot.width, cell_stride=1,
-        fields=[PackedElementField("occupancy", 0, INT8)], data=percent.tobytes(),
+        fields=[PackedElementField("occupancy", 0, INT8)], data=grid.trinary().tobytes(),
     )  # fmt: skip
 
 

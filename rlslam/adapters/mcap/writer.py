@@ -174,7 +174,7 @@ class Recorder:
         path: Path,
         config: Mapping[str, str],
         *,
-        map_every: int = 25,
+        map_every: int = 50,
         flush_messages: int = 200,
         flush_seconds: float = 1.0,
     ) -> None:
