@@ -282,6 +282,7 @@ def _begin_sinks(
             kind="explore", slam_mode=config.slam, slam=exploration.slam_config,
             episode=ex.episode, actions=ex.actions, state=ex.state, reward=REWARD,
             planner=config.planner, world=config.world, seed=str(config.seed),
+            frontier_weights=config.frontier_weights,
         )  # fmt: skip
         for sink in sinks:
             sink.configure(settings)

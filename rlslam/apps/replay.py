@@ -20,6 +20,7 @@ what changed). A bad log gives one line naming the file and what is wrong, exit 
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -94,14 +95,15 @@ def _export(source: Path, target: Path) -> int:
 
 
 def planner_factory(log_config: dict[str, str], spec: str) -> Callable[[], Planner]:
-    """A factory of the planner `spec`, seeded like the recorded run (`seed` entry)."""
+    """A factory of the planner `spec`, seeded and weighted like the recorded run."""
     from rlslam.apps.eval import make_planner
 
     seed = int(log_config.get("seed", "0") or 0)
+    weights = tuple(json.loads(log_config.get("frontier_weights", "[3.0, 1.0]")))
 
     def build() -> Planner:
         try:
-            return make_planner(spec, np.random.default_rng(seed))
+            return make_planner(spec, np.random.default_rng(seed), weights)
         except Exception as exc:  # the planner's own one-line usage errors
             raise UsageError(str(exc)) from None
 
