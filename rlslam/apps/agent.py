@@ -27,6 +27,7 @@ far saved. `--reconnect` waits for a lost robot (up to SECONDS, default 600) ins
 from __future__ import annotations
 
 import hashlib
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -135,7 +136,8 @@ def _zenoh_link(config: AgentConfig, world: World | None, start: StartPose | Non
 
     def close() -> None:
         robot.close()
-        session.close()
+        if robot.alive:  # closing towards a frozen peer waits for it (10 s); exiting does not
+            session.close()
 
     try:
         robot.wait_for_robot(config.wait_s)
@@ -298,14 +300,15 @@ def run(config: AgentConfig) -> int:
     try:
         episode = explore(config, link, planner, world, start)
         dropped = link.dropped()
+        r = episode.report
+        if episode.error is not None:  # the line first: saving a picture takes a while
+            saved = [str(p) for p in (config.map, config.ros_map, config.json) if p is not None]
+            where = f"; saving {', '.join(saved)}" if saved else ""
+            _say(f"stopped after {r.steps} step(s): {episode.error}{where}")
+        _save(config, episode, dropped)
     finally:
         link.close()
-    _save(config, episode, dropped)
-    r = episode.report
     if episode.error is not None:
-        saved = [str(p) for p in (config.map, config.ros_map, config.json) if p is not None]
-        where = f"; saved {', '.join(saved)}" if saved else ""
-        _say(f"stopped after {r.steps} step(s): {episode.error}{where}")
         return EXIT_ROBOT_LOST
     print(f"{r.end}: {r.steps} steps, path {r.path_length_m:.2f} m ({episode.path_source}),"
           f" completeness {r.completeness:.3f}, collisions {r.collisions},"
@@ -393,5 +396,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run_tool(PROG, _body, argv, (WorldError, RosMapError, ValueError))
 
 
+def console() -> None:
+    """The console script: `main`, and a quick exit when the robot was lost.
+
+    A Zenoh session whose peer froze takes its close timeout (10 s) to drop at
+    interpreter exit; everything is written by then, so the process leaves at once.
+    """
+    code = main()
+    if code == EXIT_ROBOT_LOST:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

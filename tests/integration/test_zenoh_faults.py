@@ -1,0 +1,153 @@
+"""Faults of the Zenoh link, each with real processes on loopback: watchdog, lost robot."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from link_procs import agent_process, endpoint, free_port, report, robot_process, session
+
+from rlslam.adapters.zenoh.link import ZenohRobot
+from rlslam.domain.messages import VelocityCommand, encode
+
+
+def turn(seq: int, duration_s: float, ttl_s: float = 0.5) -> VelocityCommand:
+    return VelocityCommand(
+        stamp_ns=0, frame_id="test", linear=0.0, angular=0.5,
+        duration_ns=round(duration_s * 1e9), seq=seq, ttl_ns=round(ttl_s * 1e9),
+    )  # fmt: skip
+
+
+@pytest.fixture
+def observer() -> Iterator[tuple[str, ZenohRobot]]:
+    """A realtime robot process and a link to it from this process."""
+    port = free_port()
+    with (
+        robot_process("--world", "env1", "--sim", "raster", "--mode", "realtime", "--scan-hz",
+                      "50", "--listen", endpoint(port)),
+        session(connect=[endpoint(port)]) as s,
+    ):  # fmt: skip
+        link = ZenohRobot(s, "r1")
+        link.wait_for_robot(30)
+        yield endpoint(port), link
+        link.close()
+
+
+def test_a_realtime_robot_without_fresh_commands_stops_on_its_watchdog(
+    observer: tuple[str, ZenohRobot],
+) -> None:
+    _, link = observer
+    before = link.read_odometry(5)
+    pub = link._pub  # one copy only: nothing repeats it
+    sent = time.monotonic()
+    pub.put(encode(turn(seq=0, duration_s=5.0)))
+    status = link.read_status(5, min_seq=0)
+    stopped_after = time.monotonic() - sent
+    assert status.state == "stopped-by-watchdog"
+    assert 0.4 < stopped_after < 1.2  # TTL 0.5 s, scans at 50 Hz
+    at_stop = link.read_odometry(1, at_ns=status.stamp_ns)
+    assert 0.15 < at_stop.theta - before.theta < 0.45  # turned ~0.5 s at 0.5 rad/s
+    time.sleep(0.3)
+    later = link.read_odometry(1)
+    assert (later.theta, later.angular) == (at_stop.theta, 0.0)  # it stands still
+    assert link.read_status(1).state == "stopped-by-watchdog"  # and keeps saying so
+
+
+def test_a_command_repeated_within_its_ttl_runs_for_its_whole_duration(
+    observer: tuple[str, ZenohRobot],
+) -> None:
+    _, link = observer
+    sent = time.monotonic()
+    link.send(turn(seq=5, duration_s=1.2))  # the link repeats it every 0.1 s
+    status = link.read_status(5, min_seq=5)
+    assert status.state == "running"
+    assert 1.1 < time.monotonic() - sent < 2.0
+
+
+class Lines:
+    """Reads a process's stderr in a thread, with the time each line came."""
+
+    def __init__(self, proc: subprocess.Popen[str]) -> None:
+        self.lines: list[tuple[float, str]] = []
+        assert proc.stderr is not None
+        stream = proc.stderr
+        self._thread = threading.Thread(target=self._read, args=(stream,), daemon=True)
+        self._thread.start()
+
+    def _read(self, stream) -> None:  # type: ignore[no-untyped-def]
+        for line in stream:
+            self.lines.append((time.monotonic(), line.rstrip("\n")))
+
+    def first(self, text: str, timeout: float) -> float:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for when, line in self.lines:
+                if text in line:
+                    return when
+            time.sleep(0.01)
+        raise AssertionError(f"no line with {text!r} in {timeout} s: {self.lines}")
+
+
+def _drive_then(
+    sig: signal.Signals, tmp_path: Path, steps: int, *extra: str
+) -> tuple[float, Lines, int]:
+    """Start a robot and an agent, send `sig` to the robot once the agent is driving.
+
+    Returns (time of the signal, the agent's stderr lines, the agent's exit status).
+    """
+    port = free_port()
+    with (
+        robot_process("--world", "env2", "--sim", "raster", "--listen", endpoint(port)) as robot,
+        session(connect=[endpoint(port)]) as s,
+    ):  # fmt: skip
+        watch = ZenohRobot(s, "r1")
+        watch.wait_for_robot(30)
+        proc = agent_process(
+            "--transport", "zenoh", "--connect", endpoint(port), "--world", "env2",
+            "--planner", "frontier", "--max-steps", str(steps),
+            "--map", str(tmp_path / "map.png"), "--json", str(tmp_path / "run.json"), *extra,
+        )  # fmt: skip
+        try:
+            lines = Lines(proc)
+            watch.read_status(60, min_seq=3)  # the agent is driving
+            watch.close()
+            when = time.monotonic()
+            os.kill(robot.pid, sig)
+            if sig == signal.SIGSTOP:
+                lines.first("lost", 10)
+                time.sleep(0.5)
+                os.kill(robot.pid, signal.SIGCONT)
+            rc = proc.wait(timeout=60)
+        finally:
+            proc.kill()
+            proc.wait(timeout=10)
+    return when, lines, rc
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSTOP])
+def test_a_lost_robot_stops_the_agent_within_a_second_saving_the_map(
+    tmp_path: Path, sig: signal.Signals
+) -> None:
+    when, lines, rc = _drive_then(sig, tmp_path, 500)  # SIGSTOP: seen when the 0.6 s lease runs out
+    assert rc == 3
+    seen = lines.first("stopped after", 5) - when
+    assert seen < 1.5, f"the agent took {seen:.2f} s to stop"
+    assert len(lines.lines) == 1 and "lost" in lines.lines[0][1], lines.lines
+    doc = report(tmp_path / "run.json")
+    assert doc["episodes"][0]["end"] == "robot-lost" and doc["episodes"][0]["steps"] >= 3
+    assert (tmp_path / "map.png").stat().st_size > 0
+
+
+def test_with_reconnect_the_agent_waits_for_a_frozen_robot_and_goes_on(tmp_path: Path) -> None:
+    _, lines, rc = _drive_then(signal.SIGSTOP, tmp_path, 40, "--reconnect", "20")
+    assert rc == 0, lines.lines
+    lines.first("is back", 1)
+    doc = report(tmp_path / "run.json")
+    assert doc["episodes"][0]["end"] in ("step-limit", "completed")
+    assert doc["episodes"][0]["steps"] == len(doc["actions"]) > 3
