@@ -1,0 +1,137 @@
+"""deploy/'s mutual-TLS router and access control, with real processes on loopback.
+
+Certificates come from the `openssl` CLI inside the test. A router process runs
+deploy/zenoh/router-mtls.json5 (zenoh's router in Python: the same code as zenohd),
+the robot process runs deploy/zenoh/robot-mtls.json5, and this process connects
+with the agent's, an observer's and a rogue CA's certificates.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import zenoh
+from link_procs import ENV, free_port, robot_process, stop_robot
+
+from rlslam.adapters.zenoh.keys import keys
+from rlslam.adapters.zenoh.link import ZenohRobot
+from rlslam.domain.messages import LaserScan, VelocityCommand, encode
+
+DEPLOY = Path(__file__).resolve().parents[2] / "deploy" / "zenoh"
+ROUTER = "import sys, time, zenoh; zenoh.try_init_log_from_env(); s = zenoh.open(zenoh.Config.from_file(sys.argv[1])); \
+print('router up', flush=True); time.sleep(120)"
+
+
+def openssl(*args: str, cwd: Path) -> None:
+    subprocess.run(["openssl", *args], cwd=cwd, check=True, capture_output=True, timeout=30)
+
+
+def make_ca(folder: Path, name: str) -> None:
+    openssl("req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1",
+            "-nodes", "-keyout", f"{name}.key", "-out", f"{name}.pem", "-days", "1",
+            "-subj", f"/CN={name}", cwd=folder)  # fmt: skip
+
+
+def make_cert(folder: Path, name: str, ca: str, common_name: str) -> None:
+    (folder / "san.cnf").write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\n")
+    openssl("req", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes",
+            "-keyout", f"{name}.key", "-out", f"{name}.csr", "-subj", f"/CN={common_name}",
+            cwd=folder)  # fmt: skip
+    openssl("x509", "-req", "-in", f"{name}.csr", "-CA", f"{ca}.pem", "-CAkey", f"{ca}.key",
+            "-CAcreateserial", "-out", f"{name}.pem", "-days", "1", "-extfile", "san.cnf",
+            cwd=folder)  # fmt: skip
+
+
+def deployed(name: str, certs: Path, port: int, **replace: str) -> str:
+    """A deploy/zenoh config with this test's certificate folder and port."""
+    text = (DEPLOY / name).read_text()
+    text = text.replace("/etc/rlslam/tls/", f"{certs}/").replace("0.0.0.0:7447", f"127.0.0.1:{port}")
+    text = text.replace("router.local:7447", f"127.0.0.1:{port}")
+    for old, new in replace.items():
+        text = text.replace(old, new)
+    return text
+
+
+def client(certs: Path, port: int, side: str, **replace: str) -> zenoh.Session:
+    conf = zenoh.Config.from_json5(deployed(f"{side}-mtls.json5", certs, port, **replace))
+    conf.insert_json5("connect/timeout_ms", "3000")
+    conf.insert_json5("connect/exit_on_failure", "true")
+    return zenoh.open(conf)
+
+
+@pytest.fixture(scope="module")
+def link(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, int]]:
+    certs = tmp_path_factory.mktemp("certs")
+    make_ca(certs, "ca")
+    make_ca(certs, "rogue-ca")
+    for name in ("router", "robot", "agent", "observer"):
+        make_cert(certs, name, "ca", name)
+    make_cert(certs, "rogue", "rogue-ca", "agent")  # the right name, the wrong CA
+    port = free_port()
+    (certs / "router.json5").write_text(deployed("router-mtls.json5", certs, port))
+    (certs / "robot.json5").write_text(deployed("robot-mtls.json5", certs, port))
+    router = subprocess.Popen([sys.executable, "-c", ROUTER, str(certs / "router.json5")],
+                              stdout=subprocess.PIPE, text=True, env=ENV)  # fmt: skip
+    try:
+        assert router.stdout is not None and "router up" in router.stdout.readline()
+        with robot_process("--world", "env1", "--sim", "raster", "--config",
+                           str(certs / "robot.json5")) as robot:  # fmt: skip
+            yield certs, port
+            assert "dropped payloads: 0" in stop_robot(robot)
+    finally:
+        router.kill()
+        router.wait(timeout=10)
+
+
+def turn(seq: int) -> VelocityCommand:
+    return VelocityCommand(stamp_ns=0, frame_id="x", linear=0.0, angular=0.5,
+                           duration_ns=10**9, seq=seq, ttl_ns=10**18)  # fmt: skip
+
+
+def test_the_agent_drives_the_robot_but_an_observer_cannot(link: tuple[Path, int]) -> None:
+    certs, port = link
+    with client(certs, port, "agent") as agent_session:
+        robot = ZenohRobot(agent_session, "r1")
+        robot.wait_for_robot(20)
+        robot.send(turn(0))
+        assert robot.read_status(10, min_seq=0).last_seq == 0  # the agent moves it
+        before = robot.read_odometry(5)
+        with client(certs, port, "agent", **{"/agent.": "/observer."}) as observer:
+            k = keys("r1")
+            for seq in range(100, 105):  # a valid certificate, but not allowed to command
+                observer.put(k.cmd_vel, encode(turn(seq)))
+            fake = LaserScan.from_ranges([1.0] * 4, angle_min=0.0, angle_increment=0.1,
+                                         range_min=0.1, range_max=4.0, stamp_ns=2**62,
+                                         frame_id="observer")  # fmt: skip
+            observer.put(k.scan, encode(fake))  # nor to speak for the robot
+            time.sleep(1.0)
+        status = robot.read_status(5)
+        assert status.last_seq == 0
+        assert robot.read_odometry(5).theta == before.theta
+        assert all(s.frame_id != "observer" for s in robot.scans.messages)
+        robot.send(turn(1))  # the agent still can
+        assert robot.read_status(10, min_seq=1).last_seq == 1
+        robot.close()
+
+
+@pytest.mark.parametrize(
+    "replace",
+    [
+        {"/agent.": "/rogue."},  # a certificate from another CA
+        {'connect_certificate: "': 'unused_certificate: "',  # no certificate at all
+         'connect_private_key: "': 'unused_key: "', "enable_mtls: true": "enable_mtls: false"},
+    ],
+    ids=["wrong-ca", "no-certificate"],
+)
+def test_a_client_without_a_certificate_from_the_ca_is_refused(
+    link: tuple[Path, int], replace: dict[str, str]
+) -> None:
+    certs, port = link
+    with pytest.raises(zenoh.ZError), contextlib.ExitStack() as stack:
+        stack.enter_context(client(certs, port, "agent", **replace))
