@@ -305,9 +305,9 @@ def run(config: AgentConfig) -> int:
             saved = [str(p) for p in (config.map, config.ros_map, config.json) if p is not None]
             where = f"; saving {', '.join(saved)}" if saved else ""
             _say(f"stopped after {r.steps} step(s): {episode.error}{where}")
-        _save(config, episode, dropped)
     finally:
-        link.close()
+        link.close()  # before saving: a robot that comes back finds nobody listening
+    _save(config, episode, dropped)
     if episode.error is not None:
         return EXIT_ROBOT_LOST
     print(f"{r.end}: {r.steps} steps, path {r.path_length_m:.2f} m ({episode.path_source}),"

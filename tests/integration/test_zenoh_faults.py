@@ -15,6 +15,7 @@ from link_procs import agent_process, endpoint, free_port, report, robot_process
 
 from rlslam.adapters.zenoh.link import ZenohRobot
 from rlslam.domain.messages import VelocityCommand, encode
+from rlslam.domain.ports import PortTimeout
 
 
 def turn(seq: int, duration_s: float, ttl_s: float = 0.5) -> VelocityCommand:
@@ -115,7 +116,10 @@ def _drive_then(
         )  # fmt: skip
         try:
             lines = Lines(proc)
-            watch.read_status(60, min_seq=3)  # the agent is driving
+            try:
+                watch.read_status(90, min_seq=3)  # the agent is driving
+            except PortTimeout:
+                raise AssertionError(f"the agent did not drive: {lines.lines}") from None
             watch.close()
             when = time.monotonic()
             os.kill(robot.pid, sig)

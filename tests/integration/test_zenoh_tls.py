@@ -24,8 +24,11 @@ from rlslam.adapters.zenoh.link import ZenohRobot
 from rlslam.domain.messages import LaserScan, VelocityCommand, encode
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy" / "zenoh"
-ROUTER = "import sys, time, zenoh; zenoh.try_init_log_from_env(); s = zenoh.open(zenoh.Config.from_file(sys.argv[1])); \
-print('router up', flush=True); time.sleep(120)"
+ROUTER = (
+    "import sys, time, zenoh; zenoh.try_init_log_from_env();"
+    " s = zenoh.open(zenoh.Config.from_file(sys.argv[1]));"
+    " print('router up', flush=True); time.sleep(120)"
+)
 
 
 def openssl(*args: str, cwd: Path) -> None:
@@ -51,8 +54,9 @@ def make_cert(folder: Path, name: str, ca: str, common_name: str) -> None:
 def deployed(name: str, certs: Path, port: int, **replace: str) -> str:
     """A deploy/zenoh config with this test's certificate folder and port."""
     text = (DEPLOY / name).read_text()
-    text = text.replace("/etc/rlslam/tls/", f"{certs}/").replace("0.0.0.0:7447", f"127.0.0.1:{port}")
-    text = text.replace("router.local:7447", f"127.0.0.1:{port}")
+    text = text.replace("/etc/rlslam/tls/", f"{certs}/")
+    for address in ("0.0.0.0:7447", "router.local:7447"):
+        text = text.replace(address, f"127.0.0.1:{port}")
     for old, new in replace.items():
         text = text.replace(old, new)
     return text
@@ -124,8 +128,11 @@ def test_the_agent_drives_the_robot_but_an_observer_cannot(link: tuple[Path, int
     "replace",
     [
         {"/agent.": "/rogue."},  # a certificate from another CA
-        {'connect_certificate: "': 'unused_certificate: "',  # no certificate at all
-         'connect_private_key: "': 'unused_key: "', "enable_mtls: true": "enable_mtls: false"},
+        {
+            'connect_certificate: "': 'unused_certificate: "',  # no certificate at all
+            'connect_private_key: "': 'unused_key: "',
+            "enable_mtls: true": "enable_mtls: false",
+        },
     ],
     ids=["wrong-ca", "no-certificate"],
 )

@@ -68,13 +68,17 @@ def decoder(
 
 
 class Inbox(Generic[T]):
-    """The latest messages of one key, oldest first, guarded by the link's condition."""
+    """The latest messages of one key, oldest first.
 
-    def __init__(self, cond: threading.Condition, maxlen: int = 64) -> None:
-        self._cond = cond
+    Its condition shares the link's lock, so a reader waiting on one key is woken by
+    that key's messages (and by the link's state changes), not by every arrival.
+    """
+
+    def __init__(self, lock: threading.Lock, maxlen: int = 64) -> None:
+        self.cond = threading.Condition(lock)
         self.messages: collections.deque[T] = collections.deque(maxlen=maxlen)
 
     def put(self, message: T) -> None:
-        with self._cond:
+        with self.cond:
             self.messages.append(message)
-            self._cond.notify_all()
+            self.cond.notify_all()

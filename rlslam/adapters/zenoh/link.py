@@ -66,16 +66,18 @@ class ZenohRobot:
         self.rejects = Rejects()
         self.lost_count = 0
         self._on_link = on_link or (lambda line: None)
-        self._cond = threading.Condition()
+        self._lock = threading.Lock()
+        self._cond = threading.Condition(self._lock)  # the link's state: alive, closed
         self._alive = False
         self._closed = False
         self._last: VelocityCommand | None = None
         self._last_sent = 0.0
         self._first_sent = 0.0
-        self.scans: Inbox[LaserScan] = Inbox(self._cond)
-        self.odometry: Inbox[Odometry] = Inbox(self._cond)
-        self.statuses: Inbox[RobotStatus] = Inbox(self._cond)
-        self.truths: Inbox[GroundTruth] = Inbox(self._cond)
+        self.scans: Inbox[LaserScan] = Inbox(self._lock)
+        self.odometry: Inbox[Odometry] = Inbox(self._lock)
+        self.statuses: Inbox[RobotStatus] = Inbox(self._lock)
+        self.truths: Inbox[GroundTruth] = Inbox(self._lock)
+        self._inboxes = (self.scans, self.odometry, self.statuses, self.truths)
         self._pub = session.declare_publisher(
             self.keys.cmd_vel, congestion_control=zenoh.CongestionControl.BLOCK
         )
@@ -120,9 +122,7 @@ class ZenohRobot:
             self._alive = alive
             if not alive:
                 self.lost_count += 1
-                for inbox in (self.scans, self.odometry, self.statuses, self.truths):
-                    inbox.messages.clear()  # a robot that comes back may restart its clock
-            self._cond.notify_all()
+            self._notify_all(clear=not alive)  # a robot that comes back may restart its clock
         if alive and self.lost_count:
             self._on_link(f"robot {self.robot_id!r} is back")
             if self._last is not None:
@@ -140,46 +140,56 @@ class ZenohRobot:
 
     def read_scan(self, timeout_s: float = 1.0, after_ns: int = -1) -> LaserScan:
         """The newest scan stamped at or after `after_ns`."""
-        return self._wait(
-            "scan", timeout_s, lambda: _newest(self.scans, lambda m: m.stamp_ns >= after_ns)
-        )
+        fits: Callable[[LaserScan], bool] = lambda m: m.stamp_ns >= after_ns  # noqa: E731
+        return self._wait("scan", self.scans, timeout_s, lambda: _newest(self.scans, fits))
 
     def read_odometry(self, timeout_s: float = 1.0, at_ns: int = -1) -> Odometry:
         """The first odometry stamped at or after `at_ns` (the newest if -1)."""
-        return self._wait("odometry", timeout_s, lambda: _paired(self.odometry, at_ns))
+        inbox = self.odometry
+        return self._wait("odometry", inbox, timeout_s, lambda: _paired(inbox, at_ns))
 
     def read_status(self, timeout_s: float = 1.0, min_seq: int = -1) -> RobotStatus:
         """The newest status whose last_seq >= `min_seq`."""
-        return self._wait(
-            "status", timeout_s, lambda: _newest(self.statuses, lambda m: m.last_seq >= min_seq)
-        )
+        fits: Callable[[RobotStatus], bool] = lambda m: m.last_seq >= min_seq  # noqa: E731
+        return self._wait("status", self.statuses, timeout_s, lambda: _newest(self.statuses, fits))
 
     def read_truth(self, timeout_s: float = 1.0, at_ns: int = -1) -> GroundTruth:
         """The simulator's true pose stamped at or after `at_ns` (the newest if -1)."""
-        return self._wait("true pose", timeout_s, lambda: _paired(self.truths, at_ns))
+        inbox = self.truths
+        return self._wait("true pose", inbox, timeout_s, lambda: _paired(inbox, at_ns))
 
     def close(self) -> None:
         """Stop repeating commands and undeclare the subscribers (the session stays open)."""
         with self._cond:
             self._closed = True
-            self._cond.notify_all()
+            self._notify_all()
         self._repeater.join(timeout=1.0)
         for sub in self._subs:
             sub.undeclare()
         self._pub.undeclare()
 
     # internals -------------------------------------------------------------------------
+    def _notify_all(self, clear: bool = False) -> None:
+        """With the lock held: wake every reader (and empty the inboxes if `clear`)."""
+        self._cond.notify_all()
+        for inbox in self._inboxes:
+            if clear:
+                inbox.messages.clear()
+            inbox.cond.notify_all()
+
     def _put(self, command: VelocityCommand) -> None:
         self._last_sent = time.monotonic()
         self._pub.put(encode(command))
 
-    def _wait(self, what: str, timeout_s: float, pick: Callable[[], T | None]) -> T:
+    def _wait(
+        self, what: str, inbox: Inbox[T], timeout_s: float, pick: Callable[[], T | None]
+    ) -> T:
         """`pick()` once it gives a message; RobotLost or PortTimeout otherwise."""
         deadline = time.monotonic() + timeout_s
-        with self._cond:
+        with inbox.cond:
             while True:
                 if not self._alive:
-                    self._wait_for_return(what)
+                    self._wait_for_return(what, inbox.cond)
                     deadline = time.monotonic() + timeout_s
                 found = pick()
                 if found is not None:
@@ -187,11 +197,11 @@ class ZenohRobot:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise PortTimeout(f"no {what} from robot {self.robot_id!r} in {timeout_s:g} s")
-                self._cond.wait(left)
+                inbox.cond.wait(left)
 
-    def _wait_for_return(self, what: str) -> None:
-        """With the condition held: wait up to `reconnect_s` for the robot; else RobotLost."""
-        if self.reconnect_s <= 0 or not self._cond.wait_for(
+    def _wait_for_return(self, what: str, cond: threading.Condition) -> None:
+        """With the lock held: wait up to `reconnect_s` for the robot; else RobotLost."""
+        if self.reconnect_s <= 0 or not cond.wait_for(
             lambda: self._alive or self._closed, self.reconnect_s
         ):
             waited = f" within {self.reconnect_s:g} s" if self.reconnect_s > 0 else ""

@@ -24,7 +24,7 @@ from __future__ import annotations
 import queue
 import threading
 import time
-from typing import Literal
+from typing import Literal, TypeVar
 
 import msgspec
 import zenoh
@@ -34,6 +34,7 @@ from rlslam.adapters.zenoh.inbox import Rejects, decoder
 from rlslam.adapters.zenoh.keys import keys
 from rlslam.domain.messages import RobotState, RobotStatus, VelocityCommand, encode
 
+T = TypeVar("T", bound=msgspec.Struct)
 Mode = Literal["lockstep", "realtime"]
 MODES: tuple[Mode, ...] = ("lockstep", "realtime")
 IDLE_REPUBLISH_S = 0.1
@@ -75,7 +76,10 @@ class RobotServer:
         self._last_seq = -1
         self._state: RobotState = "running"
         self._collided = sim.collided
-        handle = decoder(self.keys.cmd_vel, VelocityCommand, self.rejects, self._commands.put)
+        self._lock = threading.Lock()  # the simulator: the command callback and the loop share it
+        self._frame_bytes: list[bytes] = []
+        deliver = self._execute if mode == "lockstep" else self._commands.put
+        handle = decoder(self.keys.cmd_vel, VelocityCommand, self.rejects, deliver)
         self._pubs = {
             name: session.declare_publisher(
                 getattr(self.keys, name), congestion_control=zenoh.CongestionControl.BLOCK
@@ -107,23 +111,25 @@ class RobotServer:
 
     # lockstep ----------------------------------------------------------------------------
     def _lockstep(self) -> None:
-        frame = self._frame(self.sim.now_ns())
-        self._publish(frame)
-        while not self._stop.is_set():
-            try:
-                command = self._commands.get(timeout=IDLE_REPUBLISH_S)
-            except queue.Empty:
-                self._publish(frame)
-                continue
+        """Republish the latest frame while idle; commands run in `_execute`."""
+        with self._lock:
+            self._frame_bytes = self._frame(self.sim.now_ns())
+        while not self._stop.wait(IDLE_REPUBLISH_S):
+            with self._lock:
+                self._publish(self._frame_bytes)
+
+    def _execute(self, command: VelocityCommand) -> None:
+        """Lockstep: run a new command as it arrives (in Zenoh's callback: no hand-over)."""
+        with self._lock:
             if command.seq <= self._last_seq:
-                continue  # a repeated copy, or an old command
+                return  # a repeated copy, or an old command
             self.sim.send(command)
             if self.sim.read_status().last_seq != command.seq:
-                continue  # the robot dropped it (stale stamp)
+                return  # the robot dropped it (stale stamp)
             self._last_seq, self._collided = command.seq, self.sim.collided
             self.executed += 1
-            frame = self._frame(self.sim.now_ns())
-            self._publish(frame)
+            self._frame_bytes = self._frame(self.sim.now_ns())
+            self._publish(self._frame_bytes)
 
     # realtime ----------------------------------------------------------------------------
     def _realtime(self) -> None:
@@ -179,7 +185,11 @@ class RobotServer:
     # messages ----------------------------------------------------------------------------
     def _frame(self, stamp_ns: int, moving: VelocityCommand | None = None) -> list[bytes]:
         """Encoded scan, odometry, truth and status, all stamped `stamp_ns` [ns]."""
-        replace = msgspec.structs.replace
+
+        def replace(message: T, **fields: object) -> T:  # validation is not free: skip no-ops
+            same = all(getattr(message, k) == v for k, v in fields.items())
+            return message if same else msgspec.structs.replace(message, **fields)
+
         odom = self.sim.read_odometry()
         if moving is not None:
             odom = replace(odom, linear=moving.linear, angular=moving.angular)
