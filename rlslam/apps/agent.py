@@ -53,6 +53,7 @@ from rlslam.adapters.exploration import (
 )
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.sim import RobotConfig
+from rlslam.adapters.sinks import PortTee, RunSink, StepView, generator_state
 from rlslam.adapters.worlds import StartPose, World, WorldError
 from rlslam.apps.cli import (
     Parser,
@@ -64,15 +65,17 @@ from rlslam.apps.cli import (
     seed_int,
 )
 from rlslam.apps.eval import EpisodeReport, make_planner, summarise
+from rlslam.apps.monitoring import add_monitor_flags, open_sinks, settings_entries
 from rlslam.domain.explorer import EpisodeConfig, Explorer, RobotFault, RobotUnresponsive
 from rlslam.domain.frontier import FrontierPlanner
 from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.planning import Planner
-from rlslam.domain.ports import PortTimeout, Robot, RobotLost, TruthPort
+from rlslam.domain.ports import OdometryPort, PortTimeout, Robot, RobotLost, TruthPort
 from rlslam.domain.rewards import make_reward
+from rlslam.domain.slam import SlamConfig
 
 PROG = "rlslam-agent"
-TRANSPORTS = ("sim", "zenoh")
+TRANSPORTS = ("sim", "zenoh", "replay")
 EXIT_ROBOT_LOST = 3
 DEFAULT_STEP_LIMIT = 500
 FRONTIER_CHECK_EVERY = 10
@@ -100,6 +103,10 @@ class AgentConfig:
     json: Path | None = None
     reconnect_s: float = 0.0
     wait_s: float = 10.0
+    log: Path | None = None
+    record: Path | None = None
+    rerun: bool = False
+    rerun_save: Path | None = None
 
 
 @dataclass
@@ -171,22 +178,40 @@ class Episode:
 
 
 def explore(
-    config: AgentConfig, link: Link, planner: Planner, world: World | None, start: StartPose | None
+    config: AgentConfig,
+    link: Link,
+    planner: Planner,
+    world: World | None,
+    start: StartPose | None,
+    sinks: Sequence[RunSink] = (),
 ) -> Episode:
-    """Run one episode of `planner` over `link`; a lost robot ends it with `error` set."""
+    """Run one episode of `planner` over `link`; a lost robot ends it with `error` set.
+
+    `sinks` (a recorder, a Rerun viewer) see every port message and each step's outputs.
+    """
     area = config.area or (world.known_free_area_m2(start) if world and start else None)
     episode = EpisodeConfig(
         known_free_area_m2=area,
         step_limit=config.max_steps or (world.step_limit if world else DEFAULT_STEP_LIMIT),
         completeness_threshold=world.completeness_threshold if world else 0.95,
     )
-    reward = make_reward("completeness" if area else "sparse")
-    odometry = TrueOdometry(link.truth) if config.slam == "ground-truth" and link.truth else None
+    reward_name = "completeness" if area else "sparse"
+    reward = make_reward(reward_name)
+    odometry: OdometryPort | None = (
+        TrueOdometry(link.truth) if config.slam == "ground-truth" and link.truth else None
+    )
     if config.slam == "ground-truth" and odometry is None:
         raise UsageError("--slam ground-truth needs a robot that publishes its true pose")
-    explorer = Explorer(link.robot, reward, episode, odometry=odometry)
+    robot: Robot = link.robot
+    if sinks:
+        robot = PortTee(robot, sinks)
+        odometry = PortTee(odometry, sinks) if odometry is not None else None
+    explorer = Explorer(robot, reward, episode, odometry=odometry)
     oracle = None if isinstance(planner, FrontierPlanner) or area else FrontierPlanner()
-    mapper = make_mapper(config.slam, slam_config(RobotConfig()), sim_seeds(config.seed)[1])
+    slam, rng = slam_config(RobotConfig()), sim_seeds(config.seed)[1]
+    if sinks:
+        begin_sinks(sinks, config, explorer, reward_name, (slam, rng))
+    mapper = make_mapper(config.slam, slam, rng)
     began = time.perf_counter()
     actions: list[int] = []
     poses: list[npt.NDArray[np.float64]] = []
@@ -195,6 +220,9 @@ def explore(
         planner.reset()
         observation = explorer.reset(mapper)
         poses.append(mapper.pose)
+        for sink in sinks:
+            sink.step(StepView(0, mapper, mapper.pose, completeness=explorer.completeness,
+                               planner=planner))  # fmt: skip
         end = "completed" if _complete(explorer, episode) else "step-limit"
         while end != "completed":
             action = planner.act(mapper.grid, mapper.pose, observation)
@@ -208,11 +236,18 @@ def explore(
             actions.append(int(action))
             observation = result.observation
             poses.append(result.pose_estimate)
+            for sink in sinks:
+                sink.step(StepView(
+                    explorer.steps, mapper, result.pose_estimate, None, action, result.reward,
+                    result.completeness, result.collided, planner,
+                ))  # fmt: skip
             if result.terminated or result.truncated:
                 end = "completed" if _complete(explorer, episode) else "step-limit"
                 break
     except (RobotLost, RobotUnresponsive, RobotFault) as exc:
         end, error = "robot-lost", str(exc)
+    for sink in sinks:
+        sink.end(0, explorer.steps, end)
     track = np.asarray(poses).reshape(-1, 3)
     path, source = _path_length(link, track)
     report = EpisodeReport(
@@ -227,6 +262,26 @@ def explore(
     )
     grid = explorer.mapper.grid if poses else mapper.grid
     return Episode(report, actions, track, grid, source, error)
+
+
+def begin_sinks(
+    sinks: Sequence[RunSink],
+    config: AgentConfig,
+    explorer: Explorer,
+    reward: str,
+    slam_filter: tuple[SlamConfig, np.random.Generator],
+) -> None:
+    """Tell the sinks the run's settings (what a replay rebuilds) and that it begins."""
+    slam, rng = slam_filter
+    settings = settings_entries(
+        kind="explore", slam_mode=config.slam, slam=slam, episode=explorer.episode,
+        actions=explorer.actions, state=explorer.state, reward=reward,
+        planner=config.planner, world=config.world or "", seed=str(config.seed),
+    )  # fmt: skip
+    state = generator_state(rng) if config.slam == "rbpf" else None
+    for sink in sinks:
+        sink.configure(settings)
+        sink.begin(0, config.seed, state)
 
 
 def _complete(explorer: Explorer, episode: EpisodeConfig) -> bool:
@@ -289,6 +344,12 @@ def run(config: AgentConfig) -> int:
     start: StartPose | None = None
     if config.world is not None:
         world, start = world_and_start(config.world, config.start)
+    if config.transport == "replay":
+        if config.log is None:
+            raise UsageError("--transport replay needs --log IN.mcap")
+        from rlslam.apps.replay import replay_log
+
+        return replay_log(config.log, config.planner, config.json, config.map)
     if config.transport not in LINKS:
         raise UsageError(f"unknown transport {config.transport!r}; valid: {', '.join(LINKS)}")
     planner = make_planner(config.planner, np.random.default_rng(config.seed))
@@ -297,8 +358,12 @@ def run(config: AgentConfig) -> int:
     except RobotLost as exc:
         _say(f"error: {exc}")
         return EXIT_ROBOT_LOST
+    monitors = open_sinks(
+        PROG, config, record=config.record, rerun=config.rerun, rerun_save=config.rerun_save
+    )
     try:
-        episode = explore(config, link, planner, world, start)
+        with monitors as sinks:
+            episode = explore(config, link, planner, world, start, sinks)
         dropped = link.dropped()
         r = episode.report
         if episode.error is not None:  # the line first: saving a picture takes a while
@@ -318,7 +383,8 @@ def run(config: AgentConfig) -> int:
 
 def _parser() -> Parser:
     p = Parser(prog=PROG, description="Drive a robot with SLAM and a planner.")
-    p.add_argument("--transport", choices=TRANSPORTS, default="sim", help="sim or zenoh")
+    p.add_argument("--transport", choices=TRANSPORTS, default="sim", help="sim, zenoh or replay")
+    p.add_argument("--log", type=Path, default=None, metavar="IN.mcap", help="log to replay")
     p.add_argument("--sim", choices=SIMS, default="pybullet", help="simulator of --transport sim")
     p.add_argument("--seed", type=seed_int, default=0, help="seed (the robot's --seed too)")
     p.add_argument(
@@ -372,6 +438,7 @@ def _parser() -> Parser:
         metavar="SECONDS",
         help="how long to wait for the robot at the start (default 10 s)",
     )
+    add_monitor_flags(p)
     return p  # fmt: skip
 
 
@@ -384,7 +451,8 @@ def _body(argv: Sequence[str]) -> int:
         connect=tuple(args.connect or ()), config=args.config, robot_id=args.robot_id,
         world=args.world, start=args.start, area=args.area, slam=args.slam,
         max_steps=args.max_steps, map=args.map, ros_map=args.ros_map, json=args.json,
-        reconnect_s=args.reconnect, wait_s=args.wait,
+        reconnect_s=args.reconnect, wait_s=args.wait, log=args.log, record=args.record,
+        rerun=args.rerun, rerun_save=args.rerun_save,
     ))  # fmt: skip
 
 

@@ -110,7 +110,13 @@ def planner_factory(log_config: dict[str, str], spec: str) -> Callable[[], Plann
     return build
 
 
-def _replay(source: Path, spec: str | None, json_out: Path | None, map_out: Path | None) -> int:
+def replay_log(
+    source: Path, spec: str | None, json_out: Path | None = None, map_out: Path | None = None
+) -> int:
+    """Replay `source` (with the planner `spec`, if any); print and write what diverged.
+
+    Also `rlslam-agent --transport replay`. Returns 0 when identical, 1 when not.
+    """
     from rlslam.adapters.mcap.reader import read_log
     from rlslam.adapters.mcap.replay import replay
 
@@ -177,7 +183,7 @@ def _body(argv: Sequence[str]) -> int:
     if args.command == "export":
         return _export(args.log, args.foxglove)
     if args.command == "replay":
-        return _replay(args.log, args.planner, args.json, args.map)
+        return replay_log(args.log, args.planner, args.json, args.map)
     return record_fixtures(args.out)
 
 
