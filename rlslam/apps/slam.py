@@ -34,6 +34,7 @@ from tqdm import tqdm
 from rlslam.adapters.carmen import CarmenFormatError, noisy_odometry, odometry_messages, read_carmen
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.plots import save_map_png
+from rlslam.adapters.ros2 import BagError, read_bag
 from rlslam.adapters.rosmap import RosMapError, save_ros_map
 from rlslam.adapters.sinks import RunSink, generator_state
 from rlslam.apps.cli import (
@@ -76,6 +77,8 @@ class RunConfig:
         ground_truth: map with the reference poses instead of running the filter.
         record, rerun, rerun_save: record the run to an MCAP log, show it in Rerun,
             save the Rerun recording (see `rlslam.apps.monitoring`).
+        scan_topic, odom_topic, reference_topic: the topics of a ROS 2 bag (`.mcap`
+            log); without a reference topic the run reports map and trajectory only.
     """
 
     log: Path
@@ -92,6 +95,9 @@ class RunConfig:
     record: Path | None = None
     rerun: bool = False
     rerun_save: Path | None = None
+    scan_topic: str = "/scan"
+    odom_topic: str = "/odom"
+    reference_topic: str | None = None
 
 
 class Report(msgspec.Struct, frozen=True, kw_only=True):
@@ -106,11 +112,13 @@ class Report(msgspec.Struct, frozen=True, kw_only=True):
     odom_noise: tuple[float, float, float, float]
     motion_noise: tuple[float, float, float, float]
     no_return_m: float | None
-    ate_rmse_m: float
+    ate_rmse_m: float | None
     rpe_trans_m: float | None
     rpe_rot_deg: float | None
-    dead_reckoning_ate_rmse_m: float
+    dead_reckoning_ate_rmse_m: float | None
     ms_per_scan: float
+    trajectory: tuple[tuple[float, float, float], ...] = ()
+    """The estimate (x [m], y [m], theta [rad]) at each processed scan."""
 
 
 def _noise(text: str) -> tuple[float, float, float, float]:
@@ -129,7 +137,10 @@ def _noise(text: str) -> tuple[float, float, float, float]:
 def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     """Command line → RunConfig; UsageError (one line) on bad input."""
     p = Parser(prog=PROG, description=__doc__.split("\n\n")[0] if __doc__ else None)
-    p.add_argument("log", type=Path, help="CARMEN log (.log or .log.gz)")
+    p.add_argument("log", type=Path, help="CARMEN log (.log or .log.gz) or ROS 2 bag (.mcap)")
+    p.add_argument("--scan-topic", default="/scan", help="a bag's sensor_msgs/msg/LaserScan")
+    p.add_argument("--odom-topic", default="/odom", help="a bag's nav_msgs/msg/Odometry")
+    p.add_argument("--reference-topic", default=None, help="a bag's reference poses (Odometry)")
     p.add_argument("--particles", type=bounded_int(1, "--particles"), default=50)
     p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument(
@@ -177,6 +188,9 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         record=a.record,
         rerun=a.rerun,
         rerun_save=a.rerun_save,
+        scan_topic=a.scan_topic,
+        odom_topic=a.odom_topic,
+        reference_topic=a.reference_topic,
     )
 
 
@@ -196,26 +210,26 @@ def run(config: RunConfig) -> Report:
         OSError: an output cannot be written.
     """
     _check_outputs(config)
-    log = read_carmen(config.log, no_return=config.no_return)
-    reference = log.reference_poses
     odom_rng, filter_rng = np.random.default_rng(config.seed).spawn(2)
     filter_state = generator_state(None if config.ground_truth else filter_rng)
-    odometry = noisy_odometry(reference, config.odom_noise, rng=odom_rng)
+    log_scans, reference, odometry, no_return = _inputs(config, odom_rng)
     motion_noise = config.motion_noise or config.odom_noise
     slam_config = SlamConfig(particles=config.particles, motion_noise=motion_noise)
     if not config.ground_truth:
-        _check_memory(slam_config, log.scans, reference)
+        _check_memory(slam_config, log_scans, odometry if reference is None else reference)
     mapper: Mapper
     if config.ground_truth:
+        if reference is None:
+            raise UsageError("--ground-truth needs reference poses (--reference-topic)")
         mapper = GroundTruthMapper(slam_config)
         poses_in = reference
     else:
         mapper = RBPF(slam_config, rng=filter_rng)
         poses_in = odometry
-    messages = odometry_messages(poses_in, log.scans)
+    messages = odometry_messages(poses_in, log_scans)
 
-    _warm_up(config.ground_truth, log.scans[:_WARM_UP_SCANS], messages[:_WARM_UP_SCANS])
-    scans = tqdm(log.scans, disable=not config.progress, unit="scan", file=sys.stderr)
+    _warm_up(config.ground_truth, log_scans[:_WARM_UP_SCANS], messages[:_WARM_UP_SCANS])
+    scans = tqdm(log_scans, disable=not config.progress, unit="scan", file=sys.stderr)
     with open_sinks(
         PROG, config, record=config.record, rerun=config.rerun, rerun_save=config.rerun_save
     ) as sinks:
@@ -229,25 +243,47 @@ def run(config: RunConfig) -> Report:
     elapsed = time.perf_counter() - start
 
     indices, estimate = mapper.trajectory()
-    rpe_trans, rpe_rot = rpe(estimate, reference[indices]) if len(indices) > 1 else (None, None)
+    rpe_trans, rpe_rot = (
+        rpe(estimate, reference[indices])
+        if reference is not None and len(indices) > 1
+        else (None, None)
+    )
     report = Report(
         log=str(config.log),
         mode="ground-truth" if config.ground_truth else "rbpf",
-        scans=len(log.scans),
+        scans=len(log_scans),
         processed_scans=len(indices),
         particles=0 if config.ground_truth else config.particles,
         seed=config.seed,
         odom_noise=config.odom_noise,
         motion_noise=motion_noise,
-        no_return_m=log.no_return,
-        ate_rmse_m=ate_rmse(estimate, reference[indices]),
+        no_return_m=no_return,
+        ate_rmse_m=None if reference is None else ate_rmse(estimate, reference[indices]),
         rpe_trans_m=rpe_trans,
         rpe_rot_deg=rpe_rot,
-        dead_reckoning_ate_rmse_m=ate_rmse(odometry, reference),
-        ms_per_scan=1000.0 * elapsed / len(log.scans),
+        dead_reckoning_ate_rmse_m=None if reference is None else ate_rmse(odometry, reference),
+        ms_per_scan=1000.0 * elapsed / len(log_scans),
+        trajectory=tuple(map(tuple, estimate.tolist())),
     )
-    _write_outputs(config, mapper, report, reference[indices], estimate, odometry)
+    truth = None if reference is None else reference[indices]
+    _write_outputs(config, mapper, report, truth, estimate, odometry)
     return report
+
+
+def _inputs(
+    config: RunConfig, odom_rng: np.random.Generator
+) -> tuple[list[LaserScan], np.ndarray | None, np.ndarray, float | None]:
+    """(scans, reference poses or None, odometry poses, no-return reading) of the log.
+
+    A CARMEN log's odometry is its reference poses plus seeded noise; a ROS 2 bag's is
+    as recorded.
+    """
+    if config.log.suffix == ".mcap":
+        bag = read_bag(config.log, config.scan_topic, config.odom_topic, config.reference_topic)
+        return bag.scans, bag.reference, bag.odometry, None
+    log = read_carmen(config.log, no_return=config.no_return)
+    odometry = noisy_odometry(log.reference_poses, config.odom_noise, rng=odom_rng)
+    return log.scans, log.reference_poses, odometry, log.no_return
 
 
 def _check_memory(config: SlamConfig, scans: list[LaserScan], poses: np.ndarray) -> None:
@@ -297,23 +333,25 @@ def _write_outputs(
     config: RunConfig,
     mapper: Mapper,
     report: Report,
-    reference: np.ndarray,
+    reference: np.ndarray | None,
     estimate: np.ndarray,
     odometry: np.ndarray,
 ) -> None:
     grid = mapper.grid
     if config.map_png is not None:
-        trajectories = {"reference": reference[:, :2]}
+        trajectories = {} if reference is None else {"reference": reference[:, :2]}
         if not config.ground_truth:  # with ground truth, the estimate is the reference
             trajectories |= {"estimate": estimate[:, :2], "odometry": odometry[:, :2]}
+        first = estimate if reference is None else reference
+        ate = "no reference" if report.ate_rmse_m is None else f"ATE {report.ate_rmse_m:.3f} m"
         save_map_png(
             config.map_png,
             grid.probabilities(),
             grid.resolution,
             grid.origin,
             trajectories,
-            starts=[tuple(reference[0])] if len(reference) else None,
-            title=f"{config.log.name}: {report.mode}, ATE {report.ate_rmse_m:.3f} m",
+            starts=[tuple(first[0])] if len(first) else None,
+            title=f"{config.log.name}: {report.mode}, {ate}",
         )
     if config.ros_map is not None:
         save_ros_map(config.ros_map, grid)
@@ -327,10 +365,13 @@ def _summary(report: Report) -> str:
         if report.rpe_trans_m is not None and report.rpe_rot_deg is not None
         else ""
     )
+    head = f"{report.scans} scans ({report.processed_scans} processed), {report.mode}: "
+    speed = f"{report.ms_per_scan:.2f} ms/scan"
+    if report.ate_rmse_m is None or report.dead_reckoning_ate_rmse_m is None:
+        return head + f"no reference poses (map and trajectory only), {speed}"
     return (
-        f"{report.scans} scans ({report.processed_scans} processed), {report.mode}: "
-        f"ATE {report.ate_rmse_m:.3f} m{rpe_text}, dead reckoning ATE "
-        f"{report.dead_reckoning_ate_rmse_m:.3f} m, {report.ms_per_scan:.2f} ms/scan"
+        head + f"ATE {report.ate_rmse_m:.3f} m{rpe_text}, dead reckoning ATE "
+        f"{report.dead_reckoning_ate_rmse_m:.3f} m, {speed}"
     )
 
 
@@ -341,7 +382,8 @@ def _body(argv: Sequence[str]) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `rlslam-slam`; returns the exit status (0, 2 on bad input)."""
-    return run_tool(PROG, _body, argv, errors=(CarmenFormatError, MessageError, RosMapError))
+    errors = (CarmenFormatError, MessageError, RosMapError, BagError)
+    return run_tool(PROG, _body, argv, errors=errors)
 
 
 if __name__ == "__main__":
