@@ -65,6 +65,9 @@ def main() -> None:
             steps_per_second(physics, 20, args.seed)
             physics.reset(pose)
             slow = steps_per_second(physics, args.steps_pybullet, args.seed)
+            dropped = raster.dropped_commands + physics.dropped_commands
+        if dropped:  # a dropped command is a step not simulated: the speed would be inflated
+            raise SystemExit(f"{name}: {dropped} commands dropped; steps/s would be wrong")
         rows.append(
             {
                 "world": name,
@@ -73,6 +76,7 @@ def main() -> None:
                 "raster_us_per_step": round(1e6 / fast, 1),
                 "pybullet_us_per_step": round(1e6 / slow, 1),
                 "speedup": round(fast / slow, 2),
+                "dropped_commands": dropped,
             }
         )
     print(

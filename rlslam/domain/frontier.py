@@ -7,18 +7,28 @@ Each step, on the current SLAM map and pose estimate only:
 3. `find_frontiers`: frontier cells (known free with an unknown 4-neighbour) grouped
    into 8-connected clusters; clusters under `min_frontier_cells` are dropped. Each
    cluster is approached from the reachable cell nearest to it through free space
-   (not across a wall), at most `goal_radius` away, the cheapest to reach among
-   equally near ones; clusters with no such cell are unreachable.
+   (not across a wall), at most `goal_radius` away, that has one of the frontier's
+   unknown cells in plain sight (else the nearest reachable one), the cheapest to
+   reach among equally near ones; clusters with no such cell are unreachable.
 4. Target choice, explore-lite's cost: distance_scale · path cost [m] − gain_scale ·
    frontier size [m]; the cheapest cluster wins. The target is kept until it is
    reached, its frontier is gone, it becomes unreachable, no progress is made for
-   `stuck_steps`, or the map's known cells grew by `replan_fraction`; a target
-   reached while its frontier is still there is blacklisted.
+   `stuck_steps`, or the map's known cells grew by `replan_fraction`.
+   A target reached while its frontier is still there (the frontier cannot be seen
+   from where it is approached), or given up for lack of progress, is blacklisted:
+   its cluster's cells within `blacklist_radius` of it, widened by
+   `blacklist_margin`, are no frontier any more, and the next cheapest cluster
+   becomes the target in the same step. A blacklisted frontier that grows or moves
+   has cells outside the blacklist, and those form a frontier again (explore-lite
+   tries a moved goal again too). Every abandoned target removes at least its
+   cluster's cells nearest to it, so a step ends with an action or with no frontier
+   left.
 5. `follow`: steer at the farthest path point within `lookahead` that is in line of
    sight: turn (π/8 per action) while the heading error exceeds `heading_tolerance`,
    else drive forward (0.10 m), so path lengths compare fairly with the RL agent's.
 
-The planner returns None when no reachable frontier is left.
+The planner returns None only when no reachable frontier is left that is not
+blacklisted.
 """
 
 from __future__ import annotations
@@ -43,9 +53,8 @@ from rlslam.domain.planning import (
     distance_field,
     extract_path,
     line_of_sight,
+    path_to,
 )
-
-_MAX_CHOICES = 8  # targets tried in one step before giving up on the step
 
 
 class FrontierConfig(msgspec.Struct, frozen=True, kw_only=True):
@@ -71,8 +80,10 @@ class FrontierConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Choose the target afresh once the known cells grew by this fraction."""
     stuck_steps: int = 40
     """Give up (and blacklist) a target that came no closer in this many steps."""
-    blacklist_radius: float = 0.5
-    """Frontier cells this close to a blacklisted target are ignored [m]."""
+    blacklist_radius: float = 1.0
+    """A target given up blacklists the cells of its frontier this close to it [m]."""
+    blacklist_margin: float = 0.1
+    """Frontier cells this close to a blacklisted cluster's cells are ignored [m]."""
 
 
 class Frontier(NamedTuple):
@@ -132,16 +143,33 @@ def label_clusters(mask: BoolArray) -> tuple[IntArray, int]:
 
 
 @nb.njit(cache=True, nogil=True)
-def _approach(labels, n, free, dist, radius_cells):
+def _sees(free, r0, c0, r1, c1):
+    """Whether the segment between the centres of cells (r0, c0) and (r1, c1) crosses
+    free cells only, the end cell (r1, c1) excepted: a LiDAR at the first sees the last."""
+    n = 2 * max(abs(r1 - r0), abs(c1 - c0)) + 1
+    for k in range(n + 1):
+        t = k / n
+        r = int(math.floor(r0 + 0.5 + t * (r1 - r0)))
+        c = int(math.floor(c0 + 0.5 + t * (c1 - c0)))
+        if (r != r1 or c != c1) and not free[r, c]:
+            return False
+    return True
+
+
+@nb.njit(cache=True, nogil=True)
+def _approach(labels, n, free, unknown, dist, radius_cells):
     """Per label, the flat index of the cell it is approached from (-1: none).
 
     A breadth-first wave from all frontier cells at once over free cells (8-connected,
-    up to `radius_cells` steps) hands each cell to its nearest cluster. A cluster's
-    approach cell is its reachable cell nearest to it (fewest wave steps, so it most
-    likely sees the frontier), and among those the one of least `dist`.
+    up to `radius_cells` steps) hands each cell to its nearest frontier cell. A
+    cluster's approach cell is a reachable cell of its wave from which an unknown
+    neighbour of that frontier cell is in plain sight (so a scan from there reveals
+    it; a frontier seen past a door jamb is approached from beyond the door), the
+    nearest to the frontier (fewest wave steps) and among those the one of least
+    `dist`. Where no reachable cell sees an unknown cell, the nearest reachable cell.
     """
     h, w = labels.shape
-    owner = labels.copy()
+    origin = np.full((h, w), -1, np.int64)
     depth = np.full((h, w), -1, np.int64)
     queue = np.empty(h * w, np.int64)
     tail = 0
@@ -149,6 +177,7 @@ def _approach(labels, n, free, dist, radius_cells):
         for c in range(w):
             if labels[r, c]:
                 depth[r, c] = 0
+                origin[r, c] = r * w + c
                 queue[tail] = r * w + c
                 tail += 1
     head = 0
@@ -162,20 +191,35 @@ def _approach(labels, n, free, dist, radius_cells):
             for cc in range(max(c - 1, 0), min(c + 2, w)):
                 if free[rr, cc] and depth[rr, cc] < 0:
                     depth[rr, cc] = depth[r, c] + 1
-                    owner[rr, cc] = owner[r, c]
+                    origin[rr, cc] = origin[r, c]
                     queue[tail] = rr * w + cc
                     tail += 1
-    best = np.full(n + 1, -1, np.int64)
+    seeing = np.full(n + 1, -1, np.int64)
+    nearest = np.full(n + 1, -1, np.int64)
     for k in range(tail):  # the queue is in order of depth: nearest to the frontier first
         idx = queue[k]
-        lab = owner.flat[idx]
         d = dist.flat[idx]
         if d == np.inf:
             continue
-        b = best[lab]
+        o = origin.flat[idx]
+        lab = labels.flat[o]
+        b = nearest[lab]
         if b < 0 or (depth.flat[idx] == depth.flat[b] and d < dist.flat[b]):
-            best[lab] = idx
-    return best
+            nearest[lab] = idx
+        b = seeing[lab]
+        if b >= 0 and (depth.flat[idx] > depth.flat[b] or d >= dist.flat[b]):
+            continue
+        r, c = idx // w, idx % w
+        fr, fc = o // w, o % w
+        for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+            ur, uc = fr + dr, fc + dc
+            if unknown[ur, uc] and _sees(free, r, c, ur, uc):
+                seeing[lab] = idx
+                break
+    for lab in range(n + 1):
+        if seeing[lab] < 0:
+            seeing[lab] = nearest[lab]
+    return seeing
 
 
 def find_frontiers(
@@ -199,8 +243,13 @@ def find_frontiers(
     sizes = np.bincount(labels.ravel(), minlength=n + 1)
     labels[sizes[labels] < config.min_frontier_cells] = 0
     radius = max(1, round(config.goal_radius / costmap.resolution))
-    best = _approach(labels, n, costmap.free, dist, radius)
+    best = _approach(labels, n, costmap.free, costmap.unknown, dist, radius)
     w = labels.shape[1]
+    flat = np.flatnonzero(labels)  # every cluster's cells at once, grouped by label
+    flat = flat[np.argsort(labels.ravel()[flat], kind="stable")]
+    kept = np.where(sizes >= config.min_frontier_cells, sizes, 0)
+    kept[0] = 0  # label 0: no cluster
+    ends = np.cumsum(kept)
     out = []
     for lab in np.flatnonzero(best[1:] >= 0) + 1:
         if sizes[lab] < config.min_frontier_cells:
@@ -209,7 +258,8 @@ def find_frontiers(
         distance = float(dist[goal[0], goal[1]])
         size_m = sizes[lab] * costmap.resolution
         cost = config.distance_scale * distance - config.gain_scale * size_m
-        out.append(Frontier(np.argwhere(labels == lab), goal, distance, cost))
+        cells = flat[ends[lab] - sizes[lab] : ends[lab]]
+        out.append(Frontier(np.stack(divmod(cells, w), axis=1), goal, distance, cost))
     return sorted(out, key=lambda f: f.cost)
 
 
@@ -239,20 +289,34 @@ class FrontierPlanner:
 
     Args:
         config: settings; defaults follow explore-lite.
+        distance_scale: overrides `config.distance_scale` [1/m] when given.
+        gain_scale: overrides `config.gain_scale` [1/m] when given.
     """
 
-    def __init__(self, config: FrontierConfig | None = None) -> None:
-        self.config = config or FrontierConfig()
+    def __init__(
+        self,
+        config: FrontierConfig | None = None,
+        *,
+        distance_scale: float | None = None,
+        gain_scale: float | None = None,
+    ) -> None:
+        config = config or FrontierConfig()
+        weights = {"distance_scale": distance_scale, "gain_scale": gain_scale}
+        self.config = msgspec.structs.replace(
+            config, **{k: v for k, v in weights.items() if v is not None}
+        )
         self.reset()
 
     def reset(self) -> None:
         """Drop the target, the blacklist and the progress counters."""
         self.target: FloatArray | None = None
         """Current target (x [m], y [m]) in the map frame, or None."""
-        self.blacklist: list[FloatArray] = []
-        """Targets (x, y) [m] reached or abandoned while their frontier remained."""
+        self.blacklist = np.zeros((0, 2))
+        """Centres (x, y) [m] of the cells of every blacklisted frontier cluster, (M, 2)."""
         self.frontiers: list[Frontier] = []
-        """The reachable frontiers of the last step, cheapest first."""
+        """The reachable frontiers that are not blacklisted at the last target choice, cheapest
+        first."""
+        self._target_cells = np.zeros((0, 2))
         self._known_at_choice = 0
         self._best_distance = math.inf
         self._since_progress = 0
@@ -261,6 +325,9 @@ class FrontierPlanner:
         self, grid: OccupancyGrid, pose: FloatArray, observation: Observation | None = None
     ) -> int | None:
         """The next action towards the chosen frontier; None when none is reachable.
+
+        While a target is kept, only the path to it is searched (A*); every frontier
+        is priced (one Dijkstra pass) when a target is chosen.
 
         Args:
             grid: the current SLAM map.
@@ -271,73 +338,128 @@ class FrontierPlanner:
         pose = np.asarray(pose, dtype=np.float64)
         costmap = build_costmap(grid, pose, cfg.costmap)
         robot = costmap.cell_of(pose)
+        known = int((~costmap.unknown).sum())
+        if self.target is not None:
+            path = self._keep(costmap, robot, pose, known)
+            if path is not None:
+                return int(follow(costmap, path, pose, cfg))
         dist, parent = distance_field(costmap, robot)
         self.frontiers = find_frontiers(costmap, dist, cfg, self._blacklisted(costmap))
-        known = int((~costmap.unknown).sum())
-        if self.target is not None and not self._keep(costmap, dist, pose, known):
-            self.target = None
-        for _ in range(_MAX_CHOICES):  # a freshly chosen target may already be reached
-            if self.target is None:
-                if not self.frontiers:
-                    return None
-                self._choose(costmap, known)
+        while True:  # ends: each abandoned target takes its cluster out of `frontiers`
+            if not self.frontiers:
+                return None
+            self._choose(costmap, known)
             assert self.target is not None
-            goal = costmap.cell_of(self.target)
-            path = extract_path(parent, goal)
-            if len(path) >= 2 and float(np.hypot(*(pose[:2] - self.target))) >= cfg.goal_tolerance:
+            if not self._reached(costmap, robot, pose):
+                path = extract_path(parent, costmap.cell_of(self.target))
                 return int(follow(costmap, path, pose, cfg))
             self._abandon()
             self.frontiers = find_frontiers(costmap, dist, cfg, self._blacklisted(costmap))
-        return None
 
     # -- target bookkeeping -------------------------------------------------------------
 
     def _choose(self, costmap: Costmap, known: int) -> None:
         best = self.frontiers[0]
         self.target = costmap.centre_of(best.goal)
+        self._target_cells = costmap.centre_of(best.cells)
         self._known_at_choice = known
         self._best_distance = best.distance
         self._since_progress = 0
 
-    def _keep(self, costmap: Costmap, dist: FloatArray, pose: FloatArray, known: int) -> bool:
-        """Whether the current target is still worth driving to (blacklists it if not)."""
+    def _reached(self, costmap: Costmap, robot: IntArray, pose: FloatArray) -> bool:
+        """Whether the robot stands in the target's cell or within `goal_tolerance` of it."""
+        assert self.target is not None
+        near = float(np.hypot(*(pose[:2] - self.target))) < self.config.goal_tolerance
+        return near or bool((costmap.cell_of(self.target) == robot).all())
+
+    def _keep(
+        self, costmap: Costmap, robot: IntArray, pose: FloatArray, known: int
+    ) -> IntArray | None:
+        """The path to the current target while it is worth driving to, else None.
+
+        Drops the target when it is unreachable, its frontier has been explored, or the
+        map grew by `replan_fraction`; blacklists it when reached with its frontier
+        still there, or after `stuck_steps` without progress.
+        """
         cfg = self.config
         assert self.target is not None
         goal = costmap.cell_of(self.target)
-        if not costmap.inside(goal) or not np.isfinite(dist[goal[0], goal[1]]):
-            return False  # unreachable now
-        near = [f for f in self.frontiers if self._near_target(costmap, f.cells)]
-        if not near:
-            return False  # its frontier has been explored
-        remaining = float(dist[goal[0], goal[1]])
+        path, remaining = path_to(costmap, robot, goal)
+        cells = self._target_frontier(costmap)
+        reached = self._reached(costmap, robot, pose)
+        if not len(cells) or (not reached and not len(path)):
+            self.target = None  # explored, or unreachable now
+            return None
+        self._target_cells = cells
+        if reached:
+            self._abandon()
+            return None
         if remaining < self._best_distance - 1e-9:
             self._best_distance, self._since_progress = remaining, 0
         else:
             self._since_progress += 1
         if self._since_progress > cfg.stuck_steps:
             self._abandon()
-            return False
-        return known <= self._known_at_choice * (1.0 + cfg.replan_fraction)
+            return None
+        if known > self._known_at_choice * (1.0 + cfg.replan_fraction):
+            self.target = None
+            return None
+        return path
 
-    def _near_target(self, costmap: Costmap, cells: IntArray) -> bool:
-        assert self.target is not None
-        reach = self.config.goal_radius + costmap.resolution * 2
-        gaps = np.hypot(*(costmap.centre_of(cells) - self.target).T)
-        return bool((gaps <= reach).any())
+    def _target_frontier(self, costmap: Costmap) -> FloatArray:
+        """Centres (K, 2) [m] of the cells of the target's frontier as it is now.
+
+        The clusters (of at least `min_frontier_cells`, not blacklisted) that share a
+        cell, give or take `blacklist_margin`, with the target's frontier of the last
+        step: a cluster is followed while it grows, shrinks or splits; once it is gone
+        or has moved on, K = 0.
+        """
+        cfg = self.config
+        margin = round(cfg.blacklist_margin / costmap.resolution)
+        mask = frontier_mask(costmap.free, costmap.unknown)
+        ignore = self._blacklisted(costmap)
+        if ignore is not None:
+            mask &= ~ignore
+        labels, n = label_clusters(mask)
+        sizes = np.bincount(labels.ravel(), minlength=n + 1)
+        sizes[0] = 0
+        labels[sizes[labels] < cfg.min_frontier_cells] = 0
+        before = _mark_near(costmap.cell_of(self._target_cells), costmap.free.shape, margin)
+        hit = np.unique(labels[before & (labels > 0)])
+        return costmap.centre_of(np.argwhere(np.isin(labels, hit) & (labels > 0)))
 
     def _abandon(self) -> None:
-        """Blacklist the current target and drop it."""
-        if self.target is not None:
-            self.blacklist.append(self.target.copy())
+        """Blacklist the target's frontier cells within `blacklist_radius`; drop the target.
+
+        Only the part near the target: the rest of a long frontier may be seen from
+        elsewhere, and becomes a frontier of its own, approached from another cell.
+        """
+        assert self.target is not None
+        near = np.hypot(*(self._target_cells - self.target).T) <= self.config.blacklist_radius
+        cells = np.concatenate([self.blacklist, self._target_cells[near]])
+        self.blacklist = np.unique(cells.round(6), axis=0)
         self.target = None
 
     def _blacklisted(self, costmap: Costmap) -> BoolArray | None:
-        """(H, W) cells within `blacklist_radius` of a blacklisted target, or None."""
-        if not self.blacklist:
+        """(H, W) cells within `blacklist_margin` of a blacklisted cluster's cell, or None."""
+        if not len(self.blacklist):
             return None
-        h, w = costmap.free.shape
-        centres = costmap.centre_of(np.indices((h, w)).transpose(1, 2, 0))
-        out = np.zeros((h, w), np.bool_)
-        for point in self.blacklist:
-            out |= np.hypot(*np.moveaxis(centres - point, -1, 0)) <= self.config.blacklist_radius
-        return out
+        return _mark_near(
+            costmap.cell_of(self.blacklist),
+            costmap.free.shape,
+            round(self.config.blacklist_margin / costmap.resolution),
+        )
+
+
+@nb.njit(cache=True, nogil=True)
+def _mark_near(cells: IntArray, shape: tuple[int, int], radius: int) -> BoolArray:
+    """(H, W) mask of the cells within `radius` cells (Euclidean) of any of `cells` (M, 2)."""
+    h, w = shape
+    out = np.zeros((h, w), np.bool_)
+    for k in range(cells.shape[0]):
+        r, c = cells[k, 0], cells[k, 1]
+        for rr in range(max(r - radius, 0), min(r + radius + 1, h)):
+            for cc in range(max(c - radius, 0), min(c + radius + 1, w)):
+                if (rr - r) ** 2 + (cc - c) ** 2 <= radius * radius:
+                    out[rr, cc] = True
+    return out

@@ -8,14 +8,14 @@ traversed, so a planned path only crosses space the robot has seen. Paths come f
 one Dijkstra pass from the robot (8-connected, diagonal moves √2, wall-proximity
 cost), which gives the path distance to every cell at once, so the frontier planner
 prices all frontiers with one search; a path to any goal is read back from the
-predecessor field (Dijkstra is A* with a zero heuristic, so the paths are the same).
+predecessor field. `path_to` finds the path to one goal by A* (octile heuristic),
+the same search stopped early, for a robot that keeps following its target.
 
 Grids here use (row, column) = (y, x) indices, like `OccupancyGrid`.
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 from typing import Protocol
 
@@ -141,33 +141,69 @@ class Costmap(msgspec.Struct, frozen=True, kw_only=True):
 
 
 @nb.njit(cache=True, nogil=True)
+def _squared_distances_1d(f, out, v, z):
+    """Lower envelope of parabolas (Felzenszwalb & Huttenlocher 2012): one row of the EDT.
+
+    out[q] = min_p (q - p)² + f[p], in O(n); v and z are scratch arrays of n and n + 1.
+    """
+    n = f.shape[0]
+    k = 0
+    v[0] = 0
+    z[0] = -np.inf
+    z[1] = np.inf
+    for q in range(1, n):
+        s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * (q - v[k]))
+        while s <= z[k]:
+            k -= 1
+            s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * (q - v[k]))
+        k += 1
+        v[k] = q
+        z[k] = s
+        z[k + 1] = np.inf
+    k = 0
+    for q in range(n):
+        while z[k + 1] < q:
+            k += 1
+        out[q] = (q - v[k]) * (q - v[k]) + f[v[k]]
+
+
+@nb.njit(cache=True, nogil=True)
 def clearance_field(occupied: BoolArray, radius_cells: int) -> FloatArray:
     """Distance [cells] from each cell centre to the nearest occupied cell centre.
 
+    The exact Euclidean distance transform, separable (columns, then rows), in
+    O(H·W) whatever the radius.
+
     Args:
         occupied: (H, W) occupied cells.
-        radius_cells: search radius; farther cells get radius_cells + 1.
+        radius_cells: distances are capped at radius_cells + 1.
 
     Returns:
         float64 (H, W).
     """
     h, w = occupied.shape
-    cap = float(radius_cells + 1)
-    out = np.full((h, w), cap * cap)
-    for r in range(h):
+    # along the columns: distance to the nearest occupied cell above or below (two sweeps)
+    far = float(h + w)  # beyond any distance in the crop
+    cols = np.empty((h, w))
+    for c in range(w):
+        cols[0, c] = 0.0 if occupied[0, c] else far
+    for r in range(1, h):
         for c in range(w):
-            if not occupied[r, c]:
-                continue
-            for dr in range(-radius_cells, radius_cells + 1):
-                rr = r + dr
-                if rr < 0 or rr >= h:
-                    continue
-                for dc in range(-radius_cells, radius_cells + 1):
-                    cc = c + dc
-                    d2 = float(dr * dr + dc * dc)
-                    if 0 <= cc < w and d2 < out[rr, cc]:
-                        out[rr, cc] = d2
-    return np.sqrt(out)
+            cols[r, c] = 0.0 if occupied[r, c] else cols[r - 1, c] + 1.0
+    for r in range(h - 2, -1, -1):
+        for c in range(w):
+            cols[r, c] = min(cols[r, c], cols[r + 1, c] + 1.0)
+    cols *= cols
+    # along the rows: the lower envelope of the columns' squared distances
+    out = np.empty(w)
+    v, z = np.empty(w, np.int64), np.empty(w + 1)
+    cap = float(radius_cells + 1)
+    result = np.empty((h, w))
+    for r in range(h):
+        _squared_distances_1d(cols[r], out, v, z)
+        for c in range(w):
+            result[r, c] = min(math.sqrt(out[c]), cap)
+    return result
 
 
 def build_costmap(
@@ -219,17 +255,69 @@ def build_costmap(
 
 
 @nb.njit(cache=True, nogil=True)
-def _dijkstra(traversable, free, clearance, step_cost, start_r, start_c, neighbours):
+def _push(keys, items, size, key, item):
+    """Insert (key, item) into the binary min-heap held in keys[:size], items[:size]."""
+    k = size
+    while k > 0:
+        up = (k - 1) // 2
+        if keys[up] <= key:
+            break
+        keys[k], items[k] = keys[up], items[up]
+        k = up
+    keys[k], items[k] = key, item
+    return size + 1
+
+
+@nb.njit(cache=True, nogil=True)
+def _pop(keys, items, size):
+    """Remove the least key; returns (key, item, new size)."""
+    key, item = keys[0], items[0]
+    size -= 1
+    last_key, last_item = keys[size], items[size]
+    k = 0
+    while True:
+        child = 2 * k + 1
+        if child >= size:
+            break
+        if child + 1 < size and keys[child + 1] < keys[child]:
+            child += 1
+        if keys[child] >= last_key:
+            break
+        keys[k], items[k] = keys[child], items[child]
+        k = child
+    if size > 0:
+        keys[k], items[k] = last_key, last_item
+    return key, item, size
+
+
+@nb.njit(cache=True, nogil=True)
+def _search(traversable, free, clearance, step_cost, start_r, start_c, goal, neighbours):
+    """Dijkstra from the start over all cells (goal < 0), or A* to flat cell `goal`.
+
+    A*'s heuristic is the octile distance, a lower bound because every step costs at
+    least its length; the search stops when the goal is popped.
+    """
     h, w = traversable.shape
     dist = np.full((h, w), np.inf)
     parent = np.full((h, w), -1, np.int64)
     dist[start_r, start_c] = 0.0
-    heap = [(0.0, start_r * w + start_c)]
-    while heap:
-        d, idx = heapq.heappop(heap)
+    goal_r, goal_c = goal // w, goal % w
+    diagonal = math.sqrt(2.0)
+    # a cell is pushed once per improvement: at most once per neighbour, plus the start
+    keys = np.empty(8 * h * w + 1)
+    items = np.empty(8 * h * w + 1, np.int64)
+    size = _push(keys, items, 0, 0.0, start_r * w + start_c)
+    while size:
+        key, idx, size = _pop(keys, items, size)
+        if idx == goal:
+            break
         r, c = idx // w, idx % w
-        if d > dist[r, c]:
-            continue
+        d = dist[r, c]
+        if goal >= 0:
+            dy, dx = abs(goal_r - r), abs(goal_c - c)
+            key -= max(dy, dx) + (diagonal - 1.0) * min(dy, dx)
+        if key > d + 1e-9:
+            continue  # stale entry
         escaping = not traversable[r, c]
         for k in range(neighbours.shape[0]):
             dr, dc = neighbours[k, 0], neighbours[k, 1]
@@ -243,13 +331,28 @@ def _dijkstra(traversable, free, clearance, step_cost, start_r, start_c, neighbo
                 continue
             if dr != 0 and dc != 0 and not (free[r, cc] or free[rr, c]):
                 continue  # no squeezing diagonally between two non-free cells
-            length = math.sqrt(2.0) if dr != 0 and dc != 0 else 1.0
+            length = diagonal if dr != 0 and dc != 0 else 1.0
             nd = d + length * step_cost[rr, cc]
             if nd < dist[rr, cc]:
                 dist[rr, cc] = nd
                 parent[rr, cc] = idx
-                heapq.heappush(heap, (nd, rr * w + cc))
+                estimate = nd
+                if goal >= 0:
+                    dy, dx = abs(goal_r - rr), abs(goal_c - cc)
+                    estimate += max(dy, dx) + (diagonal - 1.0) * min(dy, dx)
+                size = _push(keys, items, size, estimate, rr * w + cc)
     return dist, parent
+
+
+def _run_search(costmap: Costmap, start: IntArray, goal: int) -> tuple[FloatArray, IntArray]:
+    if not costmap.inside(start):
+        h, w = costmap.free.shape
+        return np.full((h, w), np.inf), np.full((h, w), -1, np.int64)
+    dist, parent = _search(
+        costmap.traversable, costmap.free, costmap.clearance, costmap.step_cost,
+        int(start[0]), int(start[1]), goal, _NEIGHBOURS,
+    )  # fmt: skip
+    return dist * costmap.resolution, parent
 
 
 def distance_field(costmap: Costmap, start: IntArray) -> tuple[FloatArray, IntArray]:
@@ -264,14 +367,20 @@ def distance_field(costmap: Costmap, start: IntArray) -> tuple[FloatArray, IntAr
         (dist (H, W) float64, inf where unreachable; parent (H, W) int64, the flat
         index of each cell's predecessor, -1 for the start and unreached cells).
     """
-    if not costmap.inside(start):
-        h, w = costmap.free.shape
-        return np.full((h, w), np.inf), np.full((h, w), -1, np.int64)
-    dist, parent = _dijkstra(
-        costmap.traversable, costmap.free, costmap.clearance, costmap.step_cost,
-        int(start[0]), int(start[1]), _NEIGHBOURS,
-    )  # fmt: skip
-    return dist * costmap.resolution, parent
+    return _run_search(costmap, start, -1)
+
+
+def path_to(costmap: Costmap, start: IntArray, goal: IntArray) -> tuple[IntArray, float]:
+    """The cheapest path (K, 2) of cells from `start` to `goal` and its cost [m].
+
+    The same paths and costs as `distance_field`, found by A*, which visits only the
+    cells between the two. Empty and inf when there is none (or the goal is the start).
+    """
+    if not costmap.inside(goal):
+        return np.zeros((0, 2), np.int64), math.inf
+    w = costmap.free.shape[1]
+    dist, parent = _run_search(costmap, start, int(goal[0]) * w + int(goal[1]))
+    return extract_path(parent, goal), float(dist[goal[0], goal[1]])
 
 
 def extract_path(parent: IntArray, goal: IntArray) -> IntArray:
@@ -293,10 +402,7 @@ def extract_path(parent: IntArray, goal: IntArray) -> IntArray:
 
 def shortest_path(costmap: Costmap, start: IntArray, goal: IntArray) -> IntArray:
     """The cheapest path (K, 2) of cells from `start` to `goal`; empty if none."""
-    _, parent = distance_field(costmap, start)
-    if not costmap.inside(goal):
-        return np.zeros((0, 2), np.int64)
-    return extract_path(parent, goal)
+    return path_to(costmap, start, goal)[0]
 
 
 def line_of_sight(costmap: Costmap, a: FloatArray, b: FloatArray) -> bool:

@@ -201,3 +201,57 @@ def test_random_planner_is_seeded() -> None:
     seq1 = [p1.act(grid, np.zeros(3)) for _ in range(20)]
     seq2 = [p2.act(grid, np.zeros(3)) for _ in range(20)]
     assert seq1 == seq2 and set(seq1) <= {0, 1, 2, 3} and len(set(seq1)) > 1
+
+
+def pockets_room() -> np.ndarray:
+    """A 6 m room with twelve separate unknown pockets along its bottom and top walls."""
+    cells = room(120, 120)
+    for k in range(6):
+        c = 10 + 18 * k
+        cells[1:4, c : c + 6] = UNKNOWN
+        cells[116:119, c : c + 6] = UNKNOWN
+    return cells
+
+
+def test_targets_reached_without_revealing_are_blacklisted_and_the_next_one_taken() -> None:
+    """None means no frontier left, not "gave up": with the map unchanged (nothing is
+    revealed) and the robot put on each target in turn, every one of the twelve
+    frontiers becomes the target once, each step gives an action, and only then None."""
+    grid = grid_of(pockets_room())
+    planner = FrontierPlanner()
+    pose = centre(60, 60)
+    targets = []
+    for _ in range(12):
+        assert planner.act(grid, pose) is not None
+        assert planner.target is not None
+        targets.append(tuple(planner.target.round(3)))
+        pose = np.array([*planner.target, 0.0])  # reached: the next act blacklists it
+    assert len(set(targets)) == 12
+    assert planner.act(grid, pose) is None
+    assert len(planner.blacklist) >= 12 * 5
+
+
+def test_a_target_reached_on_the_first_step_is_skipped_in_that_step() -> None:
+    cells = pockets_room()
+    first = FrontierPlanner()
+    first.act(grid_of(cells), centre(60, 60))
+    assert first.target is not None
+    planner = FrontierPlanner()  # a fresh planner, starting on that target's cell
+    pose = np.array([*first.target, 0.0])
+    assert planner.act(grid_of(cells), pose) is not None
+    assert planner.target is not None and np.hypot(*(planner.target - first.target)) > 0.2
+    assert len(planner.blacklist) >= 5
+
+
+def test_a_blacklisted_frontier_that_grows_is_tried_again() -> None:
+    cells = room(60, 60)
+    cells[25:35, 56:59] = UNKNOWN  # a pocket in the right wall
+    planner = FrontierPlanner()
+    pose = centre(30, 30)
+    planner.act(grid_of(cells), pose)
+    assert planner.target is not None
+    pose = np.array([*planner.target, 0.0])
+    assert planner.act(grid_of(cells), pose) is None  # reached, nothing revealed: blacklisted
+    cells[5:55, 56:59] = UNKNOWN  # the pocket grows along the wall
+    assert planner.act(grid_of(cells), pose) is not None
+    assert planner.target is not None and abs(planner.target[1] - pose[1]) > 0.15

@@ -192,6 +192,19 @@ def test_stale_and_out_of_order_commands_are_dropped() -> None:
     assert sim.read_scan().stamp_ns == 10**9
 
 
+def test_after_a_reset_sequence_numbers_may_start_again_from_zero() -> None:
+    sim = RasterSim(box_room(), (2.0, 1.5, 0.0))
+    for k in range(5):
+        sim.send(command(0.1, seq=k))
+    sim.reset((2.0, 1.5, 0.0))
+    for k in range(3):
+        sim.send(command(0.1, seq=k))
+    assert sim.dropped_commands == 0
+    assert sim.true_pose[0] == pytest.approx(2.3)
+    sim.send(command(0.1, seq=1))  # still out of order within the episode
+    assert sim.dropped_commands == 1
+
+
 def test_noise_free_odometry_is_the_true_pose() -> None:
     sim = RasterSim(box_room(), (2.0, 1.5, 0.0), RobotConfig(odometry_noise=(0, 0, 0, 0)))
     for k in range(20):

@@ -9,7 +9,11 @@ import numpy as np
 import pytest
 
 from rlslam.adapters.rosmap import save_ros_map_array
+from rlslam.adapters.sim import RasterSim
 from rlslam.adapters.worlds import SHIPPED, World, WorldError, load_world, world_to_toml
+from rlslam.domain.grid import GridConfig
+from rlslam.domain.messages import Odometry
+from rlslam.domain.slam import GroundTruthMapper, SlamConfig
 
 AREAS = {"env1": 22.0, "env2": 68.0, "env3": 65.5}  # paper, Figure 1 [m²]
 
@@ -41,15 +45,39 @@ def test_env3_starts_in_the_top_left_and_bottom_right_rooms() -> None:
 def test_env1_main_room_opens_through_one_door_into_a_second_area() -> None:
     world = load_world("env1")
     raster = world.raster()
-    # Closing the door gap (x = 4.7, y in [0.6, 1.5]) must leave the main room alone.
+    # Closing the door gap (x = 4.2, y in [1.2, 2.05]) must leave the main room alone.
     closed = raster.occupied.copy()
-    j = round((4.7 - raster.origin[0]) / raster.resolution)
+    j = round((4.2 - raster.origin[0]) / raster.resolution)
     closed[:, j - 1 : j + 1] = True
     from rlslam.adapters.worlds import RasterWorld
 
     main = RasterWorld(closed, raster.origin, raster.resolution).free_area_m2(1.5, 1.5)
-    assert 17.0 < main < 19.0
-    assert world.known_free_area_m2() - main > 3.0
+    assert 15.5 < main < 17.0
+    assert world.known_free_area_m2() - main > 5.0
+
+
+def test_env1_cannot_be_completed_without_leaving_the_main_room() -> None:
+    """Paper: "the main challenge is escaping the main room". Every scan taken from
+    anywhere in the main room (robot centre left of the door's wall face, x < 4.15 m,
+    not in collision), all mapped together, stays below c̄."""
+    world = load_world("env1")
+    sim = RasterSim(world, world.start().as_tuple(), seed=0)
+    union = GroundTruthMapper(SlamConfig(grid=GridConfig(max_free_range=4.0)))
+    best = 0.0
+    area = world.known_free_area_m2()
+    for x in np.arange(0.2, 4.15, 0.1):
+        for y in np.arange(0.2, 4.0, 0.1):
+            sim.reset((x, y, 0.0))
+            if sim.collided:
+                continue
+            odom = Odometry(stamp_ns=0, frame_id="t", x=float(x), y=float(y), theta=0.0)
+            one = GroundTruthMapper(union.config)
+            for mapper in (union, one):
+                mapper.update(sim.read_scan(), odom)
+            best = max(best, one.grid.completeness(area))
+    assert union.grid.statistics()[0] > 0.8 * area / 0.05**2  # the poses did see the room
+    assert best < world.completeness_threshold
+    assert union.grid.completeness(area) < world.completeness_threshold - 0.02
 
 
 def test_world_toml_round_trips() -> None:

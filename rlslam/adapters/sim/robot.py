@@ -273,13 +273,18 @@ class SimRobot:
         self._rng = np.random.default_rng(seed)
 
     def reset(self, pose: npt.ArrayLike) -> None:
-        """Put the robot at `pose` (x [m], y [m], theta [rad]); odometry restarts there."""
+        """Put the robot at `pose` (x [m], y [m], theta [rad]); odometry restarts there.
+
+        A new episode's commands may count their sequence numbers from 0 again, so the
+        last executed sequence number is forgotten too.
+        """
         p = np.asarray(pose, dtype=np.float64).reshape(3).copy()
         p[2] = float(motion.wrap_angle(p[2]))
         self._pose = p
         self._odom = p.copy()
         self._gap = float(self._clearances(p[None, :2])[0])
         self._scan = None
+        self._last_seq = -1
         self.collided = self._gap < self.config.collision_threshold
         self.path_length_m = 0.0
         self._moved()

@@ -1,10 +1,13 @@
 """Random apartments: rooms on both sides of a corridor, joined by doors.
 
 An apartment is a rectangle split by a horizontal corridor; the strips above and
-below are cut into rooms by vertical partitions. Every room has a door onto the
-corridor, and some neighbouring rooms share a door. Coordinates are multiples of
-0.05 m and walls 0.1 m thick, so the 0.05 m raster is exact. World k of seed s
-depends only on (s, k), not on how many worlds are drawn.
+below are cut into rooms by vertical partitions. Most rooms have a door onto the
+corridor; an inner room has none and is entered through a neighbour (a chain of
+inner rooms through each other), and some other neighbouring rooms share a door
+too. Every strip keeps at least one room on the corridor, so every room is
+reachable. Coordinates are multiples of 0.05 m and walls 0.1 m thick, so the
+0.05 m raster is exact. World k of seed s depends only on (s, k), not on how many
+worlds are drawn.
 """
 
 from __future__ import annotations
@@ -34,10 +37,12 @@ class ApartmentConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Room width range along the corridor [m]."""
     room_depth: float = 2.4
     """Least room depth across the corridor [m]."""
-    door: tuple[float, float] = (0.8, 1.0)
+    door: tuple[float, float] = (0.8, 1.2)
     """Door width range [m]."""
     side_door_probability: float = 0.3
-    """Chance that two neighbouring rooms share a door."""
+    """Chance that two neighbouring rooms share a door (where no inner room needs one)."""
+    inner_room_probability: float = 0.25
+    """Chance that a room has no corridor door and is entered through a neighbour."""
     steps_per_m2: float = 15.0
     """Step limit per square metre of free floor."""
 
@@ -82,6 +87,29 @@ def _door(
     return a, round(a + width, 4)
 
 
+def _inner_rooms(count: int, cfg: ApartmentConfig, rng: np.random.Generator) -> list[bool]:
+    """Which of a strip's `count` rooms have no corridor door; at least one keeps its door."""
+    inner = [bool(rng.random() < cfg.inner_room_probability) for _ in range(count)]
+    if all(inner):
+        inner[int(rng.integers(count))] = False
+    return inner
+
+
+def _side_doors(inner: list[bool]) -> list[bool]:
+    """Per partition between rooms k and k+1, whether an inner room needs a door in it.
+
+    Each inner room opens towards its nearest room on the corridor (ties: to the left),
+    so a run of inner rooms is a chain ending at a corridor room.
+    """
+    outer = [k for k, flag in enumerate(inner) if not flag]
+    needed = [False] * (len(inner) - 1)
+    for k, flag in enumerate(inner):
+        if flag:
+            nearest = min(outer, key=lambda j: (abs(j - k), j))
+            needed[k - 1 if nearest < k else k] = True
+    return needed
+
+
 def generate_apartment(seed: int, index: int = 0, config: ApartmentConfig | None = None) -> World:
     """Draw apartment number `index` of `seed`.
 
@@ -105,10 +133,16 @@ def generate_apartment(seed: int, index: int = 0, config: ApartmentConfig | None
     for y0, y1, wall_y in ((0.0, y_lo, y_lo), (y_hi, h, y_hi)):
         cuts = _split(w, *cfg.room_width, rng)
         edges = [0.0, *cuts, w]
-        doors = [_door(a, b, cfg, rng) for a, b in itertools.pairwise(edges)]
+        inner = _inner_rooms(len(edges) - 1, cfg, rng)
+        doors = [
+            _door(a, b, cfg, rng)
+            for (a, b), closed in zip(itertools.pairwise(edges), inner, strict=True)
+            if not closed
+        ]
         walls += _line(wall_y, 0.0, w, doors, vertical=False)
-        for x in cuts:
-            side = [_door(y0, y1, cfg, rng)] if rng.random() < cfg.side_door_probability else []
+        for x, needed in zip(cuts, _side_doors(inner), strict=True):
+            open_ = needed or rng.random() < cfg.side_door_probability
+            side = [_door(y0, y1, cfg, rng)] if open_ else []
             walls += _line(x, y0, y1, side, vertical=True)
         for a, b in itertools.pairwise(edges):
             name = f"room-{len(starts) + 1}"

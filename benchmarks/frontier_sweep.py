@@ -1,0 +1,174 @@
+"""The frontier planner on many generated apartments: does it complete what it can see?
+
+Apartments `generate_apartment(seed, k)` for k < `--worlds` (doors 0.8–1.2 m, inner
+rooms entered only through other rooms), each from two starts (its first and its
+last room, on opposite sides of the corridor), in ground-truth and RBPF mode
+(50 particles), raster simulator, the world's step limit, episode seed = k. Each
+episode runs through `rlslam-eval`'s own episode loop, so "no-frontier" here is
+what the evaluator would report. Per mode: completion rate, collisions, and the
+mean path length per m² of floor over the completed episodes; every episode that
+did not complete is listed with its world seed, index and start. Prints a table
+and writes benchmarks/results/frontier_sweep.json.
+
+    python benchmarks/frontier_sweep.py [--worlds N] [--seed S] [--slam MODE ...]
+        [--workers N] [--output PATH]
+
+Episodes are independent, so `--workers N` runs them in N processes (one numba
+thread each); the results do not depend on N.
+"""
+
+from __future__ import annotations
+
+import os
+
+# one core per worker: set before numba is imported
+os.environ["NUMBA_NUM_THREADS"] = "1"
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse
+import multiprocessing
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import numpy as np
+
+from rlslam.adapters.files import write_atomic
+from rlslam.adapters.worlds.generator import ApartmentConfig, generate_apartment
+from rlslam.apps.eval import EvalConfig, run_episode
+from rlslam.domain.frontier import FrontierPlanner
+
+TARGETS = {"ground-truth": 1.0, "rbpf": 0.98}  # completion rate (issue 9)
+OUTPUT = Path(__file__).parent / "results" / "frontier_sweep.json"
+
+
+class Case(msgspec.Struct, frozen=True):
+    """One episode of the sweep: apartment (seed, index), start name, SLAM mode."""
+
+    seed: int
+    index: int
+    start: str
+    slam: str
+
+
+def sweep_cases(worlds: int, seed: int, slams: list[str]) -> list[Case]:
+    """Every (apartment, start, mode) of the sweep, in a fixed order."""
+    cases = []
+    for index in range(worlds):
+        starts = list(generate_apartment(seed, index).starts)
+        for start in dict.fromkeys((starts[0], starts[-1])):
+            cases += [Case(seed, index, start, slam) for slam in slams]
+    return cases
+
+
+def run_case(case: Case) -> dict[str, Any]:
+    """One episode of `case`: the evaluator's report plus the floor area [m²]."""
+    world = generate_apartment(case.seed, case.index, ApartmentConfig())
+    config = EvalConfig(planner="frontier", world=world.name, slam=case.slam)  # type: ignore[arg-type]
+    report, _ = run_episode(world, world.start(case.start), FrontierPlanner(), config, case.index)
+    return {
+        **msgspec.structs.asdict(report),
+        "episode_seed": report.seed,
+        **msgspec.structs.asdict(case),
+        "floor_m2": round(world.known_free_area_m2(case.start), 3),
+    }
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Completion rate, collisions and path per m² of floor over one mode's episodes."""
+    done = [r for r in rows if r["completed"]]
+    per_m2 = [r["path_length_m"] / r["floor_m2"] for r in done]
+    return {
+        "episodes": len(rows),
+        "completed": len(done),
+        "completion_rate": len(done) / len(rows),
+        "collisions": sum(r["collisions"] for r in rows),
+        "episodes_with_collisions": sum(1 for r in rows if r["collisions"]),
+        "path_per_m2_mean": float(np.mean(per_m2)) if per_m2 else float("nan"),
+        "path_per_m2_min": float(np.min(per_m2)) if per_m2 else float("nan"),
+        "path_per_m2_max": float(np.max(per_m2)) if per_m2 else float("nan"),
+        "completeness_min": min(r["completeness"] for r in rows),
+        "wall_s_total": round(sum(r["wall_s"] for r in rows), 1),
+    }
+
+
+def report(rows: list[dict[str, Any]], cases: list[Case], args: argparse.Namespace) -> dict:
+    """The JSON document of the episodes run so far (all of them once `finished`)."""
+    order = {c: n for n, c in enumerate(cases)}
+    rows = sorted(rows, key=lambda r: order[Case(r["seed"], r["index"], r["start"], r["slam"])])
+    modes = [m for m in args.slam if any(r["slam"] == m for r in rows)]
+    return {
+        "finished": len(rows) == len(cases),
+        "worlds": args.worlds,
+        "seed": args.seed,
+        "generator": msgspec.structs.asdict(ApartmentConfig()),
+        "starts": "first and last room",
+        "sim": "raster",
+        "particles": 50,
+        "workers": args.workers,
+        "machine": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "targets": TARGETS,
+        "summary": {m: summarise([r for r in rows if r["slam"] == m]) for m in modes},
+        "failures": [
+            {
+                k: r[k]
+                for k in ("slam", "seed", "index", "start", "end", "completeness", "collisions")
+            }
+            for r in rows
+            if not r["completed"] or r["collisions"]
+        ],
+        "episodes": rows,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--worlds", type=int, default=100, help="apartments (default 100)")
+    parser.add_argument("--seed", type=int, default=0, help="generator seed (default 0)")
+    parser.add_argument(
+        "--slam", nargs="+", default=["ground-truth", "rbpf"], choices=["ground-truth", "rbpf"]
+    )
+    parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    parser.add_argument("--output", type=Path, default=OUTPUT)
+    args = parser.parse_args()
+    cases = sweep_cases(args.worlds, args.seed, args.slam)
+    began = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    with multiprocessing.get_context("fork").Pool(args.workers) as pool:
+        for k, row in enumerate(pool.imap_unordered(run_case, cases), 1):
+            rows.append(row)
+            if not row["completed"] or row["collisions"]:
+                print(
+                    f"[{k}/{len(cases)}] {row['slam']} apartment {row['seed']}-{row['index']}"
+                    f" {row['start']}: {row['end']} at c={row['completeness']:.3f},"
+                    f" {row['collisions']} collisions",
+                    flush=True,
+                )
+            if k % 20 == 0 and k < len(cases):  # what has run survives an interrupted sweep
+                write_atomic(
+                    args.output, msgspec.json.format(msgspec.json.encode(report(rows, cases, args)))
+                )
+    doc = report(rows, cases, args)
+    doc["wall_s"] = round(time.perf_counter() - began, 1)
+    print(
+        f"{'mode':13} {'episodes':>8} {'completed':>10} {'target':>7} {'collisions':>10}"
+        f" {'path/m² mean (min–max)':>24}"
+    )
+    for slam, s in doc["summary"].items():
+        spread = (
+            f"{s['path_per_m2_mean']:.3f} ({s['path_per_m2_min']:.2f}–{s['path_per_m2_max']:.2f})"
+        )
+        print(
+            f"{slam:13} {s['episodes']:>8} {s['completion_rate']:>9.1%} {TARGETS[slam]:>7.0%}"
+            f" {s['collisions']:>10} {spread:>24}"
+        )
+    for f in doc["failures"]:
+        print(f"failure: {f}")
+    write_atomic(args.output, msgspec.json.format(msgspec.json.encode(doc)))
+
+
+if __name__ == "__main__":
+    main()

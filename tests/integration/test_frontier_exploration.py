@@ -1,0 +1,57 @@
+"""The frontier planner explores real simulated worlds to completion (issue 9, part 2)."""
+
+from __future__ import annotations
+
+import pytest
+
+from rlslam.adapters.worlds import StartPose, Wall, World
+from rlslam.adapters.worlds.generator import generate_apartment
+from rlslam.apps.eval import EvalConfig, run_episode
+from rlslam.domain.frontier import FrontierPlanner
+from rlslam.domain.planning import CostmapConfig
+
+DOOR = 0.7  # [m]: 0.1 m wider than the inflated robot (2 x (0.2 radius + 0.1 margin))
+
+
+def two_rooms() -> World:
+    """Rooms 3.5 m and 3 m wide, 3 m deep; the door (y 2.0 to 2.7) is in the far corner
+    of the first room, so from the start the second room is seen only at an angle, and
+    a baffle 1 m behind the door (x = 4.6, y > 1.2) hides most of it until the robot is
+    through."""
+    return World(
+        name="two-rooms",
+        step_limit=800,
+        starts={"corner": StartPose(x=0.6, y=0.6, theta=0.0)},
+        walls=(
+            Wall(points=((0, 0), (6.5, 0), (6.5, 3), (0, 3), (0, 0))),
+            Wall(points=((3.5, 0), (3.5, 2.0))),
+            Wall(points=((3.5, 2.0 + DOOR), (3.5, 3))),
+            Wall(points=((4.6, 3), (4.6, 1.2))),
+        ),
+    )
+
+
+def explore(world: World, start: str, seed: int = 0):
+    config = EvalConfig(planner="frontier", world=world.name, slam="ground-truth")
+    return run_episode(world, world.start(start), FrontierPlanner(), config, seed)
+
+
+def test_a_room_seen_at_an_angle_through_a_door_just_wider_than_the_robot_is_explored() -> None:
+    assert 2 * CostmapConfig().inflation < DOOR <= 2 * CostmapConfig().inflation + 0.1
+    report, trace = explore(two_rooms(), "corner")
+    assert report.completed and report.end == "completed"
+    assert report.collisions == 0
+    assert trace.true_poses[:, 0].max() > 3.8  # it went through the door
+
+
+@pytest.mark.parametrize(
+    ("seed", "index", "start"),
+    [(0, 4, "room-1"), (0, 6, "room-6")],  # stopped with no-frontier at c = 0.16 and 0.31
+)
+def test_apartments_that_stopped_the_planner_early_are_completed(
+    seed: int, index: int, start: str
+) -> None:
+    world = generate_apartment(seed, index)
+    report, _ = explore(world, start, seed=index)
+    assert report.end == "completed", report
+    assert report.collisions == 0
