@@ -80,7 +80,7 @@ class FrontierConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Choose the target afresh once the known cells grew by this fraction."""
     stuck_steps: int = 40
     """Give up (and blacklist) a target that came no closer in this many steps."""
-    blacklist_radius: float = 1.0
+    blacklist_radius: float = 0.5
     """A target given up blacklists the cells of its frontier this close to it [m]."""
     blacklist_margin: float = 0.1
     """Frontier cells this close to a blacklisted cluster's cells are ignored [m]."""
