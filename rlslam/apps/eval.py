@@ -314,7 +314,7 @@ def evaluate(
 # -- output ---------------------------------------------------------------------------
 
 
-def _plot(path: Path, trace: Trace, title: str, margin_m: float = 1.0) -> None:
+def plot_trace(path: Path, trace: Trace, title: str, margin_m: float = 1.0) -> None:
     """Draw the known part of the final map (plus `margin_m` [m]) and both trajectories."""
     grid = trace.grid
     known = np.argwhere(~grid.unknown())
@@ -493,7 +493,7 @@ def _run(args: argparse.Namespace) -> int:
         }
         write_atomic(config.json, msgspec.json.format(msgspec.json.encode(doc)))
     if config.plot is not None:
-        _plot(config.plot, trace, f"{config.planner} on {config.world}")
+        plot_trace(config.plot, trace, f"{config.planner} on {config.world}")
     return 0
 
 

@@ -77,6 +77,7 @@ class Learner:
             self.online.parameters(),
             lr=config.effective_learning_rate,
             weight_decay=config.weight_decay,
+            fused=True,  # one kernel for all parameters: a third of the for-loop Adam's time on CPU
         )
         self.updates = 0
 
