@@ -32,6 +32,7 @@ bench: install
 	$(BIN)/python benchmarks/slam.py
 	$(BIN)/python benchmarks/sim.py
 	$(BIN)/python benchmarks/env.py
+	$(BIN)/python benchmarks/train.py
 
 # Re-record the replay regression fixtures after an intended change of SLAM, planner or
 # simulator output; `git diff tests/replay/*.info.txt` shows what changed.

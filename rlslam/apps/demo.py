@@ -1,6 +1,6 @@
 """`rlslam-demo`: the main job in small — train a Q-policy, then let it map a world.
 
-    rlslam-demo --out DIR [--steps 3000] [--world env1] [--seed 0] [--no-progress]
+    rlslam-demo --out DIR [--steps 3000] [--world env1] [--seed 0] [--max-steps N] [--no-progress]
 
 1. Training: `--steps` steps of DQN (the paper's network and Table 2 settings, a crash
    costing 1; see `policies/configs/paper.toml`) on the world in ground-truth mode,
@@ -8,7 +8,8 @@
    curve.png, policy.pt, checkpoint.pt) exactly as `rlslam-train --out DIR/train`
    would write it.
 2. Evaluation: the best policy explores the world once more, now with the particle
-   filter mapping (RBPF, 50 particles); DIR/map.png shows the filter's map with the
+   filter mapping (RBPF, 50 particles), for at most `--max-steps` steps (the world's
+   step limit by default); DIR/map.png shows the filter's map with the
    true and the estimated trajectories. Completeness, path length and collisions are
    printed.
 
@@ -38,6 +39,7 @@ class DemoConfig:
         world: a shipped world name or a world file.
         seed: seeds the training and the evaluation episode.
         progress: show the training's progress bar on stderr.
+        max_steps: step limit of the evaluation episode; None for the world's.
     """
 
     out: Path
@@ -45,6 +47,7 @@ class DemoConfig:
     world: str = "env1"
     seed: int = 0
     progress: bool = True
+    max_steps: int | None = None
 
 
 def run(config: DemoConfig) -> int:
@@ -69,7 +72,8 @@ def run(config: DemoConfig) -> int:
     trainer = Trainer(train, run_dir, progress=config.progress)
     trainer.run()
     policy = run_dir / POLICY
-    evaluation = EvalConfig(planner=str(policy), world=config.world, seed=config.seed, slam="rbpf")
+    evaluation = EvalConfig(planner=str(policy), world=config.world, seed=config.seed,
+                            slam="rbpf", max_steps=config.max_steps)  # fmt: skip
     reports, trace = evaluate(evaluation)
     report = reports[0]
     picture = config.out / "map.png"
@@ -93,6 +97,10 @@ def parse_args(argv: Sequence[str]) -> DemoConfig:
     )
     parser.add_argument("--world", default="env1", help="world name or file (default env1)")
     parser.add_argument("--seed", type=seed_int, default=0, help="seed (default 0)")
+    parser.add_argument(
+        "--max-steps", type=bounded_int(1, "--max-steps"), default=None,
+        help="step limit of the evaluation episode (default: the world's)",
+    )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     return DemoConfig(
@@ -101,6 +109,7 @@ def parse_args(argv: Sequence[str]) -> DemoConfig:
         world=args.world,
         seed=args.seed,
         progress=not args.no_progress,
+        max_steps=args.max_steps,
     )
 
 

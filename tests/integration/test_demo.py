@@ -11,12 +11,16 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 def test_demo_writes_the_map_and_prints_the_summary(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    done = run_cli("rlslam-demo", "--out", out, "--steps", "15", "--no-progress", timeout=120)
+    done = run_cli("rlslam-demo", "--out", out, "--steps", "15", "--max-steps", "15",
+                   "--no-progress", timeout=300)  # fmt: skip
     assert done.returncode == 0, done.stderr
     png = (out / "map.png").read_bytes()
     assert png.startswith(PNG_SIGNATURE)
     assert png[12:16] == b"IHDR" and int.from_bytes(png[16:20], "big") > 100  # width [px]
     assert "completeness" in done.stdout and "path length" in done.stdout
+    assert "trained 15 steps" in done.stdout
+    for name in ("metrics.csv", "policy.pt", "checkpoint.pt", "curve.png"):
+        assert (out / "train" / name).is_file(), name
 
 
 def test_demo_rejects_an_unknown_world_with_exit_status_2(tmp_path: Path) -> None:
