@@ -7,6 +7,10 @@ them, and reward, completeness and loss as scalars. The occupancy map (a `GridMa
 ROS colours: unknown, free, occupied) and the whole estimated and true trajectory
 strips are logged every `every` steps and at each episode's end: re-logging every
 strip at every step would grow the recording quadratically.
+
+Cost: the per-step points and scalars are kept and sent as columns (`send_columns`)
+every `every` steps, one call per entity, rather than one `log` call per entity and
+step; a viewer therefore lags by up to `every` steps.
 """
 
 from __future__ import annotations
@@ -51,6 +55,40 @@ def grid_map(grid: OccupancyGrid) -> rr.GridMap:
     )
 
 
+_RADII = {paths.ROBOT: _ROBOT_RADIUS, paths.TARGET: _ROBOT_RADIUS}
+
+
+class _Column:
+    """Rows of one entity kept for `send_columns`: their times and values."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[int, float, int]] = []
+        self.values: list[Any] = []
+
+    def add(self, at: tuple[int, float, int], value: Any) -> None:
+        self.rows.append(at)
+        self.values.append(value)
+
+    def clear(self) -> None:
+        self.rows, self.values = [], []
+
+    def indexes(self) -> list[rr.TimeColumn]:
+        steps, walls, episodes = zip(*self.rows, strict=True)
+        return [
+            rr.TimeColumn(paths.STEP, sequence=steps),
+            rr.TimeColumn(paths.WALL, timestamp=walls),
+            rr.TimeColumn(paths.EPISODE, sequence=episodes),
+        ]
+
+    def data(self, path: str) -> Any:
+        if not isinstance(self.values[0], np.ndarray):
+            return rr.Scalars.columns(scalars=np.asarray(self.values, dtype=np.float64))
+        points = np.concatenate(self.values)
+        radii = np.full(len(points), _RADII.get(path, _RADIUS), np.float32)
+        lengths = [len(v) for v in self.values]
+        return rr.Points2D.columns(positions=points, radii=radii).partition(lengths)
+
+
 class RerunMonitor:
     """Shows a run in Rerun (see the module docstring).
 
@@ -79,6 +117,8 @@ class RerunMonitor:
         self._estimated: list[npt.NDArray[np.float64]] = []
         self._true: list[npt.NDArray[np.float64]] = []
         self._last: StepView | None = None
+        self._columns: dict[str, _Column] = {}
+        self._at = (0, 0.0, 0)  # (step, wall time [s], episode) of the last step
 
     def configure(self, config: Mapping[str, str]) -> None:
         text = json.dumps(dict(config), indent=2, sort_keys=True)
@@ -93,45 +133,60 @@ class RerunMonitor:
             self._scan = message
 
     def step(self, view: StepView) -> None:
-        rec = self.rec
-        rec.set_time(paths.STEP, sequence=self._step)
-        rec.set_time(paths.EPISODE, sequence=self._episode)
-        rec.set_time(paths.WALL, timestamp=time.time())
+        at = self._at = (self._step, time.time(), self._episode)
         self._step += 1
         pose = np.asarray(view.pose, dtype=np.float64)
         self._estimated.append(pose[:2])
-        rec.log(paths.ROBOT, rr.Points2D([pose[:2]], radii=_ROBOT_RADIUS))
+        self._add(paths.ROBOT, at, pose[None, :2])
         if view.true_pose is not None:
             self._true.append(np.asarray(view.true_pose[:2], dtype=np.float64))
         if self._scan is not None:
-            rec.log(paths.SCAN, rr.Points2D(scan_points(self._scan, pose), radii=_RADIUS))
+            self._add(paths.SCAN, at, scan_points(self._scan, pose))
         particles = getattr(view.mapper, "poses", None)
         if isinstance(particles, np.ndarray):
-            rec.log(paths.PARTICLES, rr.Points2D(particles[:, :2], radii=_RADIUS))
-        self._planner(view.planner)
+            self._add(paths.PARTICLES, at, particles[:, :2])
+        target = getattr(view.planner, "target", None)
+        if target is not None:
+            self._add(paths.TARGET, at, np.asarray(target, dtype=np.float64)[None, :2])
         for path, value in ((paths.REWARD, view.reward), (paths.COMPLETENESS, view.completeness),
                             (paths.LOSS, view.loss)):  # fmt: skip
             if value is not None:
-                rec.log(path, rr.Scalars(float(value)))
+                self._add(path, at, float(value))
+        q_values = getattr(view.planner, "q_values", None)
+        if q_values is not None:
+            self._time(at)
+            self.rec.log(paths.Q_VALUES, rr.BarChart(np.asarray(q_values, dtype=np.float64)))
         if view.step % self.every == 0:
+            self._time(at)
             self._strips(view)
+            self._send()
         self._last = view
 
     def end(self, episode: int, steps: int, reason: str) -> None:
         if self._last is not None and self._last.step % self.every:
+            self._time(self._at)
             self._strips(self._last)
+        self._send()
 
     def close(self) -> None:
+        self._send()
         self.rec.flush()
         self.rec.disconnect()
 
-    def _planner(self, planner: object | None) -> None:
-        target = getattr(planner, "target", None)
-        if target is not None:
-            self.rec.log(paths.TARGET, rr.Points2D([np.asarray(target, dtype=np.float64)[:2]]))
-        q_values = getattr(planner, "q_values", None)
-        if q_values is not None:
-            self.rec.log(paths.Q_VALUES, rr.BarChart(np.asarray(q_values, dtype=np.float64)))
+    def _time(self, at: tuple[int, float, int]) -> None:
+        self.rec.set_time(paths.STEP, sequence=at[0])
+        self.rec.set_time(paths.WALL, timestamp=at[1])
+        self.rec.set_time(paths.EPISODE, sequence=at[2])
+
+    def _add(self, path: str, at: tuple[int, float, int], value: Any) -> None:
+        self._columns.setdefault(path, _Column()).add(at, value)
+
+    def _send(self) -> None:
+        """Send every kept row, one `send_columns` call per entity."""
+        for path, column in self._columns.items():
+            if column.rows:
+                self.rec.send_columns(path, indexes=column.indexes(), columns=column.data(path))
+                column.clear()
 
     def _strips(self, view: StepView) -> None:
         self.rec.log(paths.MAP, grid_map(view.mapper.grid))
