@@ -26,6 +26,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -45,22 +46,26 @@ ACTIONS = ((0.1, 0.0), (-0.1, 0.0), (0.0, math.pi / 8), (0.0, -math.pi / 8))  # 
 BIN = Path(sys.executable).parent
 
 
-def step_latencies(robot: Robot, steps: int, seed: int, first_seq: int) -> np.ndarray:
-    """[ms] of `steps` random actions, each sent, acknowledged and observed."""
-    actions = np.random.default_rng(seed).integers(0, len(ACTIONS), steps)
-    out = np.empty(steps)
+def step(robot: Robot, action: int, seq: int) -> float:
+    """[ms] of one action sent, acknowledged and observed."""
+    linear, angular = ACTIONS[action]
     stamp = robot.read_odometry(5.0).stamp_ns
-    for k, a in enumerate(actions):
-        linear, angular = ACTIONS[a]
-        seq = first_seq + k
-        began = time.perf_counter()
-        robot.send(VelocityCommand(stamp_ns=stamp, frame_id="bench", linear=linear,
-                                   angular=angular, duration_ns=10**9, seq=seq))  # fmt: skip
-        status = robot.read_status(5.0, min_seq=seq)
-        scan = robot.read_scan(5.0, after_ns=status.stamp_ns)
-        stamp = robot.read_odometry(5.0, at_ns=scan.stamp_ns).stamp_ns
-        out[k] = (time.perf_counter() - began) * 1e3
-    return out
+    began = time.perf_counter()
+    robot.send(VelocityCommand(stamp_ns=stamp, frame_id="bench", linear=linear,
+                               angular=angular, duration_ns=10**9, seq=seq))  # fmt: skip
+    status = robot.read_status(5.0, min_seq=seq)
+    scan = robot.read_scan(5.0, after_ns=status.stamp_ns)
+    robot.read_odometry(5.0, at_ns=scan.stamp_ns)
+    return (time.perf_counter() - began) * 1e3
+
+
+def step_latencies(robots: list[Robot], steps: int, seed: int, first_seq: int) -> np.ndarray:
+    """[ms] per step and robot, shape (steps, len(robots)): the same random actions,
+    the robots taking turns step by step, so that both see the same machine load."""
+    actions = np.random.default_rng(seed).integers(0, len(ACTIONS), steps)
+    return np.array(
+        [[step(r, int(a), first_seq + k) for r in robots] for k, a in enumerate(actions)]
+    )
 
 
 def free_port() -> int:
@@ -99,26 +104,60 @@ def latency_case(world_name: str, steps: int, seed: int) -> dict[str, object]:
     pose = world.start().as_tuple()
     sim = RasterSim(world, pose, RobotConfig())
     sim.reseed(sim_seeds(seed)[0])
-    step_latencies(sim, 200, seed, 0)  # compile and warm up
-    sim.reset(pose)
-    inproc = step_latencies(sim, steps, seed, 200)
     port = free_port()
     proc = robot_process(world_name, port, "--seed", str(seed))
     try:
         with zenoh.open(session_config(connect=[f"tcp/127.0.0.1:{port}"])) as session:
             link = ZenohRobot(session, "r1")
             link.wait_for_robot(30)
-            step_latencies(link, 200, seed, 0)  # warm up the link and the robot
-            remote = step_latencies(link, steps, seed, 200)
+            step_latencies([sim, link], 200, seed, 0)  # compile and warm up
+            ms = step_latencies([sim, link], steps, seed, 200)
             link.close()
     finally:
         stop(proc)
-    a, b = percentiles(inproc), percentiles(remote)
+    a, b = percentiles(ms[:, 0]), percentiles(ms[:, 1])
     return {
         "world": world_name, "steps": steps, "in_process": a, "zenoh": b,
         "added_p50_ms": round(b["p50_ms"] - a["p50_ms"], 4),
         "added_p99_ms": round(b["p99_ms"] - a["p99_ms"], 4),
+        "added_per_step": percentiles(ms[:, 1] - ms[:, 0]),
     }  # fmt: skip
+
+
+ECHO = (
+    "import sys, time, zenoh\n"
+    "from rlslam.adapters.zenoh.config import session_config\n"
+    "s = zenoh.open(session_config(listen=[sys.argv[1]]))\n"
+    "pub = s.declare_publisher('bench/pong')\n"
+    "sub = s.declare_subscriber('bench/ping', lambda x: pub.put(x.payload.to_bytes()))\n"
+    "print('up', flush=True); time.sleep(600)\n"
+)
+
+
+def echo_case(rounds: int, size: int = 1500) -> dict[str, float]:
+    """Round trip [ms] of a `size`-byte payload to an echoing process: Zenoh's own floor."""
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    proc = subprocess.Popen([sys.executable, "-c", ECHO, endpoint], stdout=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "up"
+        with zenoh.open(session_config(connect=[endpoint])) as session:
+            got = threading.Event()
+            sub = session.declare_subscriber("bench/pong", lambda _: got.set())
+            pub = session.declare_publisher("bench/ping")
+            payload, ms = b"x" * size, []
+            while len(ms) < rounds + 100:
+                got.clear()
+                began = time.perf_counter()
+                pub.put(payload)
+                if got.wait(1.0):
+                    ms.append((time.perf_counter() - began) * 1e3)
+            sub.undeclare()
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    return {"payload_bytes": size, **percentiles(np.asarray(ms[100:]))}
 
 
 def throughput_case(hz: float, seconds: float) -> dict[str, float]:
@@ -158,6 +197,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     latency = [latency_case(w, args.steps, args.seed) for w in args.worlds]
+    echo = echo_case(args.steps)
     throughput = [throughput_case(hz, args.seconds) for hz in args.rates]
     print(f"{'world':6} {'in-process p50/p99 [ms]':>24} {'zenoh p50/p99 [ms]':>20}"
           f" {'added p50/p99 [ms]':>20}")  # fmt: skip
@@ -166,6 +206,8 @@ def main() -> None:
         print(f"{r['world']:6} {a['p50_ms']:11.3f} / {a['p99_ms']:<10.3f} "  # type: ignore[index]
               f"{b['p50_ms']:8.3f} / {b['p99_ms']:<9.3f} "  # type: ignore[index]
               f"{r['added_p50_ms']:8.3f} / {r['added_p99_ms']:<8.3f}")  # fmt: skip
+    print(f"zenoh round trip of {echo['payload_bytes']} B, no rlslam: p50 {echo['p50_ms']:.3f}"
+          f" ms, p99 {echo['p99_ms']:.3f} ms")  # fmt: skip
     print(f"\n{'asked [Hz]':>10} {'received [Hz]':>14} {'gap p50 [ms]':>13} {'gap p99 [ms]':>13}")
     for t in throughput:
         print(f"{t['asked_hz']:10.0f} {t['received_hz']:14.1f} {t['gap_p50_ms']:13.2f}"
@@ -175,7 +217,7 @@ def main() -> None:
         "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
         "load_1min": round(os.getloadavg()[0], 2), "python": platform.python_version(),
         "zenoh": zenoh.__version__ if hasattr(zenoh, "__version__") else "1.10.2",
-        "latency": latency, "throughput": throughput,
+        "latency": latency, "zenoh_round_trip": echo, "throughput": throughput,
     }  # fmt: skip
     out = Path(__file__).parent / "results" / "link.json"
     write_atomic(out, (json.dumps(report, indent=2) + "\n").encode())
