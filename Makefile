@@ -33,6 +33,7 @@ bench: install
 	$(BIN)/python benchmarks/sim.py
 	$(BIN)/python benchmarks/env.py
 	$(BIN)/python benchmarks/train.py
+	$(BIN)/python benchmarks/link.py
 
 # Re-record the replay regression fixtures after an intended change of SLAM, planner or
 # simulator output; `git diff tests/replay/*.info.txt` shows what changed.

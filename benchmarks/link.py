@@ -146,7 +146,7 @@ def echo_case(rounds: int, size: int = 1500) -> dict[str, float]:
             got = threading.Event()
             sub = session.declare_subscriber("bench/pong", lambda _: got.set())
             pub = session.declare_publisher("bench/ping")
-            payload, ms = b"x" * size, []
+            payload, ms = b"x" * size, list[float]()
             while len(ms) < rounds + 100:
                 got.clear()
                 began = time.perf_counter()
@@ -195,15 +195,20 @@ def main() -> None:
     parser.add_argument("--rates", nargs="+", type=float, default=[10.0, 100.0, 500.0])
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=3, help="runs per world (load varies)")
     args = parser.parse_args()
-    latency = [latency_case(w, args.steps, args.seed) for w in args.worlds]
+    latency = [
+        {**latency_case(w, args.steps, args.seed), "run": k}
+        for w in args.worlds
+        for k in range(args.repeats)
+    ]
     echo = echo_case(args.steps)
     throughput = [throughput_case(hz, args.seconds) for hz in args.rates]
-    print(f"{'world':6} {'in-process p50/p99 [ms]':>24} {'zenoh p50/p99 [ms]':>20}"
+    print(f"{'world':6} {'run':>3} {'in-process p50/p99 [ms]':>24} {'zenoh p50/p99 [ms]':>20}"
           f" {'added p50/p99 [ms]':>20}")  # fmt: skip
     for r in latency:
         a, b = r["in_process"], r["zenoh"]
-        print(f"{r['world']:6} {a['p50_ms']:11.3f} / {a['p99_ms']:<10.3f} "  # type: ignore[index]
+        print(f"{r['world']:6} {r['run']:3} {a['p50_ms']:11.3f} / {a['p99_ms']:<10.3f} "  # type: ignore[index]
               f"{b['p50_ms']:8.3f} / {b['p99_ms']:<9.3f} "  # type: ignore[index]
               f"{r['added_p50_ms']:8.3f} / {r['added_p99_ms']:<8.3f}")  # fmt: skip
     print(f"zenoh round trip of {echo['payload_bytes']} B, no rlslam: p50 {echo['p50_ms']:.3f}"
@@ -213,7 +218,8 @@ def main() -> None:
         print(f"{t['asked_hz']:10.0f} {t['received_hz']:14.1f} {t['gap_p50_ms']:13.2f}"
               f" {t['gap_p99_ms']:13.2f}")  # fmt: skip
     report = {
-        "seed": args.seed, "beams": 360, "sim": "raster", "transport": "tcp loopback, peer",
+        "seed": args.seed, "repeats": args.repeats, "beams": 360, "sim": "raster",
+        "transport": "tcp loopback, peer",
         "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
         "load_1min": round(os.getloadavg()[0], 2), "python": platform.python_version(),
         "zenoh": zenoh.__version__ if hasattr(zenoh, "__version__") else "1.10.2",

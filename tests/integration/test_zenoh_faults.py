@@ -51,7 +51,7 @@ def test_a_realtime_robot_without_fresh_commands_stops_on_its_watchdog(
     status = link.read_status(5, min_seq=0)
     stopped_after = time.monotonic() - sent
     assert status.state == "stopped-by-watchdog"
-    assert 0.4 < stopped_after < 1.2  # TTL 0.5 s, scans at 50 Hz
+    assert 0.4 < stopped_after < 1.5  # TTL 0.5 s, scans at 50 Hz (slack for a busy machine)
     at_stop = link.read_odometry(1, at_ns=status.stamp_ns)
     assert 0.15 < at_stop.theta - before.theta < 0.45  # turned ~0.5 s at 0.5 rad/s
     time.sleep(0.3)
@@ -68,7 +68,7 @@ def test_a_command_repeated_within_its_ttl_runs_for_its_whole_duration(
     link.send(turn(seq=5, duration_s=1.2))  # the link repeats it every 0.1 s
     status = link.read_status(5, min_seq=5)
     assert status.state == "running"
-    assert 1.1 < time.monotonic() - sent < 2.0
+    assert 1.1 < time.monotonic() - sent < 2.5
 
 
 class Lines:

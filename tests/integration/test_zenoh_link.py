@@ -63,6 +63,21 @@ def test_without_a_floor_plan_or_with_an_area_and_a_second_agent_after_the_first
     assert 0 < c < 0.05  # env1's 22 m² seen from near its start, over 1000 m²
 
 
+def test_the_agent_drives_a_realtime_robot(tmp_path: Path) -> None:
+    port = free_port()
+    with robot_process("--world", "env1", "--sim", "raster", "--mode", "realtime",
+                       "--listen", endpoint(port)) as robot:  # fmt: skip
+        run = agent("--transport", "zenoh", "--connect", endpoint(port), "--world", "env1",
+                    "--planner", "frontier", "--max-steps", "3",
+                    "--json", str(tmp_path / "rt.json"))  # fmt: skip
+        summary = stop_robot(robot)
+    assert run.returncode == 0, run.stderr
+    doc = report(tmp_path / "rt.json")
+    assert doc["episodes"][0]["steps"] == 3 and doc["episodes"][0]["wall_s"] > 3.0  # 1 s each
+    assert doc["trajectory"][-1] != doc["trajectory"][0]  # it moved: the commands were held
+    assert "executed 3 command(s)" in summary
+
+
 def test_no_robot_at_the_endpoint_is_one_line_and_exit_3(tmp_path: Path) -> None:
     began = time.monotonic()
     run = agent("--transport", "zenoh", "--connect", endpoint(free_port()), "--planner",

@@ -70,6 +70,8 @@ class RobotServer:
         self.keys = keys(robot_id)
         self.rejects = Rejects()
         self.executed = 0
+        """Commands executed (in realtime: held to their end or stopped by the watchdog)."""
+        self._ticks = 0  # the simulator's own seq in realtime: one per tick of motion
         self.published_scans = 0
         self._commands: queue.SimpleQueue[VelocityCommand] = queue.SimpleQueue()
         self._stop = threading.Event()
@@ -174,13 +176,14 @@ class RobotServer:
                 command,
                 stamp_ns=self.sim.now_ns(),
                 duration_ns=max(1, round(hold_s * 1e9)),
-                seq=self.executed,
+                seq=self._ticks,
             )
         )
-        self.executed += 1
+        self._ticks += 1
 
     def _finish(self, command: VelocityCommand, collided: bool) -> None:
         self._last_seq, self._collided = command.seq, collided
+        self.executed += 1
 
     # messages ----------------------------------------------------------------------------
     def _frame(self, stamp_ns: int, moving: VelocityCommand | None = None) -> list[bytes]:
