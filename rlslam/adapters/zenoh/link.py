@@ -78,6 +78,9 @@ class ZenohRobot:
         self.statuses: Inbox[RobotStatus] = Inbox(self._lock)
         self.truths: Inbox[GroundTruth] = Inbox(self._lock)
         self._inboxes = (self.scans, self.odometry, self.statuses, self.truths)
+        # the scan check is numba: load (or compile) it now, not in the first read's budget
+        LaserScan.from_ranges([1.0], angle_min=0.0, angle_increment=1.0, range_min=0.1,
+                              range_max=2.0)  # fmt: skip
         self._pub = session.declare_publisher(
             self.keys.cmd_vel, congestion_control=zenoh.CongestionControl.BLOCK
         )
