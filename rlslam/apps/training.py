@@ -126,7 +126,7 @@ class Trainer:
         self.loss = math.nan
         self.best: tuple[float, float] | None = None  # (completeness, -path) of policy.pt
         self.rows: list[dict[str, Any]] = []
-        self._evaluated_at = -1
+        self._evaluated_at = self._saved_at = -1
         self.began = time.perf_counter()
         if checkpoint is not None:
             self._restore(checkpoint)
@@ -163,7 +163,8 @@ class Trainer:
                 if self.env_steps // run.checkpoint_every > before // run.checkpoint_every:
                     self.save_checkpoint()
             # the checkpoint first: a resumed, longer run must not see this final evaluation
-            self.save_checkpoint()
+            if self._saved_at != self.env_steps:
+                self.save_checkpoint()
             if self._evaluated_at != self.env_steps:
                 self.evaluate()
         finally:
@@ -309,6 +310,7 @@ class Trainer:
             "returns": list(self.returns), "observation_size": self.observation_size,
         }  # fmt: skip
         write_document(self.out / CHECKPOINT, doc)
+        self._saved_at = self.env_steps
 
     def _restore(self, doc: dict[str, Any]) -> None:
         source = str(self.out / CHECKPOINT)
