@@ -39,6 +39,10 @@ FIXTURES: dict[str, tuple[str, ...]] = {
         "rlslam-eval", "--planner", "frontier", "--world", "env1", "--max-steps", "30",
         "--seed", "0",
     ),
+    "env1-dqn-completeness.mcap": (
+        "rlslam-eval", "--planner", "policies/env1-completeness.pt", "--world", "env1",
+        "--max-steps", "30", "--seed", "0",
+    ),
     "intel-first200.mcap": (
         "rlslam-slam", "tests/data/intel-first200.log.gz", "--particles", "10", "--seed", "0",
         "--no-progress",

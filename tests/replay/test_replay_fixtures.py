@@ -22,6 +22,7 @@ from rlslam.adapters.mcap.summary import describe
 from rlslam.apps.replay import FIXTURES, main, planner_factory
 
 HERE = Path(__file__).parent
+ROOT = HERE.parents[1]
 ENV1 = HERE / "env1-frontier.mcap"
 INTEL = HERE / "intel-first200.mcap"
 
@@ -33,9 +34,13 @@ def test_committed_info_describes_the_fixture(name: str) -> None:
     assert info == "\n".join(describe(read_log(HERE / name))) + "\n"
 
 
-def test_env1_exploration_replays_identically_with_its_planner() -> None:
-    log = read_log(ENV1)
-    result = replay(log, planner_factory(log.config, log.config["planner"]))
+@pytest.mark.parametrize("name", ["env1-frontier.mcap", "env1-dqn-completeness.mcap"])
+def test_env1_exploration_replays_identically_with_its_planner(name: str) -> None:
+    """The frontier planner's episode, and a shipped DQN policy's (policies/)."""
+    log = read_log(HERE / name)
+    planner = log.config["planner"]
+    spec = planner if planner in ("frontier", "random") else str(ROOT / planner)
+    result = replay(log, planner_factory(log.config, spec))
     assert result.divergences == []
     steps = log.counts()["/run/action"]
     assert steps == 30 and result.steps == steps
