@@ -100,6 +100,7 @@ def main() -> None:
         b = sb3(slam, steps, args.warm_up, args.seed)
         rows.append({"slam": slam, "steps": steps, "ours_steps_per_s": round(a, 1),
                      "sb3_steps_per_s": round(b, 1), "ratio": round(a / b, 3)})  # fmt: skip
+        print(rows[-1], flush=True)
     print(f"{'slam':12} {'steps':>6} {'ours/s':>8} {'SB3/s':>8} {'ours/SB3':>9}")
     for r in rows:
         print(f"{r['slam']:12} {r['steps']:6} {r['ours_steps_per_s']:8.1f} "
