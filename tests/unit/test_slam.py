@@ -94,7 +94,7 @@ def test_field_match_recovers_a_known_offset_in_a_synthetic_room() -> None:
     centre = (grid.origin[0] + 0.5 * res, grid.origin[1] + 0.5 * res)
     guess = truth + np.array([0.08, -0.06, 0.07])
     pose, inliers = match_field(
-        field, *centre, res, guess, bx.astype(float), by.astype(float), 0.05,
+        field, *centre, res, guess, bx.astype(float), by.astype(float), 0.05, 0.05,
         np.array([1.0, 1.0, 1.0]), np.array([0.05, 0.05, 0.03]), 10,
     )  # fmt: skip
     assert np.hypot(*(pose[:2] - truth[:2])) < 0.015
@@ -115,11 +115,32 @@ def test_field_match_sweeps_the_headings_that_the_motion_model_admits() -> None:
 
     def match(heading_sd: float) -> np.ndarray:
         sd = np.array([0.05, 0.05, heading_sd])
-        return match_field(field, *centre, res, guess, bx, by, 0.05, sd,
+        return match_field(field, *centre, res, guess, bx, by, 0.05, 0.05, sd,
                            np.array([0.05, 0.05, 0.03]), 10)[0]  # fmt: skip
 
     assert abs(match(0.2)[2] - truth[2]) < 0.01  # 3 sd = 0.6 rad: swept, found
     assert abs(match(0.04)[2] - truth[2]) > 0.1  # 3 sd = 0.12 rad: the grid alone, lost
+
+
+def test_match_counts_inliers_within_the_inlier_distance_not_the_kernel() -> None:
+    """A map whose walls lie 16 cm from where the scan sees two of them: the match splits
+    the difference, few beams end within the 5 cm kernel, all within 15 cm."""
+    truth = np.array([1.6, 2.1, 0.3])
+    grid = _room_grid(truth)
+    angles, ranges = _room_scan(truth, size=4.16)
+    bx, by = (ranges * np.cos(angles)).astype(float), (ranges * np.sin(angles)).astype(float)
+    h, w = grid.shape
+    res = grid.resolution
+    field = distance_field(grid.cells, 0, 0, w, h, grid.config.units()[3], 10.0)
+    centre = (grid.origin[0] + 0.5 * res, grid.origin[1] + 0.5 * res)
+
+    def inliers(distance: float) -> int:
+        sd, search = np.array([1.0, 1.0, 1.0]), np.array([0.05, 0.05, 0.03])
+        return match_field(field, *centre, res, truth.copy(), bx, by, 0.05, distance, sd,
+                           search, 10)[1]  # fmt: skip
+
+    assert inliers(0.05) < 0.6 * len(bx)
+    assert inliers(0.15) > 0.95 * len(bx)
 
 
 def _room_grid(truth: np.ndarray) -> OccupancyGrid:

@@ -44,7 +44,12 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     min_motion_sd: tuple[float, float] = (0.02, 0.02)
     """Floor of the odometry prior's standard deviations (translation [m], rotation [rad])."""
     min_inlier_fraction: float = 0.1
-    """A match is used only if this fraction of the beams ends within a kernel of a wall."""
+    """A match is used only if this fraction of the beams ends within `inlier_distance`
+    of a wall."""
+    inlier_distance: float = 0.15
+    """... [m]. Three cells, not the 5 cm kernel: where a map's walls were drawn a few
+    cm off, a right match has few beams within a kernel (1 of 60 at one ACES scan),
+    and a rejected match moves every particle by raw odometry (there 7° off)."""
     proposal_noise: tuple[float, float, float, float] = (0.0025, 0.001, 0.0025, 0.0025)
     """Noise (motion model parameters) around the matched step that spreads the particles."""
     min_proposal_sd: tuple[float, float] = (0.0015, 0.0005)
@@ -53,8 +58,11 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Observation model: log-likelihood per beam -d²/likelihood_sigma [m²]."""
     no_hit_likelihood: float = -0.5
     """Log-likelihood of a beam with no matching cell, times 1/likelihood_sigma."""
-    likelihood_window: int = 1
-    """A weighing beam matches the nearest wall cell at most this many cells away."""
+    likelihood_window: int = 2
+    """A weighing beam matches the nearest wall cell at most this many cells away.
+    Two, not gmapping's one: a particle that closes a loop sees walls its own map drew
+    a few cm off on the first pass, and with one cell those beams took the no-hit
+    penalty, so particles that had not closed the loop outweighed it (ACES)."""
     resample_fraction: float = 0.5
     """Resample when N_eff < this fraction of N."""
     likelihood_temperature: float = 3.0

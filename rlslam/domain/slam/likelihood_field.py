@@ -240,6 +240,7 @@ def match_field(
     bx: npt.NDArray[np.float64],
     by: npt.NDArray[np.float64],
     kernel: float,
+    inlier: float,
     prior_sd: npt.NDArray[np.float64],
     search: npt.NDArray[np.float64],
     iterations: int,
@@ -252,11 +253,12 @@ def match_field(
     the offsets k·search[j] (k in -2..2 for x and y, -4..4 for theta) from `guess`,
     or from a heading up to 3 prior_sd[2] away that a sweep found (see below), then
     `iterations` Gauss–Newton steps with Cauchy weights. Returns the pose and the
-    number of beams that end within `kernel` of a wall there.
+    number of beams that end within `inlier` [m] of a wall there.
     """
     inv = 1.0 / resolution
     cap = float(field.max())
     k2 = (kernel * inv) ** 2
+    inlier2 = (inlier * inv) ** 2
     loss = np.log1p((np.arange(int(cap * _LOSS_BINS) + 2) / _LOSS_BINS) ** 2 / k2)
     prior_w = np.empty(3)
     for j in range(3):
@@ -292,7 +294,7 @@ def match_field(
             d, du, dv = _lookup(field, px + rx, py + ry)
             if d < 0 or d >= cap:
                 continue
-            if d * d < k2:
+            if d * d < inlier2:
                 inliers += 1
             w = 1.0 / (1.0 + d * d / k2)
             # d(d)/d(x, y, theta) in cells per (cell, cell, rad)

@@ -199,7 +199,8 @@ class RBPF:
         ])  # fmt: skip
         pose, inliers = match_field(
             field, self.origin[0] + (x0 + 0.5) * res, self.origin[1] + (y0 + 0.5) * res,
-            res, guess, bx, by, cfg.field_kernel, prior_sd, np.asarray(cfg.search_step),
+            res, guess, bx, by, cfg.field_kernel, cfg.inlier_distance, prior_sd,
+            np.asarray(cfg.search_step),
             cfg.match_iterations,
         )  # fmt: skip
         if inliers < cfg.min_inlier_fraction * bx.size:
