@@ -80,6 +80,8 @@ class FrontierConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Choose the target afresh once the known cells grew by this fraction."""
     stuck_steps: int = 40
     """Give up (and blacklist) a target that came no closer in this many steps."""
+    blocked_m: float = 0.03
+    """A forward action that moved the pose estimate less than this was blocked [m]."""
     blacklist_radius: float = 0.5
     """A target given up blacklists the cells of its frontier this close to it [m]."""
     blacklist_margin: float = 0.1
@@ -316,7 +318,10 @@ class FrontierPlanner:
         self.frontiers: list[Frontier] = []
         """The reachable frontiers that are not blacklisted at the last target choice, cheapest
         first."""
+        self.bumps = np.zeros((0, 2))
+        """Points (x, y) [m] where a forward action was blocked, (K, 2)."""
         self._target_cells = np.zeros((0, 2))
+        self._last: tuple[FloatArray, int] | None = None
         self._known_at_choice = 0
         self._best_distance = math.inf
         self._since_progress = 0
@@ -327,16 +332,31 @@ class FrontierPlanner:
         """The next action towards the chosen frontier; None when none is reachable.
 
         While a target is kept, only the path to it is searched (A*); every frontier
-        is priced (one Dijkstra pass) when a target is chosen.
+        is priced (one Dijkstra pass) when a target is chosen. A forward action after
+        which the pose moved less than `blocked_m` was blocked by something the map
+        does not show where the pose estimate puts it (SLAM error): the point just
+        ahead of the robot's body is an obstacle from then on (`bumps`), so paths keep
+        off it and a robot standing inside its inflation backs away from it.
 
         Args:
             grid: the current SLAM map.
             pose: the pose estimate (x [m], y [m], theta [rad]) in the map frame, (3,).
             observation: unused.
         """
-        cfg = self.config
         pose = np.asarray(pose, dtype=np.float64)
-        costmap = build_costmap(grid, pose, cfg.costmap)
+        last = self._last
+        moved = math.inf if last is None else float(np.hypot(*(pose[:2] - last[0][:2])))
+        if last is not None and last[1] == Action.FORWARD and moved < self.config.blocked_m:
+            ahead = self.config.costmap.robot_radius + self.config.costmap.safety_margin / 2
+            bump = last[0][:2] + ahead * np.array([math.cos(last[0][2]), math.sin(last[0][2])])
+            self.bumps = np.concatenate([self.bumps, bump[None]])
+        action = self._act(grid, pose)
+        self._last = None if action is None else (pose.copy(), action)
+        return action
+
+    def _act(self, grid: OccupancyGrid, pose: FloatArray) -> int | None:
+        cfg = self.config
+        costmap = build_costmap(grid, pose, cfg.costmap, obstacles=self.bumps)
         robot = costmap.cell_of(pose)
         known = int((~costmap.unknown).sum())
         if self.target is not None:

@@ -207,7 +207,11 @@ def clearance_field(occupied: BoolArray, radius_cells: int) -> FloatArray:
 
 
 def build_costmap(
-    grid: OccupancyGrid, pose: npt.ArrayLike, config: CostmapConfig, pad_m: float = 1.0
+    grid: OccupancyGrid,
+    pose: npt.ArrayLike,
+    config: CostmapConfig,
+    pad_m: float = 1.0,
+    obstacles: FloatArray | None = None,
 ) -> Costmap:
     """Crop the map to its known cells and the robot (plus `pad_m` [m]) and price it.
 
@@ -216,6 +220,8 @@ def build_costmap(
         pose: the robot pose (x [m], y [m], ...) in the map frame; its cell is in the crop.
         config: inflation and wall cost.
         pad_m: unknown border kept around the known cells [m].
+        obstacles: points (K, 2) [m] that are occupied whatever the map says (where
+            the robot was blocked, a bumper layer), or None.
 
     Returns:
         The costmap; cells outside the grid's array count as unknown.
@@ -237,6 +243,11 @@ def build_costmap(
         cells[sr - r0 : er - r0, sc - c0 : ec - c0] = grid.cells[sr:er, sc:ec]
     crop = OccupancyGrid(grid.config, cells, (grid.origin[0] + c0 * res, grid.origin[1] + r0 * res))
     free, occupied = crop.free(), crop.occupied()
+    if obstacles is not None and len(obstacles):
+        cr = np.floor((obstacles[:, :2] - np.asarray(crop.origin)) / res).astype(np.int64)
+        inside = (cr >= 0).all(axis=1) & (cr[:, 0] < shape[1]) & (cr[:, 1] < shape[0])
+        occupied[cr[inside, 1], cr[inside, 0]] = True
+        free[cr[inside, 1], cr[inside, 0]] = False
     reach = config.inflation + config.wall_range
     clearance = clearance_field(occupied, math.ceil(reach / res)) * res
     clearance = np.minimum(clearance, reach)
