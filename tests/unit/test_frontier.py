@@ -255,3 +255,20 @@ def test_a_blacklisted_frontier_that_grows_is_tried_again() -> None:
     cells[5:55, 56:59] = UNKNOWN  # the pocket grows along the wall
     assert planner.act(grid_of(cells), pose) is not None
     assert planner.target is not None and abs(planner.target[1] - pose[1]) > 0.15
+
+
+def test_a_blocked_forward_action_marks_an_obstacle_and_the_robot_keeps_off_it() -> None:
+    """SLAM error: the map shows free space ahead, but the robot did not move."""
+    cells = room(60, 90)
+    cells[20:40, 85:89] = UNKNOWN  # a frontier straight ahead
+    planner = FrontierPlanner()
+    pose = centre(30, 30, 0.0)
+    assert planner.act(grid_of(cells), pose) == Action.FORWARD
+    assert not len(planner.bumps)
+    action = planner.act(grid_of(cells), pose)  # the same pose: the forward step was blocked
+    assert planner.bumps.shape == (1, 2)
+    assert planner.bumps[0, 0] == pytest.approx(pose[0] + 0.25) and planner.bumps[0, 1] == pose[1]
+    assert action != Action.FORWARD  # it turns away instead of pushing on
+    moved = np.array([pose[0] - 0.1, pose[1], 0.0])
+    planner.act(grid_of(cells), moved)  # it was a turn, and the pose moved: no new obstacle
+    assert planner.bumps.shape == (1, 2)
