@@ -34,6 +34,9 @@ bench: install
 	$(BIN)/python benchmarks/env.py
 	$(BIN)/python benchmarks/train.py
 	$(BIN)/python benchmarks/link.py
+	$(BIN)/python benchmarks/frontier_sweep.py --workers 2
+	$(BIN)/rlslam-eval table --planners frontier random --episodes 3 \
+		--out benchmarks/results/table1.md --json benchmarks/results/frontier_table.json
 
 # Re-record the replay regression fixtures after an intended change of SLAM, planner or
 # simulator output; `git diff tests/replay/*.info.txt` shows what changed.
