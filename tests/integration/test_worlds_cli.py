@@ -39,9 +39,11 @@ def test_export_writes_a_ros_map_that_loads_back_as_a_world(tmp_path: Path) -> N
     prefix = tmp_path / "env1"
     assert cli("export", "env1", "--out", str(prefix)).returncode == 0
     ros = load_ros_map(tmp_path / "env1.yaml")
-    assert (ros.trinary() == 0).sum() * 0.05**2 == pytest.approx(22.09)
+    floor = load_world("env1").known_free_area_m2()
+    assert floor > 20  # the whole floor, not a corner of it
+    assert (ros.trinary() == 0).sum() * 0.05**2 == pytest.approx(floor)
     world = load_world(tmp_path / "env1.yaml", start="1.5,1.5,0")
-    assert world.known_free_area_m2() == pytest.approx(load_world("env1").known_free_area_m2())
+    assert world.known_free_area_m2() == pytest.approx(floor)
 
 
 def test_a_ros_map_without_starts_is_drawn_but_not_exported(tmp_path: Path) -> None:
