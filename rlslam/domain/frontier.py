@@ -11,9 +11,11 @@ Each step, on the current SLAM map and pose estimate only:
    unknown cells in plain sight (else the nearest reachable one), the cheapest to
    reach among equally near ones; clusters with no such cell are unreachable.
 4. Target choice, explore-lite's cost: distance_scale · path cost [m] − gain_scale ·
-   frontier size [m]; the cheapest cluster wins. The target is kept until it is
-   reached, its frontier is gone, it becomes unreachable, no progress is made for
-   `stuck_steps`, or the map's known cells grew by `replan_fraction`.
+   frontier size [m]; the cheapest cluster wins, unless a `FrontierChooser` (the one
+   seam for learned or other target choices) picks another of the candidates. The
+   target is kept until it is reached, its frontier is gone, it becomes unreachable,
+   no progress is made for `stuck_steps`, or the map's known cells grew by
+   `replan_fraction`.
    A target reached while its frontier is still there (the frontier cannot be seen
    from where it is approached), or given up for lack of progress, is blacklisted:
    its cluster's cells within `blacklist_radius` of it, widened by
@@ -34,7 +36,8 @@ blacklisted.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import NamedTuple, Protocol
 
 import msgspec
 import numba as nb
@@ -102,6 +105,39 @@ class Frontier(NamedTuple):
     goal: IntArray
     distance: float
     cost: float
+
+
+class FrontierChooser(Protocol):
+    """Picks the target among the candidate frontiers whenever the planner chooses one.
+
+    The seam for learned target choice: the planner still finds, prices, follows and
+    blacklists frontiers; the chooser only says which candidate becomes the target.
+    """
+
+    def reset(self) -> None:
+        """Forget the previous episode."""
+        ...
+
+    def choose(self, frontiers: Sequence[Frontier], costmap: Costmap, pose: FloatArray) -> int:
+        """The index of the target in `frontiers` (non-empty, cheapest first).
+
+        Args:
+            frontiers: the reachable, not blacklisted frontiers, by ascending cost.
+            costmap: the planning map they were found on.
+            pose: the pose estimate (x [m], y [m], theta [rad]), (3,).
+        """
+        ...
+
+
+class CheapestFrontier:
+    """The default chooser: the cheapest frontier by the planner's cost weights."""
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+    def choose(self, frontiers: Sequence[Frontier], costmap: Costmap, pose: FloatArray) -> int:
+        """0: `frontiers` come cheapest first."""
+        return 0
 
 
 @nb.njit(cache=True, nogil=True)
@@ -293,6 +329,7 @@ class FrontierPlanner:
         config: settings; defaults follow explore-lite.
         distance_scale: overrides `config.distance_scale` [1/m] when given.
         gain_scale: overrides `config.gain_scale` [1/m] when given.
+        chooser: picks the target among the candidates; None: the cheapest.
     """
 
     def __init__(
@@ -301,8 +338,10 @@ class FrontierPlanner:
         *,
         distance_scale: float | None = None,
         gain_scale: float | None = None,
+        chooser: FrontierChooser | None = None,
     ) -> None:
         config = config or FrontierConfig()
+        self.chooser: FrontierChooser = chooser or CheapestFrontier()
         weights = {"distance_scale": distance_scale, "gain_scale": gain_scale}
         self.config = msgspec.structs.replace(
             config, **{k: v for k, v in weights.items() if v is not None}
@@ -325,6 +364,7 @@ class FrontierPlanner:
         self._known_at_choice = 0
         self._best_distance = math.inf
         self._since_progress = 0
+        self.chooser.reset()
 
     def act(
         self, grid: OccupancyGrid, pose: FloatArray, observation: Observation | None = None
@@ -368,7 +408,7 @@ class FrontierPlanner:
         while True:  # ends: each abandoned target takes its cluster out of `frontiers`
             if not self.frontiers:
                 return None
-            self._choose(costmap, known)
+            self._choose(costmap, known, pose)
             assert self.target is not None
             if not self._reached(costmap, robot, pose):
                 path = extract_path(parent, costmap.cell_of(self.target))
@@ -378,8 +418,8 @@ class FrontierPlanner:
 
     # -- target bookkeeping -------------------------------------------------------------
 
-    def _choose(self, costmap: Costmap, known: int) -> None:
-        best = self.frontiers[0]
+    def _choose(self, costmap: Costmap, known: int, pose: FloatArray) -> None:
+        best = self.frontiers[self.chooser.choose(self.frontiers, costmap, pose)]
         self.target = costmap.centre_of(best.goal)
         self._target_cells = costmap.centre_of(best.cells)
         self._known_at_choice = known

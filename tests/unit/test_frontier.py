@@ -231,6 +231,39 @@ def test_targets_reached_without_revealing_are_blacklisted_and_the_next_one_take
     assert len(planner.blacklist) >= 12 * 5
 
 
+class LastFrontier:
+    """A chooser that takes the dearest candidate and records what it was offered."""
+
+    def __init__(self) -> None:
+        self.offered: list[list[float]] = []
+        self.resets = 0
+
+    def reset(self) -> None:
+        self.resets += 1
+
+    def choose(self, frontiers, costmap, pose) -> int:  # type: ignore[no-untyped-def]
+        self.offered.append([f.cost for f in frontiers])
+        return len(frontiers) - 1
+
+
+def test_a_chooser_picks_the_target_among_the_cheapest_first_candidates() -> None:
+    grid, pose = grid_of(pockets_room()), centre(60, 60)
+    cheapest, chooser = FrontierPlanner(), LastFrontier()
+    chosen = FrontierPlanner(chooser=chooser)
+    cheapest.act(grid, pose)
+    chosen.act(grid, pose)
+    costs = chooser.offered[0]
+    assert len(costs) == 12 and costs == sorted(costs) and chooser.resets == 1
+    assert cheapest.target is not None and chosen.target is not None
+    last = chosen.frontiers[-1]
+    assert np.allclose(
+        chosen.target, build_costmap(grid, pose, CostmapConfig()).centre_of(last.goal)
+    )
+    assert np.hypot(*(chosen.target - cheapest.target)) > 0.2
+    chosen.reset()
+    assert chooser.resets == 2
+
+
 def test_a_target_reached_on_the_first_step_is_skipped_in_that_step() -> None:
     cells = pockets_room()
     first = FrontierPlanner()
