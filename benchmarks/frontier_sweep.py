@@ -11,10 +11,14 @@ did not complete is listed with its world seed, index and start. Prints a table
 and writes benchmarks/results/frontier_sweep.json.
 
     python benchmarks/frontier_sweep.py [--worlds N] [--seed S] [--slam MODE ...]
-        [--workers N] [--output PATH]
+        [--workers N] [--output PATH] [--resume]
 
 Episodes are independent, so `--workers N` runs them in N processes (one numba
-thread each); the results do not depend on N.
+thread each); the results do not depend on N. The JSON is rewritten (atomically)
+after every episode, so a killed sweep keeps all it finished; `--resume` reads it
+and runs only the episodes it lacks, provided it was written by the same code (the
+`code` fingerprint: a hash of the sources an episode runs) and settings; otherwise
+it stops with a one-line error.
 """
 
 from __future__ import annotations
@@ -26,11 +30,13 @@ os.environ["NUMBA_NUM_THREADS"] = "1"
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse
+import hashlib
 import multiprocessing
 import platform
+import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import msgspec
 import numpy as np
@@ -42,6 +48,9 @@ from rlslam.domain.frontier import FrontierPlanner
 
 TARGETS = {"ground-truth": 1.0, "rbpf": 0.98}  # completion rate (issue 9)
 OUTPUT = Path(__file__).parent / "results" / "frontier_sweep.json"
+_PACKAGE = Path(__file__).resolve().parent.parent / "rlslam"
+_EPISODE_SOURCES = ("domain", "adapters/sim", "adapters/worlds", "adapters/exploration.py")
+"""What an episode's outcome depends on: the fingerprint of a resumable sweep."""
 
 
 class Case(msgspec.Struct, frozen=True):
@@ -76,6 +85,17 @@ def run_case(case: Case) -> dict[str, Any]:
     }
 
 
+def code_fingerprint() -> str:
+    """SHA-256 (first 16 hex digits) of the sources an episode runs, in path order."""
+    digest = hashlib.sha256()
+    for part in _EPISODE_SOURCES:
+        root = _PACKAGE / part
+        for path in sorted(root.rglob("*.py")) if root.is_dir() else [root]:
+            digest.update(path.relative_to(_PACKAGE).as_posix().encode() + b"\0")
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Completion rate, collisions and path per m² of floor over one mode's episodes."""
     done = [r for r in rows if r["completed"]]
@@ -97,10 +117,13 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def report(rows: list[dict[str, Any]], cases: list[Case], args: argparse.Namespace) -> dict:
     """The JSON document of the episodes run so far (all of them once `finished`)."""
     order = {c: n for n, c in enumerate(cases)}
-    rows = sorted(rows, key=lambda r: order[Case(r["seed"], r["index"], r["start"], r["slam"])])
+    rows = sorted(rows, key=lambda r: order[_case_of(r)])
     modes = [m for m in args.slam if any(r["slam"] == m for r in rows)]
     return {
         "finished": len(rows) == len(cases),
+        "episodes_run": len(rows),
+        "episodes_planned": len(cases),
+        "code": code_fingerprint(),
         "worlds": args.worlds,
         "seed": args.seed,
         "generator": msgspec.structs.asdict(ApartmentConfig()),
@@ -124,6 +147,39 @@ def report(rows: list[dict[str, Any]], cases: list[Case], args: argparse.Namespa
     }
 
 
+def resumed_rows(args: argparse.Namespace, cases: list[Case]) -> list[dict[str, Any]]:
+    """The finished episodes of `args.output` that belong to this sweep.
+
+    Raises:
+        SystemExit: (status 2, one line) the file is unreadable, or from other code or
+            settings.
+    """
+    try:
+        doc = msgspec.json.decode(args.output.read_bytes())
+    except (OSError, msgspec.DecodeError) as exc:
+        _fail(f"--resume: cannot read {args.output}: {exc}")
+    theirs = {k: doc.get(k) for k in ("code", "seed", "generator")}
+    ours = {"code": code_fingerprint(), "seed": args.seed,
+            "generator": msgspec.json.decode(msgspec.json.encode(ApartmentConfig()))}  # fmt: skip
+    for key in ours:
+        if theirs[key] != ours[key]:
+            _fail(
+                f"--resume: {args.output} field {key!r} is {theirs[key]!r}, this sweep's is"
+                f" {ours[key]!r}; run without --resume"
+            )
+    wanted = set(cases)
+    return [r for r in doc.get("episodes", []) if _case_of(r) in wanted]
+
+
+def _fail(message: str) -> NoReturn:
+    print(f"frontier_sweep: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def _case_of(row: dict[str, Any]) -> Case:
+    return Case(row["seed"], row["index"], row["start"], row["slam"])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--worlds", type=int, default=100, help="apartments (default 100)")
@@ -133,12 +189,18 @@ def main() -> None:
     )
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     parser.add_argument("--output", type=Path, default=OUTPUT)
+    parser.add_argument(
+        "--resume", action="store_true", help="keep the finished episodes of --output"
+    )
     args = parser.parse_args()
     cases = sweep_cases(args.worlds, args.seed, args.slam)
+    rows = resumed_rows(args, cases) if args.resume else []
+    done = {_case_of(r) for r in rows}
+    todo = [c for c in cases if c not in done]
+    print(f"{len(cases)} episodes, {len(rows)} already run, {len(todo)} to run", flush=True)
     began = time.perf_counter()
-    rows: list[dict[str, Any]] = []
     with multiprocessing.get_context("fork").Pool(args.workers) as pool:
-        for k, row in enumerate(pool.imap_unordered(run_case, cases), 1):
+        for k, row in enumerate(pool.imap_unordered(run_case, todo), len(rows) + 1):
             rows.append(row)
             if not row["completed"] or row["collisions"]:
                 print(
@@ -147,12 +209,12 @@ def main() -> None:
                     f" {row['collisions']} collisions",
                     flush=True,
                 )
-            if k % 20 == 0 and k < len(cases):  # what has run survives an interrupted sweep
-                write_atomic(
-                    args.output, msgspec.json.format(msgspec.json.encode(report(rows, cases, args)))
-                )
+            # every finished episode survives a killed sweep (and --resume goes on from it)
+            write_atomic(
+                args.output, msgspec.json.format(msgspec.json.encode(report(rows, cases, args)))
+            )
     doc = report(rows, cases, args)
-    doc["wall_s"] = round(time.perf_counter() - began, 1)
+    doc["wall_s_this_run"] = round(time.perf_counter() - began, 1)
     print(
         f"{'mode':13} {'episodes':>8} {'completed':>10} {'target':>7} {'collisions':>10}"
         f" {'path/m² mean (min–max)':>24}"

@@ -6,7 +6,7 @@ Each step, on the current SLAM map and pose estimate only:
 2. `distance_field`: one Dijkstra pass from the robot over traversable cells.
 3. `find_frontiers`: frontier cells (known free with an unknown 4-neighbour) grouped
    into 8-connected clusters; clusters under `min_frontier_cells` are dropped. Each
-   cluster is approached from the reachable cell nearest to it through free space
+   cluster is approached from the reachable traversable cell nearest to it through free space
    (not across a wall), at most `goal_radius` away, that has one of the frontier's
    unknown cells in plain sight (else the nearest reachable one), the cheapest to
    reach among equally near ones; clusters with no such cell are unreachable.
@@ -26,11 +26,16 @@ Each step, on the current SLAM map and pose estimate only:
    cluster's cells nearest to it, so a step ends with an action or with no frontier
    left.
 5. `follow`: steer at the farthest path point within `lookahead` that is in line of
-   sight: turn (π/8 per action) while the heading error exceeds `heading_tolerance`,
-   else drive forward (0.10 m), so path lengths compare fairly with the RL agent's.
+   sight: turn (π/8 per action) towards the most aligned heading whose forward step
+   (0.10 m) stays clear of the walls, drive when facing it (`rlslam.domain.following`),
+   so path lengths compare fairly with the RL agent's.
 
-The planner returns None only when no reachable frontier is left that is not
-blacklisted.
+Steps 1-4 run on the full inflation first; when it leaves no reachable frontier (a
+passage the robot fits through, narrowed by SLAM noise below the full inflation, or
+a robot that drifted onto a small island of it), they run again with the safety
+margin cut to `tight_margin`, and a target chosen there is followed on that map. The
+planner returns None only when no frontier is left that is reachable on either map
+and not blacklisted.
 """
 
 from __future__ import annotations
@@ -43,7 +48,8 @@ import msgspec
 import numba as nb
 import numpy as np
 
-from rlslam.domain.explorer import Action
+from rlslam.domain.explorer import Action, ActionConfig
+from rlslam.domain.following import follow_action, lookahead_point
 from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.planning import (
     BoolArray,
@@ -55,7 +61,6 @@ from rlslam.domain.planning import (
     build_costmap,
     distance_field,
     extract_path,
-    line_of_sight,
     path_to,
 )
 
@@ -65,6 +70,13 @@ class FrontierConfig(msgspec.Struct, frozen=True, kw_only=True):
 
     costmap: CostmapConfig = CostmapConfig()
     """Inflation and wall cost of the planning map."""
+    tight_margin: float = 0.05
+    """Safety margin [m] of the fallback planning map, tried when no frontier is
+    reachable with `costmap`'s (a passage the robot fits through that SLAM noise made
+    narrower than the full inflation); also the least clearance beyond the robot radius
+    that a forward step keeps."""
+    actions: ActionConfig = ActionConfig()
+    """What the actions do: the follower checks each step's motion."""
     min_frontier_cells: int = 5
     """Frontier clusters with fewer cells are ignored."""
     distance_scale: float = 3.0
@@ -195,12 +207,12 @@ def _sees(free, r0, c0, r1, c1):
 
 
 @nb.njit(cache=True, nogil=True)
-def _approach(labels, n, free, unknown, dist, radius_cells):
+def _approach(labels, n, free, unknown, traversable, dist, radius_cells):
     """Per label, the flat index of the cell it is approached from (-1: none).
 
     A breadth-first wave from all frontier cells at once over free cells (8-connected,
     up to `radius_cells` steps) hands each cell to its nearest frontier cell. A
-    cluster's approach cell is a reachable cell of its wave from which an unknown
+    cluster's approach cell is a reachable traversable cell of its wave from which an unknown
     neighbour of that frontier cell is in plain sight (so a scan from there reveals
     it; a frontier seen past a door jamb is approached from beyond the door), the
     nearest to the frontier (fewest wave steps) and among those the one of least
@@ -237,8 +249,8 @@ def _approach(labels, n, free, unknown, dist, radius_cells):
     for k in range(tail):  # the queue is in order of depth: nearest to the frontier first
         idx = queue[k]
         d = dist.flat[idx]
-        if d == np.inf:
-            continue
+        if d == np.inf or not traversable.flat[idx]:
+            continue  # a goal inside the inflation would lead the robot along the walls
         o = origin.flat[idx]
         lab = labels.flat[o]
         b = nearest[lab]
@@ -281,7 +293,7 @@ def find_frontiers(
     sizes = np.bincount(labels.ravel(), minlength=n + 1)
     labels[sizes[labels] < config.min_frontier_cells] = 0
     radius = max(1, round(config.goal_radius / costmap.resolution))
-    best = _approach(labels, n, costmap.free, costmap.unknown, dist, radius)
+    best = _approach(labels, n, costmap.free, costmap.unknown, costmap.traversable, dist, radius)
     w = labels.shape[1]
     flat = np.flatnonzero(labels)  # every cluster's cells at once, grouped by label
     flat = flat[np.argsort(labels.ravel()[flat], kind="stable")]
@@ -304,22 +316,16 @@ def find_frontiers(
 def follow(costmap: Costmap, path: IntArray, pose: FloatArray, config: FrontierConfig) -> Action:
     """The action that moves the robot along `path` (K >= 1 cells from the robot's cell).
 
-    Steers at the farthest path point within `lookahead` [m] (counted along the path)
-    that the robot sees through traversable cells; the next cell if none is.
+    Steers at the lookahead point (`following.lookahead_point`) with the safe-step rule
+    of `following.follow_action`: no forward step ends closer than robot radius +
+    `tight_margin` to an obstacle of the map or the bumper layer.
     """
-    points = costmap.centre_of(path)
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
-    here = pose[:2]
-    target = points[-1] if len(points) == 1 else points[1]
-    for k in np.flatnonzero(along <= config.lookahead)[::-1]:
-        if k > 0 and line_of_sight(costmap, here, points[k]):
-            target = points[k]
-            break
-    error = math.atan2(target[1] - here[1], target[0] - here[0]) - float(pose[2])
-    error = math.remainder(error, 2.0 * math.pi)
-    if abs(error) > config.heading_tolerance:
-        return Action.TURN_LEFT if error > 0 else Action.TURN_RIGHT
-    return Action.FORWARD
+    target = lookahead_point(costmap, path, pose, config.lookahead)
+    return follow_action(
+        costmap, target, pose, linear_step=config.actions.linear_step,
+        angular_step=config.actions.angular_step, heading_tolerance=config.heading_tolerance,
+        floor=config.costmap.robot_radius + config.tight_margin,
+    )  # fmt: skip
 
 
 class FrontierPlanner:
@@ -364,6 +370,7 @@ class FrontierPlanner:
         self._known_at_choice = 0
         self._best_distance = math.inf
         self._since_progress = 0
+        self._tight = False
         self.chooser.reset()
 
     def act(
@@ -395,26 +402,36 @@ class FrontierPlanner:
         return action
 
     def _act(self, grid: OccupancyGrid, pose: FloatArray) -> int | None:
+        """The action, trying the full inflation first and the tight one when it leaves
+        no reachable frontier; a target is followed on the map it was chosen on."""
         cfg = self.config
-        costmap = build_costmap(grid, pose, cfg.costmap, obstacles=self.bumps)
-        robot = costmap.cell_of(pose)
-        known = int((~costmap.unknown).sum())
         if self.target is not None:
-            path = self._keep(costmap, robot, pose, known)
+            costmap = self._costmap(grid, pose, self._tight)
+            path = self._keep(costmap, costmap.cell_of(pose), pose, _known(costmap))
             if path is not None:
                 return int(follow(costmap, path, pose, cfg))
-        dist, parent = distance_field(costmap, robot)
-        self.frontiers = find_frontiers(costmap, dist, cfg, self._blacklisted(costmap))
-        while True:  # ends: each abandoned target takes its cluster out of `frontiers`
-            if not self.frontiers:
-                return None
-            self._choose(costmap, known, pose)
-            assert self.target is not None
-            if not self._reached(costmap, robot, pose):
-                path = extract_path(parent, costmap.cell_of(self.target))
-                return int(follow(costmap, path, pose, cfg))
-            self._abandon()
+        for tight in (False, True):
+            costmap = self._costmap(grid, pose, tight)
+            robot, known = costmap.cell_of(pose), _known(costmap)
+            dist, parent = distance_field(costmap, robot)
             self.frontiers = find_frontiers(costmap, dist, cfg, self._blacklisted(costmap))
+            while self.frontiers:  # each abandoned target takes its cluster out of `frontiers`
+                self._choose(costmap, known, pose)
+                self._tight = tight
+                assert self.target is not None
+                if not self._reached(costmap, robot, pose):
+                    path = extract_path(parent, costmap.cell_of(self.target))
+                    return int(follow(costmap, path, pose, cfg))
+                self._abandon()
+                self.frontiers = find_frontiers(costmap, dist, cfg, self._blacklisted(costmap))
+        return None
+
+    def _costmap(self, grid: OccupancyGrid, pose: FloatArray, tight: bool) -> Costmap:
+        """The planning map with the bumper layer; `tight`: with `tight_margin`."""
+        config = self.config.costmap
+        if tight:
+            config = msgspec.structs.replace(config, safety_margin=self.config.tight_margin)
+        return build_costmap(grid, pose, config, obstacles=self.bumps)
 
     # -- target bookkeeping -------------------------------------------------------------
 
@@ -509,6 +526,11 @@ class FrontierPlanner:
             costmap.free.shape,
             round(self.config.blacklist_margin / costmap.resolution),
         )
+
+
+def _known(costmap: Costmap) -> int:
+    """Known cells of the crop (the replanning trigger counts them)."""
+    return int((~costmap.unknown).sum())
 
 
 @nb.njit(cache=True, nogil=True)

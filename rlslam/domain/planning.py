@@ -336,8 +336,8 @@ def _search(traversable, free, clearance, step_cost, start_r, start_c, goal, nei
             if rr < 0 or rr >= h or cc < 0 or cc >= w:
                 continue
             if escaping:  # leave an inflated start only by moving away from the walls
-                if not free[rr, cc] or clearance[rr, cc] < clearance[r, c]:
-                    continue
+                if not free[rr, cc] or clearance[rr, cc] <= clearance[r, c]:
+                    continue  # (not along them: that led robots into walls)
             elif not traversable[rr, cc]:
                 continue
             if dr != 0 and dc != 0 and not (free[r, cc] or free[rr, c]):
@@ -370,8 +370,9 @@ def distance_field(costmap: Costmap, start: IntArray) -> tuple[FloatArray, IntAr
     """Path cost [m, wall-cost weighted] from `start` (row, column) to every cell.
 
     Steps go between traversable cells only, except that a start inside the inflation
-    may be left along free cells of non-decreasing clearance (so SLAM drift next to a
-    wall does not strand the robot). A gap narrower than the inflated robot is never
+    may be left along free cells of increasing clearance (so SLAM drift next to a
+    wall does not strand the robot, and no path runs along a wall inside the
+    inflation). A gap narrower than the inflated robot is never
     crossed.
 
     Returns:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from rlslam.adapters.worlds import StartPose, Wall, World
+from rlslam.adapters.worlds import StartPose, Wall, World, load_world
 from rlslam.adapters.worlds.generator import generate_apartment
 from rlslam.apps.eval import EvalConfig, run_episode
 from rlslam.domain.frontier import FrontierPlanner
@@ -31,8 +31,8 @@ def two_rooms() -> World:
     )
 
 
-def explore(world: World, start: str, seed: int = 0):
-    config = EvalConfig(planner="frontier", world=world.name, slam="ground-truth")
+def explore(world: World, start: str | None, seed: int = 0, slam: str = "ground-truth"):
+    config = EvalConfig(planner="frontier", world=world.name, slam=slam)  # type: ignore[arg-type]
     return run_episode(world, world.start(start), FrontierPlanner(), config, seed)
 
 
@@ -46,12 +46,27 @@ def test_a_room_seen_at_an_angle_through_a_door_just_wider_than_the_robot_is_exp
 
 @pytest.mark.parametrize(
     ("seed", "index", "start"),
-    [(0, 4, "room-1"), (0, 6, "room-6")],  # stopped with no-frontier at c = 0.16 and 0.31
+    [
+        (0, 4, "room-1"),  # stopped with no-frontier at c = 0.16
+        (0, 6, "room-6"),  # stopped with no-frontier at c = 0.31
+        (0, 20, "room-7"),  # one collision at step 295: driven along a wall in the inflation
+    ],
 )
 def test_apartments_that_stopped_the_planner_early_are_completed(
     seed: int, index: int, start: str
 ) -> None:
     world = generate_apartment(seed, index)
     report, _ = explore(world, start, seed=index)
+    assert report.end == "completed", report
+    assert report.collisions == 0
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_env1_in_rbpf_mode_is_completed_past_the_table(seed: int) -> None:
+    """Seeds 1 and 2 stopped with no-frontier at c = 0.88 / 0.91: beside the table the
+    SLAM map's gap (0.6 m) was narrower than the full inflation, which left the robot
+    on an island of 14 reachable cells with the second room's frontiers beyond it."""
+    world = load_world("env1")
+    report, _ = explore(world, None, seed=seed, slam="rbpf")
     assert report.end == "completed", report
     assert report.collisions == 0
