@@ -16,7 +16,7 @@ from typing import Any
 import torch
 
 from rlslam.adapters.files import write_atomic
-from rlslam.domain.policy.actor import PolicyPlanner
+from rlslam.domain.planning import Planner
 from rlslam.domain.policy.documents import (
     DocumentError,
     check_document,
@@ -63,7 +63,7 @@ def _reason(exc: Exception) -> str:
     return (lines[0][:160] if lines else "") or type(exc).__name__
 
 
-def load_policy_file(path: Path) -> PolicyPlanner:
+def load_policy_file(path: Path) -> Planner:
     """The greedy planner saved in a policy file; DocumentError when it is not one."""
     from rlslam.domain.policy.documents import POLICY_FORMAT
 

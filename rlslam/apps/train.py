@@ -2,14 +2,16 @@
 
     rlslam-train [--config FILE.toml] [--world W ...] [--generated N --generated-seed S]
                  [--reward sparse|completeness|information-gain] [--algo dqn|ddqn|drqn]
-                 [--policy paper] [--slam rbpf|ground-truth] [--collision no-reset|reset]
+                 [--policy paper|map] [--slam rbpf|ground-truth] [--collision no-reset|reset]
                  [--steps N] [--envs N] [--seed S] --out RUN_DIR [--resume] [--no-progress]
 
 Every hyperparameter is in the config (`rlslam.domain.policy.config.TrainConfig`;
 TOML tables `[env]`, `[learn]`, `[run]`, `[reward]`); flags override it. `--resume`
 continues the run in RUN_DIR from its checkpoint with the checkpoint's config (only
 `--steps` may change). Outputs: RUN_DIR/metrics.csv, curve.png, policy.pt (the best
-greedy evaluation), checkpoint.pt (see `rlslam.apps.training`). Bad input (an
+greedy evaluation), checkpoint.pt (see `rlslam.apps.training`). `--policy map`
+trains the map-aware candidate chooser instead (`rlslam.apps.map_training`; no
+checkpoint, no `--resume`). Bad input (an
 unknown key or a wrong type in the config, a bad flag, an unreadable checkpoint)
 prints one line `rlslam-train: error: ...` and exits with status 2.
 """
@@ -28,7 +30,7 @@ from rlslam.domain.policy.config import TrainConfig
 
 PROG = "rlslam-train"
 _OVERRIDES = ("world", "generated", "generated_seed", "reward", "algo", "slam", "collision",
-              "envs", "seed")  # fmt: skip
+              "envs", "seed", "policy")  # fmt: skip
 
 
 def load_config(path: Path | None) -> TrainConfig:
@@ -54,8 +56,9 @@ def _parser() -> Parser:
     p.add_argument("--generated-seed", type=seed_int, default=None, help="their seed")
     p.add_argument("--reward", choices=("sparse", "completeness", "information-gain"), default=None)
     p.add_argument("--algo", choices=("dqn", "ddqn", "drqn"), default=None)
-    p.add_argument("--policy", choices=("paper",), default="paper",
-                   help="network family (the paper's vector state)")  # fmt: skip
+    p.add_argument("--policy", choices=("paper", "map"), default=None,
+                   help="family: paper (vector state, 4 actions) or map (map crops, a choice "
+                   "among frontier candidates)")  # fmt: skip
     p.add_argument("--slam", choices=("rbpf", "ground-truth"), default=None)
     p.add_argument("--collision", choices=("no-reset", "reset"), default=None)
     p.add_argument("--steps", type=bounded_int(1, "--steps"), default=None, help="env steps")
@@ -80,6 +83,8 @@ def _with_flags(config: TrainConfig, args: argparse.Namespace) -> TrainConfig:
     doc["learn"].update({k: v for k, v in learn.items() if v is not None})
     if args.seed is not None:
         doc["run"]["seed"] = args.seed
+    if args.policy is not None:
+        doc["policy"] = args.policy
     try:
         return msgspec.convert(doc, TrainConfig)
     except msgspec.ValidationError as exc:
@@ -107,6 +112,8 @@ def _body(argv: Sequence[str]) -> int:
                 f"--out {str(args.out)!r} holds a run already; --resume it or pick another folder"
             )
         try:
+            if config.policy == "map":
+                return _train_map(config, args)
             trainer = Trainer(config, args.out, progress=not args.no_progress)
         except WorldError as exc:
             raise UsageError(str(exc)) from None
@@ -114,6 +121,20 @@ def _body(argv: Sequence[str]) -> int:
     best = trainer.best
     print(f"{trainer.env_steps} steps; best greedy completeness "
           f"{best[0] if best else float('nan'):.3f}; {args.out / 'policy.pt'}")  # fmt: skip
+    return 0
+
+
+def _train_map(config: TrainConfig, args: argparse.Namespace) -> int:
+    from rlslam.apps.map_training import MapTrainer
+
+    if config.env.envs != 1:
+        raise UsageError("--policy map steps one environment; drop --envs")
+    trainer = MapTrainer(config, args.out, progress=not args.no_progress)
+    trainer.run()
+    best = trainer.best
+    print(f"{trainer.env_steps} steps, {trainer.decisions} decisions; best greedy completion "
+          f"{best[0] if best else float('nan'):.3f}, path {-best[1] if best else float('nan'):.2f}"
+          f" m; {args.out / 'policy.pt'}")  # fmt: skip
     return 0
 
 

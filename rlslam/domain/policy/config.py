@@ -14,6 +14,7 @@ from typing import Literal
 
 import msgspec
 
+from rlslam.domain.policy.map_crop import CropConfig
 from rlslam.domain.rewards import RewardConfig
 
 Algo = Literal["dqn", "ddqn", "drqn"]
@@ -189,10 +190,47 @@ class RewardSettings(RewardConfig, frozen=True, kw_only=True, forbid_unknown_fie
     """The reward values and scales (see `rlslam.domain.rewards.RewardConfig`)."""
 
 
-class TrainConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-    """One training run: `[env]`, `[learn]`, `[run]` and `[reward]` of the TOML file."""
+class MapConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """The map-aware family (`policy = "map"`): a learned choice among frontier candidates.
 
+    Each decision is a macro action (the frontier planner drives to the chosen
+    candidate); its reward is −(path driven until the next decision) [m] ·
+    `reward_scale`, and the episode's last decision also pays `unfinished_penalty` [m]
+    when the map was not completed and `collision_penalty` [m] per collision. The
+    learner is DDQN over decisions (`[learn]`: gamma per decision, batch, lr, target
+    sync, ε per environment step, buffer_size in decisions, train_every = updates
+    per decision).
+    """
+
+    crop: CropConfig = CropConfig()
+    """Crop sizes and K."""
+    distance_scale: float = 3.0
+    """The frontier planner's distance weight, which orders the K candidates [1/m]."""
+    gain_scale: float = 1.0
+    """The frontier planner's gain weight [1/m]."""
+    width: int = 64
+    """Width of the crop embeddings; the scorer's hidden layers are twice this."""
+    reward_scale: float = 0.1
+    """Rewards are metres times this (Q-values near 1 in size)."""
+    unfinished_penalty: float = 20.0
+    """Charged [m] when an episode ends without completing the map."""
+    collision_penalty: float = 1.0
+    """Charged [m] per collision of the episode."""
+
+    def __post_init__(self) -> None:
+        _positive("map", width=self.width, reward_scale=self.reward_scale)
+        if min(self.distance_scale, self.gain_scale) < 0:
+            raise ValueError("map.distance_scale and map.gain_scale must be >= 0")
+
+
+class TrainConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """One training run: `[env]`, `[learn]`, `[run]`, `[reward]` and `[map]` of the TOML
+    file, and which family (`policy`: "paper", the paper's vector state and 4 actions;
+    "map", the map-aware candidate chooser)."""
+
+    policy: Literal["paper", "map"] = "paper"
     env: EnvConfig = EnvConfig()
     learn: LearnConfig = LearnConfig()
     run: RunConfig = RunConfig()
     reward: RewardSettings = RewardSettings()
+    map: MapConfig = MapConfig()

@@ -16,6 +16,7 @@ from typing import Any
 import msgspec
 import torch
 
+from rlslam.domain.planning import Planner
 from rlslam.domain.policy.actor import PolicyPlanner
 from rlslam.domain.policy.config import TrainConfig
 from rlslam.domain.policy.networks import build_network
@@ -71,10 +72,22 @@ def policy_document(
     }
 
 
-def policy_from_document(doc: Any, source: str) -> PolicyPlanner:
-    """The greedy planner of a policy document; DocumentError when it does not fit."""
+def policy_from_document(doc: Any, source: str) -> Planner:
+    """The greedy planner of a policy document; DocumentError when it does not fit.
+
+    A map-aware policy (`config.policy` "map") becomes the frontier planner with its
+    learned candidate chooser; the paper's family a `PolicyPlanner`.
+    """
     doc = check_document(doc, POLICY_FORMAT, source)
     config = decode_config(doc, source)
+    if config.policy == "map":
+        from rlslam.domain.policy.map_documents import map_planner
+
+        try:
+            return map_planner(config, doc["weights"])
+        except (KeyError, RuntimeError, TypeError, AttributeError) as exc:
+            reason = " ".join(str(exc).split())[:200]
+            raise DocumentError(f"{source}: weights do not fit the network: {reason}") from None
     size = doc.get("observation_size")
     if not isinstance(size, int) or size < 1:
         raise DocumentError(f"{source}: bad observation_size {size!r}")

@@ -1,0 +1,45 @@
+"""Policy files of the map-aware family: the config (crop sizes, K, frontier weights) and
+the candidate network's weights, rebuilt into a frontier planner with a learned chooser."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import msgspec
+import torch
+
+from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
+from rlslam.domain.policy.config import TrainConfig
+from rlslam.domain.policy.map_chooser import CandidateChooser, build_candidate_network
+
+VARIANT = "map-candidates"
+"""The `variant` entry of a map-aware policy file."""
+
+
+def frontier_config(config: TrainConfig) -> FrontierConfig:
+    """The frontier planner the chooser plugs into (the run's cost weights)."""
+    return FrontierConfig(distance_scale=config.map.distance_scale,
+                          gain_scale=config.map.gain_scale)  # fmt: skip
+
+
+def map_policy_document(
+    config: TrainConfig, weights: dict[str, torch.Tensor], metrics: dict[str, float | int],
+    format_name: str, version: int,
+) -> dict[str, Any]:  # fmt: skip
+    """A map-aware policy file's contents (weights cloned)."""
+    return {
+        "format": format_name,
+        "version": version,
+        "variant": VARIANT,
+        "config": msgspec.to_builtins(config),
+        "weights": {k: v.detach().clone() for k, v in weights.items()},
+        "metrics": dict(metrics),
+    }
+
+
+def map_planner(config: TrainConfig, weights: dict[str, torch.Tensor]) -> FrontierPlanner:
+    """The greedy planner of a map-aware policy (RuntimeError/KeyError if weights misfit)."""
+    network = build_candidate_network(config.map.crop, config.map.width, seed=0)
+    network.load_state_dict(weights)
+    chooser = CandidateChooser(network, config.map.crop)
+    return FrontierPlanner(frontier_config(config), chooser=chooser)

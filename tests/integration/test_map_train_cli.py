@@ -1,0 +1,68 @@
+"""`rlslam-train --policy map` end to end, and its policy file through `rlslam-eval`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from rlslam.adapters.checkpoints import load_policy_file, read_document
+from rlslam.adapters.worlds import load_world
+from rlslam.apps import eval as eval_app
+from rlslam.apps import train
+from rlslam.domain.frontier import FrontierPlanner
+from rlslam.domain.policy.documents import POLICY_FORMAT
+from rlslam.domain.policy.map_chooser import CandidateChooser
+
+WORLD = Path(__file__).resolve().parents[1] / "data" / "worlds" / "three-rooms.toml"
+TINY = f"""
+policy = "map"
+[env]
+worlds = ["{WORLD}"]
+slam = "ground-truth"
+[learn]
+algo = "ddqn"
+steps = 100
+batch_size = 8
+buffer_size = 500
+learning_starts = 8
+target_sync = 10
+weight_decay = 0.0
+loss = "huber"
+[run]
+eval_every = 0
+[map]
+width = 8
+distance_scale = 1.0
+gain_scale = 1.0
+[map.crop]
+candidates = 4
+robot_cells = 8
+robot_cell_m = 0.5
+candidate_cells = 4
+candidate_cell_m = 0.5
+"""
+
+
+def test_a_map_policy_trains_and_runs_through_rlslam_eval(tmp_path: Path) -> None:
+    config = tmp_path / "map.toml"
+    config.write_text(TINY)
+    run = tmp_path / "run"
+    assert train.main(["--config", str(config), "--out", str(run), "--no-progress"]) == 0
+    rows = (run / "metrics.csv").read_text().splitlines()
+    assert rows[0].startswith("kind,env_steps") and any(r.startswith("eval,") for r in rows)
+    doc = read_document(run / "policy.pt", POLICY_FORMAT)
+    assert doc["variant"] == "map-candidates" and doc["config"]["policy"] == "map"
+    assert doc["metrics"]["decisions"] > 0
+    planner = load_policy_file(run / "policy.pt")  # the file rebuilds the right planner
+    assert isinstance(planner, FrontierPlanner) and isinstance(planner.chooser, CandidateChooser)
+    assert planner.chooser.config.robot_cells == 8 and planner.config.distance_scale == 1.0
+    out = tmp_path / "eval.json"
+    args = ["--planner", str(run / "policy.pt"), "--world", str(WORLD), "--slam", "ground-truth"]
+    assert eval_app.main([*args, "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["summary"]["completed"] == 1 and report["summary"]["collisions_total"] == 0
+    world = load_world(str(WORLD))
+    config_eval = eval_app.EvalConfig(planner="p", world=str(WORLD), slam="ground-truth")
+    again, _ = eval_app.run_episode(world, world.start(None), planner, config_eval, 0)
+    assert again.path_length_m == report["episodes"][0]["path_length_m"]  # deterministic
+    assert planner.chooser.decisions > 0  # the learned chooser did choose the targets
