@@ -129,6 +129,7 @@ def main() -> None:
             rows.append(run(world, start, seed, key, args.slam))
             doc["summary"][key] = summarise(rows, doc["runs"]["3,1"])
             write_atomic(args.output, msgspec.json.format(msgspec.json.encode(doc)))
+        doc["summary"][key] = summarise(rows, doc["runs"]["3,1"])
         s = doc["summary"][key]
         print(f"{key:>8.40} path {s['path_m_mean']:6.2f} m (sd {s['path_m_std']:5.2f})"
               f"  x{s['path_vs_default_of_means']:.3f} of default"
