@@ -291,10 +291,14 @@ def _complete(explorer: Explorer, episode: EpisodeConfig) -> bool:
 
 
 def _path_length(link: Link, poses: npt.NDArray[np.float64]) -> tuple[float, str]:
-    """The true path length if the robot publishes it, else the estimate's [m]."""
+    """The true path length if the robot publishes it, else the estimate's [m].
+
+    The truth read is the one paired with the last status (a robot may send it after).
+    """
     if link.truth is not None:
         try:
-            return link.truth.read_truth(0.5).path_length_m, "truth"
+            stamp = link.robot.read_status(0.5).stamp_ns
+            return link.truth.read_truth(0.5, at_ns=stamp).path_length_m, "truth"
         except (PortTimeout, RobotLost):
             pass
     steps = np.diff(poses[:, :2], axis=0)

@@ -9,9 +9,10 @@ Liveliness: the robot's session holds the token `rlslam/<id>/alive`. When it goe
 once, unless `reconnect_s` > 0: reads then wait up to that long for the token to
 come back, and the last command is sent again (a robot drops it if it already ran it).
 
-Commands are repeated every `REPEAT_S` until their duration is up: a real-time robot
-holds a command only while fresh copies arrive (its watchdog); a lockstep robot runs
-the first copy and drops the rest by seq.
+Commands are repeated every `REPEAT_S` until their duration is up or the robot's
+status acknowledges them: a real-time robot holds a command only while fresh copies
+arrive (its watchdog) and acknowledges it when done; a lockstep robot acknowledges
+the first copy at once, so it gets no copies to drop.
 """
 
 from __future__ import annotations
@@ -219,12 +220,18 @@ class ZenohRobot:
                 if self._cond.wait_for(lambda: self._closed, REPEAT_S):
                     return
                 command, alive, first = self._last, self._alive, self._first_sent
-            if command is None or not alive:
+                done = command is not None and _acknowledged(self.statuses, command.seq)
+            if command is None or not alive or done:
                 continue
             now = time.monotonic()
             due = now - self._last_sent >= REPEAT_S * 0.9
             if due and now - first < command.duration_ns * 1e-9:
                 self._put(command)
+
+
+def _acknowledged(statuses: Inbox[RobotStatus], seq: int) -> bool:
+    """The robot has said it finished command `seq` (it needs no more copies)."""
+    return bool(statuses.messages) and statuses.messages[-1].last_seq >= seq
 
 
 def _newest(inbox: Inbox[T], fits: Callable[[T], bool]) -> T | None:

@@ -37,6 +37,8 @@ from rlslam.domain.messages import RobotState, RobotStatus, VelocityCommand, enc
 T = TypeVar("T", bound=msgspec.Struct)
 Mode = Literal["lockstep", "realtime"]
 MODES: tuple[Mode, ...] = ("lockstep", "realtime")
+_ORDER = ("scan", "odom", "status", "truth")
+"""The order of a frame's messages (see `_publish`)."""
 IDLE_REPUBLISH_S = 0.1
 """Period [s] of republishing the latest messages while a lockstep robot waits."""
 
@@ -80,13 +82,14 @@ class RobotServer:
         self._collided = sim.collided
         self._lock = threading.Lock()  # the simulator: the command callback and the loop share it
         self._frame_bytes: list[bytes] = []
+        self._published_at = 0.0  # time.monotonic() of the last frame published [s]
         deliver = self._execute if mode == "lockstep" else self._commands.put
         handle = decoder(self.keys.cmd_vel, VelocityCommand, self.rejects, deliver)
         self._pubs = {
             name: session.declare_publisher(
                 getattr(self.keys, name), congestion_control=zenoh.CongestionControl.BLOCK
             )
-            for name in ("scan", "odom", "truth", "status")
+            for name in _ORDER
         }
         self._sub = session.declare_subscriber(
             self.keys.cmd_vel, lambda s: handle(s.payload.to_bytes())
@@ -113,12 +116,17 @@ class RobotServer:
 
     # lockstep ----------------------------------------------------------------------------
     def _lockstep(self) -> None:
-        """Republish the latest frame while idle; commands run in `_execute`."""
+        """Republish the latest frame while idle; commands run in `_execute`.
+
+        Only while idle: a republished frame in the middle of a run of commands
+        costs the step it lands in a frame's worth of decoding on the agent.
+        """
         with self._lock:
             self._frame_bytes = self._frame(self.sim.now_ns())
         while not self._stop.wait(IDLE_REPUBLISH_S):
             with self._lock:
-                self._publish(self._frame_bytes)
+                if time.monotonic() - self._published_at >= IDLE_REPUBLISH_S:
+                    self._publish(self._frame_bytes)
 
     def _execute(self, command: VelocityCommand) -> None:
         """Lockstep: run a new command as it arrives (in Zenoh's callback: no hand-over)."""
@@ -187,7 +195,7 @@ class RobotServer:
 
     # messages ----------------------------------------------------------------------------
     def _frame(self, stamp_ns: int, moving: VelocityCommand | None = None) -> list[bytes]:
-        """Encoded scan, odometry, truth and status, all stamped `stamp_ns` [ns]."""
+        """Encoded scan, odometry, status and truth (`_ORDER`), all stamped `stamp_ns` [ns]."""
 
         def replace(message: T, **fields: object) -> T:  # validation is not free: skip no-ops
             same = all(getattr(message, k) == v for k, v in fields.items())
@@ -203,12 +211,18 @@ class RobotServer:
         return [
             encode(replace(self.sim.read_scan(), stamp_ns=stamp_ns)),
             encode(replace(odom, stamp_ns=stamp_ns)),
-            encode(replace(self.sim.read_truth(), stamp_ns=stamp_ns)),
             encode(status),
+            encode(replace(self.sim.read_truth(), stamp_ns=stamp_ns)),
         ]
 
     def _publish(self, frame: list[bytes]) -> None:
-        """Scan, odometry and truth first: the status that acknowledges them comes last."""
-        for name, payload in zip(("scan", "odom", "truth", "status"), frame, strict=True):
+        """Scan and odometry, then the status that acknowledges them, then the truth.
+
+        The agent's step waits for the status and reads the scan and odometry that
+        came before it; the simulator's truth (read by ground-truth mapping and path
+        reports, which wait for it) goes last, off that path: 8 % of a step's median.
+        """
+        for name, payload in zip(_ORDER, frame, strict=True):
             self._pubs[name].put(payload)
         self.published_scans += 1
+        self._published_at = time.monotonic()
