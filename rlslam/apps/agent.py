@@ -53,7 +53,7 @@ from rlslam.adapters.exploration import (
 )
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.sim import RobotConfig
-from rlslam.adapters.sinks import PortTee, RunSink, StepView, generator_state
+from rlslam.adapters.sinks import PortTee, RunSink, generator_state
 from rlslam.adapters.worlds import StartPose, World, WorldError
 from rlslam.apps.cli import (
     Parser,
@@ -64,15 +64,15 @@ from rlslam.apps.cli import (
     run_tool,
     seed_int,
 )
+from rlslam.apps.episode import run_loop
 from rlslam.apps.eval import EpisodeReport, make_planner, summarise
-from rlslam.apps.monitoring import add_monitor_flags, open_sinks, settings_entries
+from rlslam.apps.monitoring import add_monitor_flags, begin_sinks, explore_settings, open_sinks
 from rlslam.domain.explorer import EpisodeConfig, Explorer, RobotFault, RobotUnresponsive
 from rlslam.domain.frontier import FrontierPlanner
 from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.planning import Planner
 from rlslam.domain.ports import OdometryPort, PortTimeout, Robot, RobotLost, TruthPort
 from rlslam.domain.rewards import make_reward
-from rlslam.domain.slam import SlamConfig
 
 PROG = "rlslam-agent"
 TRANSPORTS = ("sim", "zenoh", "replay")
@@ -88,7 +88,8 @@ class AgentConfig:
 
     planner: str
     transport: str = "sim"
-    sim: SimKind = "pybullet"
+    sim: SimKind | None = "pybullet"
+    """The in-process simulator (`--transport sim` only; a remote robot runs its own)."""
     seed: int = 0
     connect: tuple[str, ...] = ()
     config: Path | None = None
@@ -122,7 +123,7 @@ class Link:
 def _sim_link(config: AgentConfig, world: World | None, start: StartPose | None) -> Link:
     if world is None or start is None:
         raise UsageError("--transport sim needs --world (the simulator needs a floor plan)")
-    sim = make_sim(config.sim, world, start, RobotConfig())
+    sim = make_sim(config.sim or "pybullet", world, start, RobotConfig())
     sim.reseed(sim_seeds(config.seed)[0])
     sim.reset(start.as_tuple())
     return Link(sim, sim, getattr(sim, "close", lambda: None))
@@ -207,87 +208,39 @@ def explore(
         robot = PortTee(robot, sinks)
         odometry = PortTee(odometry, sinks) if odometry is not None else None
     explorer = Explorer(robot, reward, episode, odometry=odometry)
-    oracle = None if isinstance(planner, FrontierPlanner) or area else FrontierPlanner()
     slam, rng = slam_config(RobotConfig()), sim_seeds(config.seed)[1]
     if sinks:
-        begin_sinks(sinks, config, explorer, reward_name, (slam, rng))
+        settings = explore_settings(
+            explorer, slam, slam_mode=config.slam, reward=reward_name, planner=config.planner,
+            world=config.world or "", seed=config.seed,
+        )  # fmt: skip
+        begin_sinks(sinks, settings, 0, config.seed, generator_state(rng)
+                    if config.slam == "rbpf" else None)  # fmt: skip
     mapper = make_mapper(config.slam, slam, rng)
+    give_up = None
+    if not (isinstance(planner, FrontierPlanner) or area):
+        oracle = FrontierPlanner()  # a policy or random walk stops where a frontier planner would
+        give_up = lambda: (  # noqa: E731
+            explorer.steps % FRONTIER_CHECK_EVERY == 0
+            and oracle.act(explorer.mapper.grid, explorer.mapper.pose) is None
+        )
     began = time.perf_counter()
-    actions: list[int] = []
-    poses: list[npt.NDArray[np.float64]] = []
-    end, error = "step-limit", None
-    try:
-        planner.reset()
-        observation = explorer.reset(mapper)
-        poses.append(mapper.pose)
-        for sink in sinks:
-            sink.step(StepView(0, mapper, mapper.pose, completeness=explorer.completeness,
-                               planner=planner))  # fmt: skip
-        end = "completed" if _complete(explorer, episode) else "step-limit"
-        while end != "completed":
-            action = planner.act(mapper.grid, mapper.pose, observation)
-            if action is None or (
-                oracle and explorer.steps % FRONTIER_CHECK_EVERY == 0
-                and oracle.act(mapper.grid, mapper.pose) is None
-            ):  # fmt: skip
-                end = "no-frontier"
-                break
-            result = explorer.step(action)
-            actions.append(int(action))
-            observation = result.observation
-            poses.append(result.pose_estimate)
-            for sink in sinks:
-                sink.step(StepView(
-                    explorer.steps, mapper, result.pose_estimate, None, action, result.reward,
-                    result.completeness, result.collided, planner,
-                ))  # fmt: skip
-            if result.terminated or result.truncated:
-                end = "completed" if _complete(explorer, episode) else "step-limit"
-                break
-    except (RobotLost, RobotUnresponsive, RobotFault) as exc:
-        end, error = "robot-lost", str(exc)
-    for sink in sinks:
-        sink.end(0, explorer.steps, end)
-    track = np.asarray(poses).reshape(-1, 3)
+    trace = run_loop(explorer, lambda: explorer.reset(mapper), planner, sinks, give_up=give_up,
+                     lost=(RobotLost, RobotUnresponsive, RobotFault))  # fmt: skip
+    track = np.asarray(trace.poses).reshape(-1, 3)
     path, source = _path_length(link, track)
     report = EpisodeReport(
         path_length_m=round(path, 3),
-        completed=end == "completed",
-        completeness=round(explorer.completeness if poses else 0.0, 4),
+        completed=trace.end == "completed",
+        completeness=round(explorer.completeness if trace.poses else 0.0, 4),
         steps=explorer.steps,
         collisions=explorer.collisions,
         wall_s=round(time.perf_counter() - began, 3),
-        end=end,
+        end=trace.end,
         seed=config.seed,
     )
-    grid = explorer.mapper.grid if poses else mapper.grid
-    return Episode(report, actions, track, grid, source, error)
-
-
-def begin_sinks(
-    sinks: Sequence[RunSink],
-    config: AgentConfig,
-    explorer: Explorer,
-    reward: str,
-    slam_filter: tuple[SlamConfig, np.random.Generator],
-) -> None:
-    """Tell the sinks the run's settings (what a replay rebuilds) and that it begins."""
-    slam, rng = slam_filter
-    settings = settings_entries(
-        kind="explore", slam_mode=config.slam, slam=slam, episode=explorer.episode,
-        actions=explorer.actions, state=explorer.state, reward=reward,
-        planner=config.planner, world=config.world or "", seed=str(config.seed),
-    )  # fmt: skip
-    state = generator_state(rng) if config.slam == "rbpf" else None
-    for sink in sinks:
-        sink.configure(settings)
-        sink.begin(0, config.seed, state)
-
-
-def _complete(explorer: Explorer, episode: EpisodeConfig) -> bool:
-    return episode.known_free_area_m2 is not None and (
-        explorer.completeness >= episode.completeness_threshold
-    )
+    grid = explorer.mapper.grid if trace.poses else mapper.grid
+    return Episode(report, trace.actions, track, grid, source, trace.error)
 
 
 def _path_length(link: Link, poses: npt.NDArray[np.float64]) -> tuple[float, str]:
@@ -389,7 +342,9 @@ def _parser() -> Parser:
     p = Parser(prog=PROG, description="Drive a robot with SLAM and a planner.")
     p.add_argument("--transport", choices=TRANSPORTS, default="sim", help="sim, zenoh or replay")
     p.add_argument("--log", type=Path, default=None, metavar="IN.mcap", help="log to replay")
-    p.add_argument("--sim", choices=SIMS, default="pybullet", help="simulator of --transport sim")
+    p.add_argument(
+        "--sim", choices=SIMS, default=None, help="simulator of --transport sim (default pybullet)"
+    )
     p.add_argument("--seed", type=seed_int, default=0, help="seed (the robot's --seed too)")
     p.add_argument(
         "--connect",
@@ -450,8 +405,14 @@ def _body(argv: Sequence[str]) -> int:
     args = _parser().parse_args(argv)
     if args.start is not None and args.world is None:
         raise UsageError("--start needs --world")
+    if args.sim is not None and args.transport != "sim":
+        raise UsageError(
+            f"--sim picks the simulator of --transport sim; over {args.transport} the robot"
+            " side has its own (rlslam-robot --sim, or the recorded log)"
+        )
+    sim = args.sim or ("pybullet" if args.transport == "sim" else None)
     return run(AgentConfig(
-        planner=args.planner, transport=args.transport, sim=args.sim, seed=args.seed,
+        planner=args.planner, transport=args.transport, sim=sim, seed=args.seed,
         connect=tuple(args.connect or ()), config=args.config, robot_id=args.robot_id,
         world=args.world, start=args.start, area=args.area, slam=args.slam,
         max_steps=args.max_steps, map=args.map, ros_map=args.ros_map, json=args.json,

@@ -23,7 +23,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import msgspec
 import numpy as np
@@ -32,10 +31,11 @@ import numpy.typing as npt
 from rlslam.adapters.exploration import SIMS, SLAM_MODES, SimExploration, SimKind, SlamMode
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.plots import save_map_png
-from rlslam.adapters.sinks import PortTee, RunSink, StepView, generator_state
+from rlslam.adapters.sinks import PortTee, RunSink, generator_state
 from rlslam.adapters.worlds import StartPose, World, WorldError, load_world, parse_pose
 from rlslam.apps.cli import Parser, UsageError, bounded_int, output_path, run_tool, seed_int
-from rlslam.apps.monitoring import add_monitor_flags, open_sinks, settings_entries
+from rlslam.apps.episode import run_loop
+from rlslam.apps.monitoring import add_monitor_flags, begin_sinks, explore_settings, open_sinks
 from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
 from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.planning import Planner, RandomPlanner
@@ -45,7 +45,6 @@ PROG = "rlslam-eval"
 REWARD = "completeness"
 """The reward an evaluation reports (and a recording stores)."""
 BUILTIN_PLANNERS = ("frontier", "random")
-EndReason = Literal["completed", "no-frontier", "step-limit"]
 
 TABLE_CASES: tuple[tuple[str, str, str | None], ...] = (
     ("Env-1", "env1", None),
@@ -210,36 +209,16 @@ def run_episode(
     sim, explorer = exploration.sim, exploration.explorer
     episode = seed - config.seed
     if sinks:
-        _begin_sinks(sinks, exploration, config, episode)
+        settings = None if episode else explore_settings(
+            explorer, exploration.slam_config, slam_mode=config.slam, reward=REWARD,
+            planner=config.planner, world=config.world, seed=config.seed,
+            frontier_weights=config.frontier_weights,
+        )  # fmt: skip
+        state = generator_state(exploration.slam_rng) if config.slam == "rbpf" else None
+        begin_sinks(sinks, settings, episode, seed, state)
     began = time.perf_counter()
-    planner.reset()
-    observation = exploration.reset()
-    mapper = exploration.mapper
-    pose = mapper.pose
-    true_poses, estimated = [sim.true_pose], [pose]
-    for sink in sinks:
-        sink.step(StepView(0, mapper, pose, sim.true_pose, completeness=explorer.completeness,
-                           planner=planner))  # fmt: skip
-    end: EndReason = (
-        "completed" if explorer.completeness >= world.completeness_threshold else "step-limit"
-    )
-    while end != "completed":
-        action = planner.act(mapper.grid, pose, observation)
-        if action is None:
-            end = "no-frontier"
-            break
-        result = explorer.step(action)
-        observation, pose = result.observation, result.pose_estimate
-        true_poses.append(sim.true_pose)
-        estimated.append(pose)
-        for sink in sinks:
-            sink.step(StepView(explorer.steps, mapper, pose, sim.true_pose, action, result.reward,
-                               result.completeness, result.collided, planner))  # fmt: skip
-        if result.terminated or result.truncated:
-            end = (
-                "completed" if result.completeness >= world.completeness_threshold else "step-limit"
-            )
-            break
+    trace = run_loop(explorer, exploration.reset, planner, sinks, episode=episode,
+                     true_pose=lambda: sim.true_pose)  # fmt: skip
     report = EpisodeReport(
         path_length_m=round(sim.path_length_m, 3),
         completed=explorer.completeness >= world.completeness_threshold,
@@ -247,13 +226,12 @@ def run_episode(
         steps=explorer.steps,
         collisions=explorer.collisions,
         wall_s=round(time.perf_counter() - began, 3),
-        end=end,
+        end=trace.end,
         seed=seed,
     )
-    for sink in sinks:
-        sink.end(episode, explorer.steps, end)
+    grid = exploration.mapper.grid.copy()
     exploration.close()
-    return report, Trace(mapper.grid.copy(), np.asarray(true_poses), np.asarray(estimated), start)
+    return report, Trace(grid, np.asarray(trace.true_poses), np.asarray(trace.poses), start)
 
 
 def summarise(episodes: Sequence[EpisodeReport]) -> dict[str, float | int]:
@@ -270,25 +248,6 @@ def summarise(episodes: Sequence[EpisodeReport]) -> dict[str, float | int]:
         "collisions_total": sum(e.collisions for e in episodes),
         "wall_s_total": round(sum(e.wall_s for e in episodes), 3),
     }
-
-
-def _begin_sinks(
-    sinks: Sequence[RunSink], exploration: SimExploration, config: EvalConfig, episode: int
-) -> None:
-    """Tell the sinks the run's settings (first episode) and that an episode begins."""
-    if episode == 0:
-        ex = exploration.explorer
-        settings = settings_entries(
-            kind="explore", slam_mode=config.slam, slam=exploration.slam_config,
-            episode=ex.episode, actions=ex.actions, state=ex.state, reward=REWARD,
-            planner=config.planner, world=config.world, seed=str(config.seed),
-            frontier_weights=config.frontier_weights,
-        )  # fmt: skip
-        for sink in sinks:
-            sink.configure(settings)
-    state = generator_state(exploration.slam_rng) if config.slam == "rbpf" else None
-    for sink in sinks:
-        sink.begin(episode, config.seed + episode, state)
 
 
 def evaluate(

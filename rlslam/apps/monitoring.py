@@ -12,7 +12,7 @@ leaves a complete, indexed log).
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -23,8 +23,9 @@ import numpy.typing as npt
 
 from rlslam.adapters.sinks import RunSink, StepView
 from rlslam.apps.cli import output_path
+from rlslam.domain.explorer import Explorer
 from rlslam.domain.messages import LaserScan, Odometry
-from rlslam.domain.slam import Mapper
+from rlslam.domain.slam import Mapper, SlamConfig
 
 
 def add_monitor_flags(parser: argparse.ArgumentParser) -> None:
@@ -72,6 +73,41 @@ def open_sinks(
     finally:
         for sink in sinks:
             sink.close()
+
+
+def begin_sinks(
+    sinks: Sequence[RunSink],
+    settings: Mapping[str, str] | None,
+    episode: int,
+    seed: int,
+    rng_state: dict[str, Any] | None,
+) -> None:
+    """Tell the sinks the run's settings (if given: before its first episode) and that
+    episode `episode`, seeded `seed`, begins; `rng_state`: the SLAM filter's generator
+    state (what a replay rebuilds the filter from), or None."""
+    for sink in sinks:
+        if settings is not None:
+            sink.configure(settings)
+        sink.begin(episode, seed, rng_state)
+
+
+def explore_settings(
+    explorer: Explorer,
+    slam: SlamConfig,
+    *,
+    slam_mode: str,
+    reward: str,
+    planner: str,
+    world: str,
+    seed: int,
+    frontier_weights: tuple[float, float] = (3.0, 1.0),
+) -> dict[str, str]:
+    """The settings of an exploration run, as a log's config (what a replay rebuilds)."""
+    return settings_entries(
+        kind="explore", slam_mode=slam_mode, slam=slam, episode=explorer.episode,
+        actions=explorer.actions, state=explorer.state, reward=reward, planner=planner,
+        world=world, seed=str(seed), frontier_weights=frontier_weights,
+    )  # fmt: skip
 
 
 def feed_mapper(

@@ -25,7 +25,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import msgspec
 import numpy as np
@@ -36,7 +35,7 @@ from rlslam.adapters.files import write_atomic
 from rlslam.adapters.plots import save_map_png
 from rlslam.adapters.ros2 import BagError, read_bag
 from rlslam.adapters.rosmap import RosMapError, save_ros_map
-from rlslam.adapters.sinks import RunSink, generator_state
+from rlslam.adapters.sinks import generator_state
 from rlslam.apps.cli import (
     Parser,
     UsageError,
@@ -47,7 +46,13 @@ from rlslam.apps.cli import (
     run_tool,
     seed_int,
 )
-from rlslam.apps.monitoring import add_monitor_flags, feed_mapper, open_sinks, settings_entries
+from rlslam.apps.monitoring import (
+    add_monitor_flags,
+    begin_sinks,
+    feed_mapper,
+    open_sinks,
+    settings_entries,
+)
 from rlslam.domain.grid import scan_bounds
 from rlslam.domain.messages import LaserScan, MessageError, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe
@@ -235,7 +240,11 @@ def run(config: RunConfig) -> Report:
     ) as sinks:
         start = time.perf_counter()  # the sinks' imports and set-up are not the run's
         if sinks:
-            _begin_sinks(sinks, config, slam_config, filter_state)
+            mode = "ground-truth" if config.ground_truth else "rbpf"
+            settings = settings_entries(
+                kind="slam", slam_mode=mode, slam=slam_config, seed=str(config.seed)
+            )
+            begin_sinks(sinks, settings, 0, config.seed, filter_state)
             feed_mapper(mapper, scans, messages, sinks, reference)
         else:
             for scan, odom in zip(scans, messages, strict=True):
@@ -308,17 +317,6 @@ def _check_memory(config: SlamConfig, scans: list[LaserScan], poses: np.ndarray)
 
 def _gb(size: int) -> str:
     return f"{size / 1e9:,.1f} GB"
-
-
-def _begin_sinks(
-    sinks: Sequence[RunSink], config: RunConfig, slam: SlamConfig, state: dict[str, Any] | None
-) -> None:
-    """Tell the sinks the run's settings and that its one episode begins."""
-    mode = "ground-truth" if config.ground_truth else "rbpf"
-    settings = settings_entries(kind="slam", slam_mode=mode, slam=slam, seed=str(config.seed))
-    for sink in sinks:
-        sink.configure(settings)
-        sink.begin(0, config.seed, state)
 
 
 def _warm_up(ground_truth: bool, scans: list[LaserScan], messages: list[Odometry]) -> None:

@@ -19,8 +19,9 @@ def test_lockstep_over_zenoh_equals_in_process_bit_for_bit(
     tmp_path: Path, sim: str, slam: str
 ) -> None:
     common = ["--world", "env1", "--planner", "frontier", "--seed", "3", "--slam", slam,
-              "--max-steps", STEPS, "--sim", sim]  # fmt: skip
-    assert agent_main(["--transport", "sim", *common, "--json", str(tmp_path / "sim.json")]) == 0
+              "--max-steps", STEPS]  # fmt: skip
+    local = ["--transport", "sim", "--sim", sim, *common, "--json", str(tmp_path / "sim.json")]
+    assert agent_main(local) == 0
     port = free_port()
     with robot_process("--world", "env1", "--sim", sim, "--seed", "3", "--listen",
                        endpoint(port)) as robot:  # fmt: skip
@@ -97,6 +98,10 @@ def test_no_robot_at_the_endpoint_is_one_line_and_exit_3(tmp_path: Path) -> None
         (["--planner", "frontier", "--world", "mars"], "mars"),
         (["--planner", "frontier", "--transport", "zenoh", "--robot-id", "a/b"], "robot id"),
         (["--planner", "frontier", "--max-steps", "0"], "--max-steps must be >= 1"),
+        (
+            ["--planner", "frontier", "--transport", "zenoh", "--sim", "raster"],
+            "rlslam-robot --sim",
+        ),
     ],
 )
 def test_bad_agent_input_is_one_line_and_exit_2(
