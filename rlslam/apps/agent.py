@@ -410,7 +410,7 @@ def _body(argv: Sequence[str]) -> int:
             f"--sim picks the simulator of --transport sim; over {args.transport} the robot"
             " side has its own (rlslam-robot --sim, or the recorded log)"
         )
-    sim = args.sim or ("pybullet" if args.transport == "sim" else None)
+    sim: SimKind | None = args.sim or ("pybullet" if args.transport == "sim" else None)
     return run(AgentConfig(
         planner=args.planner, transport=args.transport, sim=sim, seed=args.seed,
         connect=tuple(args.connect or ()), config=args.config, robot_id=args.robot_id,
