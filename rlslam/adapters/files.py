@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import glob
 import os
 import secrets
 from pathlib import Path
@@ -21,3 +22,18 @@ def write_atomic(path: Path, data: bytes) -> None:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def remove_temporaries(path: Path) -> list[Path]:
+    """Delete the temporary files `write_atomic(path, ...)` left behind when killed.
+
+    A kill -9 between creating the temporary file and renaming it leaves a
+    `.NAME.XXXXXXXX.tmp` next to `path`; a writer that is the only one of `path` (a
+    training run of its folder) calls this when it starts, so they never pile up.
+    Returns the files removed.
+    """
+    removed = []
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        tmp.unlink(missing_ok=True)
+        removed.append(tmp)
+    return removed

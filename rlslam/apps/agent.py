@@ -207,7 +207,9 @@ def explore(
     if sinks:
         robot = PortTee(robot, sinks)
         odometry = PortTee(odometry, sinks) if odometry is not None else None
-    explorer = Explorer(robot, reward, episode, odometry=odometry)
+    # a policy carries the observation it was trained on (beams, window), as in rlslam-eval
+    state = getattr(planner, "state_config", None)
+    explorer = Explorer(robot, reward, episode, state=state, odometry=odometry)
     slam, rng = slam_config(RobotConfig()), sim_seeds(config.seed)[1]
     if sinks:
         settings = explore_settings(

@@ -6,6 +6,10 @@
            → outcomes: replay gets s_t, a_t, r_t, done; finished episodes are logged
            → periodic greedy evaluation (best → policy.pt), periodic checkpoint
 
+With `learn.overlap` the learner runs in its own process (`rlslam.adapters.learners`):
+an update starts at its step and is collected at the next one, so it runs on the
+other core while the actor steps the environments.
+
 Outputs in RUN_DIR: `metrics.csv` (a row per training episode and per evaluation
 episode, flushed as it happens), `curve.png` (completeness over episodes, as the
 paper's Fig. 2–3), `policy.pt` (the best evaluated policy), `checkpoint.pt`.
@@ -33,7 +37,8 @@ import torch
 
 from rlslam.adapters.actors import EnvPool, EnvSpec, TrainingEnv, episode_seed
 from rlslam.adapters.checkpoints import read_document, write_document
-from rlslam.adapters.files import write_atomic
+from rlslam.adapters.files import remove_temporaries, write_atomic
+from rlslam.adapters.learners import LearnerProcess
 from rlslam.adapters.worlds import World, load_world
 from rlslam.adapters.worlds.generator import generate_apartment
 from rlslam.domain.policy.actor import Actor, PolicyPlanner
@@ -47,7 +52,7 @@ from rlslam.domain.policy.documents import (
     state_config,
 )
 from rlslam.domain.policy.learner import Learner, epsilon
-from rlslam.domain.policy.replay import ReplayBuffer
+from rlslam.domain.policy.replay import Batch, ReplayBuffer
 
 COLUMNS = ("kind", "env_steps", "episode", "env", "world", "completeness", "return", "steps",
            "path_length_m", "collisions", "epsilon", "loss", "wall_s")  # fmt: skip
@@ -103,6 +108,8 @@ class Trainer:
         learn, run = config.learn, config.run
         torch.set_num_threads(run.threads)
         out.mkdir(parents=True, exist_ok=True)
+        for name in (CHECKPOINT, POLICY, METRICS, CURVE):  # a killed run's half-written files
+            remove_temporaries(out / name)
         actor_seq, replay_seq, net_seq = np.random.SeedSequence(run.seed).spawn(3)
         self.spec = EnvSpec(training_cases(config), config.env, config.reward,
                             state_config(config), config.env.envs)  # fmt: skip
@@ -116,13 +123,22 @@ class Trainer:
         self.obs = [self.pool.reset(k, self._seed(k, 0), 0) for k in range(n)]
         self.window = learn.effective_window
         self.observation_size = int(self.obs[0].shape[0])
-        self.learner = Learner(learn, self.observation_size, int(net_seq.generate_state(1)[0]))
+        net_seed = int(net_seq.generate_state(1)[0])
+        self.learner: Learner | LearnerProcess
+        if learn.overlap:
+            self.learner = LearnerProcess(learn, self.observation_size, net_seed, run.threads)
+        else:
+            self.learner = Learner(learn, self.observation_size, net_seed)
         self.actor = Actor(self.learner.online, np.random.default_rng(actor_seq))
+        if isinstance(self.learner, Learner) and learn.actor_sync == 1:
+            self.actor.share(self.learner.online)  # the copy after each update, without copying
         self.replay_rng = np.random.default_rng(replay_seq)
         self.replay = ReplayBuffer(learn.buffer_size, self.observation_size // self.window,
                                    self.window, streams=n)  # fmt: skip
         self.env_steps = 0
         self.credit = 0  # env steps not yet paid for with updates
+        self._behind = False  # the learner process has an update the actor has not taken
+        self._learning = False  # past learning_starts with a sampleable replay (stays so)
         self.loss = math.nan
         self.best: tuple[float, float] | None = None  # (completeness, -path) of policy.pt
         self.rows: list[dict[str, Any]] = []
@@ -179,14 +195,13 @@ class Trainer:
         actions = self.actor.act(observations, eps)
         self.pool.step_async(actions)
         self.credit += n
-        if self.env_steps + n > learn.effective_learning_starts and self.replay.sampleable():
+        self._learning = self._learning or (
+            self.env_steps + n > learn.effective_learning_starts and self.replay.sampleable() > 0
+        )
+        if self._learning:
             while self.credit >= learn.train_every:
                 self.credit -= learn.train_every
-                self.loss = self.learner.update(
-                    self.replay.sample(learn.batch_size, self.replay_rng)
-                )
-                if self.learner.updates % learn.actor_sync == 0:
-                    self.actor.load_weights(self.learner.online.state_dict())
+                self._update(self.replay.sample(learn.batch_size, self.replay_rng))
         else:
             self.credit = 0
         outcomes = self.pool.step_wait()
@@ -206,6 +221,36 @@ class Trainer:
                 self.episode_actions[k].append(a)
                 self.obs[k] = o.observation
         return finished
+
+    def _update(self, batch: Batch) -> None:
+        """One update; the actor takes the weights every `actor_sync` updates.
+
+        In-process: the update now, the actor gets its weights at once. Learner process
+        (`overlap`): collect the update under way (the actor gets those weights), then
+        start this one, which runs while the environments step.
+        """
+        every = self.config.learn.actor_sync
+        if isinstance(self.learner, LearnerProcess):
+            self._drain()
+            if self._behind and self.learner.updates % every == 0:
+                self.actor.copy_from(self.learner.online)
+            self._behind = False
+            self.learner.update_async(batch)
+            return
+        self.loss = self.learner.update(batch)
+        if self.learner.updates % every == 0:
+            self.actor.copy_from(self.learner.online)
+
+    def _drain(self) -> None:
+        """Wait for the learner process's update under way, if any.
+
+        Its weights reach the actor at the next update, as if nobody had waited: a
+        checkpoint or an evaluation in between changes nothing (`_behind` remembers).
+        """
+        if isinstance(self.learner, LearnerProcess):
+            loss = self.learner.wait()
+            if loss is not None:
+                self.loss, self._behind = loss, True
 
     def _log(self, kind: str, k: int, o: Any, eps: float, world: str = "",
              ret: float | None = None, episode: int = 0) -> dict[str, Any]:  # fmt: skip
@@ -243,6 +288,7 @@ class Trainer:
             (mean completeness, mean path length [m]).
         """
         self._evaluated_at = self.env_steps
+        self._drain()
         planner = self.greedy_planner()
         env = TrainingEnv(self.eval_spec)
         results = []
@@ -297,10 +343,12 @@ class Trainer:
 
     def save_checkpoint(self) -> None:
         """Write checkpoint.pt atomically (see the module docstring for what it holds)."""
+        self._drain()  # the update under way is part of the learner's state
         doc = {
             "format": CHECKPOINT_FORMAT, "version": FORMAT_VERSION,
             "config": msgspec.to_builtins(self.config), "env_steps": self.env_steps,
-            "credit": self.credit, "loss": self.loss, "rows": len(self.rows),
+            "credit": self.credit, "loss": self.loss, "actor_behind": self._behind,
+            "rows": len(self.rows),
             "best": None if self.best is None else list(self.best),
             "learner": self.learner.state_dict(), "actor": self.actor.network.state_dict(),
             "actor_rng": _rng_state(self.actor.rng), "replay_rng": _rng_state(self.replay_rng),
@@ -318,11 +366,13 @@ class Trainer:
             if doc["observation_size"] != self.observation_size:
                 raise DocumentError(f"{source}: observation size differs from this run's")
             self.learner.load_state_dict(doc["learner"])
-            self.actor.load_weights(doc["actor"])
+            if self.actor.network is not self.learner.online:
+                self.actor.load_weights(doc["actor"])
             _set_rng_state(self.actor.rng, doc["actor_rng"])
             _set_rng_state(self.replay_rng, doc["replay_rng"])
             self.replay.load_state_dict({k: v.numpy() for k, v in doc["replay"].items()})
             self.env_steps, self.credit = int(doc["env_steps"]), int(doc["credit"])
+            self._behind = bool(doc.get("actor_behind", False))  # absent before overlap
             self.loss = float(doc["loss"])
             best = doc["best"]
             self.best = None if best is None else (float(best[0]), float(best[1]))
@@ -347,8 +397,10 @@ class Trainer:
         write_atomic(self.out / METRICS, text.getvalue().encode())
 
     def close(self) -> None:
-        """Stop the environments and close metrics.csv."""
+        """Stop the environments (and the learner process) and close metrics.csv."""
         self.pool.close()
+        if isinstance(self.learner, LearnerProcess):
+            self.learner.close()
         if not self._metrics.closed:
             self._metrics.close()
 

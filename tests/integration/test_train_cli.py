@@ -9,11 +9,13 @@ import sys
 import time
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import pytest
 import torch
 
 from rlslam.adapters.checkpoints import read_document
+from rlslam.apps import agent as agent_app
 from rlslam.apps import eval as eval_app
 from rlslam.apps import train
 from rlslam.domain.policy.documents import CHECKPOINT_FORMAT
@@ -86,12 +88,24 @@ def test_a_short_seeded_run_learns_to_beat_random(config: Path, tmp_path: Path) 
     assert random < 0.7
     assert learned > random + 0.2
     assert all(r.completed for r in reports[str(policy)])
+    # rlslam-agent builds the policy's own observation (36 beams), as rlslam-eval does
+    out = tmp_path / "agent.json"
+    assert agent_app.main(["--transport", "sim", "--sim", "raster", "--world", str(CORRIDOR),
+                           "--slam", "ground-truth", "--planner", str(policy),
+                           "--json", str(out)]) == 0  # fmt: skip
+    driven = msgspec.json.decode(out.read_bytes())["episodes"][0]
+    assert driven["completed"] and driven["collisions"] == 0
     rows = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
     assert rows[0].startswith("kind,env_steps,episode") and len(rows) > 10
     assert (tmp_path / "run" / "curve.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_a_resumed_run_takes_the_same_next_1000_steps(config: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("overlap", [False, True])  # the learner in-process, or in its own
+def test_a_resumed_run_takes_the_same_next_1000_steps(
+    config: Path, tmp_path: Path, overlap: bool
+) -> None:
+    if overlap:
+        config.write_text(config.read_text().replace("[learn]\n", "[learn]\noverlap = true\n"))
     whole, split = tmp_path / "whole", tmp_path / "split"
     assert _train("--config", config, "--steps", "1300", "--out", whole) == 0
     assert _train("--config", config, "--steps", "300", "--out", split) == 0
@@ -147,7 +161,7 @@ def test_kill_9_at_any_moment_leaves_a_loadable_checkpoint(config: Path, tmp_pat
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "rlslam.apps.train", "--config", str(config), "--steps",
            "100000", "--out", str(run), "--no-progress"]  # fmt: skip
-    rng, started = np.random.default_rng(0), 0.0
+    rng, started, torn = np.random.default_rng(0), 0.0, None
     for kill in range(3):
         child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
@@ -156,6 +170,7 @@ def test_kill_9_at_any_moment_leaves_a_loadable_checkpoint(config: Path, tmp_pat
             while not path.exists() or (kill and path.stat().st_mtime <= started):
                 assert time.monotonic() < deadline and child.poll() is None
                 time.sleep(0.05)
+            assert torn is None or not torn.exists()  # the resumed run removed it
             time.sleep(float(rng.uniform(0.0, 1.5)))  # somewhere between checkpoints, or in one
         finally:
             os.kill(child.pid, signal.SIGKILL)
@@ -163,5 +178,7 @@ def test_kill_9_at_any_moment_leaves_a_loadable_checkpoint(config: Path, tmp_pat
         started = path.stat().st_mtime
         doc = read_document(path, CHECKPOINT_FORMAT)
         assert doc["env_steps"] % 100 == 0 and doc["env_steps"] > 0
+        torn = run / f".checkpoint.pt.{kill:08x}.tmp"  # what a kill inside a write leaves
+        torn.write_bytes(path.read_bytes()[:1000])
         cmd = [sys.executable, "-m", "rlslam.apps.train", "--resume", "--steps", "100000",
                "--out", str(run), "--no-progress"]  # fmt: skip

@@ -73,6 +73,21 @@ def test_plain_dqn_has_no_target_network() -> None:
     assert math.isfinite(loss)
 
 
+@pytest.mark.parametrize("bound", [1e3, 1e-3])  # never clipping, always clipping
+def test_gradient_clipping_equals_clip_grad_norm_bit_for_bit(bound: float) -> None:
+    config = LearnConfig(algo="dqn", hidden=16, buffer_size=200, max_grad_norm=bound)
+    ours, reference = Learner(config, 6, seed=0), Learner(config, 6, seed=0)
+    reference._clip_gradients = lambda: torch.nn.utils.clip_grad_norm_(  # type: ignore[method-assign]
+        reference.online.parameters(), bound
+    )
+    buffer, rng = _filled(6), np.random.default_rng(0)
+    for _ in range(5):
+        batch = buffer.sample(8, rng)
+        assert ours.update(batch) == reference.update(batch)
+    pairs = zip(ours.online.parameters(), reference.online.parameters(), strict=True)
+    assert all(torch.equal(a, b) for a, b in pairs)
+
+
 def test_epsilon_decays_per_step_from_0_6_to_its_floor() -> None:
     config = LearnConfig()
     assert epsilon(0, config) == pytest.approx(0.6)

@@ -38,11 +38,27 @@ class Actor:
         """Take the learner's current weights."""
         self.network.load_state_dict(state)
 
+    def share(self, network: nn.Module) -> None:
+        """Act on `network` itself, not a copy: for a learner in the same process whose every
+        update reaches the actor at once, where a copy would hold the same numbers."""
+        self.network = network
+
+    def copy_from(self, network: nn.Module) -> None:
+        """Take the weights of `network` (the learner's, same architecture), tensor by tensor:
+        what `load_weights(network.state_dict())` does, without its per-key bookkeeping."""
+        if network is self.network:
+            return
+        with torch.no_grad():
+            for mine, theirs in zip(self.network.parameters(), network.parameters(), strict=True):
+                mine.copy_(theirs)
+
     def act(self, observations: npt.NDArray[np.float32], epsilon: float) -> npt.NDArray[np.int64]:
         """One action per row of observations (N, D): random with probability ε, else greedy."""
         n = observations.shape[0]
-        explore = self.rng.random(n) < epsilon
-        random = self.rng.integers(ACTIONS, size=n)
+        explore = np.asarray(self.rng.random(n) < epsilon)
+        random = np.asarray(self.rng.integers(ACTIONS, size=n), dtype=np.int64)
+        if explore.all():  # no network forward when no environment acts greedily
+            return random
         return np.where(explore, random, greedy_actions(self.network, observations))
 
 

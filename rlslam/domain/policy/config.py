@@ -56,6 +56,10 @@ class LearnConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
     """Updates between copies of the online network into the target network (ddqn, drqn)."""
     actor_sync: int = 1
     """Updates between copies of the learner's weights into the actors' frozen network."""
+    overlap: bool = False
+    """Run the updates in a learner process, on another core, while the actor steps the
+    environments. The actor then acts on the weights one update older (a fixed lag:
+    as deterministic as without, resumable bit for bit, but a different run)."""
     hidden: int = 512
     """Width of the fully connected layers (Table 2's networks: 512)."""
     lstm_hidden: int = 256

@@ -102,12 +102,20 @@ class Learner:
             loss = nn.functional.mse_loss(q, y)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        nn.utils.clip_grad_norm_(self.online.parameters(), self.config.max_grad_norm)
+        self._clip_gradients()
         self.optimizer.step()
         self.updates += 1
         if self.target is not None and self.updates % self.config.target_sync == 0:
             self.sync_target()
         return float(loss.item())
+
+    def _clip_gradients(self) -> None:
+        """`clip_grad_norm_` to `max_grad_norm`, bit for bit, without its multiplication by
+        1.0 when the norm is below the bound (a pass over every gradient, on most updates)."""
+        params = [p for p in self.online.parameters() if p.grad is not None]
+        total = nn.utils.get_total_norm([p.grad for p in params if p.grad is not None])
+        if self.config.max_grad_norm / (total + 1e-6) < 1.0:  # clip_grad_norm_'s coefficient
+            nn.utils.clip_grads_with_norm_(params, self.config.max_grad_norm, total)
 
     def sync_target(self) -> None:
         """Copy the online network's weights into the target network."""
