@@ -148,7 +148,7 @@ class Trainer:
             self._restore(checkpoint)
         self._metrics = (out / METRICS).open("a", newline="")
         self._writer = csv.DictWriter(self._metrics, fieldnames=COLUMNS)
-        if not self.rows:
+        if self._metrics.tell() == 0:  # a resumed run's file has its header (rows or not)
             self._writer.writeheader()
 
     def _seed(self, k: int, episode: int) -> int:

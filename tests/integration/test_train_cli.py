@@ -178,6 +178,7 @@ def test_kill_9_at_any_moment_leaves_a_loadable_checkpoint(config: Path, tmp_pat
         started = path.stat().st_mtime
         doc = read_document(path, CHECKPOINT_FORMAT)
         assert doc["env_steps"] % 100 == 0 and doc["env_steps"] > 0
+        assert (run / "metrics.csv").read_text().count("kind,env_steps,") == 1  # one header
         torn = run / f".checkpoint.pt.{kill:08x}.tmp"  # what a kill inside a write leaves
         torn.write_bytes(path.read_bytes()[:1000])
         cmd = [sys.executable, "-m", "rlslam.apps.train", "--resume", "--steps", "100000",
