@@ -5,7 +5,8 @@
            → the episode's decisions, with −(metres driven until the next decision)
              as rewards, go into the decision replay
            → learner: `learn.train_every` DDQN updates per decision of the episode
-           → periodic greedy evaluation on the held-back apartments (best → policy.pt)
+           → periodic greedy evaluation on the held-back apartments (best → policy.pt),
+             the first before any training (the untrained chooser is the frontier planner)
 
 Acting and learning share only weights (the chooser takes a copy at each episode's
 start). Episodes run through `rlslam-eval`'s own episode loop, so training and
@@ -138,6 +139,8 @@ class MapTrainer:
         bar = tqdm(total=learn.steps, disable=not self.progress, unit="step",
                    desc="rlslam-train map", dynamic_ncols=True)  # fmt: skip
         try:
+            if run.eval_every:  # the untrained network (= the frontier planner) is a contender
+                self.evaluate()
             while self.env_steps < learn.steps:
                 before = self.env_steps
                 self.train_episode()
