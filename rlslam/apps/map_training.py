@@ -136,6 +136,7 @@ class MapTrainer:
         from tqdm import tqdm
 
         learn, run = self.config.learn, self.config.run
+        evaluated = False
         bar = tqdm(total=learn.steps, disable=not self.progress, unit="step",
                    desc="rlslam-train map", dynamic_ncols=True)  # fmt: skip
         try:
@@ -147,9 +148,12 @@ class MapTrainer:
                 bar.update(self.env_steps - before)
                 bar.set_postfix(eps=f"{epsilon(self.env_steps, learn):.3f}",
                                 loss=f"{self.loss:.4g}", refresh=False)  # fmt: skip
-                if run.eval_every and self.env_steps // run.eval_every > before // run.eval_every:
+                every = max(run.eval_every, 1)
+                evaluated = bool(run.eval_every) and self.env_steps // every > before // every
+                if evaluated:
                     self.evaluate()
-            self.evaluate()
+            if not evaluated:  # the last network, unless it was just evaluated
+                self.evaluate()
         finally:
             bar.close()
             self._metrics.close()
