@@ -123,7 +123,7 @@ def report(rows: list[dict[str, Any]], cases: list[Case], args: argparse.Namespa
         "finished": len(rows) == len(cases),
         "episodes_run": len(rows),
         "episodes_planned": len(cases),
-        "code": code_fingerprint(),
+        "code": args.code,
         "worlds": args.worlds,
         "seed": args.seed,
         "generator": msgspec.structs.asdict(ApartmentConfig()),
@@ -159,7 +159,7 @@ def resumed_rows(args: argparse.Namespace, cases: list[Case]) -> list[dict[str, 
     except (OSError, msgspec.DecodeError) as exc:
         _fail(f"--resume: cannot read {args.output}: {exc}")
     theirs = {k: doc.get(k) for k in ("code", "seed", "generator")}
-    ours = {"code": code_fingerprint(), "seed": args.seed,
+    ours = {"code": args.code, "seed": args.seed,
             "generator": msgspec.json.decode(msgspec.json.encode(ApartmentConfig()))}  # fmt: skip
     for key in ours:
         if theirs[key] != ours[key]:
@@ -193,6 +193,7 @@ def main() -> None:
         "--resume", action="store_true", help="keep the finished episodes of --output"
     )
     args = parser.parse_args()
+    args.code = code_fingerprint()  # of the code this process imported, before any edit
     cases = sweep_cases(args.worlds, args.seed, args.slam)
     rows = resumed_rows(args, cases) if args.resume else []
     done = {_case_of(r) for r in rows}
