@@ -50,7 +50,10 @@ TARGETS = {"ground-truth": 1.0, "rbpf": 0.98}  # completion rate (issue 9)
 OUTPUT = Path(__file__).parent / "results" / "frontier_sweep.json"
 _PACKAGE = Path(__file__).resolve().parent.parent / "rlslam"
 _EPISODE_SOURCES = ("domain", "adapters/sim", "adapters/worlds", "adapters/exploration.py")
-"""What an episode's outcome depends on: the fingerprint of a resumable sweep."""
+"""What an episode's outcome depends on (the fingerprint of a resumable sweep): the
+planner, SLAM and explorer, the simulator, the worlds and their wiring."""
+_NOT_EPISODE_SOURCES = ("domain/policy",)
+"""The learned policies, which a frontier episode does not run."""
 
 
 class Case(msgspec.Struct, frozen=True):
@@ -91,6 +94,8 @@ def code_fingerprint() -> str:
     for part in _EPISODE_SOURCES:
         root = _PACKAGE / part
         for path in sorted(root.rglob("*.py")) if root.is_dir() else [root]:
+            if any(path.is_relative_to(_PACKAGE / skip) for skip in _NOT_EPISODE_SOURCES):
+                continue
             digest.update(path.relative_to(_PACKAGE).as_posix().encode() + b"\0")
             digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
