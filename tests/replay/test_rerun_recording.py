@@ -5,12 +5,17 @@ from __future__ import annotations
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
+import numpy as np
 import pyarrow as pa
 from rerun.chunk import RrdReader
 
 from rlslam.adapters.rerun import paths
+from rlslam.adapters.rerun.monitor import MAP_CELLS, RerunMonitor
+from rlslam.adapters.sinks import StepView
 from rlslam.apps import eval as eval_app
+from rlslam.domain.grid import GridConfig, OccupancyGrid
 
 STEPS = 12
 
@@ -48,3 +53,22 @@ def test_monitoring_is_not_imported_unless_asked_for() -> None:
             "print([m for m in ('mcap', 'rerun') if m in sys.modules])")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_a_big_map_goes_out_less_often_and_reads_back_as_the_grid(tmp_path: Path) -> None:
+    """A map over `MAP_CELLS` is logged every 2 · `every` steps here, and at the end."""
+    rrd = tmp_path / "big.rrd"
+    cells = np.random.default_rng(0).integers(-128, 128, (700, 700)).astype(np.int8)
+    grid = OccupancyGrid(GridConfig(), cells, (0.0, 0.0))
+    assert MAP_CELLS < grid.cells.size <= 2 * MAP_CELLS
+    monitor = RerunMonitor("test", save=rrd)
+    monitor.begin(0, 0, None)
+    for step in range(45):
+        monitor.step(StepView(step, SimpleNamespace(grid=grid), np.zeros(3)))  # type: ignore[arg-type]
+    monitor.end(0, 45, "end")
+    monitor.close()
+    assert rows_and_steps(rrd)[paths.MAP] == [0, 20, 40, 44]
+    maps = [c.to_record_batch() for c in RrdReader(rrd).stream().to_chunks()
+            if str(c.entity_path).lstrip("/") == paths.MAP]  # fmt: skip
+    (data,) = pa.array(maps[0].column("GridMap:data")).to_pylist()[0]  # one blob
+    assert np.array_equal(np.asarray(data, np.uint8), grid.trinary().view(np.uint8).ravel())

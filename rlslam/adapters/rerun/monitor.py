@@ -3,10 +3,11 @@
 Per step, on the `step` and `episode` sequence timelines and on wall time: the
 robot's estimated pose, the current scan in the map frame (at the pose estimate),
 the particles, the frontier target or the policy's Q-values where the planner has
-them, and reward, completeness and loss as scalars. The occupancy map (a `GridMap`,
-ROS colours: unknown, free, occupied) and the whole estimated and true trajectory
-strips are logged every `every` steps and at each episode's end: re-logging every
-strip at every step would grow the recording quadratically.
+them, and reward, completeness and loss as scalars. The whole estimated and true
+trajectory strips are logged every `every` steps and at each episode's end (re-logging
+every strip at every step would grow the recording quadratically), the occupancy map
+(a `GridMap`, ROS colours: unknown, free, occupied) with them, or less often when it
+is big (`MAP_CELLS`), and at each episode's end.
 
 Cost: the per-step points and scalars are kept and sent as columns (`send_columns`)
 every `every` steps, one call per entity, rather than one `log` call per entity and
@@ -43,17 +44,37 @@ def scan_points(scan: LaserScan, pose: npt.NDArray[np.float64]) -> npt.NDArray[n
     return np.column_stack((pose[0] + r[hit] * np.cos(a), pose[1] + r[hit] * np.sin(a)))
 
 
+def _trinary_table(threshold: int) -> npt.NDArray[np.uint8]:
+    """ROS cell value (255 unknown, 0 free, 100 occupied) of each int8 log-odds value,
+    indexed by the value's byte (its uint8 view), for an occupancy `threshold` in units."""
+    values = np.arange(256, dtype=np.uint8).view(np.int8).astype(np.int16)
+    table = np.full(256, 255, np.uint8)
+    table[values <= -threshold] = 0
+    table[values >= threshold] = 100
+    return table
+
+
 def grid_map(grid: OccupancyGrid) -> rr.GridMap:
-    """The map as a GridMap: ROS cell values (255 unknown, 0 free, 100 occupied)."""
+    """The map as a GridMap: ROS cell values (255 unknown, 0 free, 100 occupied).
+
+    One table look-up per cell (`OccupancyGrid.trinary`'s three passes cost a map of a
+    million cells about twice as much), handed to Rerun without a further copy.
+    """
     h, w = grid.shape
+    table = _trinary_table(grid.config.units()[3])
     return rr.GridMap(
-        data=grid.trinary().view(np.uint8).tobytes(),
+        data=table[grid.cells.view(np.uint8)].ravel(),  # one blob, not one per row
         format=rr.components.ImageFormat(width=w, height=h, color_model="L", channel_datatype="U8"),
         cell_size=grid.resolution,
         translation=[float(grid.origin[0]), float(grid.origin[1]), 0.0],
         colormap=rr.components.Colormap.RvizMap,
     )
 
+
+MAP_CELLS = 400_000
+"""Cells of map a recording takes every `every` steps, at most: a bigger map is logged
+every `every` · ceil(cells / MAP_CELLS) steps (the first 200 Intel scans, 1088 x 960
+cells: every 30), so a large map's cost per step stays bounded."""
 
 _RADII = {paths.ROBOT: _ROBOT_RADIUS, paths.TARGET: _ROBOT_RADIUS}
 
@@ -119,6 +140,8 @@ class RerunMonitor:
         self._last: StepView | None = None
         self._columns: dict[str, _Column] = {}
         self._at = (0, 0.0, 0)  # (step, wall time [s], episode) of the last step
+        self._map_due = 0  # the step from which the map is logged again
+        self._mapped = -1  # the step the map was last logged at
 
     def configure(self, config: Mapping[str, str]) -> None:
         text = json.dumps(dict(config), indent=2, sort_keys=True)
@@ -127,6 +150,7 @@ class RerunMonitor:
     def begin(self, episode: int, seed: int, rng_state: dict[str, Any] | None) -> None:
         self._episode = episode
         self._estimated, self._true, self._last = [], [], None
+        self._map_due, self._mapped = 0, -1
 
     def port(self, message: msgspec.Struct) -> None:
         if isinstance(message, LaserScan):
@@ -163,9 +187,10 @@ class RerunMonitor:
         self._last = view
 
     def end(self, episode: int, steps: int, reason: str) -> None:
-        if self._last is not None and self._last.step % self.every:
+        last = self._last
+        if last is not None and (last.step % self.every or self._mapped != last.step):
             self._time(self._at)
-            self._strips(self._last)
+            self._strips(last, with_map=True)
         self._send()
 
     def close(self) -> None:
@@ -188,8 +213,13 @@ class RerunMonitor:
                 self.rec.send_columns(path, indexes=column.indexes(), columns=column.data(path))
                 column.clear()
 
-    def _strips(self, view: StepView) -> None:
-        self.rec.log(paths.MAP, grid_map(view.mapper.grid))
+    def _strips(self, view: StepView, with_map: bool = False) -> None:
+        """The trajectory strips, and the map when it is due (or `with_map`)."""
+        if with_map or view.step >= self._map_due:
+            grid = view.mapper.grid
+            self.rec.log(paths.MAP, grid_map(grid))
+            periods = -(-grid.cells.size // MAP_CELLS)  # ceil: a big map goes out less often
+            self._map_due, self._mapped = view.step + self.every * periods, view.step
         self.rec.log(paths.ESTIMATED, rr.LineStrips2D([np.asarray(self._estimated)]))
         if self._true:
             self.rec.log(paths.TRUE, rr.LineStrips2D([np.asarray(self._true)]))
