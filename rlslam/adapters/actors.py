@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
 from typing import Any, NamedTuple
 
@@ -26,6 +26,7 @@ import numpy.typing as npt
 from rlslam.adapters.exploration import SimExploration
 from rlslam.adapters.worlds import World
 from rlslam.domain.policy.config import EnvConfig
+from rlslam.domain.ports import Robot
 from rlslam.domain.rewards import RewardConfig, make_reward
 from rlslam.domain.state import StateConfig
 
@@ -84,10 +85,14 @@ class Outcome(NamedTuple):
 
 
 class TrainingEnv:
-    """Simulated explorations of the spec's cases (each built on first use), reset by seed."""
+    """Simulated explorations of the spec's cases (each built on first use), reset by seed.
 
-    def __init__(self, spec: EnvSpec) -> None:
+    `tee` wraps the ports each exploration's explorer uses (see `SimExploration`).
+    """
+
+    def __init__(self, spec: EnvSpec, tee: Callable[[Any], Robot] | None = None) -> None:
         self.spec = spec
+        self.tee = tee
         self._built: dict[int, SimExploration] = {}
         self.exploration: SimExploration | None = None
 
@@ -98,15 +103,19 @@ class TrainingEnv:
             self._built[case] = SimExploration(
                 world, world.start(start), make_reward(env.reward, self.spec.reward),
                 sim=env.sim, slam=env.slam, step_limit=env.step_limit, collision=env.collision,
-                particles=env.particles, state=self.spec.state,
+                particles=env.particles, state=self.spec.state, tee=self.tee,
             )  # fmt: skip
         return self._built[case]
 
-    def reset(self, seed: int, case: int = 0) -> npt.NDArray[np.float32]:
-        """Start an episode of `case` from `seed`; returns s_0^e."""
+    def prepare(self, seed: int, case: int = 0) -> SimExploration:
+        """Case `case`'s exploration, reseeded from `seed`: an episode's reset is next."""
         self.exploration = self._case(case)
         self.exploration.reseed(seed)
-        return self.exploration.reset()
+        return self.exploration
+
+    def reset(self, seed: int, case: int = 0) -> npt.NDArray[np.float32]:
+        """Start an episode of `case` from `seed`; returns s_0^e."""
+        return self.prepare(seed, case).reset()
 
     def step(self, action: int) -> Outcome:
         """One step."""

@@ -75,6 +75,10 @@ class RunSink(Protocol):
         """The episode ended after `steps` steps, for `reason` ("completed", ...)."""
         ...
 
+    def metrics(self, env_steps: int, values: Mapping[str, float]) -> None:
+        """A learner's training metrics (loss, epsilon) after `env_steps` environment steps."""
+        ...
+
     def close(self) -> None:
         """The run is over: write what is pending."""
         ...

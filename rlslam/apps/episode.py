@@ -35,6 +35,7 @@ class EpisodeTrace:
         poses: the pose estimate (x [m], y [m], theta [rad]) after the reset and after
             each action; empty if the reset itself failed.
         true_poses: the true poses at the same steps, where `true_pose` was given.
+        rewards: r_t of each action.
         error: the one-line reason, for "robot-lost".
     """
 
@@ -42,6 +43,7 @@ class EpisodeTrace:
     actions: list[int] = field(default_factory=list)
     poses: list[Pose] = field(default_factory=list)
     true_poses: list[Pose] = field(default_factory=list)
+    rewards: list[float] = field(default_factory=list)
     error: str | None = None
 
 
@@ -94,6 +96,7 @@ def run_loop(
                 break
             result = explorer.step(action)
             trace.actions.append(int(action))
+            trace.rewards.append(result.reward)
             observation, pose = result.observation, result.pose_estimate
             _seen(trace, sinks, StepView(
                 explorer.steps, mapper, pose, truth(), action, result.reward,

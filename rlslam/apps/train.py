@@ -26,6 +26,7 @@ from pathlib import Path
 import msgspec
 
 from rlslam.apps.cli import Parser, UsageError, bounded_int, run_tool, seed_int
+from rlslam.apps.monitoring import add_monitor_flags, open_sinks
 from rlslam.domain.policy.config import TrainConfig
 
 PROG = "rlslam-train"
@@ -67,6 +68,11 @@ def _parser() -> Parser:
     p.add_argument("--out", type=Path, required=True, help="run folder")
     p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoint.pt")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_monitor_flags(p)
+    p.add_argument(
+        "--record-every", type=bounded_int(1, "--record-every"), default=1, metavar="N",
+        help="record / show the greedy evaluation episodes of every N-th evaluation (default 1)",
+    )  # fmt: skip
     return p
 
 
@@ -104,7 +110,8 @@ def _body(argv: Sequence[str]) -> int:
         if not (args.out / CHECKPOINT).is_file():
             raise UsageError(f"--resume: no {CHECKPOINT} in {str(args.out)!r}")
         config, doc = load_checkpoint(args.out, args.steps)
-        trainer = Trainer(config, args.out, progress=not args.no_progress, checkpoint=doc)
+        trainer = Trainer(config, args.out, progress=not args.no_progress, checkpoint=doc,
+                          record_every=args.record_every)  # fmt: skip
     else:
         config = _with_flags(load_config(args.config), args)
         if (args.out / CHECKPOINT).exists():
@@ -113,11 +120,17 @@ def _body(argv: Sequence[str]) -> int:
             )
         try:
             if config.policy == "map":
+                if args.record or args.rerun or args.rerun_save:
+                    raise UsageError("--record, --rerun and --rerun-save: --policy paper only")
                 return _train_map(config, args)
-            trainer = Trainer(config, args.out, progress=not args.no_progress)
+            trainer = Trainer(config, args.out, progress=not args.no_progress,
+                              record_every=args.record_every)  # fmt: skip
         except WorldError as exc:
             raise UsageError(str(exc)) from None
-    trainer.run()
+    with open_sinks(PROG, config, record=args.record, rerun=args.rerun,
+                    rerun_save=args.rerun_save) as sinks:  # fmt: skip
+        trainer.sinks = tuple(sinks)
+        trainer.run()
     best = trainer.best
     print(f"{trainer.env_steps} steps; best greedy completeness "
           f"{best[0] if best else float('nan'):.3f}; {args.out / 'policy.pt'}")  # fmt: skip

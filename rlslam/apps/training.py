@@ -28,6 +28,7 @@ import csv
 import io
 import math
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,12 +36,16 @@ import msgspec
 import numpy as np
 import torch
 
-from rlslam.adapters.actors import EnvPool, EnvSpec, TrainingEnv, episode_seed
+from rlslam.adapters.actors import EnvPool, EnvSpec, Outcome, TrainingEnv, episode_seed
 from rlslam.adapters.checkpoints import read_document, write_document
+from rlslam.adapters.exploration import SimExploration
 from rlslam.adapters.files import remove_temporaries, write_atomic
 from rlslam.adapters.learners import LearnerProcess
+from rlslam.adapters.sinks import PortTee, RunSink, generator_state
 from rlslam.adapters.worlds import World, load_world
 from rlslam.adapters.worlds.generator import generate_apartment
+from rlslam.apps.episode import run_loop
+from rlslam.apps.monitoring import begin_sinks, explore_settings
 from rlslam.domain.policy.actor import Actor, PolicyPlanner
 from rlslam.domain.policy.config import TrainConfig
 from rlslam.domain.policy.documents import (
@@ -100,10 +105,15 @@ class Trainer:
         config: the run (for a resumed run, the checkpoint's, with the new step count).
         out: the run folder (created if missing).
         progress: show a tqdm bar on stderr.
+        checkpoint: the checkpoint document of a resumed run.
+        sinks: a recorder, a Rerun viewer: they see the greedy evaluation episodes of
+            every `record_every`-th evaluation round (the first included), each step
+            of them as `rlslam-eval` shows it, and the loss and epsilon of every step.
     """
 
     def __init__(self, config: TrainConfig, out: Path, progress: bool = True,
-                 checkpoint: dict[str, Any] | None = None) -> None:  # fmt: skip
+                 checkpoint: dict[str, Any] | None = None, sinks: Sequence[RunSink] = (),
+                 record_every: int = 1) -> None:  # fmt: skip
         self.config, self.out, self.progress = config, out, progress
         learn, run = config.learn, config.run
         torch.set_num_threads(run.threads)
@@ -143,6 +153,8 @@ class Trainer:
         self.best: tuple[float, float] | None = None  # (completeness, -path) of policy.pt
         self.rows: list[dict[str, Any]] = []
         self._evaluated_at = self._saved_at = -1
+        self.sinks, self.record_every = tuple(sinks), record_every
+        self._rounds = self._recorded = 0  # evaluation rounds run; episodes recorded
         self.began = time.perf_counter()
         if checkpoint is not None:
             self._restore(checkpoint)
@@ -172,6 +184,8 @@ class Trainer:
                 if finished:
                     last_c = finished[-1]["completeness"]
                 bar.update(self.env_steps - before)
+                for sink in self.sinks:
+                    sink.metrics(self.env_steps, {"loss": self.loss, "epsilon": eps})
                 bar.set_postfix(eps=f"{eps:.3f}", c=f"{last_c:.3f}", loss=f"{self.loss:.4g}",
                                 refresh=False)  # fmt: skip
                 if run.eval_every and self.env_steps // run.eval_every > before // run.eval_every:
@@ -290,21 +304,17 @@ class Trainer:
         self._evaluated_at = self.env_steps
         self._drain()
         planner = self.greedy_planner()
-        env = TrainingEnv(self.eval_spec)
+        sinks = self.sinks if self._rounds % self.record_every == 0 else ()
+        self._rounds += 1
+        env = TrainingEnv(
+            self.eval_spec, tee=(lambda port: PortTee(port, sinks)) if sinks else None
+        )
         results = []
         try:
             for case, (world, _) in enumerate(self.eval_spec.cases):
                 for i in range(self.config.run.eval_episodes):
-                    observation = env.reset(
-                        episode_seed(self.config.run.seed, _EVAL_STREAM + case, i), case
-                    )
-                    ret = 0.0
-                    while True:
-                        o = env.step(planner.act_batch(observation[None, :])[0])
-                        ret += o.reward
-                        observation = o.observation
-                        if o.done:
-                            break
+                    seed = episode_seed(self.config.run.seed, _EVAL_STREAM + case, i)
+                    o, ret = self._greedy_episode(env.prepare(seed, case), planner, seed, sinks)
                     results.append(o)
                     self._log("eval", case, o, 0.0, world=world.name, ret=ret, episode=i)
         finally:
@@ -323,6 +333,29 @@ class Trainer:
             write_document(self.out / POLICY, doc)
         self.plot()
         return c, path
+
+    def _greedy_episode(
+        self, exploration: SimExploration, planner: PolicyPlanner, seed: int,
+        sinks: Sequence[RunSink],
+    ) -> tuple[Outcome, float]:  # fmt: skip
+        """One greedy episode, shown to `sinks`: its last outcome and its return."""
+        explorer, sim = exploration.explorer, exploration.sim
+        if sinks:
+            settings = None if self._recorded else explore_settings(
+                explorer, exploration.slam_config, slam_mode=exploration.slam,
+                reward=self.config.env.reward, planner="rlslam-train greedy evaluation",
+                world=exploration.world.name, seed=seed,
+            )  # fmt: skip
+            state = generator_state(exploration.slam_rng) if exploration.slam == "rbpf" else None
+            begin_sinks(sinks, settings, self._recorded, seed, state)
+            self._recorded += 1
+        trace = run_loop(explorer, exploration.reset, planner, sinks, episode=self._recorded - 1,
+                         true_pose=lambda: sim.true_pose)  # fmt: skip
+        o = Outcome(
+            np.zeros(0, np.float32), trace.rewards[-1] if trace.rewards else 0.0, True,
+            explorer.completeness, False, sim.path_length_m, explorer.collisions, explorer.steps,
+        )  # fmt: skip
+        return o, float(sum(trace.rewards))
 
     def plot(self) -> None:
         """curve.png: completeness per training episode (and its running mean), evaluations."""

@@ -183,3 +183,37 @@ def test_kill_9_at_any_moment_leaves_a_loadable_checkpoint(config: Path, tmp_pat
         torn.write_bytes(path.read_bytes()[:1000])
         cmd = [sys.executable, "-m", "rlslam.apps.train", "--resume", "--steps", "100000",
                "--out", str(run), "--no-progress"]  # fmt: skip
+
+
+def test_recorded_evaluations_read_back_and_replay(config: Path, tmp_path: Path) -> None:
+    """--record / --rerun-save take the greedy evaluations of every 2nd round (100, 300)."""
+    from rerun.chunk import RrdReader
+
+    from rlslam.adapters.mcap import channels as ch
+    from rlslam.adapters.mcap.reader import read_log
+    from rlslam.adapters.mcap.replay import replay
+    from rlslam.adapters.rerun import paths
+
+    config.write_text(TINY.replace("eval_every = 0", "eval_every = 100"))
+    mcap, rrd, run = tmp_path / "eval.mcap", tmp_path / "train.rrd", tmp_path / "run"
+    assert _train("--config", config, "--steps", "300", "--out", run, "--record", mcap,
+                  "--rerun-save", rrd, "--record-every", "2") == 0  # fmt: skip
+    evals = [r.split(",") for r in (run / "metrics.csv").read_text().splitlines()
+             if r.startswith("eval,")]  # fmt: skip
+    assert [int(r[1]) for r in evals] == [100, 200, 300]
+    log = read_log(mcap)
+    ends = log.decoded(ch.EPISODE_END, ch.EpisodeEnd)
+    assert [e.steps for e in ends] == [int(evals[0][7]), int(evals[2][7])]  # rounds 0 and 2
+    counts = log.counts()
+    assert counts[ch.ACTION] == sum(e.steps for e in ends)
+    assert counts[ch.SCAN] == counts[ch.STATUS] == counts[ch.ACTION] + len(ends)
+    result = replay(log)  # the recorded scans rebuild the recorded poses and maps
+    assert result.episodes == 2 and result.divergences == []
+    rows: dict[str, list[int]] = {}
+    for chunk in RrdReader(rrd).stream().to_chunks():
+        if paths.ENV_STEPS in chunk.timeline_names:
+            batch = chunk.to_record_batch()
+            steps = batch.column(batch.schema.get_field_index(paths.ENV_STEPS)).to_pylist()
+            rows.setdefault(str(chunk.entity_path).lstrip("/"), []).extend(steps)
+    assert sorted(rows[paths.EPSILON]) == list(range(1, 301))
+    assert rows[paths.LOSS] and max(rows[paths.LOSS]) == 300

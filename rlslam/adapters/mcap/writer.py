@@ -223,6 +223,9 @@ class Recorder:
         self.log.record(ch.EPISODE_END, ch.EpisodeEnd(episode=episode, steps=steps, end=reason))
         self.log.flush()
 
+    def metrics(self, env_steps: int, values: Mapping[str, float]) -> None:
+        """Not recorded: the log holds episodes; a training curve is in metrics.csv."""
+
     def close(self) -> None:
         self.log.close()
 

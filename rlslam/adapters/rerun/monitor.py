@@ -17,6 +17,7 @@ step; a viewer therefore lags by up to `every` steps.
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -71,6 +72,8 @@ def grid_map(grid: OccupancyGrid) -> rr.GridMap:
     )
 
 
+TRAIN_ROWS = 500
+"""Training metrics rows kept before they are sent as columns."""
 MAP_CELLS = 400_000
 """Cells of map a recording takes every `every` steps, at most: a bigger map is logged
 every `every` · ceil(cells / MAP_CELLS) steps (the first 200 Intel scans, 1088 x 960
@@ -142,6 +145,7 @@ class RerunMonitor:
         self._at = (0, 0.0, 0)  # (step, wall time [s], episode) of the last step
         self._map_due = 0  # the step from which the map is logged again
         self._mapped = -1  # the step the map was last logged at
+        self._train: list[tuple[int, float, Mapping[str, float]]] = []
 
     def configure(self, config: Mapping[str, str]) -> None:
         text = json.dumps(dict(config), indent=2, sort_keys=True)
@@ -193,8 +197,15 @@ class RerunMonitor:
             self._strips(last, with_map=True)
         self._send()
 
+    def metrics(self, env_steps: int, values: Mapping[str, float]) -> None:
+        """Loss and epsilon on the `env_steps` timeline, sent every `TRAIN_ROWS` calls."""
+        self._train.append((env_steps, time.time(), values))
+        if len(self._train) >= TRAIN_ROWS:
+            self._send_train()
+
     def close(self) -> None:
         self._send()
+        self._send_train()
         self.rec.flush()
         self.rec.disconnect()
 
@@ -212,6 +223,21 @@ class RerunMonitor:
             if column.rows:
                 self.rec.send_columns(path, indexes=column.indexes(), columns=column.data(path))
                 column.clear()
+
+    def _send_train(self) -> None:
+        for name, path in (("loss", paths.LOSS), ("epsilon", paths.EPSILON)):
+            rows = [
+                (k, t, v[name]) for k, t, v in self._train if math.isfinite(v.get(name, math.nan))
+            ]
+            if rows:
+                steps, walls, values = zip(*rows, strict=True)
+                self.rec.send_columns(
+                    path,
+                    indexes=[rr.TimeColumn(paths.ENV_STEPS, sequence=steps),
+                             rr.TimeColumn(paths.WALL, timestamp=walls)],
+                    columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)),
+                )  # fmt: skip
+        self._train = []
 
     def _strips(self, view: StepView, with_map: bool = False) -> None:
         """The trajectory strips, and the map when it is due (or `with_map`)."""

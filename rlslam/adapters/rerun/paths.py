@@ -13,6 +13,7 @@ Q_VALUES = "policy/q_values"
 REWARD = "metrics/reward"
 COMPLETENESS = "metrics/completeness"
 LOSS = "metrics/loss"
+EPSILON = "metrics/epsilon"
 CONFIG = "config"
 
 STEP = "step"
@@ -21,6 +22,8 @@ EPISODE = "episode"
 """Sequence timeline: the episode index."""
 WALL = "wall_time"
 """Timestamp timeline: wall-clock time of the step."""
+ENV_STEPS = "env_steps"
+"""Sequence timeline of a training run's metrics: environment steps taken."""
 
 ENTITIES = (MAP, PARTICLES, ESTIMATED, TRUE, ROBOT, SCAN, TARGET, Q_VALUES, REWARD,
-            COMPLETENESS, LOSS)  # fmt: skip
+            COMPLETENESS, LOSS, EPSILON)  # fmt: skip
