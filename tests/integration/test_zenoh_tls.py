@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from link_procs import ENV, free_port, robot_process, stop_robot
+from link_procs import ENV, agent, free_port, report, robot_process, stop_robot
 
 from rlslam.adapters.zenoh.keys import keys
 from rlslam.adapters.zenoh.link import ZenohRobot
@@ -142,3 +142,26 @@ def test_a_client_without_a_certificate_from_the_ca_is_refused(
     certs, port = link
     with pytest.raises(zenoh.ZError), contextlib.ExitStack() as stack:
         stack.enter_context(client(certs, port, "agent", **replace))
+
+
+def test_robot_and_agent_through_the_plain_deployed_router(tmp_path: Path) -> None:
+    """deploy/zenoh/router.json5, robot.json5 and agent.json5 (ports moved to a free one)."""
+    port = free_port()
+    for side in ("router", "robot", "agent"):
+        (tmp_path / f"{side}.json5").write_text(deployed(f"{side}.json5", tmp_path, port))
+    router = subprocess.Popen([sys.executable, "-c", ROUTER, str(tmp_path / "router.json5")],
+                              stdout=subprocess.PIPE, text=True, env=ENV)  # fmt: skip
+    try:
+        assert router.stdout is not None and "router up" in router.stdout.readline()
+        with robot_process("--world", "env1", "--sim", "raster", "--config",
+                           str(tmp_path / "robot.json5")) as robot:  # fmt: skip
+            run = agent("--transport", "zenoh", "--config", str(tmp_path / "agent.json5"),
+                        "--world", "env1", "--planner", "frontier", "--max-steps", "3",
+                        "--json", str(tmp_path / "a.json"))  # fmt: skip
+            summary = stop_robot(robot)
+    finally:
+        router.kill()
+        router.wait(timeout=10)
+    assert run.returncode == 0, run.stderr
+    assert report(tmp_path / "a.json")["episodes"][0]["steps"] == 3
+    assert "executed 3 command(s)" in summary

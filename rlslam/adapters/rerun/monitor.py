@@ -72,6 +72,9 @@ def grid_map(grid: OccupancyGrid) -> rr.GridMap:
     )
 
 
+FLUSH_TICK_S = 0.5
+"""How often Rerun's batcher flushes [s]: its default 8 ms tick costs a busy core
+more than the data (rows come in columns every `every` steps anyway)."""
 TRAIN_ROWS = 500
 """Training metrics rows kept before they are sent as columns."""
 MAP_CELLS = 400_000
@@ -126,7 +129,8 @@ class RerunMonitor:
     def __init__(
         self, application: str, *, spawn: bool = False, save: Path | None = None, every: int = 10
     ) -> None:
-        self.rec = rr.RecordingStream(application)
+        batching = rr.ChunkBatcherConfig(flush_tick=FLUSH_TICK_S)
+        self.rec = rr.RecordingStream(application, batcher_config=batching)
         sinks: list[Any] = []
         if spawn:
             self.rec.spawn(connect=False)
