@@ -4,6 +4,7 @@
                  [--reward sparse|completeness|information-gain] [--algo dqn|ddqn|drqn]
                  [--policy paper|map] [--slam rbpf|ground-truth] [--collision no-reset|reset]
                  [--steps N] [--envs N] [--seed S] --out RUN_DIR [--resume] [--no-progress]
+                 [--record OUT.mcap] [--rerun] [--rerun-save OUT.rrd] [--record-every N]
 
 Every hyperparameter is in the config (`rlslam.domain.policy.config.TrainConfig`;
 TOML tables `[env]`, `[learn]`, `[run]`, `[reward]`); flags override it. `--resume`
@@ -11,7 +12,9 @@ continues the run in RUN_DIR from its checkpoint with the checkpoint's config (o
 `--steps` may change). Outputs: RUN_DIR/metrics.csv, curve.png, policy.pt (the best
 greedy evaluation), checkpoint.pt (see `rlslam.apps.training`). `--policy map`
 trains the map-aware candidate chooser instead (`rlslam.apps.map_training`; no
-checkpoint, no `--resume`). Bad input (an
+checkpoint, no `--resume`). `--record`, `--rerun` and `--rerun-save` show the greedy
+evaluation episodes of every N-th evaluation round (`--record-every`), which run in
+this process, and Rerun also the loss and epsilon of every step. Bad input (an
 unknown key or a wrong type in the config, a bad flag, an unreadable checkpoint)
 prints one line `rlslam-train: error: ...` and exits with status 2.
 """

@@ -80,14 +80,21 @@ def link(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, int]]
     port = free_port()
     (certs / "router.json5").write_text(deployed("router-mtls.json5", certs, port))
     (certs / "robot.json5").write_text(deployed("robot-mtls.json5", certs, port))
-    router = subprocess.Popen([sys.executable, "-c", ROUTER, str(certs / "router.json5")],
+    with router_and_robot(certs) as robot:
+        yield certs, port
+        assert "dropped payloads: 0" in stop_robot(robot)
+
+
+@contextlib.contextmanager
+def router_and_robot(folder: Path) -> Iterator[subprocess.Popen[str]]:
+    """A router process on `folder`/router.json5, and a robot on `folder`/robot.json5."""
+    router = subprocess.Popen([sys.executable, "-c", ROUTER, str(folder / "router.json5")],
                               stdout=subprocess.PIPE, text=True, env=ENV)  # fmt: skip
     try:
         assert router.stdout is not None and "router up" in router.stdout.readline()
         with robot_process("--world", "env1", "--sim", "raster", "--config",
-                           str(certs / "robot.json5")) as robot:  # fmt: skip
-            yield certs, port
-            assert "dropped payloads: 0" in stop_robot(robot)
+                           str(folder / "robot.json5")) as robot:  # fmt: skip
+            yield robot
     finally:
         router.kill()
         router.wait(timeout=10)
@@ -149,19 +156,11 @@ def test_robot_and_agent_through_the_plain_deployed_router(tmp_path: Path) -> No
     port = free_port()
     for side in ("router", "robot", "agent"):
         (tmp_path / f"{side}.json5").write_text(deployed(f"{side}.json5", tmp_path, port))
-    router = subprocess.Popen([sys.executable, "-c", ROUTER, str(tmp_path / "router.json5")],
-                              stdout=subprocess.PIPE, text=True, env=ENV)  # fmt: skip
-    try:
-        assert router.stdout is not None and "router up" in router.stdout.readline()
-        with robot_process("--world", "env1", "--sim", "raster", "--config",
-                           str(tmp_path / "robot.json5")) as robot:  # fmt: skip
-            run = agent("--transport", "zenoh", "--config", str(tmp_path / "agent.json5"),
-                        "--world", "env1", "--planner", "frontier", "--max-steps", "3",
-                        "--json", str(tmp_path / "a.json"))  # fmt: skip
-            summary = stop_robot(robot)
-    finally:
-        router.kill()
-        router.wait(timeout=10)
+    with router_and_robot(tmp_path) as robot:
+        run = agent("--transport", "zenoh", "--config", str(tmp_path / "agent.json5"),
+                    "--world", "env1", "--planner", "frontier", "--max-steps", "3",
+                    "--json", str(tmp_path / "a.json"))  # fmt: skip
+        summary = stop_robot(robot)
     assert run.returncode == 0, run.stderr
     assert report(tmp_path / "a.json")["episodes"][0]["steps"] == 3
     assert "executed 3 command(s)" in summary
