@@ -122,30 +122,6 @@ def test_field_match_sweeps_the_headings_that_the_motion_model_admits() -> None:
     assert abs(match(0.04)[2] - truth[2]) > 0.1  # 3 sd = 0.12 rad: the grid alone, lost
 
 
-def test_field_match_sweeps_the_positions_that_the_motion_model_admits() -> None:
-    """A short step to the side: the motion model splits it into two large turns and a
-    drive, and its translation deviation is a large turn's (Freiburg 079: odometry 0.5 m
-    off at a 5 cm step). The guess lies beyond the field's 0.2 m cap from the truth, where
-    Gauss–Newton has no pull."""
-    truth = np.array([1.6, 2.1, 0.3])
-    grid = _room_grid(truth)
-    angles, ranges = _room_scan(truth)
-    bx, by = (ranges * np.cos(angles)).astype(float), (ranges * np.sin(angles)).astype(float)
-    h, w = grid.shape
-    res = grid.resolution
-    field = distance_field(grid.cells, 0, 0, w, h, grid.config.units()[3], 4.0)
-    centre = (grid.origin[0] + 0.5 * res, grid.origin[1] + 0.5 * res)
-    guess = truth + np.array([0.6, -0.5, 0.02])
-
-    def match(position_sd: float) -> np.ndarray:
-        sd = np.array([position_sd, position_sd, 0.04])
-        return match_field(field, *centre, res, guess, bx, by, 0.05, 0.05, sd,
-                           np.array([0.05, 0.05, 0.03]), 10)[0]  # fmt: skip
-
-    assert np.hypot(*(match(0.3)[:2] - truth[:2])) < 0.015  # 3 sd = 0.9 m: swept, found
-    assert np.hypot(*(match(0.03)[:2] - truth[:2])) > 0.2  # 3 sd = 0.09 m: the grid alone
-
-
 def test_match_counts_inliers_within_the_inlier_distance_not_the_kernel() -> None:
     """A map whose walls lie 16 cm from where the scan sees two of them: the match splits
     the difference, few beams end within the 5 cm kernel, all within 15 cm."""

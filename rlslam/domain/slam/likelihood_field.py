@@ -187,7 +187,7 @@ def _grid_search(
     field_y: float,
     resolution: float,
     guess: npt.NDArray[np.float64],
-    start: npt.NDArray[np.float64],
+    theta: float,
     bx: npt.NDArray[np.float64],
     by: npt.NDArray[np.float64],
     cap: float,
@@ -197,10 +197,10 @@ def _grid_search(
     steps: int,
     turns: int,
 ) -> tuple[npt.NDArray[np.float64], float]:
-    """(best pose, its cost) of the poses start[:2] + (i, j)·search[:2] (i, j in
-    -steps..steps) with heading start[2] + k·search[2] (k in -turns..turns); costs
-    as in `match_field`, the prior from `guess`. The beams are turned once per
-    heading for all its positions.
+    """(best pose, its cost) of the poses guess[:2] + (i, j)·search[:2] (i, j in
+    -steps..steps) with heading theta + k·search[2] (k in -turns..turns); costs as
+    in `match_field`, the prior from `guess`. The beams are turned once per heading
+    for all its positions.
     """
     inv = 1.0 / resolution
     side, headings = 2 * steps + 1, 2 * turns + 1
@@ -208,13 +208,13 @@ def _grid_search(
     trial = np.empty(3)
     rx, ry = np.empty(bx.shape[0]), np.empty(bx.shape[0])
     for it in range(-turns, turns + 1):
-        trial[2] = start[2] + it * search[2]
+        trial[2] = theta + it * search[2]
         _rotate(bx, by, trial[2], inv, rx, ry)
         prior_theta = (trial[2] - guess[2]) ** 2 * prior_w[2]
         for ix in range(-steps, steps + 1):
             for iy in range(-steps, steps + 1):
-                trial[0] = start[0] + ix * search[0]
-                trial[1] = start[1] + iy * search[1]
+                trial[0] = guess[0] + ix * search[0]
+                trial[1] = guess[1] + iy * search[1]
                 px = (trial[0] - field_x) / resolution  # as `robot_in_cells` has it
                 py = (trial[1] - field_y) / resolution
                 dx, dy = trial[0] - guess[0], trial[1] - guess[1]
@@ -223,10 +223,10 @@ def _grid_search(
                     _cost(field, px, py, rx, ry, cap, loss) + prior + prior_theta
                 )
     k = np.argmin(costs)  # the first of equal costs in (x, y, theta) order
-    best = start.copy()
+    best = guess.copy()
     best[0] += (k // (side * headings) - steps) * search[0]
     best[1] += (k // headings % side - steps) * search[1]
-    best[2] += (k % headings - turns) * search[2]
+    best[2] = theta + (k % headings - turns) * search[2]
     return best, costs.ravel()[k]
 
 
@@ -251,7 +251,7 @@ def match_field(
     The cost is sum_i log(1 + d_i²/kernel²) over beams plus the odometry prior
     sum_j (pose_j - guess_j)² / prior_sd_j² (d [m], kernel [m]). First the best of
     the offsets k·search[j] (k in -2..2 for x and y, -4..4 for theta) from `guess`,
-    or from a pose up to 3 prior_sd away that a sweep found (see below), then
+    or from a heading up to 3 prior_sd[2] away that a sweep found (see below), then
     `iterations` Gauss–Newton steps with Cauchy weights. Returns the pose and the
     number of beams that end within `inlier` [m] of a wall there.
     """
@@ -264,33 +264,21 @@ def match_field(
     for j in range(3):
         prior_w[j] = 1.0 / max(prior_sd[j], 1e-9) ** 2
     grid = (field, field_x, field_y, resolution)
-    pose, cost = _grid_search(*grid, guess, guess, bx, by, cap, loss, prior_w, search, 2, 4)
-    # the grid spans ±2 position and ±4 heading steps; where the motion model
-    # admits more, a sweep within 3 prior_sd finds another start, and the grid
+    pose, cost = _grid_search(*grid, guess, guess[2], bx, by, cap, loss, prior_w, search, 2, 4)
+    # the grid spans ±4 heading steps; where the motion model admits more (a turn
+    # on the spot with noisy odometry is off by up to 15° on the Intel log), a
+    # sweep of headings at the guessed position finds another start, and the grid
     # around it replaces the first if it matches clearly better: by a margin per
-    # beam, as a room's other walls often fit a wrong pose almost as well (without
-    # the margin a seed of the Intel log turned 27° off on a good guess). Headings:
-    # a turn on the spot with noisy odometry is off by up to 15° on the Intel log.
-    # Positions, at twice the grid's steps: a short step to the side or back, which
-    # the motion model splits into two large turns and a drive, has a large turn's
-    # translation deviation (Freiburg 079: odometry 0.45-0.55 m off at 2-5 cm
-    # steps; from the grid alone, the match ended 11-29° off)
+    # beam, as a room's other walls often fit a wrong heading almost as well
+    # (without the margin a seed of the Intel log turned 27° off on a good guess)
     turns = int(3.0 * prior_sd[2] / search[2])
-    reach = int(math.ceil(3.0 * max(prior_sd[0], prior_sd[1]) / (2.0 * max(search[0], search[1]))))
-    moves = reach if reach > 1 else 0  # within one coarse step the grid covers it
-    if turns > 4 or moves > 0:
-        coarse = np.array([2.0 * search[0], 2.0 * search[1], search[2]])
+    if turns > 4:
         swept, _ = _grid_search(
-            *grid, guess, guess, bx, by, cap, loss, prior_w, coarse, moves, max(turns, 4)
+            *grid, guess, guess[2], bx, by, cap, loss, prior_w, search, 0, turns
         )
-        outside = (
-            abs(swept[0] - guess[0]) > 2.5 * search[0]
-            or abs(swept[1] - guess[1]) > 2.5 * search[1]
-            or abs(swept[2] - guess[2]) > 4 * search[2]
-        )
-        if outside:
+        if abs(swept[2] - guess[2]) > 4 * search[2]:
             other, other_cost = _grid_search(
-                *grid, guess, swept, bx, by, cap, loss, prior_w, search, 2, 4
+                *grid, guess, swept[2], bx, by, cap, loss, prior_w, search, 2, 4
             )
             if other_cost < cost - _SWEEP_MARGIN * bx.shape[0]:
                 pose = other

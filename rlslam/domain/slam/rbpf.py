@@ -179,9 +179,7 @@ class RBPF:
         b = self._best
         guess = compose(self.poses[b], *step)
         res = cfg.grid.resolution
-        prior_sd = self._prior_sd(step)
-        # the field covers the grid search and a sweep of positions (3 prior_sd)
-        margin = cfg.field_distance + 2 * max(cfg.search_step[:2]) + 3 * prior_sd[0] + 0.5
+        margin = cfg.field_distance + 2 * max(cfg.search_step[:2]) + 0.5
         c, s = np.cos(guess[2]), np.sin(guess[2])
         ex = guess[0] + c * bx - s * by
         ey = guess[1] + s * bx + c * by
@@ -192,6 +190,13 @@ class RBPF:
         field = distance_field(
             self.maps[b], x0, y0, width, height, self._threshold, cfg.field_distance / res
         )
+        sd = step_sd(step, MotionNoise(*cfg.motion_noise))
+        scale = 1.0 / np.sqrt(cfg.odometry_weight)
+        prior_sd = scale * np.array([
+            max(float(sd.trans), cfg.min_motion_sd[0]),
+            max(float(sd.trans), cfg.min_motion_sd[0]),
+            max(float(sd.rot1 + sd.rot2), cfg.min_motion_sd[1]),
+        ])  # fmt: skip
         pose, inliers = match_field(
             field, self.origin[0] + (x0 + 0.5) * res, self.origin[1] + (y0 + 0.5) * res,
             res, guess, bx, by, cfg.field_kernel, cfg.inlier_distance, prior_sd,
@@ -230,17 +235,6 @@ class RBPF:
             self.maps, self.origin[0], self.origin[1], cfg.grid.resolution, self.poses,
             *beams, self._threshold, cfg.refine_window, cfg.refine_iterations,
         )  # fmt: skip
-
-    def _prior_sd(self, step: Step) -> npt.NDArray[np.float64]:
-        """Deviations (x [m], y [m], theta [rad]) of the odometry prior of `step`."""
-        cfg = self.config
-        sd = step_sd(step, MotionNoise(*cfg.motion_noise))
-        scale = 1.0 / np.sqrt(cfg.odometry_weight)
-        return scale * np.array([
-            max(float(sd.trans), cfg.min_motion_sd[0]),
-            max(float(sd.trans), cfg.min_motion_sd[0]),
-            max(float(sd.rot1 + sd.rot2), cfg.min_motion_sd[1]),
-        ])  # fmt: skip
 
     def weigh(self, beams: Beams | None) -> None:
         """Multiply the weights by each particle's tempered observation likelihood."""
