@@ -14,7 +14,7 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -133,6 +133,25 @@ def _figure(
         ax.set_title(title)
     fig.tight_layout()
     return fig
+
+
+def save_metrics_curve(
+    path: str | os.PathLike[str], rows: Sequence[Mapping[str, Any]], title: str
+) -> Path:
+    """`save_curve_png` from a training run's metrics.csv rows.
+
+    Rows of kind "train" give the curve; each "eval" row is placed after the training
+    episodes that had ended by its `env_steps`. Shared by both trainers.
+    """
+    train = [r for r in rows if r["kind"] == "train"]
+    evals = [r for r in rows if r["kind"] == "eval"]
+    return save_curve_png(
+        path,
+        [float(r["completeness"]) for r in train],
+        [(sum(1 for t in train if t["env_steps"] <= r["env_steps"]), float(r["completeness"]))
+         for r in evals],
+        title=title,
+    )  # fmt: skip
 
 
 def save_curve_png(

@@ -221,15 +221,11 @@ class MapTrainer:
         self._metrics.flush()
 
     def plot(self) -> None:
-        """curve.png: path length per training episode, and the evaluations."""
-        from rlslam.adapters.plots import save_curve_png
+        """curve.png: completeness per training episode, and the evaluations."""
+        from rlslam.adapters.plots import save_metrics_curve
 
-        train = [r for r in self.rows if r["kind"] == "train"]
-        evals = [r for r in self.rows if r["kind"] == "eval"]
-        save_curve_png(
+        save_metrics_curve(
             self.out / CURVE,
-            [float(r["completeness"]) for r in train],
-            [(sum(1 for t in train if t["env_steps"] <= r["env_steps"]), float(r["completeness"]))
-             for r in evals],
-            title=f"map-candidates (ddqn), {'+'.join(self.config.env.worlds) or 'generated'}",
-        )  # fmt: skip
+            self.rows,
+            f"map-candidates (ddqn), {'+'.join(self.config.env.worlds) or 'generated'}",
+        )

@@ -359,18 +359,14 @@ class Trainer:
 
     def plot(self) -> None:
         """curve.png: completeness per training episode (and its running mean), evaluations."""
-        from rlslam.adapters.plots import save_curve_png
+        from rlslam.adapters.plots import save_metrics_curve
 
-        train = [r for r in self.rows if r["kind"] == "train"]
-        evals = [r for r in self.rows if r["kind"] == "eval"]
-        save_curve_png(
+        save_metrics_curve(
             self.out / CURVE,
-            [float(r["completeness"]) for r in train],
-            [(sum(1 for t in train if t["env_steps"] <= r["env_steps"]), float(r["completeness"]))
-             for r in evals],
-            title=f"{self.config.learn.algo}, {self.config.env.reward}, "
+            self.rows,
+            f"{self.config.learn.algo}, {self.config.env.reward}, "
             f"{'+'.join(self.config.env.worlds) or 'generated'}",
-        )  # fmt: skip
+        )
 
     # -- checkpoints ----------------------------------------------------------------
 
