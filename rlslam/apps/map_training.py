@@ -11,8 +11,12 @@
 Acting and learning share only weights (the chooser takes a copy at each episode's
 start). Episodes run through `rlslam-eval`'s own episode loop, so training and
 evaluation drive the same robot the same way. Outputs in RUN_DIR: metrics.csv (a row
-per training and per evaluation episode), curve.png, policy.pt. Not written:
-checkpoint.pt (a map run does not resume).
+per training and per evaluation episode), curve.png, policy.pt, run.json (wall time)
+and checkpoint.pt, at episode ends every `run.checkpoint_every` steps and at the end:
+the config, the counters, both generators, the decision replay and the learner
+(online and target networks, Adam). Episodes are whole between checkpoints and
+seeded by their index, so `--resume` continues as the uninterrupted run would, bit
+for bit.
 """
 
 from __future__ import annotations
@@ -23,14 +27,29 @@ import time
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 import torch
 
 from rlslam.adapters.actors import episode_seed
 from rlslam.adapters.checkpoints import write_document
+from rlslam.adapters.files import remove_temporaries, write_atomic
 from rlslam.adapters.worlds import World
 from rlslam.apps.eval import EpisodeReport, EvalConfig, run_episode
-from rlslam.apps.training import COLUMNS, CURVE, METRICS, POLICY, training_cases, validation_cases
+from rlslam.apps.training import (
+    CHECKPOINT,
+    COLUMNS,
+    CURVE,
+    METRICS,
+    POLICY,
+    RUN_RECORD,
+    common_checkpoint,
+    fitting,
+    restore_common,
+    training_cases,
+    truncate_metrics,
+    validation_cases,
+)
 from rlslam.domain.frontier import FrontierPlanner
 from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.planning import FloatArray, Observation
@@ -86,11 +105,14 @@ def decision_rewards(
 class MapTrainer:
     """A map-aware run in `out` (see the module docstring)."""
 
-    def __init__(self, config: TrainConfig, out: Path, progress: bool = True) -> None:
+    def __init__(self, config: TrainConfig, out: Path, progress: bool = True,
+                 checkpoint: dict[str, Any] | None = None) -> None:  # fmt: skip
         self.config, self.out, self.progress = config, out, progress
         learn, run, crop = config.learn, config.run, config.map.crop
         torch.set_num_threads(run.threads)
         out.mkdir(parents=True, exist_ok=True)
+        for name in (CHECKPOINT, POLICY, METRICS, CURVE, RUN_RECORD):  # a killed run's leftovers
+            remove_temporaries(out / name)
         actor_seq, replay_seq, net_seq, order_seq = np.random.SeedSequence(run.seed).spawn(4)
         self.cases = training_cases(config)
         self.validation = validation_cases(config)
@@ -106,9 +128,14 @@ class MapTrainer:
         self.best: tuple[float, float] | None = None
         self.rows: list[dict[str, Any]] = []
         self.began = time.perf_counter()
-        self._metrics = (out / METRICS).open("w", newline="")
+        self._wall_before = 0.0
+        self._saved_at = -1
+        if checkpoint is not None:
+            self._restore(checkpoint)
+        else:
+            truncate_metrics(out / METRICS, 0)
+        self._metrics = (out / METRICS).open("a", newline="")
         self._writer = csv.DictWriter(self._metrics, fieldnames=COLUMNS)
-        self._writer.writeheader()
 
     def episode(
         self, world: World, start: str, seed: int, chooser: CandidateChooser
@@ -137,11 +164,11 @@ class MapTrainer:
 
         learn, run = self.config.learn, self.config.run
         evaluated = False
-        bar = tqdm(total=learn.steps, disable=not self.progress, unit="step",
-                   desc="rlslam-train map", dynamic_ncols=True)  # fmt: skip
+        bar = tqdm(total=learn.steps, initial=self.env_steps, disable=not self.progress,
+                   unit="step", desc="rlslam-train map", dynamic_ncols=True)  # fmt: skip
         try:
-            if run.eval_every:  # the untrained network (= the frontier planner) is a contender
-                self.evaluate()
+            if run.eval_every and not self.env_steps:  # the untrained network (= the frontier
+                self.evaluate()  # planner) is a contender
             while self.env_steps < learn.steps:
                 before = self.env_steps
                 self.train_episode()
@@ -152,11 +179,46 @@ class MapTrainer:
                 evaluated = bool(run.eval_every) and self.env_steps // every > before // every
                 if evaluated:
                     self.evaluate()
+                if self.env_steps // run.checkpoint_every > before // run.checkpoint_every:
+                    self.save_checkpoint()
+            # the checkpoint first: a resumed, longer run must not see this final evaluation
+            if self._saved_at != self.env_steps:
+                self.save_checkpoint()
             if not evaluated:  # the last network, unless it was just evaluated
                 self.evaluate()
+            record = {"env_steps": self.env_steps, "decisions": self.decisions,
+                      "episodes": self.episodes, "wall_s": round(self.wall_s(), 1)}  # fmt: skip
+            write_atomic(self.out / RUN_RECORD, msgspec.json.format(msgspec.json.encode(record)))
         finally:
             bar.close()
             self._metrics.close()
+
+    def wall_s(self) -> float:
+        """Wall time [s] of the run so far, over all its sessions."""
+        return self._wall_before + time.perf_counter() - self.began
+
+    def save_checkpoint(self) -> None:
+        """checkpoint.pt, atomically (see the module docstring for what it holds)."""
+        n = len(self.replay)
+        doc = {
+            **common_checkpoint(self, self.actor_rng),
+            "episodes": self.episodes, "decisions": self.decisions,
+            "replay_written": self.replay.written,
+            "replay": {k: torch.from_numpy(v[:n].copy()) for k, v in self.replay.arrays().items()},
+        }  # fmt: skip
+        write_document(self.out / CHECKPOINT, doc)
+        self._saved_at = self.env_steps
+
+    def _restore(self, doc: dict[str, Any]) -> None:
+        with fitting(str(self.out / CHECKPOINT)):
+            rows = restore_common(self, self.actor_rng, doc)
+            self.replay.written = int(doc["replay_written"])
+            arrays = self.replay.arrays()
+            for k, v in doc["replay"].items():
+                arrays[k][: len(v)] = v.numpy()
+            self.episodes, self.decisions = int(doc["episodes"]), int(doc["decisions"])
+        self._saved_at = self.env_steps
+        self.rows = truncate_metrics(self.out / METRICS, rows)
 
     def train_episode(self) -> None:
         """One ε-greedy episode, its decisions into replay, then the updates they pay for."""

@@ -11,8 +11,8 @@ TOML tables `[env]`, `[learn]`, `[run]`, `[reward]`); flags override it. `--resu
 continues the run in RUN_DIR from its checkpoint with the checkpoint's config (only
 `--steps` may change). Outputs: RUN_DIR/metrics.csv, curve.png, policy.pt (the best
 greedy evaluation), checkpoint.pt (see `rlslam.apps.training`). `--policy map`
-trains the map-aware candidate chooser instead (`rlslam.apps.map_training`; no
-checkpoint, no `--resume`). `--record`, `--rerun` and `--rerun-save` show the greedy
+trains the map-aware candidate chooser instead (`rlslam.apps.map_training`; its
+checkpoints resume the same way). `--record`, `--rerun` and `--rerun-save` show the greedy
 evaluation episodes of every N-th evaluation round (`--record-every`), which run in
 this process, and Rerun also the loss and epsilon of every step. Bad input (an
 unknown key or a wrong type in the config, a bad flag, an unreadable checkpoint)
@@ -25,6 +25,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import msgspec
 
@@ -113,6 +114,8 @@ def _body(argv: Sequence[str]) -> int:
         if not (args.out / CHECKPOINT).is_file():
             raise UsageError(f"--resume: no {CHECKPOINT} in {str(args.out)!r}")
         config, doc = load_checkpoint(args.out, args.steps)
+        if config.policy == "map":
+            return _train_map(config, args, doc)
         trainer = Trainer(config, args.out, progress=not args.no_progress, checkpoint=doc,
                           record_every=args.record_every)  # fmt: skip
     else:
@@ -123,8 +126,6 @@ def _body(argv: Sequence[str]) -> int:
             )
         try:
             if config.policy == "map":
-                if args.record or args.rerun or args.rerun_save:
-                    raise UsageError("--record, --rerun and --rerun-save: --policy paper only")
                 return _train_map(config, args)
             trainer = Trainer(config, args.out, progress=not args.no_progress,
                               record_every=args.record_every)  # fmt: skip
@@ -140,12 +141,16 @@ def _body(argv: Sequence[str]) -> int:
     return 0
 
 
-def _train_map(config: TrainConfig, args: argparse.Namespace) -> int:
+def _train_map(
+    config: TrainConfig, args: argparse.Namespace, checkpoint: dict[str, Any] | None = None
+) -> int:
     from rlslam.apps.map_training import MapTrainer
 
     if config.env.envs != 1:
         raise UsageError("--policy map steps one environment; drop --envs")
-    trainer = MapTrainer(config, args.out, progress=not args.no_progress)
+    if args.record or args.rerun or args.rerun_save:
+        raise UsageError("--record, --rerun and --rerun-save: --policy paper only")
+    trainer = MapTrainer(config, args.out, progress=not args.no_progress, checkpoint=checkpoint)
     trainer.run()
     best = trainer.best
     print(f"{trainer.env_steps} steps, {trainer.decisions} decisions; best greedy completion "

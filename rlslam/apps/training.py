@@ -12,7 +12,9 @@ other core while the actor steps the environments.
 
 Outputs in RUN_DIR: `metrics.csv` (a row per training episode and per evaluation
 episode, flushed as it happens), `curve.png` (completeness over episodes, as the
-paper's Fig. 2–3), `policy.pt` (the best evaluated policy), `checkpoint.pt`.
+paper's Fig. 2–3), `policy.pt` (the best evaluated policy), `checkpoint.pt`, and at
+the end `run.json`: the run's wall time (summed over its resumed sessions), steps and
+steps/s, the record of how long a run took.
 
 Resume: the checkpoint holds the config, the step counters, both generators' states,
 the replay buffer, the learner (online and target networks, Adam), the actor's
@@ -28,7 +30,8 @@ import csv
 import io
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +68,7 @@ CHECKPOINT = "checkpoint.pt"
 POLICY = "policy.pt"
 METRICS = "metrics.csv"
 CURVE = "curve.png"
+RUN_RECORD = "run.json"
 _EVAL_STREAM = 1 << 30  # evaluation episode seeds: far from any training environment index
 
 
@@ -89,13 +93,51 @@ def validation_cases(config: TrainConfig) -> tuple[tuple[World, str], ...]:
     return tuple((first, s) for s in first.starts)
 
 
-def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
+def rng_state(rng: np.random.Generator) -> dict[str, Any]:
     """A generator's state: a dict of str and int (weights_only reads Python's big ints)."""
     return dict(rng.bit_generator.state)
 
 
-def _set_rng_state(rng: np.random.Generator, state: dict[str, Any]) -> None:
+def set_rng_state(rng: np.random.Generator, state: dict[str, Any]) -> None:
     rng.bit_generator.state = state
+
+
+def common_checkpoint(trainer: Any, actor_rng: np.random.Generator) -> dict[str, Any]:
+    """The checkpoint fields of both families' trainers: format, config, step counter,
+    loss, best evaluation, metrics rows seen, learner, generators, wall time [s]."""
+    return {
+        "format": CHECKPOINT_FORMAT, "version": FORMAT_VERSION,
+        "config": msgspec.to_builtins(trainer.config), "env_steps": trainer.env_steps,
+        "loss": trainer.loss, "rows": len(trainer.rows),
+        "best": None if trainer.best is None else list(trainer.best),
+        "learner": trainer.learner.state_dict(), "actor_rng": rng_state(actor_rng),
+        "replay_rng": rng_state(trainer.replay_rng), "wall_s": trainer.wall_s(),
+    }  # fmt: skip
+
+
+def restore_common(trainer: Any, actor_rng: np.random.Generator, doc: dict[str, Any]) -> int:
+    """Put `common_checkpoint`'s fields back into `trainer`; the metrics rows to keep."""
+    trainer.learner.load_state_dict(doc["learner"])
+    set_rng_state(actor_rng, doc["actor_rng"])
+    set_rng_state(trainer.replay_rng, doc["replay_rng"])
+    trainer.env_steps, trainer.loss = int(doc["env_steps"]), float(doc["loss"])
+    best = doc["best"]
+    trainer.best = None if best is None else (float(best[0]), float(best[1]))
+    trainer._wall_before = float(doc.get("wall_s", 0.0))  # absent before run.json
+    return int(doc["rows"])
+
+
+@contextmanager
+def fitting(source: str) -> Iterator[None]:
+    """A checkpoint that does not fit this run (missing keys, wrong shapes) → DocumentError."""
+    try:
+        yield
+    except DocumentError:
+        raise
+    except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
+        raise DocumentError(
+            f"{source}: does not fit this run ({' '.join(str(exc).split())[:160]})"
+        ) from None
 
 
 class Trainer:
@@ -118,7 +160,7 @@ class Trainer:
         learn, run = config.learn, config.run
         torch.set_num_threads(run.threads)
         out.mkdir(parents=True, exist_ok=True)
-        for name in (CHECKPOINT, POLICY, METRICS, CURVE):  # a killed run's half-written files
+        for name in (CHECKPOINT, POLICY, METRICS, CURVE, RUN_RECORD):  # a killed run's leftovers
             remove_temporaries(out / name)
         actor_seq, replay_seq, net_seq = np.random.SeedSequence(run.seed).spawn(3)
         self.spec = EnvSpec(training_cases(config), config.env, config.reward,
@@ -156,8 +198,10 @@ class Trainer:
         self.sinks, self.record_every = tuple(sinks), record_every
         self._rounds = self._recorded = 0  # evaluation rounds run; episodes recorded
         self.began = time.perf_counter()
+        self._wall_before = 0.0  # wall time [s] of the sessions before a resume
         if checkpoint is not None:
             self._restore(checkpoint)
+        self._steps_before = self.env_steps
         self._metrics = (out / METRICS).open("a", newline="")
         self._writer = csv.DictWriter(self._metrics, fieldnames=COLUMNS)
         if self._metrics.tell() == 0:  # a resumed run's file has its header (rows or not)
@@ -197,9 +241,28 @@ class Trainer:
                 self.save_checkpoint()
             if self._evaluated_at != self.env_steps:
                 self.evaluate()
+            self.record_run()
         finally:
             bar.close()
             self.close()
+
+    def wall_s(self) -> float:
+        """Wall time [s] of the run so far, over all its sessions."""
+        return self._wall_before + time.perf_counter() - self.began
+
+    def record_run(self) -> None:
+        """run.json: how long the run took (all sessions) and this session's share."""
+        session = time.perf_counter() - self.began
+        wall, steps = self.wall_s(), self.env_steps - self._steps_before
+        doc = {
+            "env_steps": self.env_steps, "wall_s": round(wall, 1),
+            "steps_per_s": round(self.env_steps / wall, 2) if wall > 0 else None,
+            "session_env_steps": steps, "session_wall_s": round(session, 1),
+            "slam": self.config.env.slam, "algo": self.config.learn.algo,
+            "overlap": self.config.learn.overlap, "envs": self.config.env.envs,
+            "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        }  # fmt: skip
+        write_atomic(self.out / RUN_RECORD, msgspec.json.format(msgspec.json.encode(doc)))
 
     def step(self, eps: float) -> list[dict[str, Any]]:
         """One step of every environment (and the updates it pays for); finished episodes' rows."""
@@ -280,7 +343,7 @@ class Trainer:
             "return": round(self.returns[k] if ret is None else ret, 4), "steps": o.steps,
             "path_length_m": round(o.path_length_m, 3), "collisions": o.collisions,
             "epsilon": round(eps, 4), "loss": f"{self.loss:.5g}",
-            "wall_s": round(time.perf_counter() - self.began, 1),
+            "wall_s": round(self.wall_s(), 1),
         }  # fmt: skip
         self.rows.append(row)
         self._writer.writerow(row)
@@ -374,13 +437,9 @@ class Trainer:
         """Write checkpoint.pt atomically (see the module docstring for what it holds)."""
         self._drain()  # the update under way is part of the learner's state
         doc = {
-            "format": CHECKPOINT_FORMAT, "version": FORMAT_VERSION,
-            "config": msgspec.to_builtins(self.config), "env_steps": self.env_steps,
-            "credit": self.credit, "loss": self.loss, "actor_behind": self._behind,
-            "rows": len(self.rows),
-            "best": None if self.best is None else list(self.best),
-            "learner": self.learner.state_dict(), "actor": self.actor.network.state_dict(),
-            "actor_rng": _rng_state(self.actor.rng), "replay_rng": _rng_state(self.replay_rng),
+            **common_checkpoint(self, self.actor.rng),
+            "credit": self.credit, "actor_behind": self._behind,
+            "actor": self.actor.network.state_dict(),
             "replay": {k: torch.from_numpy(v.copy()) for k, v in self.replay.state_dict().items()},
             "episodes": list(self.episodes),
             "episode_actions": [list(a) for a in self.episode_actions],
@@ -391,39 +450,22 @@ class Trainer:
 
     def _restore(self, doc: dict[str, Any]) -> None:
         source = str(self.out / CHECKPOINT)
-        try:
+        with fitting(source):
             if doc["observation_size"] != self.observation_size:
                 raise DocumentError(f"{source}: observation size differs from this run's")
-            self.learner.load_state_dict(doc["learner"])
+            rows = restore_common(self, self.actor.rng, doc)
             if self.actor.network is not self.learner.online:
                 self.actor.load_weights(doc["actor"])
-            _set_rng_state(self.actor.rng, doc["actor_rng"])
-            _set_rng_state(self.replay_rng, doc["replay_rng"])
             self.replay.load_state_dict({k: v.numpy() for k, v in doc["replay"].items()})
-            self.env_steps, self.credit = int(doc["env_steps"]), int(doc["credit"])
+            self.credit = int(doc["credit"])
             self._behind = bool(doc.get("actor_behind", False))  # absent before overlap
-            self.loss = float(doc["loss"])
-            best = doc["best"]
-            self.best = None if best is None else (float(best[0]), float(best[1]))
             self.episodes = [int(e) for e in doc["episodes"]]
             self.episode_actions = [[int(a) for a in acts] for acts in doc["episode_actions"]]
             self.returns = [float(r) for r in doc["returns"]]
-            rows = int(doc["rows"])
-        except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
-            if isinstance(exc, DocumentError):
-                raise
-            raise DocumentError(
-                f"{source}: does not fit this run ({' '.join(str(exc).split())[:160]})"
-            ) from None
         for k in range(self.pool.size):
             self.obs[k] = self.pool.replay(k, self._seed(k, self.episodes[k]), self.episodes[k],
                                            self.episode_actions[k])  # fmt: skip
-        self.rows = _read_rows(self.out / METRICS)[:rows]
-        text = io.StringIO()
-        writer = csv.DictWriter(text, fieldnames=COLUMNS)
-        writer.writeheader()
-        writer.writerows(self.rows)
-        write_atomic(self.out / METRICS, text.getvalue().encode())
+        self.rows = truncate_metrics(self.out / METRICS, rows)
 
     def close(self) -> None:
         """Stop the environments (and the learner process) and close metrics.csv."""
@@ -434,13 +476,20 @@ class Trainer:
             self._metrics.close()
 
 
-def _read_rows(path: Path) -> list[dict[str, Any]]:
-    if not path.is_file():
-        return []
-    with path.open(newline="") as f:
-        rows: list[dict[str, Any]] = list(csv.DictReader(f))
+def truncate_metrics(path: Path, count: int) -> list[dict[str, Any]]:
+    """Keep the first `count` rows of a resumed run's metrics.csv (the rows its checkpoint
+    had seen; a killed run may have written more); returns them."""
+    rows: list[dict[str, Any]] = []
+    if path.is_file():
+        with path.open(newline="") as f:
+            rows = list(csv.DictReader(f))[:count]
     for r in rows:
         r["env_steps"] = int(r["env_steps"])
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=COLUMNS)
+    writer.writeheader()
+    writer.writerows(rows)
+    write_atomic(path, text.getvalue().encode())
     return rows
 
 

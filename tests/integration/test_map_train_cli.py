@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from runtools import assert_same_learning, metrics_rows
+
 from rlslam.adapters.checkpoints import load_policy_file, read_document
 from rlslam.adapters.worlds import load_world
 from rlslam.apps import eval as eval_app
@@ -66,3 +68,26 @@ def test_a_map_policy_trains_and_runs_through_rlslam_eval(tmp_path: Path) -> Non
     again, _ = eval_app.run_episode(world, world.start(None), planner, config_eval, 0)
     assert again.path_length_m == report["episodes"][0]["path_length_m"]  # deterministic
     assert planner.chooser.decisions > 0  # the learned chooser did choose the targets
+
+
+def test_a_resumed_map_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
+    """Checkpoints at episode ends: 80 steps, --resume to 160 → the same decisions,
+    replay, weights and metrics as 160 steps in one go."""
+    config = tmp_path / "map.toml"
+    config.write_text(TINY.replace("steps = 100", "steps = 160").replace(
+        "eval_every = 0", "eval_every = 0\ncheckpoint_every = 40"))  # fmt: skip
+    whole, split = tmp_path / "whole", tmp_path / "split"
+
+    def train_run(*args: str | Path) -> int:
+        return train.main([*map(str, args), "--no-progress"])
+
+    assert train_run("--config", config, "--out", whole) == 0
+    assert train_run("--config", config, "--steps", "80", "--out", split) == 0
+    assert train_run("--resume", "--steps", "160", "--out", split) == 0
+
+    rows = metrics_rows(whole)
+    assert rows == metrics_rows(split) and sum(r.startswith("train,") for r in rows) > 2
+    a, _ = assert_same_learning(whole, split)
+    assert a["env_steps"] >= 160 and a["learner"]["updates"] > 0
+    record = json.loads((split / "run.json").read_text())
+    assert record["env_steps"] == a["env_steps"] and record["wall_s"] > 0

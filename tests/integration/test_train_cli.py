@@ -13,6 +13,7 @@ import msgspec
 import numpy as np
 import pytest
 import torch
+from runtools import assert_same_learning, metrics_rows
 
 from rlslam.adapters.checkpoints import read_document
 from rlslam.apps import agent as agent_app
@@ -111,20 +112,12 @@ def test_a_resumed_run_takes_the_same_next_1000_steps(
     assert _train("--config", config, "--steps", "300", "--out", split) == 0
     assert _train("--resume", "--steps", "1300", "--out", split) == 0
 
-    def rows(run: Path) -> list[str]:  # everything but the wall-clock column
-        return [r.rsplit(",", 1)[0] for r in (run / "metrics.csv").read_text().splitlines()]
-
-    assert rows(whole) == rows(split) and len(rows(whole)) > 8
-    a = read_document(whole / "checkpoint.pt", CHECKPOINT_FORMAT)
-    b = read_document(split / "checkpoint.pt", CHECKPOINT_FORMAT)
-    assert a["env_steps"] == b["env_steps"] == 1300
-    for part in ("online", "target"):
-        for k, v in a["learner"][part].items():
-            assert torch.equal(v, b["learner"][part][k]), (part, k)
-    for k, v in a["replay"].items():
-        assert torch.equal(v, b["replay"][k]), k
-    assert a["actor_rng"] == b["actor_rng"] and a["replay_rng"] == b["replay_rng"]
-    assert (whole / "policy.pt").read_bytes() == (split / "policy.pt").read_bytes()
+    assert metrics_rows(whole) == metrics_rows(split) and len(metrics_rows(whole)) > 8
+    a, _ = assert_same_learning(whole, split)
+    assert a["env_steps"] == 1300
+    record = msgspec.json.decode((split / "run.json").read_bytes())  # the wall time, summed
+    assert record["env_steps"] == 1300 and record["session_env_steps"] == 1000
+    assert record["wall_s"] > record["session_wall_s"] > 0
 
 
 def test_resume_refuses_new_settings_and_a_missing_checkpoint(

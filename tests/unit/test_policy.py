@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -73,19 +74,51 @@ def test_plain_dqn_has_no_target_network() -> None:
     assert math.isfinite(loss)
 
 
+def _candidate_network() -> torch.nn.Module:
+    from rlslam.domain.policy.map_chooser import build_candidate_network
+    from rlslam.domain.policy.map_crop import CropConfig
+
+    return build_candidate_network(CropConfig(candidates=3, robot_cells=8, candidate_cells=4), 8, 0)
+
+
+def _candidate_loss(net: torch.nn.Module) -> torch.Tensor:
+    rng = np.random.default_rng(0)
+    robot = torch.from_numpy(rng.random((4, 3, 8, 8), dtype=np.float32))
+    cands = torch.from_numpy(rng.random((4, 3, 3, 4, 4), dtype=np.float32))
+    feats = torch.from_numpy(rng.random((4, 3, 8), dtype=np.float32))
+    q = net(robot, cands, feats, torch.ones((4, 3), dtype=torch.bool))
+    return (q**2).sum()  # the scorer's zeroed last layer still has gradients
+
+
+def _paper_loss(net: torch.nn.Module) -> torch.Tensor:
+    x = torch.from_numpy(np.random.default_rng(0).random((8, 6), dtype=np.float32))
+    return (net(x) ** 2).sum()
+
+
 @pytest.mark.parametrize("bound", [1e3, 1e-3])  # never clipping, always clipping
-def test_gradient_clipping_equals_clip_grad_norm_bit_for_bit(bound: float) -> None:
-    config = LearnConfig(algo="dqn", hidden=16, buffer_size=200, max_grad_norm=bound)
-    ours, reference = Learner(config, 6, seed=0), Learner(config, 6, seed=0)
-    reference._clip_gradients = lambda: torch.nn.utils.clip_grad_norm_(  # type: ignore[method-assign]
-        reference.online.parameters(), bound
-    )
-    buffer, rng = _filled(6), np.random.default_rng(0)
-    for _ in range(5):
-        batch = buffer.sample(8, rng)
-        assert ours.update(batch) == reference.update(batch)
-    pairs = zip(ours.online.parameters(), reference.online.parameters(), strict=True)
-    assert all(torch.equal(a, b) for a, b in pairs)
+@pytest.mark.parametrize(
+    "family", ["paper", "map"], ids=["q-network", "candidate-network"]
+)  # fmt: skip
+def test_gradient_clipping_equals_clip_grad_norm_bit_for_bit(bound: float, family: str) -> None:
+    """The shared `clip_gradients` of `td_step` gives clip_grad_norm_'s gradients exactly,
+    on both families' networks."""
+    from rlslam.domain.policy.learner import clip_gradients
+
+    if family == "paper":
+        ours = QNetwork(6, hidden=16)
+        loss = _paper_loss
+    else:
+        ours, loss = _candidate_network(), _candidate_loss
+    reference = copy.deepcopy(ours)
+    loss(ours).backward()
+    loss(reference).backward()
+    clip_gradients(list(ours.parameters()), bound)
+    torch.nn.utils.clip_grad_norm_(reference.parameters(), bound)
+    pairs = zip(ours.parameters(), reference.parameters(), strict=True)
+    grads = [(a.grad, b.grad) for a, b in pairs]
+    assert all(a is not None and b is not None and torch.equal(a, b) for a, b in grads)
+    if bound < 1.0:  # it did clip
+        assert float(torch.nn.utils.get_total_norm([a for a, _ in grads])) <= bound * 1.0001
 
 
 def test_epsilon_decays_per_step_from_0_6_to_its_floor() -> None:

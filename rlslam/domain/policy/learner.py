@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -55,67 +56,44 @@ def td_targets(
     return rewards + gamma * (1.0 - dones) * value
 
 
-class Learner:
-    """Online network, optional target network and Adam, updated from replay batches.
+def clip_gradients(params: Sequence[nn.Parameter], max_norm: float) -> None:
+    """`clip_grad_norm_(params, max_norm)`, bit for bit, without its multiplication by
+    1.0 when the norm is below the bound (a pass over every gradient, on most updates)."""
+    grads = [p.grad for p in params if p.grad is not None]
+    total = nn.utils.get_total_norm(grads)
+    if max_norm / (total + 1e-6) < 1.0:  # clip_grad_norm_'s coefficient
+        nn.utils.clip_grads_with_norm_([p for p in params if p.grad is not None], max_norm, total)
 
-    Args:
-        config: the learner's hyperparameters.
-        observation_size: w · d, the network's input.
-        seed: initial weights.
+
+def td_step(
+    optimizer: torch.optim.Optimizer, params: Sequence[nn.Parameter], q: torch.Tensor,
+    y: torch.Tensor, config: LearnConfig,
+) -> float:  # fmt: skip
+    """One gradient step of the TD loss between q (B,) and the targets y (B,): the
+    config's loss (Huber or MSE), backward, gradient clipping, the optimiser's step.
+
+    Shared by the paper family's `Learner` and the map family's `CandidateLearner`.
+    Returns the loss.
     """
+    if config.loss == "huber":
+        loss = nn.functional.smooth_l1_loss(q, y)
+    else:
+        loss = nn.functional.mse_loss(q, y)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    clip_gradients(params, config.max_grad_norm)
+    optimizer.step()
+    return float(loss.item())
 
-    def __init__(self, config: LearnConfig, observation_size: int, seed: int) -> None:
-        self.config = config
-        self.online = build_network(
-            observation_size, recurrent=config.recurrent, window=config.effective_window,
-            hidden=config.hidden, lstm_hidden=config.lstm_hidden, seed=seed,
-        )  # fmt: skip
-        self.target: nn.Module | None = copy.deepcopy(self.online) if config.double else None
-        if self.target is not None:
-            self.target.requires_grad_(False)
-        self.optimizer = torch.optim.Adam(
-            self.online.parameters(),
-            lr=config.effective_learning_rate,
-            weight_decay=config.weight_decay,
-            fused=True,  # one kernel for all parameters: a third of the for-loop Adam's time on CPU
-        )
-        self.updates = 0
 
-    def update(self, batch: Batch) -> float:
-        """One gradient step on `batch`; returns the loss. Syncs the target when due."""
-        obs = torch.from_numpy(batch.observations)
-        next_obs = torch.from_numpy(batch.next_observations)
-        actions = torch.from_numpy(batch.actions).unsqueeze(1)
-        rewards = torch.from_numpy(batch.rewards)
-        dones = torch.from_numpy(batch.dones)
-        with torch.no_grad():
-            if self.target is None:
-                next_online = next_target = self.online(next_obs)
-            else:
-                next_online, next_target = self.online(next_obs), self.target(next_obs)
-            y = td_targets(rewards, dones, next_online, next_target, self.config.gamma,
-                           self.config.double)  # fmt: skip
-        q = self.online(obs).gather(1, actions).squeeze(1)
-        if self.config.loss == "huber":
-            loss = nn.functional.smooth_l1_loss(q, y)
-        else:
-            loss = nn.functional.mse_loss(q, y)
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        self._clip_gradients()
-        self.optimizer.step()
-        self.updates += 1
-        if self.target is not None and self.updates % self.config.target_sync == 0:
-            self.sync_target()
-        return float(loss.item())
+class TDLearner:
+    """What both families' learners hold and checkpoint: the online network, the target
+    network (None for plain DQN), Adam and the update count."""
 
-    def _clip_gradients(self) -> None:
-        """`clip_grad_norm_` to `max_grad_norm`, bit for bit, without its multiplication by
-        1.0 when the norm is below the bound (a pass over every gradient, on most updates)."""
-        params = [p for p in self.online.parameters() if p.grad is not None]
-        total = nn.utils.get_total_norm([p.grad for p in params if p.grad is not None])
-        if self.config.max_grad_norm / (total + 1e-6) < 1.0:  # clip_grad_norm_'s coefficient
-            nn.utils.clip_grads_with_norm_(params, self.config.max_grad_norm, total)
+    online: nn.Module
+    target: nn.Module | None
+    optimizer: torch.optim.Optimizer
+    updates: int
 
     def sync_target(self) -> None:
         """Copy the online network's weights into the target network."""
@@ -138,6 +116,55 @@ class Learner:
             self.target.load_state_dict(state["target"])  # type: ignore[arg-type]
         self.optimizer.load_state_dict(state["optimizer"])  # type: ignore[arg-type]
         self.updates = int(state["updates"])  # type: ignore[call-overload]
+
+
+class Learner(TDLearner):
+    """Online network, optional target network and Adam, updated from replay batches.
+
+    Args:
+        config: the learner's hyperparameters.
+        observation_size: w · d, the network's input.
+        seed: initial weights.
+    """
+
+    def __init__(self, config: LearnConfig, observation_size: int, seed: int) -> None:
+        self.config = config
+        self.online = build_network(
+            observation_size, recurrent=config.recurrent, window=config.effective_window,
+            hidden=config.hidden, lstm_hidden=config.lstm_hidden, seed=seed,
+        )  # fmt: skip
+        self.target = copy.deepcopy(self.online) if config.double else None
+        if self.target is not None:
+            self.target.requires_grad_(False)
+        self.optimizer = torch.optim.Adam(
+            self.online.parameters(),
+            lr=config.effective_learning_rate,
+            weight_decay=config.weight_decay,
+            fused=True,  # one kernel for all parameters: a third of the for-loop Adam's time on CPU
+        )
+        self._params = list(self.online.parameters())
+        self.updates = 0
+
+    def update(self, batch: Batch) -> float:
+        """One gradient step on `batch`; returns the loss. Syncs the target when due."""
+        obs = torch.from_numpy(batch.observations)
+        next_obs = torch.from_numpy(batch.next_observations)
+        actions = torch.from_numpy(batch.actions).unsqueeze(1)
+        rewards = torch.from_numpy(batch.rewards)
+        dones = torch.from_numpy(batch.dones)
+        with torch.no_grad():
+            if self.target is None:
+                next_online = next_target = self.online(next_obs)
+            else:
+                next_online, next_target = self.online(next_obs), self.target(next_obs)
+            y = td_targets(rewards, dones, next_online, next_target, self.config.gamma,
+                           self.config.double)  # fmt: skip
+        q = self.online(obs).gather(1, actions).squeeze(1)
+        loss = td_step(self.optimizer, self._params, q, y, self.config)
+        self.updates += 1
+        if self.target is not None and self.updates % self.config.target_sync == 0:
+            self.sync_target()
+        return loss
 
 
 def greedy_actions(network: nn.Module, observations: np.ndarray) -> np.ndarray:

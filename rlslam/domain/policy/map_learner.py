@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import torch
-from torch import nn
 
 from rlslam.domain.policy.config import LearnConfig, MapConfig
+from rlslam.domain.policy.learner import TDLearner, td_step
 from rlslam.domain.policy.map_chooser import build_candidate_network
 from rlslam.domain.policy.map_crop import CANDIDATE_FEATURES, ChoiceObservation
 
@@ -48,6 +49,12 @@ class DecisionReplay:
 
     def __len__(self) -> int:
         return min(self.written, self.capacity)
+
+    def arrays(self) -> dict[str, npt.NDArray[Any]]:
+        """The ring's arrays by name (views: a checkpoint saves and restores them)."""
+        return {"robot": self.robot, "candidates": self.candidates, "features": self.features,
+                "valid": self.valid, "actions": self.actions, "rewards": self.rewards,
+                "dones": self.dones}  # fmt: skip
 
     def add_episode(
         self, observations: Sequence[ChoiceObservation], actions: Sequence[int],
@@ -103,7 +110,7 @@ def double_q_targets(
     return rewards + gamma * torch.where(dones, torch.zeros_like(value), value)
 
 
-class CandidateLearner:
+class CandidateLearner(TDLearner):
     """Online and target candidate networks and Adam, updated from decision batches.
 
     Args:
@@ -115,12 +122,13 @@ class CandidateLearner:
     def __init__(self, learn: LearnConfig, config: MapConfig, seed: int) -> None:
         self.learn = learn
         self.online = build_candidate_network(config.crop, config.width, seed)
-        self.target: nn.Module = copy.deepcopy(self.online)
+        self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         self.optimizer = torch.optim.Adam(
             self.online.parameters(), lr=learn.effective_learning_rate,
             weight_decay=learn.weight_decay,
         )  # fmt: skip
+        self._params = list(self.online.parameters())
         self.updates = 0
 
     def update(self, batch: dict[str, object]) -> float:
@@ -130,19 +138,13 @@ class CandidateLearner:
         assert isinstance(obs, tuple) and isinstance(nxt, tuple)
         assert isinstance(actions, torch.Tensor) and isinstance(rewards, torch.Tensor)
         assert isinstance(dones, torch.Tensor)
+        assert self.target is not None
         with torch.no_grad():
             y = double_q_targets(rewards, dones, self.online(*nxt), self.target(*nxt),
                                  self.learn.gamma)  # fmt: skip
         q = self.online(*obs).gather(1, actions[:, None]).squeeze(1)
-        if self.learn.loss == "huber":
-            loss = nn.functional.smooth_l1_loss(q, y)
-        else:
-            loss = nn.functional.mse_loss(q, y)
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        nn.utils.clip_grad_norm_(self.online.parameters(), self.learn.max_grad_norm)
-        self.optimizer.step()
+        loss = td_step(self.optimizer, self._params, q, y, self.learn)
         self.updates += 1
         if self.updates % self.learn.target_sync == 0:
-            self.target.load_state_dict(self.online.state_dict())
-        return float(loss.item())
+            self.sync_target()
+        return loss
