@@ -18,7 +18,7 @@ from rlslam.domain.slam.resampling import (
     effective_sample_size,
     systematic_resample,
 )
-from rlslam.domain.slam.scan_matcher import matching_beams, refine_poses
+from rlslam.domain.slam.scan_matcher import matching_beams, refine_pose
 
 INTEL_200 = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"
 
@@ -197,8 +197,8 @@ def test_refinement_does_not_jump_along_a_lone_wall() -> None:
         beams = matching_beams(*wall_scan(truth), 15.0, 60, 0.5, 1)
         poses = truth + rng.normal(0, [0.05, 0.03, 0.01])
         before = poses.copy()
-        refine_poses(grid.cells[None].copy(), *grid.origin, grid.resolution, poses[None], *beams,
-                     grid.config.units()[3], 2, 2)  # fmt: skip
+        refine_pose(grid.cells.copy(), *grid.origin, grid.resolution, poses, *beams,
+                    grid.config.units()[3], 2, 2)  # fmt: skip
         moves.append(np.hypot(*(poses[:2] - before[:2])))
     # at most 2 steps of at most 10 windows of 2 cells (an unbounded one jumped 20 m)
     assert max(moves) < 2 * 10 * 2 * grid.resolution
@@ -213,12 +213,14 @@ def test_refinement_pulls_each_particle_onto_its_own_map() -> None:
     poses = truth + offsets
     maps = np.stack([grid.cells] * 3)
     threshold = grid.config.units()[3]
-    refine_poses(maps, *grid.origin, grid.resolution, poses, *beams, threshold, 2, 10)
+    for cells, pose in zip(maps, poses, strict=True):
+        refine_pose(cells, *grid.origin, grid.resolution, pose, *beams, threshold, 2, 10)
     assert np.all(np.hypot(*(poses[:, :2] - truth[:2]).T) < 0.015)
     assert np.all(np.abs(poses[:, 2] - truth[2]) < 0.01)
     stuck = truth + offsets
-    refine_poses(np.zeros_like(maps), *grid.origin, grid.resolution, stuck, *beams,
-                 threshold, 2, 10)  # fmt: skip
+    for pose in stuck:
+        refine_pose(np.zeros_like(grid.cells), *grid.origin, grid.resolution, pose, *beams,
+                    threshold, 2, 10)  # fmt: skip
     np.testing.assert_array_equal(stuck, truth + offsets)  # an empty map pulls nowhere
 
 

@@ -5,7 +5,7 @@ A beam counts as explained when its end point has an occupied cell within
 `window` cells while the cell one step back along the beam is free (so a scan
 does not lock onto the far side of a wall); its log-likelihood is a Gaussian of
 the distance to that cell, and a beam that finds nothing gets a fixed penalty.
-`refine_poses` pulls each particle's end points onto those cells along the
+`refine_pose` pulls a particle's end points onto those cells along the
 walls' normals.
 
 All kernels are numba functions over int8 log-odds cells; the beams arrive as end
@@ -25,7 +25,7 @@ from rlslam.domain.grid import robot_in_cells, turn
 from rlslam.domain.slam.likelihood_field import solve3
 
 _Floats = npt.NDArray[np.float64]
-_MAX_STEP_WINDOWS = 10  # see `refine_poses`
+MAX_STEP_WINDOWS = 10  # see `refine_pose`
 
 Beams = tuple[_Floats, _Floats, _Floats, _Floats, _Floats, _Floats]
 """(bx, by, ux, uy, nx, ny) of the beams that match: see `matching_beams`."""
@@ -111,44 +111,13 @@ def log_likelihood(
     return loglik
 
 
-@nb.njit(cache=True, nogil=True, parallel=True)
-def log_likelihoods(
-    maps: npt.NDArray[np.int8],
+@nb.njit(cache=True, nogil=True)
+def refine_pose(
+    cells: npt.NDArray[np.int8],
     origin_x: float,
     origin_y: float,
     resolution: float,
-    poses: npt.NDArray[np.float64],
-    bx: npt.NDArray[np.float64],
-    by: npt.NDArray[np.float64],
-    ux: npt.NDArray[np.float64],
-    uy: npt.NDArray[np.float64],
-    threshold: int,
-    window: int,
-    likelihood_sigma2: float,
-    no_hit: float,
-) -> npt.NDArray[np.float64]:
-    """Log-likelihood of the beams for each particle k, seen from poses[k] on maps[k].
-
-    Particles spread over numba's threads (`numba.set_num_threads`); each writes
-    only its own entry, so the result does not depend on the thread count.
-    """
-    n = poses.shape[0]
-    out = np.empty(n)
-    for k in nb.prange(n):
-        out[k] = log_likelihood(
-            maps[k], origin_x, origin_y, resolution, poses[k], bx, by, ux, uy,
-            threshold, window, likelihood_sigma2, no_hit,
-        )  # fmt: skip
-    return out
-
-
-@nb.njit(cache=True, nogil=True, parallel=True)
-def refine_poses(
-    maps: npt.NDArray[np.int8],
-    origin_x: float,
-    origin_y: float,
-    resolution: float,
-    poses: npt.NDArray[np.float64],
+    pose: npt.NDArray[np.float64],
     bx: npt.NDArray[np.float64],
     by: npt.NDArray[np.float64],
     ux: npt.NDArray[np.float64],
@@ -159,67 +128,64 @@ def refine_poses(
     window: int,
     iterations: int,
 ) -> None:
-    """Register the scan of each particle k to its own map maps[k], in place.
+    """Register the scan seen from `pose` to the map `cells`, in place.
 
     Gauss–Newton on point-to-line distances: each beam's end point is paired with
     the centre of its nearest matching cell (see `_nearest_match`) and pulled
     towards it along the scan's surface normal there, (nx, ny) in the robot frame,
     so that it may slide along the wall: pulls towards cell centres along a wall
     would quantise the pose to the grid. Beams without a normal ((0, 0)) pull point
-    to point. At most `iterations` steps per particle. This is the gmapping step
-    "refine each particle by scan matching on its own map", at the cost of a few
+    to point. At most `iterations` steps. This is the gmapping step "refine each
+    particle by scan matching on its own map", at the cost of a few
     observation-model passes. A step that would move some end point by more than
-    `_MAX_STEP_WINDOWS` windows ends the refinement unapplied: with few pairs, all
+    `MAX_STEP_WINDOWS` windows ends the refinement unapplied: with few pairs, all
     on parallel walls, Gauss–Newton has no bound (a particle once jumped 14 m on
     the Intel log). Steps of a few windows are real: pairs are found anew each
     step, and a bound of one window lost several seeds of the Intel log.
-    Particles spread over numba's threads; each changes only its own pose.
     """
     inv = 1.0 / resolution
     n = bx.shape[0]
     reach = math.sqrt(np.max(bx * bx + by * by)) * inv if n else 0.0  # farthest end point [cells]
     rows_unused = (0.0, 0.0, 0.0, 0.0)
-    for k in nb.prange(poses.shape[0]):
-        pose = poses[k]
-        for _ in range(iterations):
-            px, py, c, s = robot_in_cells(origin_x, origin_y, resolution, pose)
-            hess = np.zeros((3, 3))
-            grad = np.zeros(3)
-            matched = 0
-            for i in range(n):
-                rx, ry = turn(c, s, bx[i], by[i])
-                rx, ry = rx * inv, ry * inv
-                fx, fy = turn(c, s, ux[i], uy[i])
-                d2, qx, qy = _nearest_match(maps[k], px + rx, py + ry, fx, fy, threshold, window)
-                if d2 < 0:
-                    continue
-                matched += 1
-                ex = px + rx - qx
-                ey = py + ry - qy
-                if nx[i] == 0.0 and ny[i] == 0.0:  # no surface normal: point to point
-                    rows = ((1.0, 0.0, -ry, ex), (0.0, 1.0, rx, ey))
-                    count = 2
-                else:  # point to line: slide freely along the wall
-                    mx, my = turn(c, s, nx[i], ny[i])
-                    rows = ((mx, my, -mx * ry + my * rx, mx * ex + my * ey), rows_unused)
-                    count = 1
-                for j in range(count):
-                    for a in range(3):
-                        grad[a] += rows[j][a] * rows[j][3]
-                        for b in range(3):
-                            hess[a, b] += rows[j][a] * rows[j][b]
-            if matched < 3:
-                break
-            for a in range(3):
-                hess[a, a] += 1e-6
-            delta = solve3(hess, grad)
-            if math.hypot(delta[0], delta[1]) + abs(delta[2]) * reach > _MAX_STEP_WINDOWS * window:
-                break
-            pose[0] += delta[0] * resolution
-            pose[1] += delta[1] * resolution
-            pose[2] += delta[2]
-            if abs(delta[0]) + abs(delta[1]) < 0.02 and abs(delta[2]) < 1e-4:
-                break  # converged: under a millimetre and a hundredth of a degree
+    for _ in range(iterations):
+        px, py, c, s = robot_in_cells(origin_x, origin_y, resolution, pose)
+        hess = np.zeros((3, 3))
+        grad = np.zeros(3)
+        matched = 0
+        for i in range(n):
+            rx, ry = turn(c, s, bx[i], by[i])
+            rx, ry = rx * inv, ry * inv
+            fx, fy = turn(c, s, ux[i], uy[i])
+            d2, qx, qy = _nearest_match(cells, px + rx, py + ry, fx, fy, threshold, window)
+            if d2 < 0:
+                continue
+            matched += 1
+            ex = px + rx - qx
+            ey = py + ry - qy
+            if nx[i] == 0.0 and ny[i] == 0.0:  # no surface normal: point to point
+                rows = ((1.0, 0.0, -ry, ex), (0.0, 1.0, rx, ey))
+                count = 2
+            else:  # point to line: slide freely along the wall
+                mx, my = turn(c, s, nx[i], ny[i])
+                rows = ((mx, my, -mx * ry + my * rx, mx * ex + my * ey), rows_unused)
+                count = 1
+            for j in range(count):
+                for a in range(3):
+                    grad[a] += rows[j][a] * rows[j][3]
+                    for b in range(3):
+                        hess[a, b] += rows[j][a] * rows[j][b]
+        if matched < 3:
+            break
+        for a in range(3):
+            hess[a, a] += 1e-6
+        delta = solve3(hess, grad)
+        if math.hypot(delta[0], delta[1]) + abs(delta[2]) * reach > MAX_STEP_WINDOWS * window:
+            break
+        pose[0] += delta[0] * resolution
+        pose[1] += delta[1] * resolution
+        pose[2] += delta[2]
+        if abs(delta[0]) + abs(delta[1]) < 0.02 and abs(delta[2]) < 1e-4:
+            break  # converged: under a millimetre and a hundredth of a degree
 
 
 @nb.njit(cache=True, nogil=True)
