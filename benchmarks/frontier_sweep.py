@@ -12,6 +12,13 @@ and writes benchmarks/results/frontier_sweep.json.
 
     python benchmarks/frontier_sweep.py [--worlds N] [--seed S] [--slam MODE ...]
         [--workers N] [--output PATH] [--resume]
+        [--episodes INDEX:START,... --output PATH [--compare SWEEP.json]]
+
+`--episodes 39:room-6,56:room-6` runs only those apartments and starts (in each
+`--slam` mode) and needs its own `--output`; `--compare` checks each episode
+against the same one in an earlier sweep's JSON (path length, steps, completeness,
+end, collisions), e.g. that a planner change leaves the completed episodes
+bit-identical, so only the others need a rerun.
 
 Episodes are independent, so `--workers N` runs them in N processes (one numba
 thread each); the results do not depend on N. The JSON is rewritten (atomically)
@@ -75,6 +82,61 @@ def sweep_cases(worlds: int, seed: int, slams: list[str]) -> list[Case]:
     return cases
 
 
+def chosen_cases(spec: str, seed: int, slams: list[str]) -> list[Case]:
+    """The cases of `--episodes` ("INDEX:START,..."), in the order given.
+
+    Raises:
+        SystemExit: (status 2, one line) an entry is not INDEX:START, or the apartment
+            has no such start.
+    """
+    cases = []
+    for entry in spec.split(","):
+        index, _, start = entry.partition(":")
+        if not index.isdigit() or not start:
+            _fail(f"--episodes: {entry!r} is not INDEX:START (e.g. 39:room-6)")
+        starts = generate_apartment(seed, int(index)).starts
+        if start not in starts:
+            valid = ", ".join(starts)
+            _fail(f"--episodes: apartment {seed}-{index} has no start {start!r}; valid: {valid}")
+        cases += [Case(seed, int(index), start, slam) for slam in slams]
+    return cases
+
+
+_COMPARED = ("path_length_m", "steps", "completeness", "end", "collisions", "completed")
+"""What `--compare` checks per episode (all but the wall time)."""
+
+
+def reference(path: Path, cases: list[Case]) -> dict[str, Any]:
+    """The sweep JSON at `path`, which must hold every one of `cases`.
+
+    Raises:
+        SystemExit: (status 2, one line) the file is unreadable or lacks an episode.
+    """
+    try:
+        doc = msgspec.json.decode(path.read_bytes())
+    except (OSError, msgspec.DecodeError) as exc:
+        _fail(f"--compare: cannot read {path}: {exc}")
+    theirs = {_case_of(r) for r in doc.get("episodes", [])}
+    for case in cases:
+        if case not in theirs:
+            _fail(f"--compare: {path} has no episode {msgspec.structs.asdict(case)}")
+    return {**doc, "path": str(path)}
+
+
+def compare(rows: list[dict[str, Any]], doc: dict[str, Any]) -> dict[str, Any]:
+    """Each of `rows` against the same episode in the sweep document `doc` (`reference`)."""
+    theirs = {_case_of(r): r for r in doc["episodes"]}
+    out = []
+    for row in rows:
+        case = _case_of(row)
+        before = {k: theirs[case][k] for k in _COMPARED}
+        now = {k: row[k] for k in _COMPARED}
+        out.append({**msgspec.structs.asdict(case), "identical": before == now,
+                    "before": before, "now": now})  # fmt: skip
+    return {"reference": doc["path"], "reference_code": doc.get("code"),
+            "identical": sum(e["identical"] for e in out), "episodes": out}  # fmt: skip
+
+
 def run_case(case: Case) -> dict[str, Any]:
     """One episode of `case`: the evaluator's report plus the floor area [m²]."""
     world = generate_apartment(case.seed, case.index, ApartmentConfig())
@@ -130,6 +192,7 @@ def report(rows: list[dict[str, Any]], cases: list[Case], args: argparse.Namespa
         "episodes_planned": len(cases),
         "code": args.code,
         "worlds": args.worlds,
+        "episodes_chosen": args.episodes,
         "seed": args.seed,
         "generator": msgspec.structs.asdict(ApartmentConfig()),
         "starts": "first and last room",
@@ -197,9 +260,17 @@ def main() -> None:
     parser.add_argument(
         "--resume", action="store_true", help="keep the finished episodes of --output"
     )
+    parser.add_argument("--episodes", help="only these, INDEX:START,... (needs --output)")
+    parser.add_argument("--compare", type=Path, help="an earlier sweep JSON to compare with")
     args = parser.parse_args()
+    if args.episodes and args.output == OUTPUT:
+        _fail(f"--episodes runs a subset: give an --output other than {OUTPUT}")
     args.code = code_fingerprint()  # of the code this process imported, before any edit
-    cases = sweep_cases(args.worlds, args.seed, args.slam)
+    if args.episodes:
+        cases = chosen_cases(args.episodes, args.seed, args.slam)
+    else:
+        cases = sweep_cases(args.worlds, args.seed, args.slam)
+    before = reference(args.compare, cases) if args.compare else None
     rows = resumed_rows(args, cases) if args.resume else []
     done = {_case_of(r) for r in rows}
     todo = [c for c in cases if c not in done]
@@ -235,6 +306,12 @@ def main() -> None:
         )
     for f in doc["failures"]:
         print(f"failure: {f}")
+    if before is not None:
+        doc["compare"] = compare(doc["episodes"], before)
+        for e in doc["compare"]["episodes"]:
+            if not e["identical"]:
+                print(f"differs from {args.compare}: {e}")
+        print(f"{doc['compare']['identical']} of {len(rows)} identical to {args.compare}")
     write_atomic(args.output, msgspec.json.format(msgspec.json.encode(doc)))
 
 

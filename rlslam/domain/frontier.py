@@ -33,9 +33,20 @@ Each step, on the current SLAM map and pose estimate only:
 Steps 1-4 run on the full inflation first; when it leaves no reachable frontier (a
 passage the robot fits through, narrowed by SLAM noise below the full inflation, or
 a robot that drifted onto a small island of it), they run again with the safety
-margin cut to `tight_margin`, and a target chosen there is followed on that map. The
-planner returns None only when no frontier is left that is reachable on either map
-and not blacklisted.
+margin cut to `tight_margin`, and a target chosen there is followed on that map.
+
+A forward action after which the pose estimate moved less than `blocked_m` marks a
+bump ahead of the robot (an obstacle the map does not show, so SLAM error does not
+keep the robot pushing into a wall). In RBPF mode a bump is a guess: scan matching
+can pull the estimate back along a corridor or a doorway, so a step that truly
+moved 0.10 m moves it 1.5-2.7 cm, and the bump then stands in a free passage
+(generated apartments 0-39 and 0-56 from room-6, 0-97 from room-1: a bump closed
+the only passage to the frontiers left, on both maps). So when neither map has a
+reachable frontier, the bumps are forgotten and both are tried again; a bump
+recorded again within `bump_confirm_radius` of a forgotten one is confirmed (the
+robot was blocked twice there) and is never forgotten. The planner returns None
+only when no frontier is left that is reachable on either map, with confirmed
+bumps only, and not blacklisted.
 """
 
 from __future__ import annotations
@@ -115,6 +126,8 @@ class FrontierConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Give up (and blacklist) a target that came no closer in this many steps."""
     blocked_m: float = 0.03
     """A forward action that moved the pose estimate less than this was blocked [m]."""
+    bump_confirm_radius: float = 0.1
+    """A bump this close to a forgotten one is confirmed, and kept for good [m]."""
     blacklist_radius: float = 0.5
     """A target given up blacklists the cells of its frontier this close to it [m]."""
     blacklist_margin: float = 0.1
@@ -173,6 +186,8 @@ class FrontierPlanner:
         first."""
         self.bumps = np.zeros((0, 2))
         """Points (x, y) [m] where a forward action was blocked, (K, 2)."""
+        self.forgotten_bumps = np.zeros((0, 2))
+        """Bumps (x, y) [m] forgotten when they left no reachable frontier, (F, 2)."""
         self._target_cells = np.zeros((0, 2))
         self._last: tuple[FloatArray, int] | None = None
         self._known_at_choice = 0
@@ -190,8 +205,9 @@ class FrontierPlanner:
         is priced (one Dijkstra pass) when a target is chosen. A forward action after
         which the pose moved less than `blocked_m` was blocked by something the map
         does not show where the pose estimate puts it (SLAM error): the point just
-        ahead of the robot's body is an obstacle from then on (`bumps`), so paths keep
-        off it and a robot standing inside its inflation backs away from it.
+        ahead of the robot's body is an obstacle (`bumps`), so paths keep off it and a
+        robot standing inside its inflation backs away from it, until it is forgotten
+        for leaving no frontier reachable (see the module docstring).
 
         Args:
             grid: the current SLAM map.
@@ -210,14 +226,22 @@ class FrontierPlanner:
         return action
 
     def _act(self, grid: OccupancyGrid, pose: FloatArray) -> int | None:
-        """The action, trying the full inflation first and the tight one when it leaves
-        no reachable frontier; a target is followed on the map it was chosen on."""
-        cfg = self.config
+        """The action towards the kept target, else towards a newly chosen one; when
+        no frontier is reachable, once more without the bumps not confirmed."""
         if self.target is not None:
             costmap = self._costmap(grid, pose, self._tight)
             path = self._keep(costmap, costmap.cell_of(pose), pose, _known(costmap))
             if path is not None:
-                return int(follow(costmap, path, pose, cfg))
+                return int(follow(costmap, path, pose, self.config))
+        action = self._new_target(grid, pose)
+        if action is None and self._forget_bumps():
+            action = self._new_target(grid, pose)
+        return action
+
+    def _new_target(self, grid: OccupancyGrid, pose: FloatArray) -> int | None:
+        """The action towards a newly chosen target, trying the full inflation first and
+        the tight one when it leaves no reachable frontier; None when neither has one."""
+        cfg = self.config
         for tight in (False, True):
             costmap = self._costmap(grid, pose, tight)
             robot, known = costmap.cell_of(pose), _known(costmap)
@@ -233,6 +257,19 @@ class FrontierPlanner:
                 self._abandon()
                 self.frontiers = find_frontiers(costmap, dist, cfg, self._blacklisted(costmap))
         return None
+
+    def _forget_bumps(self) -> bool:
+        """Forget the bumps that no forgotten bump confirms; whether there were any."""
+        bumps, forgotten = self.bumps, self.forgotten_bumps
+        confirmed = np.zeros(len(bumps), np.bool_)
+        if len(bumps) and len(forgotten):
+            gaps = np.hypot(*(bumps[:, None, :] - forgotten[None, :, :]).transpose(2, 0, 1))
+            confirmed = gaps.min(axis=1) <= self.config.bump_confirm_radius
+        if confirmed.all():
+            return False
+        self.forgotten_bumps = np.concatenate([forgotten, bumps[~confirmed]])
+        self.bumps = bumps[confirmed]
+        return True
 
     def _costmap(self, grid: OccupancyGrid, pose: FloatArray, tight: bool) -> Costmap:
         """The planning map with the bumper layer; `tight`: with `tight_margin`."""

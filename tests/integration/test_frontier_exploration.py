@@ -70,3 +70,13 @@ def test_env1_in_rbpf_mode_is_completed_past_the_table(seed: int) -> None:
     report, _ = explore(world, None, seed=seed, slam="rbpf")
     assert report.end == "completed", report
     assert report.collisions == 0
+
+
+def test_an_apartment_where_a_false_bump_closed_the_doorway_is_completed_in_rbpf_mode() -> None:
+    """Generated apartment 0-39 from room-6 stopped with no-frontier at c = 0.742: in the
+    doorway a forward step moved the robot 0.10 m and the pose estimate 1.5 cm, so a
+    bump closed the door on both maps (the other two sweep failures like it are unit
+    tests on their recorded maps, tests/unit/test_frontier_bumps.py)."""
+    report, _ = explore(generate_apartment(0, 39), "room-6", seed=39, slam="rbpf")
+    assert report.end == "completed", report
+    assert report.collisions == 0
