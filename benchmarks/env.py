@@ -31,9 +31,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-import rlslam  # noqa: F401 - registers the environment
 from rlslam.adapters.files import write_atomic
-from rlslam.adapters.gym import ExploreEnv
+from rlslam.adapters.gym import ENV_ID, ExploreEnv  # importing it registers ENV_ID
 from rlslam.domain import explorer as explorer_module
 
 TARGETS = {"ground-truth": 5000.0, "rbpf": 300.0}  # steps/s (issue 3)
@@ -59,7 +58,7 @@ class Timers:
 
 
 def make(world: str, slam: str, seed: int) -> gymnasium.Env[Any, Any]:
-    return gymnasium.make("rlslam/Explore-v0", world=world, slam=slam, seed=seed, sim="raster")
+    return gymnasium.make(ENV_ID, world=world, slam=slam, seed=seed, sim="raster")
 
 
 def run(env: gymnasium.Env[Any, Any], actions: np.ndarray, on_reset: Callable[[], None]) -> float:

@@ -1,8 +1,15 @@
 """`rlslam/Explore-v0`: the active-SLAM step as a Gymnasium environment.
 
+    import gymnasium, rlslam.adapters.gym  # importing this module registers the id
+
     env = gymnasium.make("rlslam/Explore-v0", world="env2", reward="completeness",
                          slam="rbpf", collision="no-reset", window=1, seed=0,
                          sim="raster")
+
+or, with no import of ours, `gymnasium.make("rlslam.adapters.gym:rlslam/Explore-v0",
+...)` (Gymnasium imports the module before it looks the id up). The id is
+registered here rather than by `import rlslam`, which would then load Gymnasium
+for every command-line tool (1-2 s before a bad flag can be refused).
 
 Observation: the state window s_t^e (see `rlslam.domain.state`), a float32 `Box`
 with finite bounds. Action: `Discrete(4)` (forward, backward, turn left, turn
@@ -33,7 +40,10 @@ from rlslam.domain.explorer import COLLISION_MODES, ActionConfig, CollisionMode,
 from rlslam.domain.rewards import RewardConfig, make_reward
 from rlslam.domain.state import StateConfig
 
-__all__ = ["SIMS", "SLAM_MODES", "ExploreEnv", "SimKind", "SlamMode"]
+__all__ = ["ENV_ID", "SIMS", "SLAM_MODES", "ExploreEnv", "SimKind", "SlamMode"]
+
+ENV_ID = "rlslam/Explore-v0"
+"""The Gymnasium id of `ExploreEnv`, registered when this module is imported."""
 
 
 def _choose(name: str, value: str, valid: tuple[str, ...]) -> None:
@@ -139,3 +149,7 @@ class ExploreEnv(gymnasium.Env[npt.NDArray[np.float32], np.int64]):
             "pose_estimate": pose_estimate,
             "true_pose": self.sim.true_pose,
         }
+
+
+if ENV_ID not in gymnasium.registry:  # a reload must not re-register (Gymnasium warns)
+    gymnasium.register(id=ENV_ID, entry_point="rlslam.adapters.gym:ExploreEnv")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import warnings
 from typing import Any
 
@@ -11,11 +13,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-import rlslam  # noqa: F401 - registers rlslam/Explore-v0
-from rlslam.adapters.gym import SIMS, ExploreEnv, SlamMode
+from rlslam.adapters.gym import ENV_ID, SIMS, ExploreEnv, SlamMode
 from rlslam.adapters.worlds import WorldError
 
-ENV_ID = "rlslam/Explore-v0"
 INFO_KEYS = {"completeness", "path_length_m", "collisions", "pose_estimate", "true_pose"}
 
 
@@ -117,6 +117,21 @@ def test_runs_inside_an_async_vector_env() -> None:
         np.testing.assert_allclose(info["path_length_m"], [0.3, 0.0], atol=1e-9)
     finally:
         envs.close()
+
+
+@pytest.mark.parametrize(
+    "code",
+    [
+        "import gymnasium, rlslam.adapters.gym\nenv = gymnasium.make('rlslam/Explore-v0', {})",
+        "import gymnasium\nenv = gymnasium.make('rlslam.adapters.gym:rlslam/Explore-v0', {})",
+    ],
+)
+def test_the_readme_ways_to_make_the_env_work_in_a_fresh_interpreter(code: str) -> None:
+    """`import rlslam` no longer registers the id: importing the adapter does."""
+    code = code.format("world='env1', slam='ground-truth'")
+    code += "\nenv.reset(seed=0)\nprint(env.unwrapped.world.name)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "env1"
 
 
 def test_unknown_world_lists_the_shipped_ones() -> None:

@@ -171,9 +171,23 @@ def test_a_tree_without_sources_fails_instead_of_passing(tmp_path: Path, folder:
         check_tree(root)
 
 
+HEAVY = ("gymnasium", "torch", "pybullet", "zenoh", "rerun", "mcap")
+"""Libraries that `import rlslam` must not load (seconds each, before a tool can refuse
+a bad flag)."""
+
+
+def loaded_after(code: str) -> list[str]:
+    """The HEAVY modules loaded after running `code` in a fresh interpreter."""
+    probe = f"{code}\nimport sys\nprint(','.join(m for m in {HEAVY!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    return [m for m in out.stdout.strip().split(",") if m]
+
+
 def test_import_rlslam_stays_light() -> None:
-    code = ("import sys, rlslam, rlslam.domain.grid, rlslam.domain.slam\n"
-            "heavy = [m for m in ('pybullet', 'zenoh', 'rerun', 'mcap') if m in sys.modules]\n"
-            "print(','.join(heavy))")  # fmt: skip
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == ""
+    assert loaded_after("import rlslam, rlslam.domain.grid, rlslam.domain.slam") == []
+
+
+def test_the_probe_sees_a_heavy_import() -> None:
+    """`rlslam.adapters.gym` loads Gymnasium and registers the environment id there."""
+    code = "import gymnasium, rlslam.adapters.gym\nassert 'rlslam/Explore-v0' in gymnasium.registry"
+    assert "gymnasium" in loaded_after(code)
