@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
-from link_procs import agent, endpoint, free_port, report, robot_process, stop_robot
+from link_procs import agent, endpoint, free_port, report, robot_process, session, stop_robot
 
+from rlslam.adapters.zenoh.keys import MESSAGE_TYPES, keys
 from rlslam.apps.agent import main as agent_main
 from rlslam.apps.robot import main as robot_main
+from rlslam.domain.messages import decode
 
 STEPS = "12"
+SINGLE = ("scan", "odom", "status", "truth")
 
 
 @pytest.mark.parametrize("sim,slam", [("raster", "rbpf"), ("pybullet", "ground-truth")])
@@ -23,12 +27,25 @@ def test_lockstep_over_zenoh_equals_in_process_bit_for_bit(
     local = ["--transport", "sim", "--sim", sim, *common, "--json", str(tmp_path / "sim.json")]
     assert agent_main(local) == 0
     port = free_port()
-    with robot_process("--world", "env1", "--sim", sim, "--seed", "3", "--listen",
-                       endpoint(port)) as robot:  # fmt: skip
+    k = keys("r1")
+    seen: dict[str, list[Any]] = {name: [] for name in ("frame", *SINGLE)}
+    with (
+        robot_process("--world", "env1", "--sim", sim, "--seed", "3", "--listen",
+                      endpoint(port)) as robot,
+        session(connect=[endpoint(port)]) as s,
+    ):  # fmt: skip
+        subs = [s.declare_subscriber(getattr(k, name), lambda x, n=name: seen[n].append(
+                    decode(x.payload.to_bytes(), MESSAGE_TYPES[n]))) for name in seen]  # fmt: skip
         remote = agent("--transport", "zenoh", "--connect", endpoint(port), *common,
                        "--json", str(tmp_path / "zenoh.json"))  # fmt: skip
+        for sub in subs:
+            sub.undeclare()
         summary = stop_robot(robot)
     assert remote.returncode == 0, remote.stderr
+    for name in SINGLE:  # the agent read the frames; each single key carried the same messages
+        parts = [getattr(frame, name) for frame in seen["frame"]]
+        assert seen[name] and all(m in parts for m in seen[name]), name
+    assert {m.last_seq for m in seen["status"]} >= set(range(int(STEPS)))
     a, b = report(tmp_path / "sim.json"), report(tmp_path / "zenoh.json")
     assert len(a["actions"]) == int(STEPS)
     assert b["actions"] == a["actions"]

@@ -4,6 +4,9 @@ This process is the agent (a `ZenohRobot` under an `Explorer`); `rlslam-robot` i
 other. Hypothesis sends >= 10,000 garbage, truncated, wrong-schema and bad-value
 payloads on the robot's and the agent's keys between the steps of a fixed action
 sequence; the trajectory and map must equal those of the same actions in-process.
+The agent reads the frame key and the robot cmd_vel: each counts what came on its
+key; the single scan, odom, status and truth keys have no subscriber on either side
+(other consumers read them), so what is put there reaches neither.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from link_procs import endpoint, free_port, robot_process, session, stop_robot
 from rlslam.adapters.exploration import TrueOdometry, sim_seeds, slam_config
 from rlslam.adapters.sim import RasterSim, RobotConfig
 from rlslam.adapters.worlds import load_world
+from rlslam.adapters.zenoh.frame import encode_frame
 from rlslam.adapters.zenoh.keys import MESSAGE_TYPES, keys
 from rlslam.adapters.zenoh.link import ZenohRobot
 from rlslam.apps.agent import map_digest
@@ -51,6 +55,7 @@ VALID = {
     "cmd_vel": encode(VelocityCommand(stamp_ns=0, frame_id="x", linear=0.1, angular=0.0,
                                       duration_ns=10**9, seq=10**6)),
 }  # fmt: skip
+VALID["frame"] = encode_frame(VALID["scan"], VALID["odom"], VALID["status"], VALID["truth"])
 _raw = msgspec.msgpack.encode
 BAD_VALUES = {
     "scan": _raw({**msgspec.to_builtins(decode(VALID["scan"], LaserScan)),
@@ -62,6 +67,7 @@ BAD_VALUES = {
     "cmd_vel": _raw({"stamp_ns": 0, "frame_id": "x", "linear": 0.1, "angular": 0.0,
                      "duration_ns": -5, "seq": 10**6}),
 }  # fmt: skip
+BAD_VALUES["frame"] = encode_frame(VALID["scan"], VALID["odom"], BAD_VALUES["status"], None)
 
 
 def rejected(topic: str, payload: bytes) -> bool:
@@ -145,9 +151,8 @@ def test_bad_payloads_on_every_key_are_dropped_counted_and_change_nothing() -> N
         for topic, payload in (b for c in chunks for b in c):  # whatever is left, too
             pubs[topic].put(payload)
             sent[topic] += 1
-        agent_topics = {k_: getattr(k, k_) for k_ in ("scan", "odom", "status", "truth")}
         deadline = time.monotonic() + 10
-        want = {agent_topics[t]: n for t, n in sent.items() if t in agent_topics and n}
+        want = {k.frame: sent["frame"]}
         while link.rejects.summary() != want and time.monotonic() < deadline:
             time.sleep(0.05)
         agent_counts = link.rejects.summary()

@@ -19,9 +19,10 @@ import pytest
 import zenoh
 from link_procs import ENV, agent, free_port, report, robot_process, stop_robot
 
+from rlslam.adapters.zenoh.frame import encode_frame
 from rlslam.adapters.zenoh.keys import keys
 from rlslam.adapters.zenoh.link import ZenohRobot
-from rlslam.domain.messages import LaserScan, VelocityCommand, encode
+from rlslam.domain.messages import LaserScan, Odometry, RobotStatus, VelocityCommand, encode
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy" / "zenoh"
 ROUTER = (
@@ -120,12 +121,17 @@ def test_the_agent_drives_the_robot_but_an_observer_cannot(link: tuple[Path, int
             fake = LaserScan.from_ranges([1.0] * 4, angle_min=0.0, angle_increment=0.1,
                                          range_min=0.1, range_max=4.0, stamp_ns=2**62,
                                          frame_id="observer")  # fmt: skip
-            observer.put(k.scan, encode(fake))  # nor to speak for the robot
+            status = RobotStatus(stamp_ns=2**62, frame_id="observer", last_seq=10**6)
+            odom = Odometry(stamp_ns=2**62, frame_id="observer", x=0.0, y=0.0, theta=0.0)
+            for key, payload in ((k.scan, encode(fake)), (k.status, encode(status)),
+                                 (k.frame, encode_frame(encode(fake), encode(odom),
+                                                        encode(status), None))):  # fmt: skip
+                observer.put(key, payload)  # nor to speak for the robot
             time.sleep(1.0)
         status = robot.read_status(5)
         assert status.last_seq == 0
         assert robot.read_odometry(5).theta == before.theta
-        assert all(s.frame_id != "observer" for s in robot.scans.messages)
+        assert all(s.frame_id != "observer" for s in robot.scans)
         robot.send(turn(1))  # the agent still can
         assert robot.read_status(10, min_seq=1).last_seq == 1
         robot.close()

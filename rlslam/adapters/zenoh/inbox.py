@@ -12,7 +12,7 @@ import collections
 import logging
 import threading
 from collections.abc import Callable
-from typing import Generic, TypeVar
+from typing import TypeVar
 
 import msgspec
 
@@ -65,20 +65,3 @@ def decoder(
         deliver(message)
 
     return handle
-
-
-class Inbox(Generic[T]):
-    """The latest messages of one key, oldest first.
-
-    Its condition shares the link's lock, so a reader waiting on one key is woken by
-    that key's messages (and by the link's state changes), not by every arrival.
-    """
-
-    def __init__(self, lock: threading.Lock, maxlen: int = 64) -> None:
-        self.cond = threading.Condition(lock)
-        self.messages: collections.deque[T] = collections.deque(maxlen=maxlen)
-
-    def put(self, message: T) -> None:
-        with self.cond:
-            self.messages.append(message)
-            self.cond.notify_all()

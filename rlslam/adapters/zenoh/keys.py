@@ -4,10 +4,13 @@
     rlslam/<robot_id>/odom      Odometry        robot → agent
     rlslam/<robot_id>/status    RobotStatus     robot → agent
     rlslam/<robot_id>/truth     GroundTruth     robot → agent (simulators only)
+    rlslam/<robot_id>/frame     Frame           robot → agent: the four above in one message
     rlslam/<robot_id>/cmd_vel   VelocityCommand agent → robot
     rlslam/<robot_id>/alive     liveliness token held by the robot's session
 
-Every payload is the msgpack bytes of `rlslam.domain.messages.encode`.
+Every payload is the msgpack bytes of `rlslam.domain.messages.encode`. The agent's
+`ZenohRobot` reads the frame (see `frame`); the four single keys carry the same
+messages for any other consumer.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from typing import NamedTuple
 
 import msgspec
 
+from rlslam.adapters.zenoh.frame import Frame
 from rlslam.domain.messages import GroundTruth, LaserScan, Odometry, RobotStatus, VelocityCommand
 
 PREFIX = "rlslam"
@@ -31,18 +35,20 @@ class Keys(NamedTuple):
     odom: str
     status: str
     truth: str
+    frame: str
     cmd_vel: str
     alive: str
 
 
-ROBOT_TOPICS: tuple[str, ...] = ("scan", "odom", "status", "truth")
-"""Keys the robot puts on (and only the robot may put on)."""
+ROBOT_TOPICS: tuple[str, ...] = ("frame", "scan", "odom", "status", "truth")
+"""Keys the robot puts on (and only the robot may put on), in the order it puts them."""
 
 MESSAGE_TYPES: dict[str, type[msgspec.Struct]] = {
     "scan": LaserScan,
     "odom": Odometry,
     "status": RobotStatus,
     "truth": GroundTruth,
+    "frame": Frame,
     "cmd_vel": VelocityCommand,
 }
 """The message type carried by each data key."""

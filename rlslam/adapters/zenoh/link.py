@@ -1,8 +1,14 @@
 """Agent side of the link: a remote robot behind the domain's ports, over Zenoh.
 
-`ZenohRobot` subscribes to the robot's scan, odometry, status and truth keys and
-publishes on its cmd_vel key, with the same msgspec bytes as everywhere else. Reads
-wait on the arriving messages and pick by seq and stamp (see `rlslam.domain.ports`).
+`ZenohRobot` subscribes to the robot's frame key (its scan, odometry, status and
+truth in one message, see `frame`) and publishes on its cmd_vel key, with the same
+msgspec bytes as everywhere else. Reads pick by seq and stamp among the frames that
+came (see `rlslam.domain.ports`).
+
+The latency of a lockstep step is mostly wake-ups of threads, so a frame crosses one
+hand-over only: Zenoh's callback queues its bytes and the reading thread, blocked on
+that queue, decodes them itself. One reader at a time drains the queue (reads are
+serialised); while nobody reads, the repeater thread drains it every `REPEAT_S`.
 
 Liveliness: the robot's session holds the token `rlslam/<id>/alive`. When it goes
 (process killed, or frozen past the link lease) every read raises `RobotLost` at
@@ -17,15 +23,18 @@ the first copy at once, so it gets no copies to drop.
 
 from __future__ import annotations
 
+import collections
+import queue
 import threading
 import time
 from collections.abc import Callable
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import msgspec
 import zenoh
 
-from rlslam.adapters.zenoh.inbox import Inbox, Rejects, decoder
+from rlslam.adapters.zenoh.frame import Frame
+from rlslam.adapters.zenoh.inbox import Rejects, decoder
 from rlslam.adapters.zenoh.keys import keys
 from rlslam.domain.messages import (
     GroundTruth,
@@ -40,7 +49,12 @@ from rlslam.domain.ports import PortTimeout, RobotLost
 REPEAT_S = 0.1
 """Period [s] at which the current command is sent again (a fifth of the default TTL)."""
 
+INBOX = 64
+"""Messages kept per kind (the newest), for pairing by stamp in real time."""
+
 T = TypeVar("T", bound=msgspec.Struct)
+_WAKE = None
+"""Queued to wake the reader: the link's state changed."""
 
 
 class ZenohRobot:
@@ -69,16 +83,19 @@ class ZenohRobot:
         self._on_link = on_link or (lambda line: None)
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)  # the link's state: alive, closed
+        self._reading = threading.Lock()  # held by the one thread that drains `_arrivals`
+        self._arrivals: queue.SimpleQueue[tuple[int, bytes] | None] = queue.SimpleQueue()
+        self._generation = 0  # frames queued before the robot was lost are stale
         self._alive = False
         self._closed = False
         self._last: VelocityCommand | None = None
         self._last_sent = 0.0
         self._first_sent = 0.0
-        self.scans: Inbox[LaserScan] = Inbox(self._lock)
-        self.odometry: Inbox[Odometry] = Inbox(self._lock)
-        self.statuses: Inbox[RobotStatus] = Inbox(self._lock)
-        self.truths: Inbox[GroundTruth] = Inbox(self._lock)
-        self._inboxes = (self.scans, self.odometry, self.statuses, self.truths)
+        self.scans: collections.deque[LaserScan] = collections.deque(maxlen=INBOX)
+        self.odometry: collections.deque[Odometry] = collections.deque(maxlen=INBOX)
+        self.statuses: collections.deque[RobotStatus] = collections.deque(maxlen=INBOX)
+        self.truths: collections.deque[GroundTruth] = collections.deque(maxlen=INBOX)
+        self._decode = decoder(self.keys.frame, Frame, self.rejects, self._file)
         # the scan check is numba: load (or compile) it now, not in the first read's budget
         LaserScan.from_ranges([1.0], angle_min=0.0, angle_increment=1.0, range_min=0.1,
                               range_max=2.0)  # fmt: skip
@@ -86,10 +103,7 @@ class ZenohRobot:
             self.keys.cmd_vel, congestion_control=zenoh.CongestionControl.BLOCK
         )
         self._subs = [
-            self._subscribe(session, self.keys.scan, LaserScan, self.scans),
-            self._subscribe(session, self.keys.odom, Odometry, self.odometry),
-            self._subscribe(session, self.keys.status, RobotStatus, self.statuses),
-            self._subscribe(session, self.keys.truth, GroundTruth, self.truths),
+            session.declare_subscriber(self.keys.frame, self._on_frame),
             session.liveliness().declare_subscriber(
                 self.keys.alive, self._on_liveliness, history=True
             ),
@@ -97,11 +111,8 @@ class ZenohRobot:
         self._repeater = threading.Thread(target=self._repeat, name="cmd-repeat", daemon=True)
         self._repeater.start()
 
-    def _subscribe(
-        self, session: zenoh.Session, key: str, kind: type[T], inbox: Inbox[T]
-    ) -> zenoh.Subscriber:
-        handle = decoder(key, kind, self.rejects, inbox.put)
-        return session.declare_subscriber(key, lambda s: handle(s.payload.to_bytes()))
+    def _on_frame(self, sample: zenoh.Sample) -> None:
+        self._arrivals.put((self._generation, sample.payload.to_bytes()))
 
     # liveliness ------------------------------------------------------------------------
     @property
@@ -124,9 +135,13 @@ class ZenohRobot:
             if alive == self._alive:
                 return
             self._alive = alive
-            if not alive:
+            if not alive:  # a robot that comes back may restart its clock: forget its frames
                 self.lost_count += 1
-            self._notify_all(clear=not alive)  # a robot that comes back may restart its clock
+                self._generation += 1
+                for inbox in self._inboxes():
+                    inbox.clear()
+            self._cond.notify_all()
+        self._arrivals.put(_WAKE)
         if alive and self.lost_count:
             self._on_link(f"robot {self.robot_id!r} is back")
             if self._last is not None:
@@ -145,67 +160,83 @@ class ZenohRobot:
     def read_scan(self, timeout_s: float = 1.0, after_ns: int = -1) -> LaserScan:
         """The newest scan stamped at or after `after_ns`."""
         fits: Callable[[LaserScan], bool] = lambda m: m.stamp_ns >= after_ns  # noqa: E731
-        return self._wait("scan", self.scans, timeout_s, lambda: _newest(self.scans, fits))
+        return self._wait("scan", timeout_s, lambda: _newest(self.scans, fits))
 
     def read_odometry(self, timeout_s: float = 1.0, at_ns: int = -1) -> Odometry:
         """The first odometry stamped at or after `at_ns` (the newest if -1)."""
-        inbox = self.odometry
-        return self._wait("odometry", inbox, timeout_s, lambda: _paired(inbox, at_ns))
+        return self._wait("odometry", timeout_s, lambda: _paired(self.odometry, at_ns))
 
     def read_status(self, timeout_s: float = 1.0, min_seq: int = -1) -> RobotStatus:
         """The newest status whose last_seq >= `min_seq`."""
         fits: Callable[[RobotStatus], bool] = lambda m: m.last_seq >= min_seq  # noqa: E731
-        return self._wait("status", self.statuses, timeout_s, lambda: _newest(self.statuses, fits))
+        return self._wait("status", timeout_s, lambda: _newest(self.statuses, fits))
 
     def read_truth(self, timeout_s: float = 1.0, at_ns: int = -1) -> GroundTruth:
         """The simulator's true pose stamped at or after `at_ns` (the newest if -1)."""
-        inbox = self.truths
-        return self._wait("true pose", inbox, timeout_s, lambda: _paired(inbox, at_ns))
+        return self._wait("true pose", timeout_s, lambda: _paired(self.truths, at_ns))
 
     def close(self) -> None:
         """Stop repeating commands and undeclare the subscribers (the session stays open)."""
         with self._cond:
             self._closed = True
-            self._notify_all()
+            self._cond.notify_all()
+        self._arrivals.put(_WAKE)
         self._repeater.join(timeout=1.0)
         for sub in self._subs:
             sub.undeclare()
         self._pub.undeclare()
 
     # internals -------------------------------------------------------------------------
-    def _notify_all(self, clear: bool = False) -> None:
-        """With the lock held: wake every reader (and empty the inboxes if `clear`)."""
-        self._cond.notify_all()
-        for inbox in self._inboxes:
-            if clear:
-                inbox.messages.clear()
-            inbox.cond.notify_all()
+    def _inboxes(self) -> tuple[collections.deque[Any], ...]:
+        return (self.scans, self.odometry, self.statuses, self.truths)
+
+    def _file(self, frame: Frame) -> None:
+        """With the lock held: a decoded frame's messages into their inboxes."""
+        self.scans.append(frame.scan)
+        self.odometry.append(frame.odom)
+        self.statuses.append(frame.status)
+        if frame.truth is not None:
+            self.truths.append(frame.truth)
+
+    def _take(self, item: tuple[int, bytes] | None) -> None:
+        """With the lock and `_reading` held: decode `item`, then all that is queued."""
+        while True:
+            if item is not None and item[0] == self._generation:
+                self._decode(item[1])
+            try:
+                item = self._arrivals.get_nowait()
+            except queue.Empty:
+                return
 
     def _put(self, command: VelocityCommand) -> None:
         self._last_sent = time.monotonic()
         self._pub.put(encode(command))
 
-    def _wait(
-        self, what: str, inbox: Inbox[T], timeout_s: float, pick: Callable[[], T | None]
-    ) -> T:
+    def _wait(self, what: str, timeout_s: float, pick: Callable[[], T | None]) -> T:
         """`pick()` once it gives a message; RobotLost or PortTimeout otherwise."""
         deadline = time.monotonic() + timeout_s
-        with inbox.cond:
+        item: tuple[int, bytes] | None = None
+        with self._reading:
             while True:
-                if not self._alive:
-                    self._wait_for_return(what, inbox.cond)
-                    deadline = time.monotonic() + timeout_s
-                found = pick()
+                with self._cond:
+                    self._take(item)
+                    if not self._alive:
+                        self._wait_for_return(what)
+                        deadline = time.monotonic() + timeout_s
+                    found = pick()
                 if found is not None:
                     return found
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise PortTimeout(f"no {what} from robot {self.robot_id!r} in {timeout_s:g} s")
-                inbox.cond.wait(left)
+                try:
+                    item = self._arrivals.get(timeout=left)  # the one hand-over of a frame
+                except queue.Empty:
+                    item = None
 
-    def _wait_for_return(self, what: str, cond: threading.Condition) -> None:
+    def _wait_for_return(self, what: str) -> None:
         """With the lock held: wait up to `reconnect_s` for the robot; else RobotLost."""
-        if self.reconnect_s <= 0 or not cond.wait_for(
+        if self.reconnect_s <= 0 or not self._cond.wait_for(
             lambda: self._alive or self._closed, self.reconnect_s
         ):
             waited = f" within {self.reconnect_s:g} s" if self.reconnect_s > 0 else ""
@@ -214,11 +245,22 @@ class ZenohRobot:
             raise RobotLost("link closed")
 
     def _repeat(self) -> None:
-        """Send the current command again every REPEAT_S until its duration is up."""
+        """Send the current command again every REPEAT_S until its duration is up.
+
+        Also drains the arrivals while no read does, so that they stay few and their
+        bad payloads are counted.
+        """
         while True:
             with self._cond:
                 if self._cond.wait_for(lambda: self._closed, REPEAT_S):
                     return
+            if self._reading.acquire(blocking=False):
+                try:
+                    with self._cond:
+                        self._take(None)
+                finally:
+                    self._reading.release()
+            with self._cond:
                 command, alive, first = self._last, self._alive, self._first_sent
                 done = command is not None and _acknowledged(self.statuses, command.seq)
             if command is None or not alive or done:
@@ -229,23 +271,23 @@ class ZenohRobot:
                 self._put(command)
 
 
-def _acknowledged(statuses: Inbox[RobotStatus], seq: int) -> bool:
+def _acknowledged(statuses: collections.deque[RobotStatus], seq: int) -> bool:
     """The robot has said it finished command `seq` (it needs no more copies)."""
-    return bool(statuses.messages) and statuses.messages[-1].last_seq >= seq
+    return bool(statuses) and statuses[-1].last_seq >= seq
 
 
-def _newest(inbox: Inbox[T], fits: Callable[[T], bool]) -> T | None:
-    for message in reversed(inbox.messages):
+def _newest(inbox: collections.deque[T], fits: Callable[[T], bool]) -> T | None:
+    for message in reversed(inbox):
         if fits(message):
             return message
     return None
 
 
-def _paired(inbox: Inbox[T], at_ns: int) -> T | None:
+def _paired(inbox: collections.deque[T], at_ns: int) -> T | None:
     """The first message stamped at or after `at_ns`; the newest if at_ns is -1."""
     if at_ns < 0:
-        return inbox.messages[-1] if inbox.messages else None
-    for message in inbox.messages:
+        return inbox[-1] if inbox else None
+    for message in inbox:
         if message.stamp_ns >= at_ns:  # type: ignore[attr-defined]
             return message
     return None

@@ -2,21 +2,23 @@
 
 The server holds the robot's liveliness token and publishes what the robot senses
 (scan, odometry, the simulator's true pose) and does (status) with the same
-msgspec bytes the agent decodes. Commands arrive on cmd_vel; a bad payload is
-dropped, counted and logged (`Rejects`), never executed.
+msgspec bytes the agent decodes: first together as one frame (what the agent
+reads, see `frame`), then each on its own key. Commands arrive on cmd_vel; a bad
+payload is dropped, counted and logged (`Rejects`), never executed.
 
 Two modes:
 
 - lockstep: each new command (seq above the last executed one) is executed at
-  once in simulated time, then the scan, odometry, truth and status that follow
-  it are published, all stamped with the simulated clock. While no command comes,
-  the latest ones are published again every `IDLE_REPUBLISH_S` for late joiners.
-  Deterministic: the same seed and commands give the same bytes as in-process.
+  once in simulated time, in Zenoh's receiving thread (no hand-over to another
+  thread), then the frame that follows it is published, stamped with the
+  simulated clock. While no command comes, the latest frame is published again
+  every `IDLE_REPUBLISH_S` for late joiners. Deterministic: the same seed and
+  commands give the same bytes as in-process.
 - realtime: a loop at `scan_hz` executes the latest command for one tick of wall
-  time and publishes a scan, odometry, truth and status stamped with the wall
-  clock. A command is held until its duration is up, as long as copies of it keep
-  arriving: when none came within its `ttl_ns` the robot stops (the watchdog) and
-  says "stopped-by-watchdog" on its status until a new command arrives.
+  time and publishes a frame stamped with the wall clock. A command is held until
+  its duration is up, as long as copies of it keep arriving: when none came within
+  its `ttl_ns` the robot stops (the watchdog) and says "stopped-by-watchdog" on its
+  status until a new command arrives.
 """
 
 from __future__ import annotations
@@ -30,15 +32,14 @@ import msgspec
 import zenoh
 
 from rlslam.adapters.sim.robot import SimRobot
+from rlslam.adapters.zenoh.frame import encode_frame
 from rlslam.adapters.zenoh.inbox import Rejects, decoder
-from rlslam.adapters.zenoh.keys import keys
+from rlslam.adapters.zenoh.keys import ROBOT_TOPICS, keys
 from rlslam.domain.messages import RobotState, RobotStatus, VelocityCommand, encode
 
 T = TypeVar("T", bound=msgspec.Struct)
 Mode = Literal["lockstep", "realtime"]
 MODES: tuple[Mode, ...] = ("lockstep", "realtime")
-_ORDER = ("scan", "odom", "status", "truth")
-"""The order of a frame's messages (see `_publish`)."""
 IDLE_REPUBLISH_S = 0.1
 """Period [s] of republishing the latest messages while a lockstep robot waits."""
 
@@ -81,7 +82,7 @@ class RobotServer:
         self._state: RobotState = "running"
         self._collided = sim.collided
         self._lock = threading.Lock()  # the simulator: the command callback and the loop share it
-        self._frame_bytes: list[bytes] = []
+        self._frame_bytes: dict[str, bytes] = {}
         self._published_at = 0.0  # time.monotonic() of the last frame published [s]
         deliver = self._execute if mode == "lockstep" else self._commands.put
         handle = decoder(self.keys.cmd_vel, VelocityCommand, self.rejects, deliver)
@@ -89,11 +90,12 @@ class RobotServer:
             name: session.declare_publisher(
                 getattr(self.keys, name), congestion_control=zenoh.CongestionControl.BLOCK
             )
-            for name in _ORDER
+            for name in ROBOT_TOPICS
         }
-        self._sub = session.declare_subscriber(
-            self.keys.cmd_vel, lambda s: handle(s.payload.to_bytes())
-        )
+        on_command: zenoh.handlers.Callback[zenoh.Sample] = zenoh.handlers.Callback(
+            lambda s: handle(s.payload.to_bytes()), indirect=False
+        )  # run in Zenoh's receiving thread: a lockstep step hands over to no other thread
+        self._sub = session.declare_subscriber(self.keys.cmd_vel, on_command)
         self._token = session.liveliness().declare_token(self.keys.alive)
 
     def stop(self) -> None:
@@ -194,8 +196,8 @@ class RobotServer:
         self.executed += 1
 
     # messages ----------------------------------------------------------------------------
-    def _frame(self, stamp_ns: int, moving: VelocityCommand | None = None) -> list[bytes]:
-        """Encoded scan, odometry, status and truth (`_ORDER`), all stamped `stamp_ns` [ns]."""
+    def _frame(self, stamp_ns: int, moving: VelocityCommand | None = None) -> dict[str, bytes]:
+        """Encoded frame, scan, odometry, status and truth, all stamped `stamp_ns` [ns]."""
 
         def replace(message: T, **fields: object) -> T:  # validation is not free: skip no-ops
             same = all(getattr(message, k) == v for k, v in fields.items())
@@ -208,21 +210,17 @@ class RobotServer:
             stamp_ns=stamp_ns, frame_id=self.sim.config.frame_id, last_seq=self._last_seq,
             collided=self._collided, state=self._state,
         )  # fmt: skip
-        return [
-            encode(replace(self.sim.read_scan(), stamp_ns=stamp_ns)),
-            encode(replace(odom, stamp_ns=stamp_ns)),
-            encode(status),
-            encode(replace(self.sim.read_truth(), stamp_ns=stamp_ns)),
-        ]
+        parts = {
+            "scan": encode(replace(self.sim.read_scan(), stamp_ns=stamp_ns)),
+            "odom": encode(replace(odom, stamp_ns=stamp_ns)),
+            "status": encode(status),
+            "truth": encode(replace(self.sim.read_truth(), stamp_ns=stamp_ns)),
+        }
+        return {"frame": encode_frame(**parts), **parts}
 
-    def _publish(self, frame: list[bytes]) -> None:
-        """Scan and odometry, then the status that acknowledges them, then the truth.
-
-        The agent's step waits for the status and reads the scan and odometry that
-        came before it; the simulator's truth (read by ground-truth mapping and path
-        reports, which wait for it) goes last, off that path: 8 % of a step's median.
-        """
-        for name, payload in zip(_ORDER, frame, strict=True):
-            self._pubs[name].put(payload)
+    def _publish(self, frame: dict[str, bytes]) -> None:
+        """The frame (what the agent waits for), then its parts on their own keys."""
+        for name in ROBOT_TOPICS:
+            self._pubs[name].put(frame[name])
         self.published_scans += 1
         self._published_at = time.monotonic()
