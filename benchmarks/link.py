@@ -219,7 +219,7 @@ def main() -> None:
               f" {t['gap_p99_ms']:13.2f}")  # fmt: skip
     report = {
         "seed": args.seed, "repeats": args.repeats, "beams": 360, "sim": "raster",
-        "transport": "tcp loopback, peer",
+        "transport": "tcp loopback, peer, zenoh low-latency transport (the embedded default)",
         "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
         "load_1min": round(os.getloadavg()[0], 2), "python": platform.python_version(),
         "zenoh": zenoh.__version__ if hasattr(zenoh, "__version__") else "1.10.2",

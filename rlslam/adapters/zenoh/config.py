@@ -4,6 +4,10 @@ The default needs no router and sends no multicast: the robot listens on explici
 endpoints, the agent connects to them (`mode: peer`, scouting off). The link lease is
 short (`LEASE_MS`) so that a frozen peer (SIGSTOP, a hung process) is declared gone,
 and its liveliness token with it, within about a second instead of zenoh's 10 s.
+It asks for zenoh's low-latency transport (QoS off): a put is written to the socket
+by the thread that puts, not handed to a transmit thread, which takes two thread
+wake-ups off each lockstep step. Messages must then fit one batch (64 KiB; a frame of
+360 beams is 1.8 KB); a peer without it falls back to the ordinary transport.
 
 A `--config FILE` (zenoh's own JSON5 format, see deploy/) replaces the default;
 endpoints given on the command line are then set on top of it.
@@ -47,7 +51,9 @@ def session_config(
         else:
             scouting = {"multicast": {"enabled": False}, "gossip": {"enabled": False}}
             link = {"tx": {"lease": lease_ms, "keep_alive": 4}}
-            default = {"mode": "peer", "scouting": scouting, "transport": {"link": link}}
+            unicast = {"lowlatency": True, "qos": {"enabled": False}}
+            transport = {"link": link, "unicast": unicast}
+            default = {"mode": "peer", "scouting": scouting, "transport": transport}
             conf = zenoh.Config.from_json5(json.dumps(default))
         if listen:
             conf.insert_json5("listen/endpoints", json.dumps(list(listen)))

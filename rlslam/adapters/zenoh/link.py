@@ -102,8 +102,11 @@ class ZenohRobot:
         self._pub = session.declare_publisher(
             self.keys.cmd_vel, congestion_control=zenoh.CongestionControl.BLOCK
         )
+        on_frame: zenoh.handlers.Callback[zenoh.Sample] = zenoh.handlers.Callback(
+            self._on_frame, indirect=False
+        )  # in Zenoh's receiving thread: it wakes the reader, no thread in between
         self._subs = [
-            session.declare_subscriber(self.keys.frame, self._on_frame),
+            session.declare_subscriber(self.keys.frame, on_frame),
             session.liveliness().declare_subscriber(
                 self.keys.alive, self._on_liveliness, history=True
             ),
