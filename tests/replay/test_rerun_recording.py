@@ -16,6 +16,7 @@ from rlslam.adapters.rerun.monitor import MAP_CELLS, RerunMonitor
 from rlslam.adapters.sinks import StepView
 from rlslam.apps import eval as eval_app
 from rlslam.domain.grid import GridConfig, OccupancyGrid
+from rlslam.domain.messages import LaserScan
 
 STEPS = 12
 
@@ -55,12 +56,20 @@ def test_monitoring_is_not_imported_unless_asked_for() -> None:
     assert out.stdout.strip() == "[]"
 
 
-def test_a_big_map_goes_out_less_often_and_reads_back_as_the_grid(tmp_path: Path) -> None:
-    """A map over `MAP_CELLS` is logged every 2 · `every` steps here, and at the end."""
+def _chunks(path: Path, entity: str) -> list[pa.RecordBatch]:
+    return [c.to_record_batch() for c in RrdReader(path).stream().to_chunks()
+            if str(c.entity_path).lstrip("/") == entity]  # fmt: skip
+
+
+def test_a_big_map_goes_out_less_often_cut_to_its_written_cells(tmp_path: Path) -> None:
+    """A map whose written box holds over `MAP_CELLS` cells is logged every 2 · `every`
+    steps here, and at the end; only that box goes out, at its place."""
     rrd = tmp_path / "big.rrd"
-    cells = np.random.default_rng(0).integers(-128, 128, (700, 700)).astype(np.int8)
-    grid = OccupancyGrid(GridConfig(), cells, (0.0, 0.0))
-    assert MAP_CELLS < grid.cells.size <= 2 * MAP_CELLS
+    block = np.random.default_rng(0).integers(-128, 128, (250, 310)).astype(np.int8)
+    cells = np.zeros((500, 400), np.int8)
+    cells[100:350, 50:360] = np.where(block == 0, 1, block)  # the only written cells
+    grid = OccupancyGrid(GridConfig(), cells, (-3.0, 2.0))
+    assert MAP_CELLS < block.size <= 2 * MAP_CELLS
     monitor = RerunMonitor("test", save=rrd)
     monitor.begin(0, 0, None)
     for step in range(45):
@@ -68,7 +77,47 @@ def test_a_big_map_goes_out_less_often_and_reads_back_as_the_grid(tmp_path: Path
     monitor.end(0, 45, "end")
     monitor.close()
     assert rows_and_steps(rrd)[paths.MAP] == [0, 20, 40, 44]
-    maps = [c.to_record_batch() for c in RrdReader(rrd).stream().to_chunks()
-            if str(c.entity_path).lstrip("/") == paths.MAP]  # fmt: skip
-    (data,) = pa.array(maps[0].column("GridMap:data")).to_pylist()[0]  # one blob
-    assert np.array_equal(np.asarray(data, np.uint8), grid.trinary().view(np.uint8).ravel())
+    first = _chunks(rrd, paths.MAP)[0]
+    (data,) = pa.array(first.column("GridMap:data")).to_pylist()[0]  # one blob
+    expected = grid.trinary()[100:350, 50:360].view(np.uint8).ravel()
+    assert np.array_equal(np.asarray(data, np.uint8), expected)
+    (corner,) = first.column("GridMap:translation").to_pylist()[0]
+    res = grid.resolution
+    assert np.allclose(corner, [-3.0 + 50 * res, 2.0 + 100 * res, 0.0])
+    (image,) = first.column("GridMap:format").to_pylist()[0]
+    assert (image["width"], image["height"]) == (310, 250)
+
+
+def test_scans_read_back_in_the_map_frame_at_their_poses(tmp_path: Path) -> None:
+    """Points of scans of two geometries (one numpy pass each kind), particles as given."""
+    rrd = tmp_path / "scans.rrd"
+    rng = np.random.default_rng(1)
+    monitor = RerunMonitor("test", save=rrd)
+    monitor.begin(0, 0, None)
+    expected, particles = [], []
+    for step in range(7):
+        beams = 8 if step < 4 else 5
+        ranges = rng.uniform(0.5, 3.0, beams)
+        ranges[step % beams] = np.inf  # no return: no point
+        scan = LaserScan.from_ranges(ranges, angle_min=-1.0, angle_increment=0.3, range_min=0.1,
+                                     range_max=4.0, stamp_ns=step, frame_id="base")  # fmt: skip
+        pose = np.array([step * 0.5, -1.0, 0.2 * step])
+        a = -1.0 + 0.3 * np.arange(beams) + pose[2]
+        hit = np.isfinite(ranges)
+        expected.append(np.column_stack((pose[0] + ranges[hit] * np.cos(a[hit]),
+                                         pose[1] + ranges[hit] * np.sin(a[hit]))))  # fmt: skip
+        particles.append(rng.normal(size=(4, 3)))
+        mapper = SimpleNamespace(grid=OccupancyGrid(GridConfig(), np.zeros((4, 4), np.int8),
+                                                    (0.0, 0.0)), poses=particles[-1])  # fmt: skip
+        monitor.port(scan)
+        monitor.step(StepView(step, mapper, pose))  # type: ignore[arg-type]
+    monitor.end(0, 7, "end")
+    monitor.close()
+    for entity, want in ((paths.SCAN, expected), (paths.PARTICLES, [p[:, :2] for p in particles])):
+        got: dict[int, list[list[float]]] = {}
+        for batch in _chunks(rrd, entity):
+            steps = batch.column(batch.schema.get_field_index(paths.STEP)).to_pylist()
+            got.update(zip(steps, batch.column("Points2D:positions").to_pylist(), strict=True))
+        assert sorted(got) == list(range(7)), entity
+        for step, points in enumerate(want):
+            assert np.allclose(got[step], points, atol=1e-5), (entity, step)  # float32

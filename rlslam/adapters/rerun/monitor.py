@@ -6,12 +6,17 @@ the particles, the frontier target or the policy's Q-values where the planner ha
 them, and reward, completeness and loss as scalars. The whole estimated and true
 trajectory strips are logged every `every` steps and at each episode's end (re-logging
 every strip at every step would grow the recording quadratically), the occupancy map
-(a `GridMap`, ROS colours: unknown, free, occupied) with them, or less often when it
-is big (`MAP_CELLS`), and at each episode's end.
+(a `GridMap`, ROS colours, cut to the box of written cells: see `maps`) every
+`every` steps while it is small, less often when it is big (`MAP_CELLS`), and at
+each episode's end.
 
-Cost: the per-step points and scalars are kept and sent as columns (`send_columns`)
-every `every` steps, one call per entity, rather than one `log` call per entity and
-step; a viewer therefore lags by up to `every` steps.
+Cost: a step only keeps its values (a few small copies, no Rerun call); they go out
+as columns (`send_columns`, one call per entity, the time columns built once for
+all) every `SEND_ROWS` steps or `SEND_S` seconds, whichever comes first, so a viewer
+lags by at most that. The scans are turned into map-frame points then, all of them in
+one numpy pass. Everything goes through `send_columns`, which hands Rerun a finished
+chunk and so skips its batcher's re-chunking (on a million-cell map that halves
+Rerun's own cost).
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,92 +33,98 @@ import numpy as np
 import numpy.typing as npt
 import rerun as rr
 
-from rlslam.adapters.rerun import paths
+from rlslam.adapters.rerun import arrow, paths
+from rlslam.adapters.rerun.maps import grid_map_columns
 from rlslam.adapters.sinks import StepView
-from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.messages import LaserScan
 
 _RADIUS = 0.03  # [m] drawn size of points
 _ROBOT_RADIUS = 0.1  # [m]
-
-
-def scan_points(scan: LaserScan, pose: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """End points (M, 2) [m] in the map frame of the beams with a return, seen from `pose`."""
-    r = scan.ranges_array().astype(np.float64)
-    hit = np.isfinite(r)
-    a = scan.angles()[hit] + pose[2]
-    return np.column_stack((pose[0] + r[hit] * np.cos(a), pose[1] + r[hit] * np.sin(a)))
-
-
-def _trinary_table(threshold: int) -> npt.NDArray[np.uint8]:
-    """ROS cell value (255 unknown, 0 free, 100 occupied) of each int8 log-odds value,
-    indexed by the value's byte (its uint8 view), for an occupancy `threshold` in units."""
-    values = np.arange(256, dtype=np.uint8).view(np.int8).astype(np.int16)
-    table = np.full(256, 255, np.uint8)
-    table[values <= -threshold] = 0
-    table[values >= threshold] = 100
-    return table
-
-
-def grid_map(grid: OccupancyGrid) -> rr.GridMap:
-    """The map as a GridMap: ROS cell values (255 unknown, 0 free, 100 occupied).
-
-    One table look-up per cell (`OccupancyGrid.trinary`'s three passes cost a map of a
-    million cells about twice as much), handed to Rerun without a further copy.
-    """
-    h, w = grid.shape
-    table = _trinary_table(grid.config.units()[3])
-    return rr.GridMap(
-        data=table[grid.cells.view(np.uint8)].ravel(),  # one blob, not one per row
-        format=rr.components.ImageFormat(width=w, height=h, color_model="L", channel_datatype="U8"),
-        cell_size=grid.resolution,
-        translation=[float(grid.origin[0]), float(grid.origin[1]), 0.0],
-        colormap=rr.components.Colormap.RvizMap,
-    )
-
-
-FLUSH_TICK_S = 0.5
-"""How often Rerun's batcher flushes [s]: its default 8 ms tick costs a busy core
-more than the data (rows come in columns every `every` steps anyway)."""
-TRAIN_ROWS = 500
-"""Training metrics rows kept before they are sent as columns."""
-MAP_CELLS = 400_000
-"""Cells of map a recording takes every `every` steps, at most: a bigger map is logged
-every `every` · ceil(cells / MAP_CELLS) steps (the first 200 Intel scans, 1088 x 960
-cells: every 30), so a large map's cost per step stays bounded."""
-
 _RADII = {paths.ROBOT: _ROBOT_RADIUS, paths.TARGET: _ROBOT_RADIUS}
 
+FLUSH_TICK_S = 0.5
+"""How often Rerun's batcher flushes [s] (only the config and Q-values go through it):
+its default 8 ms tick costs a busy core more than the data."""
+SEND_ROWS = 100
+"""Steps kept before their rows go out as columns (each `send_columns` call becomes
+a chunk of its own, which costs Rerun about 0.2 ms however small)."""
+SEND_S = 1.0
+"""... or wall time [s] since the last send, whichever comes first."""
+TRAIN_ROWS = 500
+"""Training metrics rows kept before they are sent as columns."""
+MAP_CELLS = 50_000
+"""Cells of map (its written box) a recording takes every `every` steps, at most: a
+bigger map is logged every `every` · ceil(cells / MAP_CELLS) steps (the first 200
+Intel scans, up to 656,000 cells: every 140), so a map costs a step at most about
+5,000 cells' worth, 0.03 ms."""
 
-class _Column:
-    """Rows of one entity kept for `send_columns`: their times and values."""
+
+def scan_points(
+    scans: Sequence[LaserScan], poses: npt.NDArray[np.float64]
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """End points (M, 2) [m] in the map frame of the beams with a return of each scan,
+    seen from its pose (K, 3), and how many points each scan has (K,).
+
+    Scans of one geometry (the usual case) take one numpy pass over all of them.
+    """
+    first = scans[0]
+    geometry = (first.angle_min, first.angle_increment, first.beam_count)
+    if any((s.angle_min, s.angle_increment, s.beam_count) != geometry for s in scans):
+        parts = [scan_points([s], poses[i : i + 1]) for i, s in enumerate(scans)]
+        return np.concatenate([p for p, _ in parts]), np.concatenate([n for _, n in parts])
+    r = np.stack([s.ranges_array() for s in scans]).astype(np.float64)
+    hit = np.isfinite(r)
+    r[~hit] = 0.0
+    a = first.angles()[None, :] + poses[:, 2:3]
+    x = poses[:, 0:1] + r * np.cos(a)
+    y = poses[:, 1:2] + r * np.sin(a)
+    return np.column_stack((x[hit], y[hit])), hit.sum(axis=1)
+
+
+class _Strip:
+    """A trajectory's points (x, y) [m], in a buffer that doubles when full."""
 
     def __init__(self) -> None:
-        self.rows: list[tuple[int, float, int]] = []
-        self.values: list[Any] = []
+        self._xy = np.empty((256, 2), np.float32)
+        self.size = 0
 
-    def add(self, at: tuple[int, float, int], value: Any) -> None:
-        self.rows.append(at)
-        self.values.append(value)
+    def append(self, x: float, y: float) -> None:
+        if self.size == len(self._xy):
+            self._xy = np.concatenate((self._xy, np.empty_like(self._xy)))
+        self._xy[self.size] = x, y
+        self.size += 1
 
-    def clear(self) -> None:
-        self.rows, self.values = [], []
+    @property
+    def points(self) -> npt.NDArray[np.float32]:
+        return self._xy[: self.size]
 
-    def indexes(self) -> list[rr.TimeColumn]:
-        steps, walls, episodes = zip(*self.rows, strict=True)
-        return [
-            rr.TimeColumn(paths.STEP, sequence=steps),
-            rr.TimeColumn(paths.WALL, timestamp=walls),
-            rr.TimeColumn(paths.EPISODE, sequence=episodes),
-        ]
 
-    def data(self, path: str) -> Any:
-        if not isinstance(self.values[0], np.ndarray):
-            return rr.Scalars.columns(scalars=np.asarray(self.values, dtype=np.float64))
-        points = np.concatenate(self.values)
-        radii = np.full(len(points), _RADII.get(path, _RADIUS), np.float32)
-        lengths = [len(v) for v in self.values]
-        return rr.Points2D.columns(positions=points, radii=radii).partition(lengths)
+class _Rows:
+    """The steps kept since the last send: their times, and per entity its values and
+    the index (into `times`) of the step each belongs to; the trajectory strips with
+    their own times (the strips of an episode's end may follow its last send)."""
+
+    def __init__(self) -> None:
+        self.times: list[tuple[int, float, int]] = []  # (step, wall time [s], episode)
+        self.points: dict[str, tuple[list[int], list[npt.NDArray[np.float64]]]] = {}
+        self.scalars: dict[str, tuple[list[int], list[float]]] = {}
+        self.scans: tuple[list[int], list[LaserScan], list[npt.NDArray[np.float64]]] = ([], [], [])
+        self.strips: dict[str, tuple[list[tuple[int, float, int]], list[npt.NDArray[Any]]]] = {}
+
+    def add_points(self, path: str, value: npt.NDArray[np.float64]) -> None:
+        rows, values = self.points.setdefault(path, ([], []))
+        rows.append(len(self.times) - 1)
+        values.append(value)
+
+    def add_scalar(self, path: str, value: float) -> None:
+        rows, values = self.scalars.setdefault(path, ([], []))
+        rows.append(len(self.times) - 1)
+        values.append(value)
+
+    def add_strip(self, path: str, at: tuple[int, float, int], strip: _Strip) -> None:
+        times, values = self.strips.setdefault(path, ([], []))
+        times.append(at)
+        values.append(strip.points)  # a view: the points below `size` never change
 
 
 class RerunMonitor:
@@ -142,11 +153,11 @@ class RerunMonitor:
         self._step = 0
         self._episode = 0
         self._scan: LaserScan | None = None
-        self._estimated: list[npt.NDArray[np.float64]] = []
-        self._true: list[npt.NDArray[np.float64]] = []
+        self._estimated, self._true = _Strip(), _Strip()
         self._last: StepView | None = None
-        self._columns: dict[str, _Column] = {}
         self._at = (0, 0.0, 0)  # (step, wall time [s], episode) of the last step
+        self._rows = _Rows()
+        self._sent = time.time()  # wall time [s] of the last send
         self._map_due = 0  # the step from which the map is logged again
         self._mapped = -1  # the step the map was last logged at
         self._train: list[tuple[int, float, Mapping[str, float]]] = []
@@ -157,7 +168,7 @@ class RerunMonitor:
 
     def begin(self, episode: int, seed: int, rng_state: dict[str, Any] | None) -> None:
         self._episode = episode
-        self._estimated, self._true, self._last = [], [], None
+        self._estimated, self._true, self._last = _Strip(), _Strip(), None
         self._map_due, self._mapped = 0, -1
 
     def port(self, message: msgspec.Struct) -> None:
@@ -165,40 +176,48 @@ class RerunMonitor:
             self._scan = message
 
     def step(self, view: StepView) -> None:
-        at = self._at = (self._step, time.time(), self._episode)
+        now = time.time()
+        at = self._at = (self._step, now, self._episode)
         self._step += 1
-        pose = np.asarray(view.pose, dtype=np.float64)
-        self._estimated.append(pose[:2])
-        self._add(paths.ROBOT, at, pose[None, :2])
+        rows = self._rows
+        rows.times.append(at)
+        pose = np.array(view.pose[:3], dtype=np.float64)
+        self._estimated.append(pose[0], pose[1])
+        rows.add_points(paths.ROBOT, pose[None, :2])
         if view.true_pose is not None:
-            self._true.append(np.asarray(view.true_pose[:2], dtype=np.float64))
+            self._true.append(view.true_pose[0], view.true_pose[1])
         if self._scan is not None:
-            self._add(paths.SCAN, at, scan_points(self._scan, pose))
+            scans = rows.scans
+            scans[0].append(len(rows.times) - 1)
+            scans[1].append(self._scan)
+            scans[2].append(pose)
         particles = getattr(view.mapper, "poses", None)
         if isinstance(particles, np.ndarray):
-            self._add(paths.PARTICLES, at, particles[:, :2])
+            rows.add_points(paths.PARTICLES, np.array(particles[:, :2], dtype=np.float64))
         target = getattr(view.planner, "target", None)
         if target is not None:
-            self._add(paths.TARGET, at, np.asarray(target, dtype=np.float64)[None, :2])
+            rows.add_points(paths.TARGET, np.array(target[:2], dtype=np.float64)[None, :])
         for path, value in ((paths.REWARD, view.reward), (paths.COMPLETENESS, view.completeness),
                             (paths.LOSS, view.loss)):  # fmt: skip
             if value is not None:
-                self._add(path, at, float(value))
+                rows.add_scalar(path, float(value))
         q_values = getattr(view.planner, "q_values", None)
         if q_values is not None:
             self._time(at)
             self.rec.log(paths.Q_VALUES, rr.BarChart(np.asarray(q_values, dtype=np.float64)))
         if view.step % self.every == 0:
-            self._time(at)
-            self._strips(view)
+            self._keep_strips(at)
+            self._map(view, at)
+        if len(rows.times) >= SEND_ROWS or now - self._sent >= SEND_S:
             self._send()
         self._last = view
 
     def end(self, episode: int, steps: int, reason: str) -> None:
         last = self._last
-        if last is not None and (last.step % self.every or self._mapped != last.step):
-            self._time(self._at)
-            self._strips(last, with_map=True)
+        if last is not None and last.step % self.every:
+            self._keep_strips(self._at)
+        if last is not None and self._mapped != last.step:
+            self._map(last, self._at, due=True)
         self._send()
 
     def metrics(self, env_steps: int, values: Mapping[str, float]) -> None:
@@ -218,15 +237,41 @@ class RerunMonitor:
         self.rec.set_time(paths.WALL, timestamp=at[1])
         self.rec.set_time(paths.EPISODE, sequence=at[2])
 
-    def _add(self, path: str, at: tuple[int, float, int], value: Any) -> None:
-        self._columns.setdefault(path, _Column()).add(at, value)
-
     def _send(self) -> None:
-        """Send every kept row, one `send_columns` call per entity."""
-        for path, column in self._columns.items():
-            if column.rows:
-                self.rec.send_columns(path, indexes=column.indexes(), columns=column.data(path))
-                column.clear()
+        """Send every kept row: one `send_columns` call per entity, on time columns
+        built once (an entity with a value at every kept step shares them)."""
+        rows = self._rows
+        self._rows, self._sent = _Rows(), time.time()
+        for path, (times, strips) in rows.strips.items():
+            line = rr.LineStrips2D.from_fields(strips=arrow.line_strips(strips))
+            self.rec.send_columns(path, indexes=_indexes(times), columns=arrow.columns(line))
+        if not rows.times:
+            return
+        every = _indexes(rows.times)
+
+        def indexes(of: list[int]) -> list[rr.TimeColumn]:
+            return every if len(of) == len(rows.times) else _indexes([rows.times[i] for i in of])
+
+        of, scans, poses = rows.scans
+        if of:
+            points, lengths = scan_points(scans, np.asarray(poses))
+            self._send_points(paths.SCAN, indexes(of), points, lengths)
+        for path, (of, values) in rows.points.items():
+            self._send_points(path, indexes(of), np.concatenate(values), [len(v) for v in values])
+        for path, (of, scalars) in rows.scalars.items():
+            column = rr.Scalars.columns(scalars=np.asarray(scalars, dtype=np.float64))
+            self.rec.send_columns(path, indexes=indexes(of), columns=column)
+
+    def _send_points(
+        self, path: str, indexes: list[rr.TimeColumn], points: npt.NDArray[np.float64],
+        lengths: Any,
+    ) -> None:  # fmt: skip
+        """Rows of points (their `lengths` sum to len(points)), one radius per row."""
+        radii = np.full(len(lengths), _RADII.get(path, _RADIUS), np.float32)
+        at = rr.Points2D.from_fields(positions=arrow.positions(points))
+        size = rr.Points2D.from_fields(radii=radii)
+        columns = [*arrow.columns(at, lengths), *arrow.columns(size)]
+        self.rec.send_columns(path, indexes=indexes, columns=columns)
 
     def _send_train(self) -> None:
         for name, path in (("loss", paths.LOSS), ("epsilon", paths.EPSILON)):
@@ -234,22 +279,39 @@ class RerunMonitor:
                 (k, t, v[name]) for k, t, v in self._train if math.isfinite(v.get(name, math.nan))
             ]
             if rows:
-                steps, walls, values = zip(*rows, strict=True)
+                steps, walls, values = (np.array(c) for c in zip(*rows, strict=True))
                 self.rec.send_columns(
                     path,
                     indexes=[rr.TimeColumn(paths.ENV_STEPS, sequence=steps),
                              rr.TimeColumn(paths.WALL, timestamp=walls)],
-                    columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)),
+                    columns=rr.Scalars.columns(scalars=values.astype(np.float64)),
                 )  # fmt: skip
         self._train = []
 
-    def _strips(self, view: StepView, with_map: bool = False) -> None:
-        """The trajectory strips, and the map when it is due (or `with_map`)."""
-        if with_map or view.step >= self._map_due:
-            grid = view.mapper.grid
-            self.rec.log(paths.MAP, grid_map(grid))
-            periods = -(-grid.cells.size // MAP_CELLS)  # ceil: a big map goes out less often
+    def _keep_strips(self, at: tuple[int, float, int]) -> None:
+        """The trajectory strips as they stand, for step `at`."""
+        for path, strip in ((paths.ESTIMATED, self._estimated), (paths.TRUE, self._true)):
+            if strip.size:
+                self._rows.add_strip(path, at, strip)
+
+    def _map(self, view: StepView, at: tuple[int, float, int], due: bool = False) -> None:
+        """The map at step `at`, when it is `due` or its time has come."""
+        if not due and view.step < self._map_due:
+            return
+        sent = grid_map_columns(view.mapper.grid)
+        if sent is not None:
+            columns, cells = sent
+            self.rec.send_columns(paths.MAP, indexes=_indexes([at]), columns=columns)
+            periods = max(1, -(-cells // MAP_CELLS))  # ceil: a big map goes out less often
             self._map_due, self._mapped = view.step + self.every * periods, view.step
-        self.rec.log(paths.ESTIMATED, rr.LineStrips2D([np.asarray(self._estimated)]))
-        if self._true:
-            self.rec.log(paths.TRUE, rr.LineStrips2D([np.asarray(self._true)]))
+
+
+def _indexes(times: Sequence[tuple[int, float, int]]) -> list[rr.TimeColumn]:
+    """The step, wall-time and episode columns of rows at (step, wall time [s], episode)
+    `times`, as numpy arrays (Rerun converts a list one element at a time)."""
+    steps, walls, episodes = (np.array(c) for c in zip(*times, strict=True))
+    return [
+        rr.TimeColumn(paths.STEP, sequence=steps),
+        rr.TimeColumn(paths.WALL, timestamp=walls),
+        rr.TimeColumn(paths.EPISODE, sequence=episodes),
+    ]
