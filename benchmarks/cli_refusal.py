@@ -1,14 +1,16 @@
-"""How long each command-line tool takes to refuse a bad flag, with and without Gymnasium.
+"""How long each command-line tool takes to refuse a bad flag, before and after a change.
 
-`import rlslam` used to import Gymnasium (to register `rlslam/Explore-v0`), so every
-tool loaded it before it could refuse a flag; now `rlslam.adapters.gym` registers the
-id. Each tool runs as its console script does (`sys.exit(main())`) with `--bogus`,
-in a fresh interpreter, which must exit 2 with one line on stderr; the baseline is
-the same command with Gymnasium imported and the id registered first, which is what
-`import rlslam` did before. The two alternate, `--repeats` times each; the table
-gives the medians and their ratio. Writes benchmarks/results/cli_refusal.json.
+`import rlslam` used to import Gymnasium (to register `rlslam/Explore-v0`), and
+`rlslam-demo` and `rlslam-train` imported torch before parsing (to name the policy
+documents' error); now `rlslam.adapters.gym` registers the id and the error lives in
+a module without torch. Each tool runs as its console script does
+(`sys.exit(main())`) with `--bogus`, in a fresh interpreter, and must exit 2 with
+one line on stderr: once with the package of git revision `--baseline` (extracted
+with `git archive`), once with this checkout's, alternating, `--repeats` times each
+after one untimed run of each (bytecode compiled). The table gives the medians and
+their ratio. Writes benchmarks/results/cli_refusal.json.
 
-    python benchmarks/cli_refusal.py [--repeats N]
+    python benchmarks/cli_refusal.py [--baseline REV] [--repeats N]
 """
 
 from __future__ import annotations
@@ -19,67 +21,71 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
+import tomllib
 from pathlib import Path
 
 import msgspec
 
 from rlslam.adapters.files import write_atomic
 
-OUTPUT = Path(__file__).parent / "results" / "cli_refusal.json"
-TOOLS = {  # console script: module, function (pyproject's [project.scripts])
-    "rlslam-slam": ("rlslam.apps.slam", "main"),
-    "rlslam-worlds": ("rlslam.apps.worlds", "main"),
-    "rlslam-eval": ("rlslam.apps.eval", "main"),
-    "rlslam-demo": ("rlslam.apps.demo", "main"),
-    "rlslam-robot": ("rlslam.apps.robot", "main"),
-    "rlslam-agent": ("rlslam.apps.agent", "console"),
-    "rlslam-train": ("rlslam.apps.train", "main"),
-    "rlslam-replay": ("rlslam.apps.replay", "main"),
-}
-BEFORE = (
-    "import gymnasium; gymnasium.register(id='rlslam/Explore-v0',"
-    " entry_point='rlslam.adapters.gym:ExploreEnv'); "
-)
-"""What `import rlslam` did before the id moved to `rlslam.adapters.gym`."""
+ROOT = Path(__file__).resolve().parent.parent
+OUTPUT = ROOT / "benchmarks" / "results" / "cli_refusal.json"
+BASELINE = "4165e1f"
+"""main before the change: `import rlslam` imported Gymnasium."""
 
 
-def refusal_s(tool: str, preamble: str) -> float:
-    """Wall time [s] of one refusal of `tool --bogus`, checked to be exit 2, one line."""
-    module, function = TOOLS[tool]
-    code = f"{preamble}import sys; from {module} import {function}; sys.exit({function}())"
+def refusal_s(module: str, function: str, package_root: Path) -> float:
+    """Wall time [s] of one refusal of `--bogus` by `module:function`, with the
+    `rlslam` package under `package_root`, checked to be exit 2 and one line."""
+    code = f"import sys; from {module} import {function}; sys.exit({function}())"
     began = time.perf_counter()
-    done = subprocess.run(
-        [sys.executable, "-c", code, "--bogus"], capture_output=True, text=True, check=False
-    )
+    done = subprocess.run(  # the working directory comes first on sys.path
+        [sys.executable, "-c", code, "--bogus"], cwd=package_root, capture_output=True,
+        text=True, check=False,
+    )  # fmt: skip
     wall = time.perf_counter() - began
     if done.returncode != 2 or len(done.stderr.strip().splitlines()) != 1:
-        sys.exit(f"cli_refusal: {tool} --bogus gave exit {done.returncode}: {done.stderr!r}")
+        sys.exit(f"cli_refusal: {module} --bogus gave exit {done.returncode}: {done.stderr!r}")
     return wall
+
+
+def extract(revision: str, folder: Path) -> None:
+    """The `rlslam` package of git `revision` into `folder`."""
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", revision, "rlslam"], capture_output=True, check=True
+    )
+    subprocess.run(["tar", "-x", "-C", str(folder)], input=archive.stdout, check=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5, help="runs per tool and case")
+    parser.add_argument("--baseline", default=BASELINE, help=f"git revision (default {BASELINE})")
+    parser.add_argument("--repeats", type=int, default=5, help="timed runs per tool and side")
     args = parser.parse_args()
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     rows = []
-    for tool in TOOLS:
-        before, after = [], []
-        for _ in range(args.repeats):  # alternating, so both see the same load
-            before.append(refusal_s(tool, BEFORE))
-            after.append(refusal_s(tool, ""))
-        rows.append({
-            "tool": tool,
-            "before_s": [round(t, 3) for t in before],
-            "after_s": [round(t, 3) for t in after],
-            "before_median_s": round(statistics.median(before), 3),
-            "after_median_s": round(statistics.median(after), 3),
-            "ratio": round(statistics.median(before) / statistics.median(after), 2),
-        })  # fmt: skip
-        r = rows[-1]
-        print(f"{tool:14} before {r['before_median_s']:6.2f} s  after {r['after_median_s']:6.2f} s"
-              f"  ratio {r['ratio']:.2f}", flush=True)  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        extract(args.baseline, Path(tmp))
+        sides = {"before": Path(tmp), "after": ROOT}
+        for tool, entry in scripts.items():
+            module, function = entry.split(":")
+            times: dict[str, list[float]] = {side: [] for side in sides}
+            for k in range(args.repeats + 1):  # alternating, so both see the same load
+                for side, root in sides.items():
+                    wall = refusal_s(module, function, root)
+                    if k:  # the first run of each compiles the bytecode
+                        times[side].append(wall)
+            before, after = (statistics.median(times[side]) for side in sides)
+            rows.append({"tool": tool, **{f"{side}_s": [round(t, 3) for t in times[side]]
+                                          for side in sides},
+                         "before_median_s": round(before, 3), "after_median_s": round(after, 3),
+                         "ratio": round(before / after, 2)})  # fmt: skip
+            print(f"{tool:14} before {before:6.2f} s  after {after:6.2f} s"
+                  f"  ratio {before / after:.2f}", flush=True)  # fmt: skip
     doc = {
+        "baseline": args.baseline,
         "repeats": args.repeats,
         "machine": platform.processor() or platform.machine(),
         "cpus": os.cpu_count(),

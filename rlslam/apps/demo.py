@@ -25,6 +25,7 @@ from pathlib import Path
 
 from rlslam.adapters.worlds import WorldError
 from rlslam.apps.cli import Parser, bounded_int, output_dir, run_tool, seed_int
+from rlslam.domain.policy.errors import DocumentError
 
 PROG = "rlslam-demo"
 
@@ -115,8 +116,6 @@ def parse_args(argv: Sequence[str]) -> DemoConfig:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `rlslam-demo`; returns the exit status (2 on bad input)."""
-    from rlslam.domain.policy.documents import DocumentError
-
     return run_tool(
         PROG, lambda args: run(parse_args(args)), argv, errors=(WorldError, DocumentError)
     )

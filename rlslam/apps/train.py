@@ -32,6 +32,7 @@ import msgspec
 from rlslam.apps.cli import Parser, UsageError, bounded_int, run_tool, seed_int
 from rlslam.apps.monitoring import add_monitor_flags, open_sinks
 from rlslam.domain.policy.config import TrainConfig
+from rlslam.domain.policy.errors import DocumentError
 
 PROG = "rlslam-train"
 _OVERRIDES = ("world", "generated", "generated_seed", "reward", "algo", "slam", "collision",
@@ -161,8 +162,6 @@ def _train_map(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `rlslam-train`; returns the exit status."""
-    from rlslam.domain.policy.documents import DocumentError
-
     return run_tool(PROG, _body, argv, errors=(DocumentError,))
 
 

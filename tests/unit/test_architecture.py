@@ -22,6 +22,7 @@ from __future__ import annotations
 import ast
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -185,6 +186,23 @@ def loaded_after(code: str) -> list[str]:
 
 def test_import_rlslam_stays_light() -> None:
     assert loaded_after("import rlslam, rlslam.domain.grid, rlslam.domain.slam") == []
+
+
+def test_every_tool_refuses_a_bad_flag_without_gymnasium_or_torch() -> None:
+    """Their imports cost seconds before the one-line refusal (benchmarks/cli_refusal.py)."""
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    calls = [entry.split(":") for entry in scripts.values()]
+    code = "import contextlib, io, sys\n" + "".join(
+        f"from {module} import {function}\n"
+        f"sys.argv = ['x', '--bogus']\n"
+        f"with contextlib.redirect_stderr(io.StringIO()):\n"
+        f"    try:\n        status = {function}()\n"
+        f"    except SystemExit as exc:\n        status = exc.code\n"
+        f"assert status == 2, {module!r}\n"
+        for module, function in calls
+    )
+    assert len(calls) >= 8
+    assert not {"gymnasium", "torch"} & set(loaded_after(code))
 
 
 def test_the_probe_sees_a_heavy_import() -> None:

@@ -19,16 +19,13 @@ import torch
 from rlslam.domain.planning import Planner
 from rlslam.domain.policy.actor import PolicyPlanner
 from rlslam.domain.policy.config import TrainConfig
+from rlslam.domain.policy.errors import DocumentError
 from rlslam.domain.policy.networks import build_network
 from rlslam.domain.state import StateConfig
 
 POLICY_FORMAT = "rlslam-policy"
 CHECKPOINT_FORMAT = "rlslam-checkpoint"
 FORMAT_VERSION = 1
-
-
-class DocumentError(ValueError):
-    """A policy or checkpoint document that is not what it claims; one-line message."""
 
 
 def state_config(config: TrainConfig) -> StateConfig:
