@@ -309,18 +309,31 @@ def format_episodes(reports: Sequence[EpisodeReport]) -> str:
 
 
 def _path_cell(reports: Sequence[EpisodeReport]) -> str:
-    """Mean path length [m] of the episodes, with * unless all of them completed."""
-    mean = float(np.mean([r.path_length_m for r in reports]))
-    return f"{mean:.1f}" + ("" if all(r.completed for r in reports) else "*")
+    """One cell: mean path length [m], * unless all completed; over several episodes also
+    the (min-max) path, completed/episodes, and the collisions when there were any.
+
+    The spread is there because one episode says a planner can finish a case, not that it
+    does so reliably.
+    """
+    paths = [r.path_length_m for r in reports]
+    done = sum(r.completed for r in reports)
+    cell = f"{np.mean(paths):.1f}" + ("" if done == len(reports) else "*")
+    if len(reports) > 1:
+        cell += f" ({min(paths):.1f}-{max(paths):.1f}), {done}/{len(reports)}"
+    collisions = sum(r.collisions for r in reports)
+    return cell + (f", {collisions} coll." if collisions else "")
 
 
-def table1_markdown(ours: dict[str, list[list[EpisodeReport]]], slam: str, sim: str) -> str:
-    """The paper's Table 1 layout: our rows (means over episodes), then the paper's rows."""
+def table1_markdown(
+    ours: dict[str, list[list[EpisodeReport]]], slam: str, sim: str, seed: int = 0
+) -> str:
+    """The paper's Table 1 layout: our rows (mean and spread over episodes), then the paper's."""
     titles = [t for t, _, _ in TABLE_CASES]
     episodes = max((len(r) for rows in ours.values() for r in rows), default=0)
     lines = [
         f"Path length [m] until the map is complete (* = not completed); ours: {slam} SLAM,"
-        f" {sim} simulator, mean of {episodes} episode(s), * unless all completed;"
+        f" {sim} simulator, mean of {episodes} episode(s) (seeds {seed}..{seed + episodes - 1}),"
+        " * unless all completed, then (min-max), completed/episodes and collisions;"
         " paper: Botteghi et al. 2020, Table 1.",
         "",
         "| planner | " + " | ".join(titles) + " |",
@@ -477,12 +490,11 @@ def _table(args: argparse.Namespace) -> int:
             reports = evaluate(config)[0]
             ours[planner].append(reports)
             print(
-                f"{planner:>10} {title:<20} {_path_cell(reports):>8} m  "
-                f"collisions {sum(r.collisions for r in reports)}  "
+                f"{planner:>10} {title:<20} path [m] {_path_cell(reports)}  "
                 f"{sum(r.wall_s for r in reports):.1f} s",
                 flush=True,
             )
-    text = table1_markdown(ours, args.slam, args.sim)
+    text = table1_markdown(ours, args.slam, args.sim, args.seed)
     print(text, end="")
     if args.out is not None:
         write_atomic(args.out, text.encode())
