@@ -219,7 +219,10 @@ class ZenohRobot:
         """`pick()` once it gives a message; RobotLost or PortTimeout otherwise."""
         deadline = time.monotonic() + timeout_s
         item: tuple[int, bytes] | None = None
-        with self._reading:
+        if not self._reading.acquire(timeout=max(timeout_s, 0.0)):
+            raise PortTimeout(f"no {what} from robot {self.robot_id!r} in {timeout_s:g} s"
+                              " (another read held the link)")  # fmt: skip
+        try:
             while True:
                 with self._cond:
                     self._take(item)
@@ -236,6 +239,8 @@ class ZenohRobot:
                     item = self._arrivals.get(timeout=left)  # the one hand-over of a frame
                 except queue.Empty:
                     item = None
+        finally:
+            self._reading.release()
 
     def _wait_for_return(self, what: str) -> None:
         """With the lock held: wait up to `reconnect_s` for the robot; else RobotLost."""
