@@ -9,8 +9,8 @@ payload is dropped, counted and logged (`Rejects`), never executed.
 Two modes:
 
 - lockstep: each new command (seq above the last executed one) is executed at
-  once in simulated time, in Zenoh's receiving thread (no hand-over to another
-  thread), then the frame that follows it is published, stamped with the
+  once in simulated time, in the subscriber's callback (no hand-over to the
+  serving thread), then the frame that follows it is published, stamped with the
   simulated clock. While no command comes, the latest frame is published again
   every `IDLE_REPUBLISH_S` for late joiners. Deterministic: the same seed and
   commands give the same bytes as in-process.
@@ -92,10 +92,12 @@ class RobotServer:
             )
             for name in ROBOT_TOPICS
         }
-        on_command: zenoh.handlers.Callback[zenoh.Sample] = zenoh.handlers.Callback(
-            lambda s: handle(s.payload.to_bytes()), indirect=False
-        )  # run in Zenoh's receiving thread: a lockstep step hands over to no other thread
-        self._sub = session.declare_subscriber(self.keys.cmd_vel, on_command)
+        # zenoh-python's callback thread, not Zenoh's receiving thread (indirect=False):
+        # there a put on the low-latency transport goes through tokio's block_in_place,
+        # and lockstep steps were slower (README, "Robot link")
+        self._sub = session.declare_subscriber(
+            self.keys.cmd_vel, lambda s: handle(s.payload.to_bytes())
+        )
         self._token = session.liveliness().declare_token(self.keys.alive)
 
     def stop(self) -> None:
@@ -131,7 +133,7 @@ class RobotServer:
                     self._publish(self._frame_bytes)
 
     def _execute(self, command: VelocityCommand) -> None:
-        """Lockstep: run a new command as it arrives (in Zenoh's callback: no hand-over)."""
+        """Lockstep: run a new command as it arrives (in the subscriber's callback)."""
         with self._lock:
             if command.seq <= self._last_seq:
                 return  # a repeated copy, or an old command
