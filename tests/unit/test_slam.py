@@ -18,7 +18,7 @@ from rlslam.domain.slam.resampling import (
     effective_sample_size,
     systematic_resample,
 )
-from rlslam.domain.slam.scan_matcher import matching_beams, refine_pose
+from rlslam.domain.slam.scan_matcher import _nearest_match, matching_beams, refine_pose
 
 INTEL_200 = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"
 
@@ -222,6 +222,39 @@ def test_refinement_pulls_each_particle_onto_its_own_map() -> None:
         refine_pose(np.zeros_like(grid.cells), *grid.origin, grid.resolution, pose, *beams,
                     threshold, 2, 10)  # fmt: skip
     np.testing.assert_array_equal(stuck, truth + offsets)  # an empty map pulls nowhere
+
+
+def _nearest_by_scan(cells, ex, ey, fx, fy, threshold, window):  # type: ignore[no-untyped-def]
+    """What `_nearest_match` must return: every cell of the window in row order."""
+    ix, iy = int(np.floor(ex)), int(np.floor(ey))
+    ox, oy = int(np.floor(ex - fx)) - ix, int(np.floor(ey - fy)) - iy
+    best = (-1.0, 0.0, 0.0)
+    for cy in range(iy - window, iy + window + 1):
+        for cx in range(ix - window, ix + window + 1):
+            inside = all(0 <= y < cells.shape[0] and 0 <= x < cells.shape[1]
+                         for y, x in ((cy, cx), (cy + oy, cx + ox)))  # fmt: skip
+            if inside and cells[cy, cx] >= threshold and cells[cy + oy, cx + ox] <= -threshold:
+                d2 = (ex - (cx + 0.5)) ** 2 + (ey - (cy + 0.5)) ** 2
+                if best[0] < 0 or d2 < best[0]:
+                    best = (d2, cx + 0.5, cy + 0.5)
+    return best
+
+
+def test_ring_search_finds_the_cell_a_scan_of_the_window_finds() -> None:
+    """Same cell, same bits, ties to the first in row order, at the map's edges too."""
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(3000):
+        cells = rng.choice(np.array([-50, 0, 50], np.int8), size=(7, 8), p=[0.5, 0.2, 0.3])
+        ex, ey = rng.uniform(-2, 10), rng.uniform(-2, 9)
+        if rng.random() < 0.3:  # on cell borders and centres, where distances tie
+            ex, ey = np.round(2 * ex) / 2, np.round(2 * ey) / 2
+        a = rng.uniform(0, 2 * np.pi)
+        window = int(rng.integers(1, 4))
+        got = _nearest_match(cells, ex, ey, np.cos(a), np.sin(a), 7, window)
+        assert got == _nearest_by_scan(cells, ex, ey, np.cos(a), np.sin(a), 7, window)
+        checked += got[0] >= 0
+    assert checked > 1000
 
 
 def _run(seed: int, scans: int = 40, threads: int = 1) -> RBPF:

@@ -23,7 +23,7 @@ import numpy.typing as npt
 from rlslam.domain.grid import robot_in_cells, turn
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def distance_field(
     cells: npt.NDArray[np.int8],
     x0: int,
@@ -39,7 +39,9 @@ def distance_field(
     (cells outside count as not occupied); values are capped at `max_distance`
     [cells]. Returns an array of shape (height, width).
 
-    Exact below the cap, and cheap because of it: a row pass finds each cell's
+    Rows spread over numba's threads (`numba.set_num_threads`); every value is
+    exact, so the result does not depend on the thread count. Exact below the cap,
+    and cheap because of it: a row pass finds each cell's
     distance along its row to the nearest occupied cell (counting no further than
     the cap), then d² = min over rows within the cap of dy² + row distance², an
     inner loop over contiguous columns that the compiler vectorises. Squares are
@@ -54,7 +56,7 @@ def distance_field(
     far2 = np.uint16(far * far)
     # squared row distances of the window's rows and of `cap` rows above and below it
     rows = np.full((height + 2 * cap, width), far2, np.uint16)
-    for r in range(height + 2 * cap):
+    for r in nb.prange(height + 2 * cap):  # rows spread over numba's threads
         y = y0 - cap + r
         if y < 0 or y >= h:
             continue
@@ -69,11 +71,10 @@ def distance_field(
             d = 0 if row[c] == 0 else min(d + 1, far)
             nearest = min(int(row[c]), d)
             row[c] = nearest * nearest
-    best = np.empty(width, np.uint16)
     roots = np.minimum(np.sqrt(np.arange(2 * far * far + 1)), max_distance).astype(np.float32)
     field = np.empty((height, width), np.float32)
-    for r in range(height):
-        best[:] = far2
+    for r in nb.prange(height):
+        best = np.full(width, far2, np.uint16)
         for dy in range(-cap, cap + 1):
             src = rows[r + cap + dy]
             add = np.uint16(dy * dy)
@@ -180,7 +181,7 @@ def _rotate(
         rx[i], ry[i] = x * inv, y * inv
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def _grid_search(
     field: npt.NDArray[np.float32],
     field_x: float,
@@ -200,26 +201,27 @@ def _grid_search(
     """(best pose, its cost) of the poses guess[:2] + (i, j)·search[:2] (i, j in
     -steps..steps) with heading theta + k·search[2] (k in -turns..turns); costs as
     in `match_field`, the prior from `guess`. The beams are turned once per heading
-    for all its positions.
+    for all its positions; headings spread over numba's threads, each filling only
+    its own costs, so the result does not depend on the thread count.
     """
     inv = 1.0 / resolution
     side, headings = 2 * steps + 1, 2 * turns + 1
     costs = np.empty((side, side, headings))
-    trial = np.empty(3)
-    rx, ry = np.empty(bx.shape[0]), np.empty(bx.shape[0])
-    for it in range(-turns, turns + 1):
-        trial[2] = theta + it * search[2]
-        _rotate(bx, by, trial[2], inv, rx, ry)
-        prior_theta = (trial[2] - guess[2]) ** 2 * prior_w[2]
+    for k in nb.prange(headings):  # headings spread over numba's threads
+        it = k - turns
+        heading = theta + it * search[2]
+        rx, ry = np.empty(bx.shape[0]), np.empty(bx.shape[0])
+        _rotate(bx, by, heading, inv, rx, ry)
+        prior_theta = (heading - guess[2]) ** 2 * prior_w[2]
         for ix in range(-steps, steps + 1):
             for iy in range(-steps, steps + 1):
-                trial[0] = guess[0] + ix * search[0]
-                trial[1] = guess[1] + iy * search[1]
-                px = (trial[0] - field_x) / resolution  # as `robot_in_cells` has it
-                py = (trial[1] - field_y) / resolution
-                dx, dy = trial[0] - guess[0], trial[1] - guess[1]
+                tx = guess[0] + ix * search[0]
+                ty = guess[1] + iy * search[1]
+                px = (tx - field_x) / resolution  # as `robot_in_cells` has it
+                py = (ty - field_y) / resolution
+                dx, dy = tx - guess[0], ty - guess[1]
                 prior = dx**2 * prior_w[0] + dy**2 * prior_w[1]
-                costs[ix + steps, iy + steps, it + turns] = (
+                costs[ix + steps, iy + steps, k] = (
                     _cost(field, px, py, rx, ry, cap, loss) + prior + prior_theta
                 )
     k = np.argmin(costs)  # the first of equal costs in (x, y, theta) order
