@@ -18,9 +18,16 @@ beam the original's nearest), read back as a user would, and run with the larges
 particle count (`--no-layouts` skips this). Prints a table and writes
 benchmarks/results/slam.json.
 
+`--baseline REV` also times the filter of a git revision (its `rlslam/`, run by
+this script in a subprocess) on every RBPF row, interleaved with the current one
+repeat by repeat so that both see the same machine, and reports the speed ratio
+and whether the trajectories are the same bits. `--profile` adds, per log, where
+a scan's time goes (the filter's steps and kernels, first seed, one thread).
+
     python benchmarks/slam.py [--logs intel aces freiburg-079] [--particles 50]
         [--seeds 0 1] [--threads 1 2] [--repeats 3] [--scans K]
         [--odom-noise 0.05,0.05,0.05,0.05] [--motion-noise ...] [--no-layouts]
+        [--baseline REV] [--profile]
 """
 
 from __future__ import annotations
@@ -30,10 +37,15 @@ import os
 os.environ.setdefault("NUMBA_NUM_THREADS", "2")  # the most any row uses; see --threads
 
 import argparse
+import hashlib
 import json
 import platform
+import subprocess
+import sys
 import tempfile
 import time
+from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -51,6 +63,7 @@ from rlslam.adapters.files import write_atomic
 from rlslam.domain.messages import LaserScan
 from rlslam.domain.metrics import ate_rmse, rpe
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
+from rlslam.domain.slam import rbpf as rbpf_module
 
 ROOT = Path(__file__).resolve().parent.parent
 BUNDLED = {
@@ -95,7 +108,12 @@ class Run:
     rpe_rot_deg: float
     dead_reckoning_ate_rmse_m: float
     lost: bool
+    trajectory_sha256: str
     speed_ratio_to_ground_truth: dict[str, float] = field(default_factory=dict)
+    baseline_ms_per_scan: dict[str, float] = field(default_factory=dict)
+    baseline_ms_per_scan_repeats: dict[str, list[float]] = field(default_factory=dict)
+    speed_ratio_to_baseline: dict[str, float] = field(default_factory=dict)
+    same_trajectory_as_baseline: bool | None = None
 
 
 def run_mapper(
@@ -107,18 +125,22 @@ def run_mapper(
     repeats: int = 1,
     odom_noise: Noise = NOISE,
     motion_noise: Noise | None = None,
+    baseline: Callable[[int], tuple[float, str]] | None = None,
 ) -> Run:
     """Run a mapper over the log; particles 0 is ground-truth mapping.
 
     The same seeded run `repeats` times on each thread count: a run is
     deterministic (whatever the thread count; checked here), so every repeat does
     the same work and the fastest is the one least disturbed by other work on the
-    machine (as `timeit` reports).
+    machine (as `timeit` reports). `baseline(threads)`, when given, runs the
+    baseline filter once after each repeat: (ms per scan, trajectory digest).
     """
     timings: dict[str, list[float]] = {}
+    base_timings: dict[str, list[float]] = {}
+    base_digests = set()
     trajectories = []
-    for t in threads:
-        for _ in range(repeats):
+    for _ in range(repeats):
+        for t in threads:
             odom_rng, filter_rng = np.random.default_rng(seed).spawn(2)
             odometry = noisy_odometry(log.reference_poses, odom_noise, rng=odom_rng)
             mapper: Mapper
@@ -136,23 +158,105 @@ def run_mapper(
             elapsed = 1000.0 * (time.perf_counter() - start) / len(log.scans)
             timings.setdefault(str(t), []).append(elapsed)
             trajectories.append(mapper.trajectory())
+            if baseline is not None:
+                ms, digest = baseline(t)
+                base_timings.setdefault(str(t), []).append(ms)
+                base_digests.add(digest)
     indices, estimate = trajectories[0]
     assert all(np.array_equal(estimate, e) for _, e in trajectories), "runs must repeat"
+    digest = hashlib.sha256(indices.tobytes() + estimate.tobytes()).hexdigest()
     reference = log.reference_poses[indices]
     rpe_trans, rpe_rot = rpe(estimate, reference)
     ate = ate_rmse(estimate, reference)
     dead_reckoning = ate_rmse(odometry, log.reference_poses)
+    ms_per_scan = {t: min(ms) for t, ms in timings.items()}
+    base_ms = {t: min(ms) for t, ms in base_timings.items()}
     return Run(
         particles=particles,
         seed=seed,
-        ms_per_scan={t: min(ms) for t, ms in timings.items()},
+        ms_per_scan=ms_per_scan,
         ms_per_scan_repeats=timings,
         ate_rmse_m=ate,
         rpe_trans_m=rpe_trans,
         rpe_rot_deg=rpe_rot,
         dead_reckoning_ate_rmse_m=dead_reckoning,
         lost=ate > LOST * dead_reckoning,
+        trajectory_sha256=digest,
+        baseline_ms_per_scan=base_ms,
+        baseline_ms_per_scan_repeats=base_timings,
+        speed_ratio_to_baseline={t: ms_per_scan[t] / ms for t, ms in base_ms.items()},
+        same_trajectory_as_baseline=base_digests == {digest} if baseline else None,
     )
+
+
+def baseline_runner(
+    source: Path, log: CarmenLog, particles: int, seed: int, args: argparse.Namespace
+) -> Callable[[int], tuple[float, str]]:
+    """A function that runs this row once with the filter in `source` (a copy of a
+    revision's rlslam/): this script in a subprocess, one thread count per call."""
+
+    def run(threads: int) -> tuple[float, str]:
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "row.json"
+            command = [
+                sys.executable, __file__, "--logs", log.path, "--particles", str(particles),
+                "--seeds", str(seed), "--threads", str(threads), "--repeats", "1",
+                "--scans", str(args.scans), "--odom-noise", ",".join(map(str, args.odom_noise)),
+                "--motion-noise", ",".join(map(str, args.motion_noise or args.odom_noise)),
+                "--no-layouts", "--output", str(out),
+            ]  # fmt: skip
+            env = os.environ | {"PYTHONPATH": str(source)}
+            subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL)
+            row = json.loads(out.read_text())["logs"][0]["runs"][0]
+        return row["ms_per_scan"][str(threads)], row.get("trajectory_sha256", "")
+
+    return run
+
+
+def checkout(revision: str, into: Path) -> Path:
+    """`revision`'s rlslam/ package extracted under `into` (for PYTHONPATH)."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision, "rlslam"],
+                             check=True, capture_output=True).stdout  # fmt: skip
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    return into
+
+
+def profile(
+    log: CarmenLog, particles: int, seed: int, args: argparse.Namespace
+) -> dict[str, float]:
+    """Thread CPU ms per scan of the filter's steps and kernels over one run (one thread).
+
+    The steps are the RBPF methods, the kernels the functions they call (nested:
+    a kernel's time is also in its step's).
+    """
+    spent: dict[str, float] = defaultdict(float)
+
+    def timed(owner: object, name: str) -> tuple[object, str, object]:
+        original = getattr(owner, name)
+
+        def wrapper(*a: object, **k: object) -> object:
+            start = time.thread_time()
+            try:
+                return original(*a, **k)
+            finally:
+                spent[name] += time.thread_time() - start
+
+        setattr(owner, name, wrapper)
+        return owner, name, original
+
+    steps = ["match_scans", "sample_motion", "refine_and_weigh", "resample", "update_maps"]
+    kernels = ["distance_field", "match_field", "update_particles", "integrate_scans",
+               "grow_to_fit"]  # fmt: skip
+    patched = [timed(RBPF, n) for n in steps] + [timed(rbpf_module, n) for n in kernels]
+    try:
+        start = time.thread_time()
+        run_mapper(log, particles, seed, odom_noise=args.odom_noise, motion_noise=args.motion_noise)
+        total = time.thread_time() - start
+    finally:
+        for owner, name, original in patched:
+            setattr(owner, name, original)
+    scans = len(log.scans)
+    return {"total": 1000 * total / scans} | {n: 1000 * spent[n] / scans for n in steps + kernels}
 
 
 def _noise(text: str) -> Noise:
@@ -172,12 +276,20 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
     options = {"repeats": args.repeats, "odom_noise": args.odom_noise,
                "motion_noise": args.motion_noise}  # fmt: skip
     gt_ms = run_mapper(log, 0, 0, **options).ms_per_scan["1"]
-    rows = [run_mapper(log, n, seed, threads=tuple(args.threads), **options)
-            for n in args.particles for seed in args.seeds]  # fmt: skip
+    rows = []
+    for n in args.particles:
+        for seed in args.seeds:
+            base = (
+                baseline_runner(args.baseline_source, log, n, seed, args) if args.baseline else None
+            )
+            rows.append(run_mapper(log, n, seed, threads=tuple(args.threads), baseline=base,
+                                   **options))  # fmt: skip
     beams = len(log.scans[0].ranges_array())
     print(f"{name}: {len(log.scans)} scans of {beams} beams, "
           f"ground-truth mapping {gt_ms:.2f} ms/scan")  # fmt: skip
     threads = "".join(f" {f'ms {t}T':>7} {f'x GT {t}T':>7}" for t in args.threads)
+    if args.baseline:
+        threads += "".join(f" {f'base {t}T':>8} {'x base':>7}" for t in args.threads) + " same"
     print(f"{'N':>4} {'seed':>4} {'ATE m':>7} {'RPE m':>7} {'RPE deg':>7} {'DR ATE m':>8}"
           f"{threads} lost")  # fmt: skip
     for row in rows:
@@ -185,6 +297,10 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
         ratio = row.speed_ratio_to_ground_truth
         timing = "".join(f" {row.ms_per_scan[str(t)]:7.2f} {ratio[str(t)]:7.1f}"
                          for t in args.threads)  # fmt: skip
+        if args.baseline:
+            base, vs = row.baseline_ms_per_scan, row.speed_ratio_to_baseline
+            timing += "".join(f" {base[str(t)]:8.2f} {vs[str(t)]:7.2f}" for t in args.threads)
+            timing += f" {row.same_trajectory_as_baseline!s:>4}"
         print(f"{row.particles:>4} {row.seed:>4} {row.ate_rmse_m:7.3f} {row.rpe_trans_m:7.3f} "
               f"{row.rpe_rot_deg:7.2f} {row.dead_reckoning_ate_rmse_m:8.3f}{timing} "
               f"{'LOST' if row.lost else ''}")  # fmt: skip
@@ -193,6 +309,10 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
         lost = sum(r.lost for r in rows if r.particles == n)
         print(f"{name}, {n} particles: mean ATE {np.mean(ates):.3f} m "
               f"({min(ates):.3f}-{max(ates):.3f}), {lost} of {len(ates)} lost")  # fmt: skip
+    stages = profile(log, max(args.particles), args.seeds[0], args) if args.profile else {}
+    if stages:
+        spent = ", ".join(f"{k} {v:.2f}" for k, v in stages.items())
+        print(f"{name}, thread CPU ms per scan, one thread, seed {args.seeds[0]}: {spent}")
     path = BUNDLED.get(name, Path(name)).resolve()
     return {
         "name": name,
@@ -201,6 +321,7 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
         "beams": beams,
         "ground_truth_ms_per_scan": gt_ms,
         "runs": [asdict(row) for row in rows],
+        "profile_cpu_ms_per_scan": stages,
     }
 
 
@@ -223,6 +344,11 @@ def _layouts(log: CarmenLog, args: argparse.Namespace) -> list[dict[str, object]
     return variants
 
 
+def _commit(revision: str) -> str:
+    return subprocess.run(["git", "-C", str(ROOT), "rev-parse", revision], check=True,
+                          capture_output=True, text=True).stdout.strip()  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--logs", nargs="+", default=list(BUNDLED), help="bundled names or paths")
@@ -235,8 +361,16 @@ def main() -> None:
     parser.add_argument("--motion-noise", type=_noise, default=None, metavar="SRR,SRT,STR,STT",
                         help="the filter's motion model (default: --odom-noise)")  # fmt: skip
     parser.add_argument("--no-layouts", action="store_true", help="skip the scanner rewrites")
+    parser.add_argument("--baseline", metavar="REV", help="also time this git revision's filter")
+    parser.add_argument("--profile", action="store_true", help="per-step time of a run per log")
     parser.add_argument("--output", type=Path, default=RESULTS)
     args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        args.baseline_source = checkout(args.baseline, Path(tmp)) if args.baseline else None
+        _bench(args)
+
+
+def _bench(args: argparse.Namespace) -> None:
     logs = {name: _log(name, args.scans) for name in args.logs}
     first = next(iter(logs.values()))
     short = CarmenLog(first.path, first.scans[:5], first.reference_poses[:5], first.no_return)
@@ -250,6 +384,8 @@ def main() -> None:
         "cores": os.cpu_count(),
         "threads": args.threads,
         "repeats": args.repeats,
+        "baseline": args.baseline,
+        "baseline_commit": _commit(args.baseline) if args.baseline else None,
         "load_average_1min": round(os.getloadavg()[0], 2),
         "lost_above_dead_reckoning_fraction": LOST,
         "logs": results,
