@@ -103,6 +103,7 @@ class Run:
     seed: int
     ms_per_scan: dict[str, float]
     ms_per_scan_repeats: dict[str, list[float]]
+    cpu_ms_per_scan: dict[str, float]
     ate_rmse_m: float
     rpe_trans_m: float
     rpe_rot_deg: float
@@ -112,7 +113,9 @@ class Run:
     speed_ratio_to_ground_truth: dict[str, float] = field(default_factory=dict)
     baseline_ms_per_scan: dict[str, float] = field(default_factory=dict)
     baseline_ms_per_scan_repeats: dict[str, list[float]] = field(default_factory=dict)
+    baseline_cpu_ms_per_scan: dict[str, float] = field(default_factory=dict)
     speed_ratio_to_baseline: dict[str, float] = field(default_factory=dict)
+    cpu_ratio_to_baseline: dict[str, float] = field(default_factory=dict)
     same_trajectory_as_baseline: bool | None = None
 
 
@@ -125,7 +128,7 @@ def run_mapper(
     repeats: int = 1,
     odom_noise: Noise = NOISE,
     motion_noise: Noise | None = None,
-    baseline: Callable[[int], tuple[float, str]] | None = None,
+    baseline: Callable[[int], tuple[float, float, str]] | None = None,
 ) -> Run:
     """Run a mapper over the log; particles 0 is ground-truth mapping.
 
@@ -133,10 +136,14 @@ def run_mapper(
     deterministic (whatever the thread count; checked here), so every repeat does
     the same work and the fastest is the one least disturbed by other work on the
     machine (as `timeit` reports). `baseline(threads)`, when given, runs the
-    baseline filter once after each repeat: (ms per scan, trajectory digest).
+    baseline filter once after each repeat: (ms per scan, CPU ms per scan,
+    trajectory digest). CPU time (all threads, spinning ones too) is what a
+    shared machine distorts least on one thread.
     """
     timings: dict[str, list[float]] = {}
+    cpu_timings: dict[str, float] = {}
     base_timings: dict[str, list[float]] = {}
+    base_cpu: dict[str, float] = {}
     base_digests = set()
     trajectories = []
     for _ in range(repeats):
@@ -152,15 +159,18 @@ def run_mapper(
                                     threads=t)  # fmt: skip
                 mapper = RBPF(config, rng=filter_rng)
                 messages = odometry_messages(odometry, log.scans)
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             for scan, odom in zip(log.scans, messages, strict=True):
                 mapper.update(scan, odom)
             elapsed = 1000.0 * (time.perf_counter() - start) / len(log.scans)
             timings.setdefault(str(t), []).append(elapsed)
+            cpu_ms = 1000.0 * (time.process_time() - cpu) / len(log.scans)
+            cpu_timings[str(t)] = min(cpu_timings.get(str(t), cpu_ms), cpu_ms)
             trajectories.append(mapper.trajectory())
             if baseline is not None:
-                ms, digest = baseline(t)
+                ms, cpu_ms, digest = baseline(t)
                 base_timings.setdefault(str(t), []).append(ms)
+                base_cpu[str(t)] = min(base_cpu.get(str(t), cpu_ms), cpu_ms)
                 base_digests.add(digest)
     indices, estimate = trajectories[0]
     assert all(np.array_equal(estimate, e) for _, e in trajectories), "runs must repeat"
@@ -176,6 +186,7 @@ def run_mapper(
         seed=seed,
         ms_per_scan=ms_per_scan,
         ms_per_scan_repeats=timings,
+        cpu_ms_per_scan=cpu_timings,
         ate_rmse_m=ate,
         rpe_trans_m=rpe_trans,
         rpe_rot_deg=rpe_rot,
@@ -184,18 +195,20 @@ def run_mapper(
         trajectory_sha256=digest,
         baseline_ms_per_scan=base_ms,
         baseline_ms_per_scan_repeats=base_timings,
+        baseline_cpu_ms_per_scan=base_cpu,
         speed_ratio_to_baseline={t: ms_per_scan[t] / ms for t, ms in base_ms.items()},
+        cpu_ratio_to_baseline={t: cpu_timings[t] / ms for t, ms in base_cpu.items()},
         same_trajectory_as_baseline=base_digests == {digest} if baseline else None,
     )
 
 
 def baseline_runner(
     source: Path, log: CarmenLog, particles: int, seed: int, args: argparse.Namespace
-) -> Callable[[int], tuple[float, str]]:
+) -> Callable[[int], tuple[float, float, str]]:
     """A function that runs this row once with the filter in `source` (a copy of a
     revision's rlslam/): this script in a subprocess, one thread count per call."""
 
-    def run(threads: int) -> tuple[float, str]:
+    def run(threads: int) -> tuple[float, float, str]:
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "row.json"
             command = [
@@ -208,7 +221,8 @@ def baseline_runner(
             env = os.environ | {"PYTHONPATH": str(source)}
             subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL)
             row = json.loads(out.read_text())["logs"][0]["runs"][0]
-        return row["ms_per_scan"][str(threads)], row.get("trajectory_sha256", "")
+        key = str(threads)
+        return row["ms_per_scan"][key], row["cpu_ms_per_scan"][key], row["trajectory_sha256"]
 
     return run
 
@@ -289,7 +303,8 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
           f"ground-truth mapping {gt_ms:.2f} ms/scan")  # fmt: skip
     threads = "".join(f" {f'ms {t}T':>7} {f'x GT {t}T':>7}" for t in args.threads)
     if args.baseline:
-        threads += "".join(f" {f'base {t}T':>8} {'x base':>7}" for t in args.threads) + " same"
+        threads += "".join(f" {f'base {t}T':>8} {'x base':>7}" for t in args.threads)
+        threads += f" {'CPU x':>7} same"
     print(f"{'N':>4} {'seed':>4} {'ATE m':>7} {'RPE m':>7} {'RPE deg':>7} {'DR ATE m':>8}"
           f"{threads} lost")  # fmt: skip
     for row in rows:
@@ -300,6 +315,7 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
         if args.baseline:
             base, vs = row.baseline_ms_per_scan, row.speed_ratio_to_baseline
             timing += "".join(f" {base[str(t)]:8.2f} {vs[str(t)]:7.2f}" for t in args.threads)
+            timing += f" {row.cpu_ratio_to_baseline['1']:7.2f}" if "1" in vs else " " * 8
             timing += f" {row.same_trajectory_as_baseline!s:>4}"
         print(f"{row.particles:>4} {row.seed:>4} {row.ate_rmse_m:7.3f} {row.rpe_trans_m:7.3f} "
               f"{row.rpe_rot_deg:7.2f} {row.dead_reckoning_ate_rmse_m:8.3f}{timing} "
