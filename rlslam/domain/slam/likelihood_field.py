@@ -207,8 +207,8 @@ def _grid_search(
     inv = 1.0 / resolution
     side, headings = 2 * steps + 1, 2 * turns + 1
     costs = np.empty((side, side, headings))
-    for k in nb.prange(headings):  # headings spread over numba's threads
-        it = k - turns
+    for j in nb.prange(headings):  # headings spread over numba's threads
+        it = j - turns
         heading = theta + it * search[2]
         rx, ry = np.empty(bx.shape[0]), np.empty(bx.shape[0])
         _rotate(bx, by, heading, inv, rx, ry)
@@ -221,7 +221,7 @@ def _grid_search(
                 py = (ty - field_y) / resolution
                 dx, dy = tx - guess[0], ty - guess[1]
                 prior = dx**2 * prior_w[0] + dy**2 * prior_w[1]
-                costs[ix + steps, iy + steps, k] = (
+                costs[ix + steps, iy + steps, j] = (
                     _cost(field, px, py, rx, ry, cap, loss) + prior + prior_theta
                 )
     k = np.argmin(costs)  # the first of equal costs in (x, y, theta) order
