@@ -9,10 +9,11 @@ from types import SimpleNamespace
 
 import numpy as np
 import pyarrow as pa
+import pytest
 from rerun.chunk import RrdReader
 
 from rlslam.adapters.rerun import paths
-from rlslam.adapters.rerun.monitor import MAP_CELLS, RerunMonitor
+from rlslam.adapters.rerun.monitor import MAP_CELLS, MAP_FIXED_CELLS, RerunMonitor
 from rlslam.adapters.sinks import StepView
 from rlslam.apps import eval as eval_app
 from rlslam.domain.grid import GridConfig, OccupancyGrid
@@ -44,9 +45,10 @@ def test_eval_recording_holds_the_expected_entities_and_steps(tmp_path: Path) ->
         assert steps[entity] == every_step, entity
     assert steps[paths.REWARD] == every_step[1:]  # no reward before the first action
     assert steps[paths.TARGET]  # the frontier planner's goal
-    # the map and the trajectory strips every 10 steps and at the episode's end
-    for entity in (paths.MAP, paths.ESTIMATED, paths.TRUE):
+    # the trajectory strips every 10 steps and at the episode's end
+    for entity in (paths.ESTIMATED, paths.TRUE):
         assert steps[entity] == [0, 10, STEPS], entity
+    assert steps[paths.MAP] == [0, STEPS]  # a small map every 50 steps, and at the end
 
 
 def test_monitoring_is_not_imported_unless_asked_for() -> None:
@@ -62,22 +64,26 @@ def _chunks(path: Path, entity: str) -> list[pa.RecordBatch]:
 
 
 def test_a_big_map_goes_out_less_often_cut_to_its_written_cells(tmp_path: Path) -> None:
-    """A map whose written box holds over `MAP_CELLS` cells is logged every 2 · `every`
-    steps here, and at the end; only that box goes out, at its place."""
+    """A map whose written box holds 77,500 cells is logged every 6 · `every` steps
+    (ceil((77,500 + `MAP_FIXED_CELLS`) / `MAP_CELLS`)), and at the end; only that box
+    goes out, at its place; its cell size and colours once, static."""
     rrd = tmp_path / "big.rrd"
     block = np.random.default_rng(0).integers(-128, 128, (250, 310)).astype(np.int8)
     cells = np.zeros((500, 400), np.int8)
     cells[100:350, 50:360] = np.where(block == 0, 1, block)  # the only written cells
     grid = OccupancyGrid(GridConfig(), cells, (-3.0, 2.0))
-    assert MAP_CELLS < block.size <= 2 * MAP_CELLS
+    assert 5 * MAP_CELLS < block.size + MAP_FIXED_CELLS <= 6 * MAP_CELLS
     monitor = RerunMonitor("test", save=rrd)
     monitor.begin(0, 0, None)
-    for step in range(45):
+    for step in range(130):
         monitor.step(StepView(step, SimpleNamespace(grid=grid), np.zeros(3)))  # type: ignore[arg-type]
-    monitor.end(0, 45, "end")
+    monitor.end(0, 130, "end")
     monitor.close()
-    assert rows_and_steps(rrd)[paths.MAP] == [0, 20, 40, 44]
-    first = _chunks(rrd, paths.MAP)[0]
+    assert rows_and_steps(rrd)[paths.MAP] == [0, 60, 120, 129]
+    chunks = _chunks(rrd, paths.MAP)
+    (style,) = [c for c in chunks if paths.STEP not in c.schema.names]
+    assert style.column("GridMap:cell_size").to_pylist() == [[pytest.approx(grid.resolution)]]
+    first = next(c for c in chunks if paths.STEP in c.schema.names)
     (data,) = pa.array(first.column("GridMap:data")).to_pylist()[0]  # one blob
     expected = grid.trinary()[100:350, 50:360].view(np.uint8).ravel()
     assert np.array_equal(np.asarray(data, np.uint8), expected)

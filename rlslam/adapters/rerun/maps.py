@@ -9,7 +9,6 @@ cells.
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import numba as nb
@@ -78,8 +77,10 @@ def ros_values(
 
 def grid_map_columns(grid: OccupancyGrid) -> tuple[list[Any], int] | None:
     """One `GridMap` row (for `send_columns`): the ROS values of the box of `grid` that
-    holds its written cells (see `known_box`), placed at that box's corner [m], and how
-    many cells that is; None for a map without a written cell.
+    holds its written cells (see `known_box`), its size, and its corner [m] where it is
+    placed; and how many cells that is; None for a map without a written cell. The
+    cell size and colours, which stay, go out once (`grid_map_style`): Rerun's cost of
+    a chunk grows with its columns.
 
     The cells go to Rerun as one arrow blob (`arrow.blob`).
     """
@@ -94,7 +95,12 @@ def grid_map_columns(grid: OccupancyGrid) -> tuple[list[Any], int] | None:
     corner = [float(grid.origin[0]) + c0 * res, float(grid.origin[1]) + r0 * res, 0.0]
     cells_now = rr.GridMap.from_fields(data=arrow.blob(data), translation=corner,
                                        format=_image_format(c1 - c0, r1 - r0))  # fmt: skip
-    return [*arrow.columns(cells_now), *_style(res)], data.size
+    return arrow.columns(cells_now), data.size
+
+
+def grid_map_style(cell_size: float) -> rr.GridMap:
+    """The parts of a map that stay: its cell size [m] and colours (log it static)."""
+    return rr.GridMap.from_fields(cell_size=cell_size, colormap=rr.components.Colormap.RvizMap)
 
 
 _FORMAT = rr.components.ImageFormatBatch._ARROW_DATATYPE
@@ -107,10 +113,3 @@ def _image_format(width: int, height: int) -> pa.Array:
     """A one-channel 8-bit image format of this size: built as arrow here, since Rerun
     takes about a millisecond to convert an `ImageFormat` (and a map's box grows)."""
     return pa.array([{**_L8, "width": width, "height": height}], type=_FORMAT)
-
-
-@functools.lru_cache(maxsize=4)
-def _style(cell_size: float) -> list[Any]:
-    """The columns of a map's cell size [m] and colours, which stay."""
-    style = rr.GridMap.from_fields(cell_size=cell_size, colormap=rr.components.Colormap.RvizMap)
-    return arrow.columns(style)

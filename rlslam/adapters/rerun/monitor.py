@@ -7,8 +7,8 @@ them, and reward, completeness and loss as scalars. The whole estimated and true
 trajectory strips are logged every `every` steps and at each episode's end (re-logging
 every strip at every step would grow the recording quadratically), the occupancy map
 (a `GridMap`, ROS colours, cut to the box of written cells: see `maps`) every
-`every` steps while it is small, less often when it is big (`MAP_CELLS`), and at
-each episode's end.
+`every` · ceil((cells + `MAP_FIXED_CELLS`) / `MAP_CELLS`) steps, and at each
+episode's end.
 
 Cost: a step only keeps its values (a few small copies, no Rerun call); they go out
 as columns (`send_columns`, one call per entity, the time columns built once for
@@ -34,7 +34,7 @@ import numpy.typing as npt
 import rerun as rr
 
 from rlslam.adapters.rerun import arrow, paths
-from rlslam.adapters.rerun.maps import grid_map_columns
+from rlslam.adapters.rerun.maps import grid_map_columns, grid_map_style
 from rlslam.adapters.sinks import StepView
 from rlslam.domain.messages import LaserScan
 
@@ -53,10 +53,13 @@ SEND_S = 1.0
 TRAIN_ROWS = 500
 """Training metrics rows kept before they are sent as columns."""
 MAP_CELLS = 50_000
-"""Cells of map (its written box) a recording takes every `every` steps, at most: a
-bigger map is logged every `every` · ceil(cells / MAP_CELLS) steps (the first 200
-Intel scans, up to 656,000 cells: every 140), so a map costs a step at most about
-5,000 cells' worth, 0.03 ms."""
+"""Cells of map a recording takes every `every` steps: a map of `cells` cells (its
+written box) is logged every `every` · ceil((cells + MAP_FIXED_CELLS) / MAP_CELLS)
+steps, so its cost per step stays at about 5,000 cells' worth, 0.03 ms."""
+MAP_FIXED_CELLS = 200_000
+"""What a map costs however small (about 1 ms: Rerun's chunk, the arrow columns), in
+cells' worth at about 5 ns a cell: Env-1's maps (about 10,000 cells) go out every 50
+steps, the first 200 Intel scans' (up to 656,000) every 180."""
 
 
 def scan_points(
@@ -160,6 +163,7 @@ class RerunMonitor:
         self._sent = time.time()  # wall time [s] of the last send
         self._map_due = 0  # the step from which the map is logged again
         self._mapped = -1  # the step the map was last logged at
+        self._style = math.nan  # the cell size [m] of the map's static style
         self._train: list[tuple[int, float, Mapping[str, float]]] = []
 
     def configure(self, config: Mapping[str, str]) -> None:
@@ -298,11 +302,15 @@ class RerunMonitor:
         """The map at step `at`, when it is `due` or its time has come."""
         if not due and view.step < self._map_due:
             return
-        sent = grid_map_columns(view.mapper.grid)
+        grid = view.mapper.grid
+        if grid.resolution != self._style:
+            self.rec.log(paths.MAP, grid_map_style(grid.resolution), static=True)
+            self._style = grid.resolution
+        sent = grid_map_columns(grid)
         if sent is not None:
             columns, cells = sent
             self.rec.send_columns(paths.MAP, indexes=_indexes([at]), columns=columns)
-            periods = max(1, -(-cells // MAP_CELLS))  # ceil: a big map goes out less often
+            periods = -(-(cells + MAP_FIXED_CELLS) // MAP_CELLS)  # ceil: a big map less often
             self._map_due, self._mapped = view.step + self.every * periods, view.step
 
 
