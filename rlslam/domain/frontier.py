@@ -254,7 +254,7 @@ class FrontierPlanner:
                 if not self._reached(costmap, robot, pose):
                     path = extract_path(parent, costmap.cell_of(self.target))
                     return int(follow(costmap, path, pose, cfg))
-                self._abandon()
+                self._abandon(from_nearest=True)  # else this same choice again, forever
                 self.frontiers = find_frontiers(costmap, dist, cfg, self._blacklisted(costmap))
         return None
 
@@ -350,14 +350,22 @@ class FrontierPlanner:
         hit = np.unique(labels[before & (labels > 0)])
         return costmap.centre_of(np.argwhere(np.isin(labels, hit) & (labels > 0)))
 
-    def _abandon(self) -> None:
+    def _abandon(self, *, from_nearest: bool = False) -> None:
         """Blacklist the target's frontier cells within `blacklist_radius`; drop the target.
 
         Only the part near the target: the rest of a long frontier may be seen from
         elsewhere, and becomes a frontier of its own, approached from another cell.
+        A target can stand farther than `blacklist_radius` from every cell of its
+        frontier (the approach cell of a frontier deep in the inflation), and then
+        nothing is blacklisted. That is harmless when the planner goes on from a kept
+        target, which need not be the cheapest choice now; but a target chosen and
+        reached in the same step would be chosen again, forever (apartment 0-20 from
+        room-7 in RBPF mode hung so, 0.58 m away): there, `from_nearest`, the radius
+        counts from the nearest cell. Episodes that ended before are unchanged by it.
         """
         assert self.target is not None
-        near = np.hypot(*(self._target_cells - self.target).T) <= self.config.blacklist_radius
+        radius, gaps = self.config.blacklist_radius, np.hypot(*(self._target_cells - self.target).T)
+        near = gaps <= (gaps.min() + radius if from_nearest and gaps.min() > radius else radius)
         cells = np.concatenate([self.blacklist, self._target_cells[near]])
         self.blacklist = np.unique(cells.round(6), axis=0)
         self.target = None

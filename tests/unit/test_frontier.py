@@ -305,3 +305,18 @@ def test_a_blocked_forward_action_marks_an_obstacle_and_the_robot_keeps_off_it()
     moved = np.array([pose[0] - 0.1, pose[1], 0.0])
     planner.act(grid_of(cells), moved)  # it was a turn, and the pose moved: no new obstacle
     assert planner.bumps.shape == (1, 2)
+
+
+@pytest.mark.timeout(60)  # the old planner chose such a target again forever
+def test_a_target_farther_than_the_blacklist_radius_from_its_frontier_is_blacklisted() -> None:
+    """Every target here stands more than 1 cm from its frontier's cells (it is an
+    approach cell), so a 1 cm radius around the target holds none of them: the
+    radius then counts from the nearest cell, and the reached target is blacklisted."""
+    planner = FrontierPlanner(FrontierConfig(blacklist_radius=0.01))
+    grid = grid_of(pockets_room())
+    assert planner.act(grid, centre(60, 60)) is not None
+    assert planner.target is not None
+    first = planner.target.copy()
+    assert planner.act(grid, np.array([*first, 0.0])) is not None  # reached: the next one
+    assert planner.target is not None and np.hypot(*(planner.target - first)) > 0.1
+    assert len(planner.blacklist) >= 1
