@@ -31,8 +31,14 @@ def two_rooms() -> World:
     )
 
 
-def explore(world: World, start: str | None, seed: int = 0, slam: str = "ground-truth"):
-    config = EvalConfig(planner="frontier", world=world.name, slam=slam)  # type: ignore[arg-type]
+def explore(
+    world: World,
+    start: str | None,
+    seed: int = 0,
+    slam: str = "ground-truth",
+    max_steps: int | None = None,
+):
+    config = EvalConfig(planner="frontier", world=world.name, slam=slam, max_steps=max_steps)  # type: ignore[arg-type]
     return run_episode(world, world.start(start), FrontierPlanner(), config, seed)
 
 
@@ -80,3 +86,14 @@ def test_an_apartment_where_a_false_bump_closed_the_doorway_is_completed_in_rbpf
     report, _ = explore(generate_apartment(0, 39), "room-6", seed=39, slam="rbpf")
     assert report.end == "completed", report
     assert report.collisions == 0
+
+
+@pytest.mark.timeout(300)  # the old planner hung here
+def test_an_apartment_where_the_planner_chose_a_reached_target_forever_goes_on() -> None:
+    """Generated apartment 0-20 from room-7 in RBPF mode hung at step 338: the target
+    chosen there was reached in the same step and stood 0.58 m from every cell of its
+    frontier, beyond `blacklist_radius`, so nothing was blacklisted and it was chosen
+    again, forever (the sweep's missing episode; tests/unit/test_frontier.py has the
+    mechanism). 360 steps take it past that point."""
+    report, _ = explore(generate_apartment(0, 20), "room-7", seed=20, slam="rbpf", max_steps=360)
+    assert report.steps == 360 and report.collisions == 0, report
