@@ -46,6 +46,9 @@ def _parser() -> Parser:
     p.add_argument("--mode", choices=MODES, default="lockstep", help="lockstep or realtime")
     p.add_argument("--scan-hz", type=positive_float("--scan-hz"), default=10.0,
                    help="scans per second in realtime mode (default 10)")  # fmt: skip
+    p.add_argument("--no-frame", action="store_true",
+                   help="serve only the single scan/odom/status/truth keys, no frame key"
+                   " (as a third-party robot driver would)")  # fmt: skip
     return p
 
 
@@ -63,10 +66,12 @@ def _body(argv: Sequence[str]) -> int:
     sim.reseed(sim_seeds(args.seed)[0])
     sim.reset(start.as_tuple())
     session = open_session(conf)
-    server = RobotServer(session, sim, args.robot_id, args.mode, args.scan_hz)
+    server = RobotServer(session, sim, args.robot_id, args.mode, args.scan_hz,
+                         frames=not args.no_frame)  # fmt: skip
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: server.stop())
-    print(f"{PROG}: robot {args.robot_id} ({args.sim}, {args.mode}) on {world.name}"
+    keys_served = "single keys only" if args.no_frame else "frame and single keys"
+    print(f"{PROG}: robot {args.robot_id} ({args.sim}, {args.mode}, {keys_served}) on {world.name}"
           f" listening on {', '.join(listen) or 'the configured endpoints'}",
           file=sys.stderr, flush=True)  # fmt: skip
     try:

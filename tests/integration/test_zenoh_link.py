@@ -18,9 +18,13 @@ STEPS = "12"
 SINGLE = ("scan", "odom", "status", "truth")
 
 
-@pytest.mark.parametrize("sim,slam", [("raster", "rbpf"), ("pybullet", "ground-truth")])
+@pytest.mark.parametrize(
+    "sim,slam,serve",
+    [("raster", "rbpf", []), ("pybullet", "ground-truth", []), ("raster", "rbpf", ["--no-frame"])],
+    ids=["raster-frames", "pybullet-frames", "raster-single-keys"],
+)
 def test_lockstep_over_zenoh_equals_in_process_bit_for_bit(
-    tmp_path: Path, sim: str, slam: str
+    tmp_path: Path, sim: str, slam: str, serve: list[str]
 ) -> None:
     common = ["--world", "env1", "--planner", "frontier", "--seed", "3", "--slam", slam,
               "--max-steps", STEPS]  # fmt: skip
@@ -31,7 +35,7 @@ def test_lockstep_over_zenoh_equals_in_process_bit_for_bit(
     seen: dict[str, list[Any]] = {name: [] for name in ("frame", *SINGLE)}
     with (
         robot_process("--world", "env1", "--sim", sim, "--seed", "3", "--listen",
-                      endpoint(port)) as robot,
+                      endpoint(port), *serve) as robot,
         session(connect=[endpoint(port)]) as s,
     ):  # fmt: skip
         subs = [s.declare_subscriber(getattr(k, name), lambda x, n=name: seen[n].append(
@@ -42,7 +46,9 @@ def test_lockstep_over_zenoh_equals_in_process_bit_for_bit(
             sub.undeclare()
         summary = stop_robot(robot)
     assert remote.returncode == 0, remote.stderr
-    for name in SINGLE:  # the agent read the frames; each single key carried the same messages
+    if serve:  # a robot without frames (a third-party driver): the agent paired the single keys
+        assert seen["frame"] == [] and all(seen[name] for name in SINGLE)
+    for name in SINGLE if not serve else ():  # the agent read frames; single keys the same
         parts = [getattr(frame, name) for frame in seen["frame"]]
         assert seen[name] and all(m in parts for m in seen[name]), name
     assert {m.last_seq for m in seen["status"]} >= set(range(int(STEPS)))
@@ -81,10 +87,11 @@ def test_without_a_floor_plan_or_with_an_area_and_a_second_agent_after_the_first
     assert 0 < c < 0.05  # env1's 22 m² seen from near its start, over 1000 m²
 
 
-def test_the_agent_drives_a_realtime_robot(tmp_path: Path) -> None:
+@pytest.mark.parametrize("serve", [[], ["--no-frame"]], ids=["frames", "single-keys"])
+def test_the_agent_drives_a_realtime_robot(tmp_path: Path, serve: list[str]) -> None:
     port = free_port()
     with robot_process("--world", "env1", "--sim", "raster", "--mode", "realtime",
-                       "--listen", endpoint(port)) as robot:  # fmt: skip
+                       "--listen", endpoint(port), *serve) as robot:  # fmt: skip
         run = agent("--transport", "zenoh", "--connect", endpoint(port), "--world", "env1",
                     "--planner", "frontier", "--max-steps", "3",
                     "--json", str(tmp_path / "rt.json"))  # fmt: skip

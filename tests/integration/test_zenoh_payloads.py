@@ -4,9 +4,11 @@ This process is the agent (a `ZenohRobot` under an `Explorer`); `rlslam-robot` i
 other. Hypothesis sends >= 10,000 garbage, truncated, wrong-schema and bad-value
 payloads on the robot's and the agent's keys between the steps of a fixed action
 sequence; the trajectory and map must equal those of the same actions in-process.
-The agent reads the frame key and the robot cmd_vel: each counts what came on its
-key; the single scan, odom, status and truth keys have no subscriber on either side
-(other consumers read them), so what is put there reaches neither.
+The robot reads cmd_vel and counts what came there. The agent counts what came on
+the keys it reads: against a robot that serves frames, the frame key only (it
+switched to frames before the fuzzing began and undeclared the single keys, so
+what is put there reaches neither side); against a `--no-frame` robot, the single
+scan, odom, status and truth keys and the frame key (it keeps listening for one).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import time
 
 import msgspec
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 from link_procs import endpoint, free_port, robot_process, session, stop_robot
@@ -110,7 +113,10 @@ def run(robot: Robot, on_step) -> tuple[list[bytes], str]:  # type: ignore[no-un
     return out, map_digest(explorer.mapper.grid)
 
 
-def test_bad_payloads_on_every_key_are_dropped_counted_and_change_nothing() -> None:
+@pytest.mark.parametrize("serve", [[], ["--no-frame"]], ids=["frames", "single-keys"])
+def test_bad_payloads_on_every_key_are_dropped_counted_and_change_nothing(
+    serve: list[str],
+) -> None:
     world = load_world("env1")
     start = world.start()
     sim = RasterSim(world, start.as_tuple(), RobotConfig())
@@ -123,11 +129,13 @@ def test_bad_payloads_on_every_key_are_dropped_counted_and_change_nothing() -> N
     sent = dict.fromkeys(MESSAGE_TYPES, 0)
     with (
         robot_process("--world", "env1", "--sim", "raster", "--seed", "0",
-                      "--listen", endpoint(port)) as robot,
+                      "--listen", endpoint(port), *serve) as robot,
         session(connect=[endpoint(port)]) as s,
     ):  # fmt: skip
         link = ZenohRobot(s, "r1")
         link.wait_for_robot(30)
+        link.read_status(timeout_s=5)  # the first good message has come, and set the mode
+        assert link.frames == (not serve)
         pubs = {t: s.declare_publisher(getattr(k, t)) for t in sent}
         batch: list[tuple[str, bytes]] = []
 
@@ -152,7 +160,8 @@ def test_bad_payloads_on_every_key_are_dropped_counted_and_change_nothing() -> N
             pubs[topic].put(payload)
             sent[topic] += 1
         deadline = time.monotonic() + 10
-        want = {k.frame: sent["frame"]}
+        read = ["frame"] if link.frames else ["frame", "scan", "odom", "status", "truth"]
+        want = {getattr(k, t): sent[t] for t in read}
         while link.rejects.summary() != want and time.monotonic() < deadline:
             time.sleep(0.05)
         agent_counts = link.rejects.summary()

@@ -5,8 +5,8 @@ scan and odometry after it. As four messages on four keys that was four Python
 callback threads, four decodes and four wake-ups in the agent per step, much of the
 Zenoh link's added latency (benchmarks/link.py). The robot therefore also publishes
 them together on `rlslam/<robot_id>/frame`, first, and that is what `ZenohRobot`
-reads; the single keys carry the same bytes for every other consumer (recorders,
-monitors, a bridge).
+reads when it comes (it is optional: see `link`); the single keys carry the same
+bytes for every other consumer (recorders, monitors, a bridge).
 
 On the wire a frame is the msgpack map of `Frame`, whose values are the very bytes
 published on the individual keys (embedded as they are, not encoded twice).

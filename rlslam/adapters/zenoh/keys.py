@@ -9,8 +9,10 @@
     rlslam/<robot_id>/alive     liveliness token held by the robot's session
 
 Every payload is the msgpack bytes of `rlslam.domain.messages.encode`. The agent's
-`ZenohRobot` reads the frame (see `frame`); the four single keys carry the same
-messages for any other consumer.
+`ZenohRobot` reads the frame when the robot serves one (see `frame`); the four
+single keys carry the same messages for any other consumer, and are all a
+third-party robot must serve (scan, odom, status; truth is a simulator extra):
+the agent then pairs them (see `link`).
 """
 
 from __future__ import annotations

@@ -1,9 +1,20 @@
 """Agent side of the link: a remote robot behind the domain's ports, over Zenoh.
 
-`ZenohRobot` subscribes to the robot's frame key (its scan, odometry, status and
-truth in one message, see `frame`) and publishes on its cmd_vel key, with the same
-msgspec bytes as everywhere else. Reads pick by seq and stamp among the frames that
-came (see `rlslam.domain.ports`).
+`ZenohRobot` reads the robot's frame key (its scan, odometry, status and truth in
+one message, see `frame`) when the robot serves one, and otherwise the single scan,
+odom, status (and truth) keys of the issue's link, which any third-party driver can
+serve; it publishes on cmd_vel, with the same msgspec bytes as everywhere else.
+Reads pick by seq and stamp among the messages that came, whichever way they came
+(see `rlslam.domain.ports`): scan and odometry pair by stamp, status by seq.
+
+Which way: it subscribes to both, so it needs no flag and no announcement a
+third-party robot would have to make. The first frame that decodes switches the
+link to frames for good: the single-key subscribers are undeclared within a
+`REPEAT_S` (Zenoh stops sending what nobody subscribes to), so a frame robot's steps cross one
+hand-over and one decode as before, and what comes on single keys after that is
+never read (nor counted). A robot that never puts a good frame is read by its
+single keys, and their bad payloads are counted. The switch outlives a lost robot:
+one that comes back under the same id is taken to serve frames still.
 
 The latency of a lockstep step is mostly wake-ups of threads, so a frame crosses one
 hand-over only: Zenoh's callback queues its bytes and the reading thread, blocked on
@@ -35,7 +46,7 @@ import zenoh
 
 from rlslam.adapters.zenoh.frame import Frame
 from rlslam.adapters.zenoh.inbox import Rejects, decoder
-from rlslam.adapters.zenoh.keys import keys
+from rlslam.adapters.zenoh.keys import MESSAGE_TYPES, keys
 from rlslam.domain.messages import (
     GroundTruth,
     LaserScan,
@@ -52,7 +63,12 @@ REPEAT_S = 0.1
 INBOX = 64
 """Messages kept per kind (the newest), for pairing by stamp in real time."""
 
+SINGLE_TOPICS = ("scan", "odom", "status", "truth")
+"""The single keys read when the robot serves no frame, in `_inboxes`' order."""
+
 T = TypeVar("T", bound=msgspec.Struct)
+_Arrival = tuple[int, str, bytes]
+"""What a subscriber queues: the link's generation, the key's name, the payload."""
 _WAKE = None
 """Queued to wake the reader: the link's state changed."""
 
@@ -84,8 +100,10 @@ class ZenohRobot:
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)  # the link's state: alive, closed
         self._reading = threading.Lock()  # held by the one thread that drains `_arrivals`
-        self._arrivals: queue.SimpleQueue[tuple[int, bytes] | None] = queue.SimpleQueue()
-        self._generation = 0  # frames queued before the robot was lost are stale
+        self._arrivals: queue.SimpleQueue[_Arrival | None] = queue.SimpleQueue()
+        self._generation = 0  # messages queued before the robot was lost are stale
+        self.frames = False
+        """The robot serves frames: the link reads only those (set by the first good one)."""
         self._alive = False
         self._closed = False
         self._last: VelocityCommand | None = None
@@ -95,27 +113,39 @@ class ZenohRobot:
         self.odometry: collections.deque[Odometry] = collections.deque(maxlen=INBOX)
         self.statuses: collections.deque[RobotStatus] = collections.deque(maxlen=INBOX)
         self.truths: collections.deque[GroundTruth] = collections.deque(maxlen=INBOX)
-        self._decode = decoder(self.keys.frame, Frame, self.rejects, self._file)
+        self._decoders: dict[str, Callable[[bytes], None]] = {
+            "frame": decoder(self.keys.frame, Frame, self.rejects, self._file)
+        }
+        for name, inbox in zip(SINGLE_TOPICS, self._inboxes(), strict=True):
+            key, kind = getattr(self.keys, name), MESSAGE_TYPES[name]
+            self._decoders[name] = decoder(key, kind, self.rejects, inbox.append)
         # the scan check is numba: load (or compile) it now, not in the first read's budget
         LaserScan.from_ranges([1.0], angle_min=0.0, angle_increment=1.0, range_min=0.1,
                               range_max=2.0)  # fmt: skip
         self._pub = session.declare_publisher(
             self.keys.cmd_vel, congestion_control=zenoh.CongestionControl.BLOCK
         )
-        on_frame: zenoh.handlers.Callback[zenoh.Sample] = zenoh.handlers.Callback(
-            self._on_frame, indirect=False
-        )  # in Zenoh's receiving thread: it wakes the reader, no thread in between
         self._subs = [
-            session.declare_subscriber(self.keys.frame, on_frame),
+            session.declare_subscriber(self.keys.frame, self._callback("frame")),
             session.liveliness().declare_subscriber(
                 self.keys.alive, self._on_liveliness, history=True
             ),
         ]
+        self._single_subs = [
+            session.declare_subscriber(getattr(self.keys, name), self._callback(name))
+            for name in SINGLE_TOPICS
+        ]
         self._repeater = threading.Thread(target=self._repeat, name="cmd-repeat", daemon=True)
         self._repeater.start()
 
-    def _on_frame(self, sample: zenoh.Sample) -> None:
-        self._arrivals.put((self._generation, sample.payload.to_bytes()))
+    def _callback(self, name: str) -> zenoh.handlers.Callback[zenoh.Sample]:
+        """Queues what comes on key `name`, in Zenoh's receiving thread: it wakes the
+        reader, no thread in between."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            self._arrivals.put((self._generation, name, sample.payload.to_bytes()))
+
+        return zenoh.handlers.Callback(on_sample, indirect=False)
 
     # liveliness ------------------------------------------------------------------------
     @property
@@ -185,7 +215,7 @@ class ZenohRobot:
             self._cond.notify_all()
         self._arrivals.put(_WAKE)
         self._repeater.join(timeout=1.0)
-        for sub in self._subs:
+        for sub in self._subs + self._single_subs:
             sub.undeclare()
         self._pub.undeclare()
 
@@ -194,18 +224,24 @@ class ZenohRobot:
         return (self.scans, self.odometry, self.statuses, self.truths)
 
     def _file(self, frame: Frame) -> None:
-        """With the lock held: a decoded frame's messages into their inboxes."""
+        """With the lock held: a decoded frame's messages into their inboxes.
+
+        The first one switches the link to frames (see the module docstring).
+        """
+        self.frames = True  # the repeater undeclares the single keys, outside any lock
         self.scans.append(frame.scan)
         self.odometry.append(frame.odom)
         self.statuses.append(frame.status)
         if frame.truth is not None:
             self.truths.append(frame.truth)
 
-    def _take(self, item: tuple[int, bytes] | None) -> None:
+    def _take(self, item: _Arrival | None) -> None:
         """With the lock and `_reading` held: decode `item`, then all that is queued."""
         while True:
-            if item is not None and item[0] == self._generation:
-                self._decode(item[1])
+            if item is not None:
+                generation, name, payload = item
+                if generation == self._generation and (name == "frame" or not self.frames):
+                    self._decoders[name](payload)  # single keys only until a frame came
             try:
                 item = self._arrivals.get_nowait()
             except queue.Empty:
@@ -218,7 +254,7 @@ class ZenohRobot:
     def _wait(self, what: str, timeout_s: float, pick: Callable[[], T | None]) -> T:
         """`pick()` once it gives a message; RobotLost or PortTimeout otherwise."""
         deadline = time.monotonic() + timeout_s
-        item: tuple[int, bytes] | None = None
+        item: _Arrival | None = None
         if not self._reading.acquire(timeout=max(timeout_s, 0.0)):
             raise PortTimeout(f"no {what} from robot {self.robot_id!r} in {timeout_s:g} s"
                               " (another read held the link)")  # fmt: skip
@@ -236,7 +272,7 @@ class ZenohRobot:
                 if left <= 0:
                     raise PortTimeout(f"no {what} from robot {self.robot_id!r} in {timeout_s:g} s")
                 try:
-                    item = self._arrivals.get(timeout=left)  # the one hand-over of a frame
+                    item = self._arrivals.get(timeout=left)  # the one hand-over of a message
                 except queue.Empty:
                     item = None
         finally:
@@ -256,7 +292,7 @@ class ZenohRobot:
         """Send the current command again every REPEAT_S until its duration is up.
 
         Also drains the arrivals while no read does, so that they stay few and their
-        bad payloads are counted.
+        bad payloads are counted, and undeclares the single keys once frames came.
         """
         while True:
             with self._cond:
@@ -268,6 +304,10 @@ class ZenohRobot:
                         self._take(None)
                 finally:
                     self._reading.release()
+            if self.frames and self._single_subs:  # Zenoh then stops sending them
+                for sub in self._single_subs:
+                    sub.undeclare()
+                self._single_subs = []
             with self._cond:
                 command, alive, first = self._last, self._alive, self._first_sent
                 done = command is not None and _acknowledged(self.statuses, command.seq)

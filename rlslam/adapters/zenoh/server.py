@@ -3,7 +3,9 @@
 The server holds the robot's liveliness token and publishes what the robot senses
 (scan, odometry, the simulator's true pose) and does (status) with the same
 msgspec bytes the agent decodes: first together as one frame (what the agent
-reads, see `frame`), then each on its own key. Commands arrive on cmd_vel; a bad
+reads when it comes, see `frame`), then each on its own key. With `frames=False`
+it serves the single keys only, as a third-party robot driver would (the agent
+then pairs those). Commands arrive on cmd_vel; a bad
 payload is dropped, counted and logged (`Rejects`), never executed.
 
 Two modes:
@@ -53,6 +55,7 @@ class RobotServer:
         robot_id: the robot's id in the key names.
         mode: "lockstep" or "realtime".
         scan_hz: scans per second in realtime mode [Hz].
+        frames: also publish each step as one frame (the agent's fast path).
     """
 
     def __init__(
@@ -62,6 +65,7 @@ class RobotServer:
         robot_id: str = "r1",
         mode: Mode = "lockstep",
         scan_hz: float = 10.0,
+        frames: bool = True,
     ) -> None:
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(MODES)}")
@@ -82,6 +86,7 @@ class RobotServer:
         self._state: RobotState = "running"
         self._collided = sim.collided
         self._lock = threading.Lock()  # the simulator: the command callback and the loop share it
+        self._topics = ROBOT_TOPICS if frames else tuple(t for t in ROBOT_TOPICS if t != "frame")
         self._frame_bytes: dict[str, bytes] = {}
         self._published_at = 0.0  # time.monotonic() of the last frame published [s]
         deliver = self._execute if mode == "lockstep" else self._commands.put
@@ -90,7 +95,7 @@ class RobotServer:
             name: session.declare_publisher(
                 getattr(self.keys, name), congestion_control=zenoh.CongestionControl.BLOCK
             )
-            for name in ROBOT_TOPICS
+            for name in self._topics
         }
         # zenoh-python's callback thread, not Zenoh's receiving thread (indirect=False):
         # there a put on the low-latency transport goes through tokio's block_in_place,
@@ -218,11 +223,11 @@ class RobotServer:
             "status": encode(status),
             "truth": encode(replace(self.sim.read_truth(), stamp_ns=stamp_ns)),
         }
-        return {"frame": encode_frame(**parts), **parts}
+        return {"frame": encode_frame(**parts), **parts} if "frame" in self._pubs else parts
 
     def _publish(self, frame: dict[str, bytes]) -> None:
         """The frame (what the agent waits for), then its parts on their own keys."""
-        for name in ROBOT_TOPICS:
+        for name in self._topics:
             self._pubs[name].put(frame[name])
         self.published_scans += 1
         self._published_at = time.monotonic()
