@@ -51,6 +51,23 @@ def test_eval_recording_holds_the_expected_entities_and_steps(tmp_path: Path) ->
     assert steps[paths.MAP] == [0, STEPS]  # a small map every 50 steps, and at the end
 
 
+def test_a_policy_run_records_its_q_values_at_every_step(tmp_path: Path) -> None:
+    rrd = tmp_path / "policy.rrd"
+    policy = Path(__file__).resolve().parents[2] / "policies" / "env1-completeness.pt"
+    args = [
+        "--planner",
+        str(policy),
+        "--world",
+        "env1",
+        "--max-steps",
+        "5",
+        "--slam",
+        "ground-truth",
+    ]
+    assert eval_app.main([*args, "--rerun-save", str(rrd)]) == 0
+    assert rows_and_steps(rrd)[paths.Q_VALUES] == list(range(1, 6))  # with the step each led to
+
+
 def test_monitoring_is_not_imported_unless_asked_for() -> None:
     code = ("import sys, rlslam.apps.eval, rlslam.apps.slam, rlslam.apps.replay\n"
             "print([m for m in ('mcap', 'rerun') if m in sys.modules])")  # fmt: skip

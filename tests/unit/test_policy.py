@@ -200,6 +200,21 @@ def test_actor_draws_the_same_amount_whatever_epsilon_and_acts_greedily_at_zero(
     assert a.rng.random() == b.rng.random()
 
 
+def test_a_policy_keeps_the_q_values_it_acted_on_until_reset() -> None:
+    """What a monitor shows as the policy's Q-values is the row its action maximised."""
+    net = QNetwork(6, hidden=8)
+    obs = np.random.default_rng(1).random((5, 6), dtype=np.float32)
+    planner = PolicyPlanner(net, StateConfig())
+    assert planner.q_values is None
+    for row, greedy in zip(obs, planner.act_batch(obs), strict=True):
+        action = planner.act(None, None, row)  # type: ignore[arg-type]
+        assert planner.q_values is not None and planner.q_values.shape == (4,)
+        assert action == greedy == int(np.argmax(planner.q_values))
+        assert np.allclose(planner.q_values, net(torch.from_numpy(row[None, :]))[0].detach())
+    planner.reset()
+    assert planner.q_values is None
+
+
 def test_policy_documents_round_trip_and_foreign_ones_are_refused() -> None:
     config = TrainConfig(learn=LearnConfig(hidden=16))
     net = QNetwork(20, hidden=16)

@@ -17,7 +17,7 @@ from torch import nn
 
 from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.planning import FloatArray, Observation
-from rlslam.domain.policy.learner import greedy_actions
+from rlslam.domain.policy.learner import action_values, greedy_actions
 from rlslam.domain.state import ACTIONS, StateConfig
 
 
@@ -77,17 +77,23 @@ class PolicyPlanner:
         self.network.requires_grad_(False)
         self.state_config = state
         self.name = name
+        self.q_values: npt.NDArray[np.float64] | None = None
+        """Q(s, ·) of the last `act`, one per action (monitors show them), or None."""
 
     def reset(self) -> None:
-        """Nothing to forget: the network sees only the observation window."""
+        """Forget the last Q-values: the network sees only the observation window."""
+        self.q_values = None
 
     def act(
         self, grid: OccupancyGrid, pose: FloatArray, observation: Observation | None = None
     ) -> int:
-        """argmax_a Q(observation, a); ValueError without an observation."""
+        """argmax_a Q(observation, a), keeping Q(observation, ·) in `q_values`;
+        ValueError without an observation."""
         if observation is None:
             raise ValueError(f"{self.name} acts on the RL state; no observation was given")
-        return int(self.act_batch(observation[None, :])[0])
+        q = action_values(self.network, observation[None, :])
+        self.q_values = q[0].numpy().astype(np.float64)
+        return int(q.argmax(dim=1)[0])
 
     def act_batch(self, observations: npt.NDArray[np.float32]) -> npt.NDArray[np.int64]:
         """Greedy actions (N,) for the observations (N, D) of N environments."""

@@ -167,8 +167,12 @@ class Learner(TDLearner):
         return loss
 
 
+def action_values(network: nn.Module, observations: np.ndarray) -> torch.Tensor:
+    """Q(s, ·) per row of observations (N, D) → (N, actions), without gradients."""
+    with torch.no_grad():
+        return network(torch.from_numpy(np.ascontiguousarray(observations, dtype=np.float32)))
+
+
 def greedy_actions(network: nn.Module, observations: np.ndarray) -> np.ndarray:
     """argmax_a Q(s, a) per row of observations (N, D) → int64 (N,)."""
-    with torch.no_grad():
-        q = network(torch.from_numpy(np.ascontiguousarray(observations, dtype=np.float32)))
-    return q.argmax(dim=1).numpy().astype(np.int64)
+    return action_values(network, observations).argmax(dim=1).numpy().astype(np.int64)
