@@ -65,7 +65,9 @@ def test_a_policy_run_records_its_q_values_at_every_step(tmp_path: Path) -> None
         "ground-truth",
     ]
     assert eval_app.main([*args, "--rerun-save", str(rrd)]) == 0
-    assert rows_and_steps(rrd)[paths.Q_VALUES] == list(range(1, 6))  # with the step each led to
+    steps = rows_and_steps(rrd)
+    for action in ("forward", "backward", "turn_left", "turn_right"):
+        assert steps[paths.q_value(action)] == list(range(1, 6)), action  # the step each led to
 
 
 def test_monitoring_is_not_imported_unless_asked_for() -> None:

@@ -36,6 +36,7 @@ import rerun as rr
 from rlslam.adapters.rerun import arrow, paths
 from rlslam.adapters.rerun.maps import grid_map_columns, grid_map_style
 from rlslam.adapters.sinks import StepView
+from rlslam.domain.explorer import Action
 from rlslam.domain.messages import LaserScan
 
 _RADIUS = 0.03  # [m] drawn size of points
@@ -206,9 +207,9 @@ class RerunMonitor:
             if value is not None:
                 rows.add_scalar(path, float(value))
         q_values = getattr(view.planner, "q_values", None)
-        if q_values is not None:
-            self._time(at)
-            self.rec.log(paths.Q_VALUES, rr.BarChart(np.asarray(q_values, dtype=np.float64)))
+        if q_values is not None:  # one series per action, sent as columns like the rest
+            for action, value in zip(Action, q_values, strict=True):
+                rows.add_scalar(paths.q_value(action.name.lower()), float(value))
         if view.step % self.every == 0:
             self._keep_strips(at)
             self._map(view, at)
