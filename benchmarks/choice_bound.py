@@ -37,7 +37,8 @@ from rlslam.adapters.exploration import SimExploration
 from rlslam.adapters.files import write_atomic
 from rlslam.apps.episode import complete
 from rlslam.apps.eval import REWARD, frontier_weights
-from rlslam.domain.frontier import Frontier, FrontierConfig, FrontierPlanner
+from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
+from rlslam.domain.frontier_search import Frontier
 from rlslam.domain.planning import Costmap, FloatArray
 from rlslam.domain.rewards import make_reward
 

@@ -81,18 +81,6 @@ from rlslam.domain.planning import (
     path_to,
 )
 
-__all__ = [
-    "CheapestFrontier",
-    "Frontier",
-    "FrontierChooser",
-    "FrontierConfig",
-    "FrontierPlanner",
-    "find_frontiers",
-    "follow",
-    "frontier_mask",
-    "label_clusters",
-]
-
 
 class FrontierConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Frontier planner settings (explore-lite's cost weights by default)."""

@@ -8,14 +8,8 @@ import numpy as np
 import pytest
 
 from rlslam.domain.explorer import Action
-from rlslam.domain.frontier import (
-    FrontierConfig,
-    FrontierPlanner,
-    find_frontiers,
-    follow,
-    frontier_mask,
-    label_clusters,
-)
+from rlslam.domain.frontier import FrontierConfig, FrontierPlanner, follow
+from rlslam.domain.frontier_search import find_frontiers, frontier_mask, label_clusters
 from rlslam.domain.grid import GridConfig, OccupancyGrid
 from rlslam.domain.planning import (
     CostmapConfig,

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from rlslam.domain.frontier import Frontier, FrontierConfig, FrontierPlanner
+from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
+from rlslam.domain.frontier_search import Frontier
 from rlslam.domain.grid import GridConfig, OccupancyGrid
 from rlslam.domain.planning import CostmapConfig, build_costmap
 from rlslam.domain.policy.config import LearnConfig, MapConfig

@@ -28,7 +28,7 @@ import numpy.typing as npt
 import torch
 from torch import nn
 
-from rlslam.domain.frontier import Frontier
+from rlslam.domain.frontier_search import Frontier
 from rlslam.domain.planning import Costmap, FloatArray
 from rlslam.domain.policy.map_crop import (
     CANDIDATE_FEATURES,

@@ -24,7 +24,7 @@ import msgspec
 import numpy as np
 import numpy.typing as npt
 
-from rlslam.domain.frontier import Frontier
+from rlslam.domain.frontier_search import Frontier
 from rlslam.domain.planning import Costmap
 
 FloatArray = npt.NDArray[np.float32]
