@@ -42,7 +42,10 @@ class Keys(NamedTuple):
     alive: str
 
 
-ROBOT_TOPICS: tuple[str, ...] = ("frame", "scan", "odom", "status", "truth")
+SINGLE_TOPICS: tuple[str, ...] = ("scan", "odom", "status", "truth")
+"""The robot's single keys: what a robot without frames serves, and the agent then reads."""
+
+ROBOT_TOPICS: tuple[str, ...] = ("frame", *SINGLE_TOPICS)
 """Keys the robot puts on (and only the robot may put on), in the order it puts them."""
 
 MESSAGE_TYPES: dict[str, type[msgspec.Struct]] = {

@@ -46,7 +46,7 @@ import zenoh
 
 from rlslam.adapters.zenoh.frame import Frame
 from rlslam.adapters.zenoh.inbox import Rejects, decoder
-from rlslam.adapters.zenoh.keys import MESSAGE_TYPES, keys
+from rlslam.adapters.zenoh.keys import MESSAGE_TYPES, SINGLE_TOPICS, keys
 from rlslam.domain.messages import (
     GroundTruth,
     LaserScan,
@@ -62,9 +62,6 @@ REPEAT_S = 0.1
 
 INBOX = 64
 """Messages kept per kind (the newest), for pairing by stamp in real time."""
-
-SINGLE_TOPICS = ("scan", "odom", "status", "truth")
-"""The single keys read when the robot serves no frame, in `_inboxes`' order."""
 
 T = TypeVar("T", bound=msgspec.Struct)
 _Arrival = tuple[int, str, bytes]
@@ -221,6 +218,7 @@ class ZenohRobot:
 
     # internals -------------------------------------------------------------------------
     def _inboxes(self) -> tuple[collections.deque[Any], ...]:
+        """The inboxes of the single keys, in `SINGLE_TOPICS`' order."""
         return (self.scans, self.odometry, self.statuses, self.truths)
 
     def _file(self, frame: Frame) -> None:

@@ -36,7 +36,7 @@ import zenoh
 from rlslam.adapters.sim.robot import SimRobot
 from rlslam.adapters.zenoh.frame import encode_frame
 from rlslam.adapters.zenoh.inbox import Rejects, decoder
-from rlslam.adapters.zenoh.keys import ROBOT_TOPICS, keys
+from rlslam.adapters.zenoh.keys import ROBOT_TOPICS, SINGLE_TOPICS, keys
 from rlslam.domain.messages import RobotState, RobotStatus, VelocityCommand, encode
 
 T = TypeVar("T", bound=msgspec.Struct)
@@ -86,7 +86,7 @@ class RobotServer:
         self._state: RobotState = "running"
         self._collided = sim.collided
         self._lock = threading.Lock()  # the simulator: the command callback and the loop share it
-        self._topics = ROBOT_TOPICS if frames else tuple(t for t in ROBOT_TOPICS if t != "frame")
+        self._topics = ROBOT_TOPICS if frames else SINGLE_TOPICS
         self._frame_bytes: dict[str, bytes] = {}
         self._published_at = 0.0  # time.monotonic() of the last frame published [s]
         deliver = self._execute if mode == "lockstep" else self._commands.put
