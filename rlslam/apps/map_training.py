@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import csv
 import math
-import time
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +42,7 @@ from rlslam.apps.training import (
     METRICS,
     POLICY,
     RUN_RECORD,
+    RunClock,
     common_checkpoint,
     fitting,
     restore_common,
@@ -127,8 +127,7 @@ class MapTrainer:
         self.loss = math.nan
         self.best: tuple[float, float] | None = None
         self.rows: list[dict[str, Any]] = []
-        self.began = time.perf_counter()
-        self._wall_before = 0.0
+        self.clock = RunClock()
         self._saved_at = -1
         if checkpoint is not None:
             self._restore(checkpoint)
@@ -187,15 +186,12 @@ class MapTrainer:
             if not evaluated:  # the last network, unless it was just evaluated
                 self.evaluate()
             record = {"env_steps": self.env_steps, "decisions": self.decisions,
-                      "episodes": self.episodes, "wall_s": round(self.wall_s(), 1)}  # fmt: skip
+                      "episodes": self.episodes,
+                      "wall_s": round(self.clock.total_s(), 1)}  # fmt: skip
             write_atomic(self.out / RUN_RECORD, msgspec.json.format(msgspec.json.encode(record)))
         finally:
             bar.close()
             self._metrics.close()
-
-    def wall_s(self) -> float:
-        """Wall time [s] of the run so far, over all its sessions."""
-        return self._wall_before + time.perf_counter() - self.began
 
     def save_checkpoint(self) -> None:
         """checkpoint.pt, atomically (see the module docstring for what it holds)."""
@@ -276,7 +272,7 @@ class MapTrainer:
             "world": world, "completeness": report.completeness, "return": round(ret, 4),
             "steps": report.steps, "path_length_m": report.path_length_m,
             "collisions": report.collisions, "epsilon": round(eps, 4),
-            "loss": f"{self.loss:.5g}", "wall_s": round(time.perf_counter() - self.began, 1),
+            "loss": f"{self.loss:.5g}", "wall_s": round(self.clock.session_s(), 1),
         }  # fmt: skip
         self.rows.append(row)
         self._writer.writerow(row)

@@ -102,6 +102,23 @@ def set_rng_state(rng: np.random.Generator, state: dict[str, Any]) -> None:
     rng.bit_generator.state = state
 
 
+class RunClock:
+    """A run's wall time over its sessions: this session's, since the clock was made,
+    plus `before`, the earlier sessions' (a resumed run's checkpoint carries it)."""
+
+    def __init__(self) -> None:
+        self.began = time.perf_counter()
+        self.before = 0.0
+
+    def session_s(self) -> float:
+        """Wall time [s] of this session."""
+        return time.perf_counter() - self.began
+
+    def total_s(self) -> float:
+        """Wall time [s] of the run so far, over all its sessions."""
+        return self.before + self.session_s()
+
+
 def common_checkpoint(trainer: Any, actor_rng: np.random.Generator) -> dict[str, Any]:
     """The checkpoint fields of both families' trainers: format, config, step counter,
     loss, best evaluation, metrics rows seen, learner, generators, wall time [s]."""
@@ -111,7 +128,7 @@ def common_checkpoint(trainer: Any, actor_rng: np.random.Generator) -> dict[str,
         "loss": trainer.loss, "rows": len(trainer.rows),
         "best": None if trainer.best is None else list(trainer.best),
         "learner": trainer.learner.state_dict(), "actor_rng": rng_state(actor_rng),
-        "replay_rng": rng_state(trainer.replay_rng), "wall_s": trainer.wall_s(),
+        "replay_rng": rng_state(trainer.replay_rng), "wall_s": trainer.clock.total_s(),
     }  # fmt: skip
 
 
@@ -123,7 +140,7 @@ def restore_common(trainer: Any, actor_rng: np.random.Generator, doc: dict[str, 
     trainer.env_steps, trainer.loss = int(doc["env_steps"]), float(doc["loss"])
     best = doc["best"]
     trainer.best = None if best is None else (float(best[0]), float(best[1]))
-    trainer._wall_before = float(doc.get("wall_s", 0.0))  # absent before run.json
+    trainer.clock.before = float(doc.get("wall_s", 0.0))  # absent before run.json
     return int(doc["rows"])
 
 
@@ -197,8 +214,7 @@ class Trainer:
         self._evaluated_at = self._saved_at = -1
         self.sinks, self.record_every = tuple(sinks), record_every
         self._rounds = self._recorded = 0  # evaluation rounds run; episodes recorded
-        self.began = time.perf_counter()
-        self._wall_before = 0.0  # wall time [s] of the sessions before a resume
+        self.clock = RunClock()
         if checkpoint is not None:
             self._restore(checkpoint)
         self._steps_before = self.env_steps
@@ -246,14 +262,10 @@ class Trainer:
             bar.close()
             self.close()
 
-    def wall_s(self) -> float:
-        """Wall time [s] of the run so far, over all its sessions."""
-        return self._wall_before + time.perf_counter() - self.began
-
     def record_run(self) -> None:
         """run.json: how long the run took (all sessions) and this session's share."""
-        session = time.perf_counter() - self.began
-        wall, steps = self.wall_s(), self.env_steps - self._steps_before
+        session, wall = self.clock.session_s(), self.clock.total_s()
+        steps = self.env_steps - self._steps_before
         doc = {
             "env_steps": self.env_steps, "wall_s": round(wall, 1),
             "steps_per_s": round(self.env_steps / wall, 2) if wall > 0 else None,
@@ -343,7 +355,7 @@ class Trainer:
             "return": round(self.returns[k] if ret is None else ret, 4), "steps": o.steps,
             "path_length_m": round(o.path_length_m, 3), "collisions": o.collisions,
             "epsilon": round(eps, 4), "loss": f"{self.loss:.5g}",
-            "wall_s": round(self.wall_s(), 1),
+            "wall_s": round(self.clock.total_s(), 1),
         }  # fmt: skip
         self.rows.append(row)
         self._writer.writerow(row)
