@@ -6,10 +6,10 @@ measures, on generated apartments, how much shorter an episode gets when one dec
 of the frontier planner (weights `--weights`) takes the rank-k candidate instead of
 the cheapest and every other decision stays the cheapest: Q_greedy(s, k) against
 Q_greedy(s, 0), by forking the episode (a deep copy of the simulator, the mapper and
-the planner) at sampled decisions. Per sampled decision: how many candidates there
-were, the path [m] of each fork, and whether the best one in hindsight is not the
-cheapest. Ground-truth mapping, raster simulator, the world's step limit, episode
-seed = apartment index (as `frontier_weights.py`).
+the planner; `rlslam.apps.forking`) at sampled decisions. Per sampled decision: how
+many candidates there were, the path [m] of each fork, and whether the best one in
+hindsight is not the cheapest. Ground-truth mapping, raster simulator, the world's
+step limit, episode seed = apartment index (as `frontier_weights.py`).
 
     python benchmarks/choice_bound.py --worlds 4 --seed 0 --decisions 5 \\
         --output benchmarks/results/choice_bound.json
@@ -23,9 +23,7 @@ os.environ["NUMBA_NUM_THREADS"] = "1"
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse
-import copy
 import time
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,105 +31,24 @@ import msgspec
 import numpy as np
 from frontier_weights import cases  # benchmarks/, the script's folder
 
-from rlslam.adapters.exploration import SimExploration
 from rlslam.adapters.files import write_atomic
-from rlslam.apps.episode import complete
-from rlslam.apps.eval import REWARD, frontier_weights
-from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
-from rlslam.domain.frontier_search import Frontier
-from rlslam.domain.planning import Costmap, FloatArray
-from rlslam.domain.rewards import make_reward
-
-
-class ScriptedChooser:
-    """The cheapest candidate, except at the calls named in `override` (call → rank).
-
-    Records, per call, the explorer's step before the action and the candidates offered.
-    """
-
-    def __init__(self) -> None:
-        self.override: dict[int, int] = {}
-        self.calls: list[tuple[int, int]] = []
-        self.step = 0
-
-    def reset(self) -> None:
-        """A new episode: no calls yet."""
-        self.calls = []
-
-    def choose(self, frontiers: Sequence[Frontier], costmap: Costmap, pose: FloatArray) -> int:
-        """Rank `override[call]` (if offered), else 0."""
-        call = len(self.calls)
-        self.calls.append((self.step, len(frontiers)))
-        return min(self.override.get(call, 0), len(frontiers) - 1)
-
-
-class Episode:
-    """One episode's simulator, mapper, explorer and planner, steppable and copyable."""
-
-    def __init__(self, world: Any, start: str, seed: int, weights: tuple[float, float]) -> None:
-        self.chooser = ScriptedChooser()
-        config = FrontierConfig(distance_scale=weights[0], gain_scale=weights[1])
-        self.planner = FrontierPlanner(config, chooser=self.chooser)
-        self.exploration = SimExploration(world, world.start(start), make_reward(REWARD),
-                                          sim="raster", slam="ground-truth", seed=seed)  # fmt: skip
-        self.planner.reset()
-        self.observation = self.exploration.reset()
-        self.pose = self.exploration.explorer.mapper.pose
-        self.done = complete(self.exploration.explorer)
-        self.end = "completed" if self.done else "step-limit"
-
-    def step(self) -> None:
-        """One action of the planner (ends the episode as `run_loop` does)."""
-        explorer = self.exploration.explorer
-        self.chooser.step = explorer.steps
-        action = self.planner.act(explorer.mapper.grid, self.pose, self.observation)
-        if action is None:
-            self.done, self.end = True, "no-frontier"
-            return
-        result = explorer.step(action)
-        self.observation, self.pose = result.observation, result.pose_estimate
-        if result.terminated or result.truncated:
-            self.done = True
-            self.end = "completed" if complete(explorer) else "step-limit"
-
-    def finish(self) -> dict[str, Any]:
-        """Run to the end; the outcome."""
-        while not self.done:
-            self.step()
-        explorer = self.exploration.explorer
-        return {"path_m": round(float(self.exploration.sim.path_length_m), 3),
-                "completed": self.end == "completed", "collisions": explorer.collisions,
-                "steps": explorer.steps}  # fmt: skip
+from rlslam.apps.eval import frontier_weights
+from rlslam.apps.forking import ForkableEpisode, fork_choices
+from rlslam.domain.frontier import FrontierConfig
 
 
 def measure_case(world: Any, start: str, seed: int, weights: tuple[float, float], k: int,
                  decisions: int) -> dict[str, Any]:  # fmt: skip
     """The greedy episode, then forks at `decisions` evenly spread choices with ≥ 2
     candidates: each of ranks 1 … K−1 taken there, the cheapest everywhere else."""
-    first = Episode(world, start, seed, weights)
+    frontier = FrontierConfig(distance_scale=weights[0], gain_scale=weights[1])
+    first = ForkableEpisode(world, start, seed, frontier)
     greedy = first.finish()
     calls = first.chooser.calls
     choices = [c for c, (_, n) in enumerate(calls) if n >= 2]
     picked = [choices[int(i)] for i in np.linspace(0, len(choices) - 1, decisions)] if len(
         choices) >= decisions else choices  # fmt: skip
-    picked = sorted(set(picked))
-    second = Episode(world, start, seed, weights)
-    by_step: dict[int, list[int]] = {}
-    for c in picked:
-        by_step.setdefault(calls[c][0], []).append(c)
-    rows = []
-    while not second.done:
-        for c in by_step.pop(second.exploration.explorer.steps, []):
-            forks = []
-            for rank in range(1, min(k, calls[c][1])):
-                fork = copy.deepcopy(second)
-                fork.chooser.override = {c: rank}
-                forks.append({"rank": rank, **fork.finish()})
-            rows.append({"call": c, "step": calls[c][0], "candidates": calls[c][1],
-                         "forks": forks})  # fmt: skip
-        if not by_step:
-            break
-        second.step()
+    rows = fork_choices(ForkableEpisode(world, start, seed, frontier), calls, picked, k)
     for row in rows:
         done = [f["path_m"] for f in row["forks"] if f["completed"] and f["collisions"] == 0]
         best = min(done, default=np.inf)

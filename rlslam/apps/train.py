@@ -12,7 +12,9 @@ continues the run in RUN_DIR from its checkpoint with the checkpoint's config (o
 `--steps` may change). Outputs: RUN_DIR/metrics.csv, curve.png, policy.pt (the best
 greedy evaluation), checkpoint.pt (see `rlslam.apps.training`). `--policy map`
 trains the map-aware candidate chooser instead (`rlslam.apps.map_training`; its
-checkpoints resume the same way). `--record`, `--rerun` and `--rerun-save` show the greedy
+checkpoints resume the same way); with `[learn] algo = "rollout"` it learns from forked
+rollouts of the frontier planner instead (`rlslam.apps.rollout_training`; rerunning
+the same command continues its dataset). `--record`, `--rerun` and `--rerun-save` show the greedy
 evaluation episodes of every N-th evaluation round (`--record-every`), which run in
 this process, and Rerun also the loss and epsilon of every step. Bad input (an
 unknown key or a wrong type in the config, a bad flag, an unreadable checkpoint)
@@ -151,12 +153,28 @@ def _train_map(
         raise UsageError("--policy map steps one environment; drop --envs")
     if args.record or args.rerun or args.rerun_save:
         raise UsageError("--record, --rerun and --rerun-save: --policy paper only")
+    if config.learn.algo == "rollout":
+        return _train_rollout(config, args)
     trainer = MapTrainer(config, args.out, progress=not args.no_progress, checkpoint=checkpoint)
     trainer.run()
     best = trainer.best
     print(f"{trainer.env_steps} steps, {trainer.decisions} decisions; best greedy completion "
           f"{best[0] if best else float('nan'):.3f}, path {-best[1] if best else float('nan'):.2f}"
           f" m; {args.out / 'policy.pt'}")  # fmt: skip
+    return 0
+
+
+def _train_rollout(config: TrainConfig, args: argparse.Namespace) -> int:
+    from rlslam.apps.rollout_training import train_rollout
+    from rlslam.apps.training import POLICY
+
+    if not len(config.env.worlds) + config.env.generated > config.map.rollout.holdout:
+        raise UsageError("algo rollout: need more training worlds (env.worlds + env.generated) "
+                         "than map.rollout.holdout")  # fmt: skip
+    record = train_rollout(config, args.out, progress=not args.no_progress)
+    print(f"{record['decisions']} labelled decisions from {record['worlds']} worlds; "
+          f"held-out gain {record['val_gain_m']:.2f} m per decision (epoch {record['epoch']}, "
+          f"best candidate {record['val_best_gain_m']:.2f} m); {args.out / POLICY}")  # fmt: skip
     return 0
 
 

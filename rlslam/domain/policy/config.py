@@ -15,9 +15,10 @@ from typing import Literal
 import msgspec
 
 from rlslam.domain.policy.map_crop import CropConfig
+from rlslam.domain.policy.rollout_config import RolloutConfig
 from rlslam.domain.rewards import RewardConfig
 
-Algo = Literal["dqn", "ddqn", "drqn"]
+Algo = Literal["dqn", "ddqn", "drqn", "rollout"]
 ALGOS: tuple[Algo, ...] = ("dqn", "ddqn", "drqn")
 Loss = Literal["mse", "huber"]
 
@@ -220,6 +221,8 @@ class MapConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     """Charged [m] when an episode ends without completing the map."""
     collision_penalty: float = 1.0
     """Charged [m] per collision of the episode."""
+    rollout: RolloutConfig = RolloutConfig()
+    """`[learn] algo = "rollout"`: fork-labelled data and its supervised fit."""
 
     def __post_init__(self) -> None:
         _positive("map", width=self.width, reward_scale=self.reward_scale)
@@ -238,3 +241,7 @@ class TrainConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
     run: RunConfig = RunConfig()
     reward: RewardSettings = RewardSettings()
     map: MapConfig = MapConfig()
+
+    def __post_init__(self) -> None:
+        if self.learn.algo == "rollout" and self.policy != "map":
+            raise ValueError('learn.algo = "rollout" needs policy = "map"')

@@ -1,0 +1,138 @@
+"""Forking a frontier episode at a target choice: what each candidate leads to, in hindsight.
+
+The frontier planner's `FrontierChooser` seam picks which of its cheapest candidates
+becomes the target. A `ForkableEpisode` runs one episode of the planner (raster or
+PyBullet simulator, ground-truth or RBPF mapping, the world's step limit) with a
+`ScriptedChooser` that takes the cheapest candidate except at the calls it is told
+otherwise, and is deep-copyable at any step (simulator, mapper, planner and all
+generators): a copy taken just before a choice and driven to the end with rank r
+there and the cheapest everywhere after gives Q_greedy(s, r), the episode's path
+with that one choice changed. `fork_choices` does that for chosen calls of an
+episode; `benchmarks/choice_bound.py` (what choosing can gain at all) and the
+rollout-labelled chooser's data (`rlslam.apps.rollout_data`) are built on it.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+from rlslam.adapters.exploration import SimExploration
+from rlslam.adapters.worlds import World
+from rlslam.apps.episode import complete
+from rlslam.apps.eval import REWARD
+from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
+from rlslam.domain.frontier_search import Frontier
+from rlslam.domain.planning import Costmap, FloatArray
+from rlslam.domain.policy.map_crop import ChoiceObservation, CropConfig, observe
+from rlslam.domain.rewards import make_reward
+
+
+class ScriptedChooser:
+    """The cheapest candidate, except at the calls named in `override` (call → rank).
+
+    Records, per call, the explorer's step before the action and the candidates
+    offered; at the calls in `watch` also the map-aware observation (`crop` sizes).
+    """
+
+    def __init__(self, crop: CropConfig | None = None) -> None:
+        self.override: dict[int, int] = {}
+        self.calls: list[tuple[int, int]] = []
+        self.step = 0
+        self.crop = crop
+        self.watch: set[int] = set()
+        self.observations: dict[int, ChoiceObservation] = {}
+
+    def reset(self) -> None:
+        """A new episode: no calls yet."""
+        self.calls = []
+
+    def choose(self, frontiers: Sequence[Frontier], costmap: Costmap, pose: FloatArray) -> int:
+        """Rank `override[call]` (if offered), else 0."""
+        call = len(self.calls)
+        self.calls.append((self.step, len(frontiers)))
+        if call in self.watch and self.crop is not None:
+            self.observations[call] = observe(frontiers, costmap, pose, self.crop)
+        return min(self.override.get(call, 0), len(frontiers) - 1)
+
+
+class ForkableEpisode:
+    """One episode's simulator, mapper, explorer and planner, steppable and copyable.
+
+    Args:
+        world: the world; `start` one of its starts.
+        seed: the episode seed (as `rlslam-eval --seed`).
+        frontier: the planner's settings (cost weights).
+        slam: "ground-truth" or "rbpf"; `sim`: "raster" or "pybullet".
+        crop: sizes of the observations recorded at watched calls.
+    """
+
+    def __init__(self, world: World, start: str, seed: int, frontier: FrontierConfig,
+                 slam: str = "ground-truth", sim: str = "raster",
+                 crop: CropConfig | None = None) -> None:  # fmt: skip
+        self.chooser = ScriptedChooser(crop)
+        self.planner = FrontierPlanner(frontier, chooser=self.chooser)
+        self.exploration = SimExploration(world, world.start(start), make_reward(REWARD),
+                                          sim=sim, slam=slam, seed=seed)  # type: ignore[arg-type]  # fmt: skip
+        self.planner.reset()
+        self.observation = self.exploration.reset()
+        self.pose = self.exploration.explorer.mapper.pose
+        self.done = complete(self.exploration.explorer)
+        self.end = "completed" if self.done else "step-limit"
+
+    def step(self) -> None:
+        """One action of the planner (ends the episode as `run_loop` does)."""
+        explorer = self.exploration.explorer
+        self.chooser.step = explorer.steps
+        action = self.planner.act(explorer.mapper.grid, self.pose, self.observation)
+        if action is None:
+            self.done, self.end = True, "no-frontier"
+            return
+        result = explorer.step(action)
+        self.observation, self.pose = result.observation, result.pose_estimate
+        if result.terminated or result.truncated:
+            self.done = True
+            self.end = "completed" if complete(explorer) else "step-limit"
+
+    def finish(self) -> dict[str, Any]:
+        """Run to the end; the outcome (path [m], completed, collisions, steps)."""
+        while not self.done:
+            self.step()
+        explorer = self.exploration.explorer
+        return {"path_m": round(float(self.exploration.sim.path_length_m), 3),
+                "completed": self.end == "completed", "collisions": explorer.collisions,
+                "steps": explorer.steps}  # fmt: skip
+
+
+def fork_choices(
+    episode: ForkableEpisode, calls: Sequence[tuple[int, int]], picked: Iterable[int],
+    ranks: int,
+) -> list[dict[str, Any]]:  # fmt: skip
+    """Drive `episode` (fresh, the same case as the episode whose `calls` were recorded)
+    and, just before each picked call, fork it once per rank 1 … min(ranks, offered) − 1
+    and run each fork to the end with that rank at the call and the cheapest elsewhere.
+
+    The picked calls are watched, so `episode.chooser.observations` holds what the
+    chooser saw there. Returns per picked call (in call order): call, step, candidates
+    offered, and the forks' outcomes (see `ForkableEpisode.finish`) by rank.
+    """
+    by_step: dict[int, list[int]] = {}
+    for c in sorted(set(picked)):
+        by_step.setdefault(calls[c][0], []).append(c)
+    episode.chooser.watch = {c for cs in by_step.values() for c in cs}
+    rows = []
+    while not episode.done:
+        for c in by_step.pop(episode.exploration.explorer.steps, []):
+            forks = []
+            for rank in range(1, min(ranks, calls[c][1])):
+                fork = copy.deepcopy(episode)
+                fork.chooser.override = {c: rank}
+                fork.chooser.watch = set()
+                forks.append({"rank": rank, **fork.finish()})
+            rows.append({"call": c, "step": calls[c][0], "candidates": calls[c][1],
+                         "forks": forks})  # fmt: skip
+        episode.step()  # makes the calls just forked (their observations are recorded)
+        if not by_step:
+            break
+    return rows

@@ -1,0 +1,156 @@
+"""Rollout-labelled decisions: what each of the K cheapest candidates leads to, per decision.
+
+For each training world (the `env.worlds` listed, then the generated apartments
+`generate_apartment(env.generated_seed, i)`, i < `env.generated`; world index w,
+one start drawn per world, episode seed = w, the run's simulator and mapping) the
+frontier planner with the `[map]` weights drives one
+episode; `map.rollout.decisions` of its choices with ≥ 2 candidates are drawn, and
+at each the episode is forked once per rank 1 … K−1 (`rlslam.apps.forking`), every
+fork driven to the end with the cheapest choice thereafter. Rank 0's outcome is
+the unforked episode's. Stored per decision: the chooser's observation (crops as
+uint8, features, valid) and per rank the path [m], completion and collisions.
+
+The dataset is one .npz file, rewritten atomically after each world, with the
+settings that made it: generation resumes after the last world written, and a
+file made with other settings is refused (UsageError).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import numpy as np
+import numpy.typing as npt
+
+from rlslam.adapters.files import write_atomic
+from rlslam.adapters.worlds import World, load_world
+from rlslam.adapters.worlds.generator import generate_apartment
+from rlslam.apps.cli import UsageError
+from rlslam.apps.forking import ForkableEpisode, fork_choices
+from rlslam.domain.policy.config import TrainConfig
+from rlslam.domain.policy.map_documents import frontier_config
+
+Arrays = dict[str, npt.NDArray[Any]]
+_PER_DECISION = ("robot", "candidates", "features", "valid", "path_m", "completed",
+                 "collisions", "world", "call", "step")  # fmt: skip
+_PROGRESS = ("worlds_done", "wall_s")
+"""Meta entries that count progress, not settings."""
+
+
+def settings(config: TrainConfig) -> dict[str, Any]:
+    """What the labels depend on (a dataset made with other settings is not resumed)."""
+    env, m = config.env, config.map
+    return {"worlds": list(env.worlds), "generated_seed": env.generated_seed,
+            "slam": env.slam, "sim": env.sim,
+            "seed": config.run.seed, "crop": msgspec.to_builtins(m.crop),
+            "weights": [m.distance_scale, m.gain_scale],
+            "decisions": m.rollout.decisions}  # fmt: skip
+
+
+def training_worlds(config: TrainConfig) -> list[World]:
+    """The worlds labelled, in order: the listed ones, then the generated apartments."""
+    env = config.env
+    return [load_world(w) for w in env.worlds] + [
+        generate_apartment(env.generated_seed, i) for i in range(env.generated)]  # fmt: skip
+
+
+def label_world(config: TrainConfig, index: int, world: World) -> Arrays:
+    """The labelled decisions of training world `index` (see the module docstring)."""
+    rng = np.random.default_rng([config.run.seed, index])
+    starts = list(world.starts)
+    start = starts[int(rng.integers(len(starts)))]
+    crop, k = config.map.crop, config.map.crop.candidates
+
+    def episode() -> ForkableEpisode:
+        return ForkableEpisode(world, start, index, frontier_config(config),
+                               slam=config.env.slam, sim=config.env.sim, crop=crop)  # fmt: skip
+
+    first = episode()
+    greedy = first.finish()
+    calls = first.chooser.calls
+    choices = [c for c, (_, n) in enumerate(calls) if n >= 2]
+    count = min(config.map.rollout.decisions, len(choices))
+    picked = sorted(int(c) for c in rng.choice(choices, size=count, replace=False))
+    second = episode()
+    rows = fork_choices(second, calls, picked, k)
+    n = len(rows)
+    out: Arrays = {
+        "path_m": np.full((n, k), np.nan, np.float32),
+        "completed": np.zeros((n, k), np.bool_),
+        "collisions": np.zeros((n, k), np.int32),
+        "world": np.full(n, index, np.int32),
+        "call": np.array([r["call"] for r in rows], np.int32),
+        "step": np.array([r["step"] for r in rows], np.int32),
+    }
+    observations = [second.chooser.observations[r["call"]] for r in rows]
+    out["robot"] = _uint8([o.robot for o in observations], (n, 3, crop.robot_cells,
+                                                           crop.robot_cells))  # fmt: skip
+    out["candidates"] = _uint8([o.candidates for o in observations],
+                               (n, k, 3, crop.candidate_cells, crop.candidate_cells))  # fmt: skip
+    out["features"] = np.array([o.features for o in observations], np.float32).reshape(n, k, -1)
+    out["valid"] = np.array([o.valid for o in observations], np.bool_).reshape(n, k)
+    for i, row in enumerate(rows):
+        for outcome in [{"rank": 0, **greedy}, *row["forks"]]:
+            j = outcome["rank"]
+            out["path_m"][i, j] = outcome["path_m"]
+            out["completed"][i, j] = outcome["completed"]
+            out["collisions"][i, j] = outcome["collisions"]
+    return out
+
+
+def _uint8(crops: list[npt.NDArray[np.float32]], shape: tuple[int, ...]) -> npt.NDArray[np.uint8]:
+    """Crops (fractions in [0, 1]) as uint8 · 255, of `shape` even when empty."""
+    return np.rint(np.array(crops, np.float32).reshape(shape) * 255).astype(np.uint8)
+
+
+def load_dataset(path: Path) -> tuple[dict[str, Any], Arrays]:
+    """(settings and progress, arrays) of a dataset file; UsageError if unreadable."""
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        meta = json.loads(bytes(arrays.pop("meta")).decode())
+    except (OSError, ValueError, KeyError) as exc:
+        raise UsageError(f"{path}: not a rollout dataset ({' '.join(str(exc).split())})") from None
+    return meta, arrays
+
+
+def save_dataset(path: Path, meta: dict[str, Any], arrays: Arrays) -> None:
+    """The dataset file, atomically."""
+    buffer = io.BytesIO()
+    encoded = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), np.uint8)
+    np.savez(buffer, allow_pickle=False, meta=encoded, **arrays)
+    write_atomic(path, buffer.getvalue())
+
+
+def generate(config: TrainConfig, path: Path, progress: bool = True) -> tuple[Arrays, float]:
+    """The labelled decisions of all training worlds, resuming `path` if it holds
+    some, and the labelling's wall time [s] over all sessions."""
+    from tqdm import tqdm
+
+    meta: dict[str, Any] = {**settings(config), "worlds_done": 0, "wall_s": 0.0}
+    arrays: Arrays = {}
+    if path.is_file():
+        old, arrays = load_dataset(path)
+        if {k: v for k, v in old.items() if k not in _PROGRESS} != settings(config):
+            raise UsageError(f"{path}: made with other settings; use another --out")
+        meta["worlds_done"], meta["wall_s"] = old["worlds_done"], old["wall_s"]
+    worlds = training_worlds(config)
+    total = len(worlds)
+    with tqdm(total=total, initial=min(meta["worlds_done"], total), disable=not progress,
+              unit="world", desc="rollout labels") as bar:  # fmt: skip
+        while meta["worlds_done"] < total:
+            began = time.perf_counter()
+            new = label_world(config, meta["worlds_done"], worlds[meta["worlds_done"]])
+            arrays = new if not arrays else {
+                k: np.concatenate([arrays[k], new[k]]) for k in _PER_DECISION}  # fmt: skip
+            meta["worlds_done"] += 1
+            meta["wall_s"] = round(meta["wall_s"] + time.perf_counter() - began, 1)
+            save_dataset(path, meta, arrays)
+            bar.update(1)
+    keep = arrays["world"] < total
+    return {k: v[keep] for k, v in arrays.items()}, meta["wall_s"]

@@ -1,0 +1,41 @@
+"""Settings of the rollout-labelled chooser (`[learn] algo = "rollout"`, `[map.rollout]`)."""
+
+from __future__ import annotations
+
+import msgspec
+
+
+class RolloutConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """Rollout labels and the supervised fit of the candidate network to them.
+
+    Data: the frontier planner (the `[map]` weights) drives each training world
+    (`[env] worlds`, then `generated` apartments of `generated_seed`; one start
+    drawn per world); at `decisions` of its target choices, drawn at random, the episode
+    is forked once per candidate rank and each fork driven to the end with the
+    cheapest choice thereafter: the path [m] each candidate leads to. Learning: the
+    network regresses −(path_r − path_0 + penalties) · `map.reward_scale` (the
+    advantage of candidate r over the cheapest), on all but the `holdout` last
+    worlds; the epoch of least held-out regret is kept.
+    """
+
+    decisions: int = 4
+    """Forked decisions per training episode (choices with ≥ 2 candidates)."""
+    holdout: int = 5
+    """The last this many training worlds only validate the fit."""
+    epochs: int = 60
+    """Passes over the training decisions."""
+    batch_size: int = 32
+    """Decisions per gradient step."""
+    learning_rate: float = 3e-4
+    """Adam step size."""
+    weight_decay: float = 1e-4
+    """Adam's L2 coefficient."""
+    label_clip_m: float = 20.0
+    """Advantages are clipped to ± this [m] (an unfinished fork pays the penalty once)."""
+
+    def __post_init__(self) -> None:
+        for name in ("decisions", "epochs", "batch_size", "learning_rate", "label_clip_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"map.rollout.{name} must be > 0, got {getattr(self, name)}")
+        if self.holdout < 0 or self.weight_decay < 0:
+            raise ValueError("map.rollout.holdout and weight_decay must be >= 0")

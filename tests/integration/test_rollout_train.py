@@ -1,0 +1,116 @@
+"""`rlslam-train --policy map` with `[learn] algo = "rollout"`: labels, fit, policy file."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from rlslam.adapters.checkpoints import load_policy_file, read_document
+from rlslam.adapters.worlds import load_world
+from rlslam.apps import train
+from rlslam.apps.forking import ForkableEpisode
+from rlslam.apps.rollout_data import load_dataset
+from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
+from rlslam.domain.policy.documents import POLICY_FORMAT
+from rlslam.domain.policy.map_chooser import CandidateChooser
+
+WORLD = Path(__file__).resolve().parents[1] / "data" / "worlds" / "three-rooms.toml"
+TINY = f"""
+policy = "map"
+[env]
+worlds = ["{WORLD}"]
+generated = 0
+slam = "ground-truth"
+[learn]
+algo = "rollout"
+[map]
+width = 8
+distance_scale = 1.0
+gain_scale = 1.0
+[map.crop]
+candidates = 3
+robot_cells = 8
+robot_cell_m = 0.5
+candidate_cells = 4
+candidate_cell_m = 0.5
+[map.rollout]
+decisions = 2
+holdout = 0
+epochs = 3
+"""
+
+
+def _train(tmp_path: Path, name: str, text: str = TINY) -> Path:
+    config = tmp_path / f"{name}.toml"
+    config.write_text(text)
+    run = tmp_path / name
+    assert train.main(["--config", str(config), "--out", str(run), "--no-progress"]) == 0
+    return run
+
+
+def test_rollout_labels_equal_direct_forks_and_the_run_is_deterministic(tmp_path: Path) -> None:
+    run = _train(tmp_path, "a")
+    meta, data = load_dataset(run / "dataset.npz")
+    assert meta["worlds_done"] == 1 and len(data["call"]) == 2
+    world = load_world(str(WORLD))
+    frontier = FrontierConfig(distance_scale=1.0, gain_scale=1.0)
+    greedy = ForkableEpisode(world, "middle", 0, frontier).finish()
+    assert np.all(data["path_m"][:, 0] == np.float32(greedy["path_m"]))
+    base = ForkableEpisode(world, "middle", 0, frontier)
+    for i in np.argsort(data["step"], kind="stable"):  # a direct fork at each labelled choice
+        while base.exploration.explorer.steps < data["step"][i]:
+            base.step()
+        for rank in range(1, int(data["valid"][i].sum())):
+            fork = copy.deepcopy(base)
+            fork.chooser.override = {int(data["call"][i]): rank}
+            assert data["path_m"][i, rank] == np.float32(fork.finish()["path_m"])
+    policy = read_document(run / "policy.pt", POLICY_FORMAT)
+    assert policy["variant"] == "map-candidates" and policy["metrics"]["epoch"] == 3
+    planner = load_policy_file(run / "policy.pt")  # rlslam-eval --planner rebuilds it
+    assert isinstance(planner, FrontierPlanner) and isinstance(planner.chooser, CandidateChooser)
+    rows = (run / "metrics.csv").read_text().splitlines()
+    assert len(rows) == 5 and float(rows[-1].split(",")[1]) < float(rows[1].split(",")[1])
+    again = _train(tmp_path, "b")  # the same config and seed: the same labels and weights
+    same = load_dataset(again / "dataset.npz")[1]
+    assert all(np.array_equal(same[k], v, equal_nan=True) for k, v in data.items())
+    other = read_document(again / "policy.pt", POLICY_FORMAT)["weights"]
+    assert all(torch.equal(other[k], v) for k, v in policy["weights"].items())
+    _train(tmp_path, "a")  # a rerun continues the dataset: nothing left to label
+    assert load_dataset(run / "dataset.npz")[0]["wall_s"] == meta["wall_s"]
+
+
+@pytest.mark.parametrize(
+    ("edit", "fragment"),
+    [
+        (("decisions = 2", "decisions = 0"), "map.rollout.decisions must be > 0"),
+        (('policy = "map"', 'policy = "paper"'), 'needs policy = "map"'),
+        (("holdout = 0", "holdout = 1"), "more training worlds"),
+        (("holdout = 0", "hold_out = 1"), "hold_out"),
+    ],
+)
+def test_bad_rollout_configs_exit_2_with_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], edit: tuple[str, str], fragment: str
+) -> None:
+    config = tmp_path / "bad.toml"
+    config.write_text(TINY.replace(*edit))
+    assert train.main(["--config", str(config), "--out", str(tmp_path / "run")]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], lines
+
+
+def test_a_dataset_made_with_other_settings_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from rlslam.apps.rollout_data import save_dataset
+
+    run = tmp_path / "run"
+    run.mkdir()
+    save_dataset(run / "dataset.npz", {"weights": [3.0, 1.0]}, {"path_m": np.zeros((0, 3))})
+    config = tmp_path / "c.toml"
+    config.write_text(TINY)
+    assert train.main(["--config", str(config), "--out", str(run), "--no-progress"]) == 2
+    assert "made with other settings" in capsys.readouterr().err
