@@ -68,7 +68,8 @@ def train_rollout(config: TrainConfig, out: Path, progress: bool = True) -> dict
         sets[name] = (network_inputs(part), targets, cost[chosen])
     mirrored = network_inputs({k: v[~held] for k, v in arrays.items()}, mirror=True)
     net_seq, batch_seq = np.random.SeedSequence(config.run.seed).spawn(2)
-    network = build_candidate_network(m.crop, m.width, int(net_seq.generate_state(1)[0]))
+    network = build_candidate_network(m.crop, m.width, int(net_seq.generate_state(1)[0]),
+                                      m.cost_scale)  # fmt: skip
     fit = RolloutFit(network, r, m.reward_scale)
     rng = np.random.default_rng(batch_seq)
     train_data = [(sets["train"][0], sets["train"][1]), (mirrored, sets["train"][1])]

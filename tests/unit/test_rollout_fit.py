@@ -70,3 +70,13 @@ def test_the_fit_lowers_the_loss_and_the_untrained_network_gains_nothing() -> No
         fit.epoch([(inputs, targets)], rng)
     assert fit.evaluate(inputs, targets) < 0.5 * before
     assert chosen_gain_m(network, inputs, cost) > 0.0  # it learned to pick cheaper candidates
+
+
+def test_a_weaker_cost_prior_still_starts_at_the_cheapest() -> None:
+    inputs = network_inputs(_arrays(4, np.random.default_rng(2)))
+    features = inputs[2].clone()
+    features[..., 6] = torch.tensor([0.0, 3.0, 7.0])  # Δcost / 10 of ranks 0, 1, 2
+    q = build_candidate_network(CROP, 8, seed=0, cost_scale=0.01)(
+        inputs[0], inputs[1], features, inputs[3])  # fmt: skip
+    assert torch.allclose(q[1], torch.tensor([0.0, -0.03, -0.07])) and q[1].argmax() == 0
+    assert q[0, 2] == float("-inf")  # rank 2 is missing in every fourth decision

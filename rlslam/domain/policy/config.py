@@ -215,6 +215,9 @@ class MapConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     """The frontier planner's gain weight [1/m]."""
     width: int = 64
     """Width of the crop embeddings; the scorer's hidden layers are twice this."""
+    cost_scale: float = 1.0
+    """c in Q = scorer − c · Δcost / 10 (`map_chooser`): the weight of the frontier
+    cost's prior; any c > 0 makes the untrained network choose the cheapest."""
     reward_scale: float = 0.1
     """Rewards are metres times this (Q-values near 1 in size)."""
     unfinished_penalty: float = 20.0
@@ -225,7 +228,8 @@ class MapConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     """`[learn] algo = "rollout"`: fork-labelled data and its supervised fit."""
 
     def __post_init__(self) -> None:
-        _positive("map", width=self.width, reward_scale=self.reward_scale)
+        _positive("map", width=self.width, reward_scale=self.reward_scale,
+                  cost_scale=self.cost_scale)  # fmt: skip
         if min(self.distance_scale, self.gain_scale) < 0:
             raise ValueError("map.distance_scale and map.gain_scale must be >= 0")
 

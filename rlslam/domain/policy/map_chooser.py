@@ -1,8 +1,9 @@
 """The map-aware candidate-choice policy: Q-values per frontier candidate, small CNNs.
 
-    Q(s, k) = scorer([features_k, CNN_c(crop_k), CNN_r(robot crop)]) − Δcost_k   for k < K
+    Q(s, k) = scorer([features_k, CNN_c(crop_k), CNN_r(robot crop)]) − c · Δcost_k   for k < K
 
-Δcost_k is the candidate's frontier cost above the cheapest's, / 10 (a feature), and
+Δcost_k is the candidate's frontier cost above the cheapest's, / 10 (a feature; c =
+`map.cost_scale`, 1 unless a learner's targets call for a weaker prior), and
 the scorer's last layer starts at zero: an untrained network chooses exactly as the
 frontier planner does, and learning moves the choice away from it only where the
 values it learns say so (a residual on the baseline, not a blank slate that
@@ -56,10 +57,12 @@ class CandidateQNetwork(nn.Module):
     Args:
         config: crop sizes and K.
         width: width of the crop embeddings and the scorer's hidden layers.
+        cost_scale: c, the weight of −Δcost in Q (> 0: untrained = the cheapest).
     """
 
-    def __init__(self, config: CropConfig, width: int = 64) -> None:
+    def __init__(self, config: CropConfig, width: int = 64, cost_scale: float = 1.0) -> None:
         super().__init__()
+        self.cost_scale = cost_scale
         self.robot = _encoder(config.robot_cells, width)
         self.candidate = _encoder(config.candidate_cells, width)
         self.scorer = nn.Sequential(
@@ -83,15 +86,18 @@ class CandidateQNetwork(nn.Module):
         b, k = features.shape[:2]
         r = self.robot(robot)[:, None].expand(b, k, -1)
         c = self.candidate(candidates.flatten(0, 1)).reshape(b, k, -1)
-        q = self.scorer(torch.cat([features, c, r], dim=2)).squeeze(2) - features[..., COST]
+        q = self.scorer(torch.cat([features, c, r], dim=2)).squeeze(2)
+        q = q - self.cost_scale * features[..., COST]
         return q.masked_fill(~valid, float("-inf"))
 
 
-def build_candidate_network(config: CropConfig, width: int, seed: int) -> CandidateQNetwork:
+def build_candidate_network(
+    config: CropConfig, width: int, seed: int, cost_scale: float = 1.0
+) -> CandidateQNetwork:
     """A freshly initialised network; `seed` fixes its weights (torch's global RNG kept)."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        return CandidateQNetwork(config, width)
+        return CandidateQNetwork(config, width, cost_scale)
 
 
 def batch_tensors(observations: Sequence[ChoiceObservation]) -> tuple[torch.Tensor, ...]:

@@ -39,7 +39,8 @@ def map_policy_document(
 
 def map_planner(config: TrainConfig, weights: dict[str, torch.Tensor]) -> FrontierPlanner:
     """The greedy planner of a map-aware policy (RuntimeError/KeyError if weights misfit)."""
-    network = build_candidate_network(config.map.crop, config.map.width, seed=0)
+    m = config.map
+    network = build_candidate_network(m.crop, m.width, seed=0, cost_scale=m.cost_scale)
     network.load_state_dict(weights)
     chooser = CandidateChooser(network, config.map.crop)
     return FrontierPlanner(frontier_config(config), chooser=chooser)

@@ -121,7 +121,7 @@ class CandidateLearner(TDLearner):
 
     def __init__(self, learn: LearnConfig, config: MapConfig, seed: int) -> None:
         self.learn = learn
-        self.online = build_candidate_network(config.crop, config.width, seed)
+        self.online = build_candidate_network(config.crop, config.width, seed, config.cost_scale)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         self.optimizer = torch.optim.Adam(
