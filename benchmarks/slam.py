@@ -259,8 +259,8 @@ def profile(
         return owner, name, original
 
     steps = ["match_scans", "sample_motion", "refine_and_weigh", "resample", "update_maps"]
-    kernels = ["distance_field", "match_field", "update_particles", "integrate_scans",
-               "grow_to_fit"]  # fmt: skip
+    kernels = ["distance_field", "match_field", "match_particles", "integrate_scans",
+               "grow_to_fit", "scan_bounds", "matching_beams", "compose", "decompose"]  # fmt: skip
     patched = [timed(RBPF, n) for n in steps] + [timed(rbpf_module, n) for n in kernels]
     try:
         start = time.thread_time()

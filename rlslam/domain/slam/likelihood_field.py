@@ -41,12 +41,14 @@ def distance_field(
 
     Rows spread over numba's threads (`numba.set_num_threads`); every value is
     exact, so the result does not depend on the thread count. Exact below the cap,
-    and cheap because of it: a row pass finds each cell's
-    distance along its row to the nearest occupied cell (counting no further than
-    the cap), then d² = min over rows within the cap of dy² + row distance², an
-    inner loop over contiguous columns that the compiler vectorises. Squares are
-    uint16, so twice as many lanes per vector as int32 (2.2x faster on a
-    400 x 400 window); a cap of up to 179 cells fits.
+    and cheap because of it: a row pass writes, around each occupied cell, the
+    squared distance along its row of the cells within the cap (walls are sparse,
+    a few cells per row: 1.4x faster than two passes along every row on Intel
+    maps), then d² = min over rows within the cap of dy² + row distance², an inner
+    loop over contiguous columns that the compiler vectorises (skipping blocks of
+    columns that no wall reached was 2x slower: the loop no longer vectorised
+    well). Squares are uint16, so twice as many lanes per vector as int32 (2.2x
+    faster on a 400 x 400 window); a cap of up to 179 cells fits.
     """
     h, w = cells.shape
     cap = int(math.ceil(max_distance))
@@ -61,16 +63,14 @@ def distance_field(
         if y < 0 or y >= h:
             continue
         row = rows[r]
-        d = far
-        for c in range(width):
-            x = x0 + c
-            d = 0 if 0 <= x < w and cells[y, x] >= threshold else min(d + 1, far)
-            row[c] = d
-        d = far
-        for c in range(width - 1, -1, -1):
-            d = 0 if row[c] == 0 else min(d + 1, far)
-            nearest = min(int(row[c]), d)
-            row[c] = nearest * nearest
+        for x in range(max(x0, 0), min(x0 + width, w)):
+            if cells[y, x] >= threshold:
+                c = x - x0
+                lo, hi = max(c - cap, 0), min(c + cap, width - 1)
+                for t in range(lo, hi + 1):
+                    d2 = np.uint16((t - c) * (t - c))
+                    if d2 < row[t]:
+                        row[t] = d2
     roots = np.minimum(np.sqrt(np.arange(2 * far * far + 1)), max_distance).astype(np.float32)
     field = np.empty((height, width), np.float32)
     for r in nb.prange(height):
@@ -201,29 +201,31 @@ def _grid_search(
     """(best pose, its cost) of the poses guess[:2] + (i, j)·search[:2] (i, j in
     -steps..steps) with heading theta + k·search[2] (k in -turns..turns); costs as
     in `match_field`, the prior from `guess`. The beams are turned once per heading
-    for all its positions; headings spread over numba's threads, each filling only
-    its own costs, so the result does not depend on the thread count.
+    and x offset for its positions along y; (heading, x offset) pairs spread over
+    numba's threads (9 x 5 of them spread more evenly over two threads than 9
+    headings), each filling only its own costs, so the result does not depend on
+    the thread count.
     """
     inv = 1.0 / resolution
     side, headings = 2 * steps + 1, 2 * turns + 1
     costs = np.empty((side, side, headings))
-    for j in nb.prange(headings):  # headings spread over numba's threads
+    for item in nb.prange(headings * side):  # spread over numba's threads
+        j, ix = item // side, item % side - steps
         it = j - turns
         heading = theta + it * search[2]
         rx, ry = np.empty(bx.shape[0]), np.empty(bx.shape[0])
         _rotate(bx, by, heading, inv, rx, ry)
         prior_theta = (heading - guess[2]) ** 2 * prior_w[2]
-        for ix in range(-steps, steps + 1):
-            for iy in range(-steps, steps + 1):
-                tx = guess[0] + ix * search[0]
-                ty = guess[1] + iy * search[1]
-                px = (tx - field_x) / resolution  # as `robot_in_cells` has it
-                py = (ty - field_y) / resolution
-                dx, dy = tx - guess[0], ty - guess[1]
-                prior = dx**2 * prior_w[0] + dy**2 * prior_w[1]
-                costs[ix + steps, iy + steps, j] = (
-                    _cost(field, px, py, rx, ry, cap, loss) + prior + prior_theta
-                )
+        for iy in range(-steps, steps + 1):
+            tx = guess[0] + ix * search[0]
+            ty = guess[1] + iy * search[1]
+            px = (tx - field_x) / resolution  # as `robot_in_cells` has it
+            py = (ty - field_y) / resolution
+            dx, dy = tx - guess[0], ty - guess[1]
+            prior = dx**2 * prior_w[0] + dy**2 * prior_w[1]
+            costs[ix + steps, iy + steps, j] = (
+                _cost(field, px, py, rx, ry, cap, loss) + prior + prior_theta
+            )
     k = np.argmin(costs)  # the first of equal costs in (x, y, theta) order
     best = guess.copy()
     best[0] += (k // (side * headings) - steps) * search[0]

@@ -3,12 +3,11 @@
 Each processed scan runs the paper's steps in order: `match_scans` registers the
 scan to the best particle's map (a likelihood field, from its odometry
 prediction) and turns the odometry step into a matched step; `sample_motion`
-moves every particle by that step plus proposal noise; then one pass over the
-particles (`update_particles`) registers the scan to each particle's own map from
-there (so particles carry their own hypotheses, not clones of the best one's),
-weighs it by the particle's observation likelihood on that map and adds the scan
-to the map, unless the scan may grow the maps; `resample` runs when N_eff < N/2,
-and `update_maps` adds the scan where the pass did not. Particles are arrays:
+moves every particle by that step plus proposal noise; `refine_and_weigh`
+registers the scan to each particle's own map from there (so particles carry
+their own hypotheses, not clones of the best one's) and weighs it by the
+particle's observation likelihood on that map; `resample` runs when N_eff < N/2,
+and `update_maps` adds the scan to every map. Particles are arrays:
 poses (N, 3), log-weights (N,), maps (N, H, W) int8 sharing one origin, and the
 pose history (N, K, 3) that gives each particle's whole trajectory. The map frame
 is the odometry frame at the first scan.
@@ -42,14 +41,13 @@ from rlslam.domain.motion import (
 )
 from rlslam.domain.slam.config import SlamConfig
 from rlslam.domain.slam.likelihood_field import distance_field, match_field
-from rlslam.domain.slam.particles import update_particles
 from rlslam.domain.slam.resampling import (
     assign_slots,
     copy_slots,
     effective_sample_size,
     systematic_resample,
 )
-from rlslam.domain.slam.scan_matcher import MAX_STEP_WINDOWS, Beams, matching_beams
+from rlslam.domain.slam.scan_matcher import Beams, match_particles, matching_beams
 
 _NORMAL_REACH = 0.5  # [m] see `matching_beams`
 
@@ -104,7 +102,6 @@ class RBPF:
         self._calls += 1
         angles, ranges = scan.angles(), scan.ranges_array()
         odom_pose = odom.pose()
-        added = False  # whether the scan is in the maps
         if self._last_odom is None:
             self.poses[:] = odom_pose
         else:
@@ -118,11 +115,10 @@ class RBPF:
             beams = self._matching_beams(angles, ranges)
             matched = self.match_scans(step, beams)
             self.sample_motion(step if matched is None else matched, matched is not None)
-            added = self.refine_and_weigh(beams, matched is not None, angles, ranges)
+            self.refine_and_weigh(beams, matched is not None)
             self.resample()
         self._last_odom = odom_pose
-        if not added:
-            self.update_maps(angles, ranges)
+        self.update_maps(angles, ranges)
         self._record(index)
         return True
 
@@ -225,42 +221,26 @@ class RBPF:
         )
         self.poses = compose(self.poses, *noisy)
 
-    def refine_and_weigh(
-        self,
-        beams: Beams | None,
-        refine: bool,
-        angles: npt.NDArray[np.float64],
-        ranges: npt.NDArray[np.float32],
-    ) -> bool:
-        """Refine each particle on its own map (if `refine`), weigh it, add the scan.
+    def refine_and_weigh(self, beams: Beams | None, refine: bool) -> None:
+        """Refine each particle on its own map (if `refine`) and weigh it there.
 
         Refinement registers the scan to each particle's own map from its sampled
-        pose; the weights take each particle's tempered observation likelihood. The
-        scan goes into the maps in the same pass when it cannot grow them however
-        far refinement moves a pose (see `_refined_bounds`); returns whether it did.
+        pose; the weights take each particle's tempered observation likelihood
+        from the refined pose (see `match_particles`).
         """
-        cfg, g = self.config, self.config.grid
-        cos_a, sin_a = np.cos(angles), np.sin(angles)
-        use = beams if beams is not None else (np.zeros(0),) * 6
-        iterations = cfg.refine_iterations if refine and beams is not None else 0
-        lo, hi = self._refined_bounds(cos_a, sin_a, ranges, use, iterations)
-        add = self._fits(lo, hi)
-        if add:
-            self._grow(lo, hi)  # marks the cells the scan may change as written
-        loglik = update_particles(
-            self.maps, (self.origin[0], self.origin[1], g.resolution), self.poses, use,
-            self._threshold, (cfg.refine_window, iterations),
-            (beams is not None, cfg.likelihood_window, cfg.likelihood_sigma,
+        cfg = self.config
+        if beams is None:
+            return
+        loglik = match_particles(
+            self.maps, (self.origin[0], self.origin[1], cfg.grid.resolution), self.poses,
+            beams, self._threshold, (cfg.refine_window, cfg.refine_iterations if refine else 0),
+            (cfg.likelihood_window, cfg.likelihood_sigma,
              cfg.no_hit_likelihood / cfg.likelihood_sigma),
-            (cos_a, sin_a, ranges, g.max_free_range, free_stride(angles, g)),
-            (add, self._miss, self._hit, self._clamp),
         )  # fmt: skip
-        if beams is not None:
-            gain = 1.0 / (cfg.likelihood_temperature * cfg.particles)
-            self.log_weights += gain * loglik
-            self.log_weights -= self.log_weights.max()
-            self._best = int(np.argmax(self.log_weights))
-        return add
+        gain = 1.0 / (cfg.likelihood_temperature * cfg.particles)
+        self.log_weights += gain * loglik
+        self.log_weights -= self.log_weights.max()
+        self._best = int(np.argmax(self.log_weights))
 
     def resample(self) -> None:
         """Systematic resampling when N_eff < N/2; copies state into the slots of the dead."""
@@ -300,41 +280,6 @@ class RBPF:
             beam_stride(angles, cfg.normal_beam_spacing),
         )  # fmt: skip
         return None if beams[0].size == 0 else beams
-
-    def _refined_bounds(
-        self,
-        cos_a: npt.NDArray[np.float64],
-        sin_a: npt.NDArray[np.float64],
-        ranges: npt.NDArray[np.float32],
-        beams: Beams,
-        iterations: int,
-    ) -> tuple[tuple[float, float], tuple[float, float]]:
-        """World box [m] that holds every cell the scan can change from the poses that
-        `iterations` refinement steps may reach from today's.
-
-        A step moves the pose by at most w = `MAX_STEP_WINDOWS` windows and turns it
-        by at most w / reach (reach: the farthest matching end point), so an end
-        point r from the robot moves by at most w (1 + r / reach); one cell more
-        covers rounding.
-        """
-        g = self.config.grid
-        res = g.resolution
-        margin = 2 * res
-        if iterations:
-            reach = math.sqrt(float(np.max(beams[0] ** 2 + beams[1] ** 2)))
-            w = MAX_STEP_WINDOWS * self.config.refine_window * res
-            margin += iterations * w * (1 + g.max_free_range / max(reach, res))
-        lo_x, lo_y, hi_x, hi_y = scan_bounds(
-            self.poses, cos_a, sin_a, ranges, g.max_free_range, margin
-        )
-        return (lo_x, lo_y), (hi_x, hi_y)
-
-    def _fits(self, lo: tuple[float, float], hi: tuple[float, float]) -> bool:
-        """Whether the world box [lo, hi] [m] lies inside the maps (no growth)."""
-        h, w = self.maps.shape[1:]
-        (ox, oy), res = self.origin, self.config.grid.resolution
-        return bool(h and w and ox <= lo[0] and oy <= lo[1]
-                    and hi[0] <= ox + w * res and hi[1] <= oy + h * res)  # fmt: skip
 
     def _grow(self, lo: tuple[float, float], hi: tuple[float, float]) -> None:
         """Grow the maps so that the world box [lo, hi] [m] fits, and mark it written.

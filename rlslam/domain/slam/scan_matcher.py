@@ -6,7 +6,7 @@ A beam counts as explained when its end point has an occupied cell within
 does not lock onto the far side of a wall); its log-likelihood is a Gaussian of
 the distance to that cell, and a beam that finds nothing gets a fixed penalty.
 `refine_pose` pulls a particle's end points onto those cells along the
-walls' normals.
+walls' normals; `match_particles` refines and weighs every particle.
 
 All kernels are numba functions over int8 log-odds cells; the beams arrive as end
 points in the robot frame (bx, by) [m], unit directions (ux, uy) and surface
@@ -25,7 +25,7 @@ from rlslam.domain.grid import robot_in_cells, turn
 from rlslam.domain.slam.likelihood_field import solve3
 
 _Floats = npt.NDArray[np.float64]
-MAX_STEP_WINDOWS = 10  # see `refine_pose`
+_MAX_STEP_WINDOWS = 10  # see `refine_pose`
 
 Beams = tuple[_Floats, _Floats, _Floats, _Floats, _Floats, _Floats]
 """(bx, by, ux, uy, nx, ny) of the beams that match: see `matching_beams`."""
@@ -138,7 +138,7 @@ def refine_pose(
     to point. At most `iterations` steps. This is the gmapping step "refine each
     particle by scan matching on its own map", at the cost of a few
     observation-model passes. A step that would move some end point by more than
-    `MAX_STEP_WINDOWS` windows ends the refinement unapplied: with few pairs, all
+    `_MAX_STEP_WINDOWS` windows ends the refinement unapplied: with few pairs, all
     on parallel walls, Gauss–Newton has no bound (a particle once jumped 14 m on
     the Intel log). Steps of a few windows are real: pairs are found anew each
     step, and a bound of one window lost several seeds of the Intel log.
@@ -179,13 +179,51 @@ def refine_pose(
         for a in range(3):
             hess[a, a] += 1e-6
         delta = solve3(hess, grad)
-        if math.hypot(delta[0], delta[1]) + abs(delta[2]) * reach > MAX_STEP_WINDOWS * window:
+        if math.hypot(delta[0], delta[1]) + abs(delta[2]) * reach > _MAX_STEP_WINDOWS * window:
             break
         pose[0] += delta[0] * resolution
         pose[1] += delta[1] * resolution
         pose[2] += delta[2]
         if abs(delta[0]) + abs(delta[1]) < 0.02 and abs(delta[2]) < 1e-4:
             break  # converged: under a millimetre and a hundredth of a degree
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def match_particles(
+    maps: npt.NDArray[np.int8],
+    origin: tuple[float, float, float],
+    poses: _Floats,
+    beams: Beams,
+    threshold: int,
+    refinement: tuple[int, int],
+    likelihood: tuple[int, float, float],
+) -> _Floats:
+    """Log-likelihood of the beams for each particle k (N,), after its refinement.
+
+    `origin` is (x [m], y [m], resolution [m]) of the maps (N, H, W), `beams` the
+    matching beams (see `matching_beams`), `threshold` the occupancy threshold
+    [int8 units]. `refinement` (window, iterations) refines poses[k] on maps[k] in
+    place (`refine_pose`; 0 iterations: none); `likelihood` (window, sigma² [m²],
+    no-hit penalty) weighs the beams from the refined pose (`log_likelihood`).
+    Both in one loop: the likelihood reads the cells that refinement just read.
+
+    Particles spread over numba's threads (`numba.set_num_threads`); each changes
+    only its own pose and writes only its own entry, so the result does not depend
+    on the thread count.
+    """
+    ox, oy, res = origin
+    bx, by, ux, uy, nx, ny = beams
+    window, iterations = refinement
+    like_window, sigma2, no_hit = likelihood
+    n = poses.shape[0]
+    out = np.empty(n)
+    for k in nb.prange(n):
+        cells, pose = maps[k], poses[k]
+        refine_pose(cells, ox, oy, res, pose, bx, by, ux, uy, nx, ny, threshold, window, iterations)
+        out[k] = log_likelihood(
+            cells, ox, oy, res, pose, bx, by, ux, uy, threshold, like_window, sigma2, no_hit
+        )
+    return out
 
 
 @nb.njit(cache=True, nogil=True)
