@@ -5,6 +5,7 @@
            → the episode's decisions, with −(metres driven until the next decision)
              as rewards, go into the decision replay
            → learner: `learn.train_every` DDQN updates per decision of the episode
+             (n-step double-Q targets, optionally mixed with Monte-Carlo returns)
            → periodic greedy evaluation on the held-back apartments (best → policy.pt),
              the first before any training (the untrained chooser is the frontier planner)
 
@@ -231,7 +232,8 @@ class MapTrainer:
             self.decisions += len(observations)
             if len(self.replay) >= learn.effective_learning_starts:
                 for _ in range(learn.train_every * len(observations)):
-                    batch = self.replay.sample(learn.batch_size, self.replay_rng)
+                    batch = self.replay.sample(learn.batch_size, self.replay_rng, learn.n_step,
+                                               learn.gamma, whole=learn.mc_mix > 0)  # fmt: skip
                     self.loss = self.learner.update(batch)
         ret = sum(decision_rewards(travelled, report, self.config)) if observations else 0.0
         self._log("train", world.name, report, ret, eps, self.episodes)

@@ -72,9 +72,10 @@ def test_a_map_policy_trains_and_runs_through_rlslam_eval(tmp_path: Path) -> Non
 
 def test_a_resumed_map_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
     """Checkpoints at episode ends: 80 steps, --resume to 160 → the same decisions,
-    replay, weights and metrics as 160 steps in one go."""
+    replay, weights and metrics as 160 steps in one go (with n-step, mixed Monte-Carlo
+    targets, whose sums read the replay restored from the checkpoint)."""
     config = tmp_path / "map.toml"
-    config.write_text(TINY.replace("steps = 100", "steps = 160").replace(
+    config.write_text(TINY.replace("steps = 100", "steps = 160\nn_step = 3\nmc_mix = 0.5").replace(
         "eval_every = 0", "eval_every = 0\ncheckpoint_every = 40"))  # fmt: skip
     whole, split = tmp_path / "whole", tmp_path / "split"
 

@@ -12,7 +12,7 @@ from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
 from rlslam.domain.frontier_search import Frontier
 from rlslam.domain.grid import GridConfig, OccupancyGrid
 from rlslam.domain.planning import CostmapConfig, build_costmap
-from rlslam.domain.policy.config import LearnConfig, MapConfig
+from rlslam.domain.policy.config import LearnConfig, MapConfig, TrainConfig
 from rlslam.domain.policy.map_chooser import CandidateChooser, build_candidate_network, q_values
 from rlslam.domain.policy.map_crop import (
     CANDIDATE_FEATURES,
@@ -24,7 +24,13 @@ from rlslam.domain.policy.map_crop import (
     observe,
     pooled,
 )
-from rlslam.domain.policy.map_learner import CandidateLearner, DecisionReplay, double_q_targets
+from rlslam.domain.policy.map_learner import (
+    CandidateLearner,
+    DecisionReplay,
+    double_q_targets,
+    mixed_targets,
+    n_step_returns,
+)
 
 FREE, OCC = -50, 50
 
@@ -139,13 +145,45 @@ def test_observe_pads_missing_candidates_with_unknown_crops_and_zero_features() 
 
 
 def test_double_q_targets_by_hand() -> None:
-    rewards = torch.tensor([-0.5, -0.2, -1.0])
-    dones = torch.tensor([False, False, True])
+    returns = torch.tensor([-0.5, -0.2, -1.0])
+    discounts = torch.tensor([0.5, 0.25, 0.0])
     inf = float("-inf")
     online = torch.tensor([[0.1, 0.9, inf], [0.4, 0.2, 0.3], [inf, inf, inf]])
     target = torch.tensor([[5.0, -1.0, inf], [2.0, 7.0, 1.0], [inf, inf, inf]])
-    y = double_q_targets(rewards, dones, online, target, gamma=0.5)
-    np.testing.assert_allclose(y.numpy(), [-0.5 + 0.5 * -1.0, -0.2 + 0.5 * 2.0, -1.0])
+    y = double_q_targets(returns, discounts, online, target)
+    np.testing.assert_allclose(y.numpy(), [-0.5 + 0.5 * -1.0, -0.2 + 0.25 * 2.0, -1.0])
+    mc = torch.tensor([-2.0, -1.0, -1.0])
+    np.testing.assert_allclose(mixed_targets(y, mc, 0.25).numpy(),
+                               [0.75 * -1.0 + 0.25 * -2.0, 0.75 * 0.3 - 0.25, -1.0],
+                               rtol=1e-6)  # fmt: skip
+    assert mixed_targets(y, None, 0.0) is y
+
+
+def test_n_step_returns_of_a_wrapped_ring_by_hand() -> None:
+    """A ring of 6 holding written positions 3-8: episode A = 3, 4, 5 (done), episode
+    B = 6, 7, 8 (done); position p lives in slot p mod 6."""
+    rewards = np.zeros(6, np.float32)
+    dones = np.zeros(6, np.bool_)
+    for position, r, d in [(3, -1.0, 0), (4, -2.0, 0), (5, -4.0, 1), (6, -0.5, 0),
+                           (7, -1.5, 0), (8, -3.0, 1)]:  # fmt: skip
+        rewards[position % 6], dones[position % 6] = r, d
+    position = np.array([3, 4, 5, 6, 7])
+    g = 0.5
+    returns, discounts, following, mc = n_step_returns(rewards, dones, position, 2, g, True)
+    np.testing.assert_allclose(returns, [-1 + g * -2, -2 + g * -4, -4, -0.5 + g * -1.5,
+                                         -1.5 + g * -3])  # fmt: skip
+    np.testing.assert_allclose(discounts, [g * g, 0, 0, g * g, 0])
+    np.testing.assert_array_equal(following[discounts > 0], [5, 8])  # p + 2, same episode
+    np.testing.assert_allclose(mc, [-1 + g * -2 + g * g * -4, -2 + g * -4, -4,
+                                    -0.5 + g * -1.5 + g * g * -3, -1.5 + g * -3])  # fmt: skip
+    one = n_step_returns(rewards, dones, position, 1, g)  # one-step: r and γ unless done
+    np.testing.assert_allclose(one[0], rewards[position % 6])
+    np.testing.assert_allclose(one[1], [g, g, 0, g, g])
+    np.testing.assert_array_equal(one[2], [4, 5, 5, 7, 8])
+    assert not one[3].any()
+    long = n_step_returns(rewards, dones, position, 50, g)  # n past the end: Monte-Carlo
+    np.testing.assert_allclose(long[0], mc)
+    assert not long[1].any()
 
 
 def test_a_seeded_short_learning_run_beats_the_random_choice() -> None:
@@ -195,11 +233,19 @@ def test_decision_replay_wraps_and_never_bootstraps_past_an_episode() -> None:
         obs = [_observation(2, 2, [0.0, 0.1], rng) for _ in range(2)]
         replay.add_episode(obs, [0, 1], [float(e), float(e) + 0.5])
     assert len(replay) == 5 and replay.written == 6
-    batch = replay.sample(64, rng)
-    rewards, dones = batch["rewards"], batch["dones"]
-    assert isinstance(rewards, torch.Tensor) and isinstance(dones, torch.Tensor)
+    batch = replay.sample(64, rng, n_step=1, gamma=0.9)
+    rewards, discounts = batch["returns"], batch["discounts"]
+    assert isinstance(rewards, torch.Tensor) and isinstance(discounts, torch.Tensor)
     assert set(rewards.tolist()) <= {0.5, 1.0, 1.5, 2.0, 2.5}  # slot 0 (reward 0) overwritten
-    np.testing.assert_array_equal(dones.numpy(), (rewards.numpy() % 1) == 0.5)
+    dones = (rewards.numpy() % 1) == 0.5
+    np.testing.assert_allclose(discounts.numpy(), np.where(dones, 0.0, 0.9))
+    # two steps from episode 1's first decision reach its end: no bootstrap past it
+    two = replay.sample(64, rng, n_step=2, gamma=0.9)
+    assert isinstance(two["returns"], torch.Tensor) and isinstance(two["discounts"], torch.Tensor)
+    assert not two["discounts"].any()
+    got = two["returns"].numpy()[:, None]
+    sums = [1.0 + 0.9 * 1.5, 1.5, 2.0 + 0.9 * 2.5, 2.5, 0.5]  # each decision to its episode's end
+    assert np.isclose(got, sums).any(axis=1).all()
 
 
 def test_map_config_rejects_bad_sizes() -> None:
@@ -209,4 +255,10 @@ def test_map_config_rejects_bad_sizes() -> None:
         CropConfig(candidates=0)
     with pytest.raises(ValueError, match="distance_scale"):
         MapConfig(distance_scale=-1.0)
+    with pytest.raises(ValueError, match="n_step"):
+        LearnConfig(n_step=0)
+    with pytest.raises(ValueError, match="mc_mix"):
+        LearnConfig(mc_mix=1.5)
+    with pytest.raises(ValueError, match='policy = "map" only'):
+        TrainConfig(learn=LearnConfig(n_step=4))  # the paper family's learner has no n-step
     assert FrontierConfig().distance_scale == 3.0

@@ -77,6 +77,13 @@ class LearnConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
     """ε is multiplied by this per environment step (Table 2)."""
     epsilon_min: float = 0.1
     """ε never falls below this (Table 2)."""
+    n_step: int = 1
+    """Map family only: decisions of reward summed before the double-Q target
+    bootstraps (n-step DDQN, `rlslam.domain.policy.map_learner`); 1: one-step
+    targets; at least an episode's decisions: its Monte-Carlo return."""
+    mc_mix: float = 0.0
+    """Map family only: weight β of the episode's Monte-Carlo return G in the target,
+    y = (1 − β) · y_n + β · G (mixed Monte-Carlo); 0: the n-step target alone."""
 
     def __post_init__(self) -> None:
         _positive("learn", steps=self.steps, batch_size=self.batch_size,
@@ -96,6 +103,9 @@ class LearnConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
             raise ValueError("learn: need 0 <= epsilon_min <= epsilon_start <= 1")
         if not 0 < self.epsilon_decay <= 1:
             raise ValueError(f"learn.epsilon_decay must be in (0, 1], got {self.epsilon_decay}")
+        _positive("learn", n_step=self.n_step)
+        if not 0 <= self.mc_mix <= 1:
+            raise ValueError(f"learn.mc_mix must be in [0, 1], got {self.mc_mix}")
         if self.buffer_size < 2 * self.effective_window + 2:
             raise ValueError("learn.buffer_size must hold at least two windows")
 
@@ -249,3 +259,5 @@ class TrainConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
     def __post_init__(self) -> None:
         if self.learn.algo == "rollout" and self.policy != "map":
             raise ValueError('learn.algo = "rollout" needs policy = "map"')
+        if self.policy == "paper" and (self.learn.n_step != 1 or self.learn.mc_mix):
+            raise ValueError('learn.n_step and learn.mc_mix apply to policy = "map" only')

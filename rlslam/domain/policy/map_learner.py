@@ -5,9 +5,16 @@ reward until the next choice (−metres driven, scaled) and whether the episode 
 there; the next observation is the next stored decision of the same episode. Crops
 are stored as uint8 (fractions · 255) to keep 10,000 decisions in ~100 MB.
 
-Targets are double-Q: the online network picks the next candidate among the next
-decision's valid ones, the target network values it; no bootstrap past an
-episode's last decision.
+Targets are n-step double-Q (`learn.n_step`): the first n rewards of the episode from
+the sampled decision on, discounted, then the online network picks a candidate at the
+n-th next decision and the target network values it; no bootstrap past an episode's
+last decision. Decision rewards are exact metres and an episode is deterministic given
+its choices, so summed rewards are low-variance targets: n carries a late metre back n
+decisions per target, where one-step targets carry it one per target-network sync.
+The sum uses the behaviour's own later choices (no off-policy correction: ε is small
+and the untrained chooser already is the frontier planner). Optionally the target is
+mixed with the episode's whole Monte-Carlo return G (`learn.mc_mix` = β):
+y = (1 − β) · y_n + β · G.
 """
 
 from __future__ import annotations
@@ -24,6 +31,8 @@ from rlslam.domain.policy.config import LearnConfig, MapConfig
 from rlslam.domain.policy.learner import TDLearner, td_step
 from rlslam.domain.policy.map_chooser import build_candidate_network
 from rlslam.domain.policy.map_crop import CANDIDATE_FEATURES, ChoiceObservation
+
+F32 = npt.NDArray[np.float32]
 
 
 class DecisionReplay:
@@ -79,35 +88,83 @@ class DecisionReplay:
             torch.from_numpy(self.valid[index]),
         )
 
-    def sample(self, batch: int, rng: np.random.Generator) -> dict[str, object]:
-        """A batch of transitions (uniform, with replacement) as network inputs."""
+    def sample(
+        self, batch: int, rng: np.random.Generator, n_step: int = 1, gamma: float = 1.0,
+        whole: bool = False,
+    ) -> dict[str, object]:  # fmt: skip
+        """A batch of transitions (uniform, with replacement) as network inputs, with their
+        n-step returns (see `n_step_returns`); `whole`: also the Monte-Carlo returns."""
         low = max(0, self.written - self.capacity)
         position = rng.integers(low, self.written, size=batch)
         index = position % self.capacity
-        dones = self.dones[index]
-        # an episode's last decision has no next one: its next inputs are itself, unused
-        following = np.where(dones, position, position + 1) % self.capacity
+        returns, discounts, following, mc = n_step_returns(
+            self.rewards, self.dones, position, n_step, gamma, whole
+        )
         return {
             "obs": self._inputs(index),
-            "next": self._inputs(following),
+            "next": self._inputs(following % self.capacity),
             "actions": torch.from_numpy(self.actions[index]),
-            "rewards": torch.from_numpy(self.rewards[index]),
-            "dones": torch.from_numpy(dones),
+            "returns": torch.from_numpy(returns),
+            "discounts": torch.from_numpy(discounts),
+            "mc": torch.from_numpy(mc) if whole else None,
         }
 
 
-def double_q_targets(
-    rewards: torch.Tensor, dones: torch.Tensor, next_online: torch.Tensor,
-    next_target: torch.Tensor, gamma: float,
-) -> torch.Tensor:  # fmt: skip
-    """y = r + γ · Q_target(s', argmax_k Q_online(s', k)), and y = r where done.
+def n_step_returns(
+    rewards: npt.NDArray[np.float32], dones: npt.NDArray[np.bool_],
+    position: npt.NDArray[np.int64], n: int, gamma: float, whole: bool = False,
+) -> tuple[F32, F32, npt.NDArray[np.int64], F32]:  # fmt: skip
+    """The n-step returns of decisions at ring positions `position` (as written, not
+    modulo the ring's length, which is `len(rewards)`).
 
-    Q-values of missing candidates are −inf in both networks; the argmax never
-    picks them, and a done row's −inf never reaches y.
+    With m = min(n, decisions left in the episode from p on):
+    R = Σ_{i<m} γ^i r_{p+i}, the discount γ^m of the bootstrap (0 when the episode
+    ended within the n decisions), the position p + m to bootstrap from (p itself
+    where the discount is 0: any valid inputs, multiplied by nothing), and, with
+    `whole`, the Monte-Carlo return Σ_i γ^i r_{p+i} to the episode's end (zeros
+    otherwise). Every stored episode ends with a done decision, so no sum runs past
+    the ring's newest entry. Sums in float64, returned as float32.
+    """
+    capacity = len(rewards)
+    total = np.zeros(len(position))
+    live = np.ones(len(position), np.bool_)
+    scale, i = 1.0, 0
+    returns, discounts, following = total, np.zeros(len(position)), position
+    while live.any() and (whole or i < n):
+        slot = (position + i) % capacity
+        total = total + np.where(live, scale * rewards[slot], 0.0)
+        live = live & ~dones[slot]
+        i, scale = i + 1, scale * gamma
+        if i == n or (not live.any() and i < n):
+            returns, discounts = total, np.where(live, scale, 0.0)
+            following = np.where(live, position + i, position)
+    mc = total if whole else np.zeros(len(position))
+    return (returns.astype(np.float32), discounts.astype(np.float32), following,
+            mc.astype(np.float32))  # fmt: skip
+
+
+def double_q_targets(
+    returns: torch.Tensor, discounts: torch.Tensor, next_online: torch.Tensor,
+    next_target: torch.Tensor,
+) -> torch.Tensor:  # fmt: skip
+    """y = R + d · Q_target(s', argmax_k Q_online(s', k)), and y = R where d = 0.
+
+    R is the (n-step) return, d its bootstrap discount (γ^n, or 0 where the episode
+    ended), s' the decision it bootstraps from. Q-values of missing candidates are
+    −inf in both networks; the argmax never picks them, and a d = 0 row's value
+    never reaches y.
     """
     choice = next_online.argmax(dim=1, keepdim=True)
     value = next_target.gather(1, choice).squeeze(1)
-    return rewards + gamma * torch.where(dones, torch.zeros_like(value), value)
+    return returns + torch.where(discounts == 0, torch.zeros_like(value), discounts * value)
+
+
+def mixed_targets(targets: torch.Tensor, mc: torch.Tensor | None, mix: float) -> torch.Tensor:
+    """(1 − β) · y + β · G, the mixed Monte-Carlo target; y itself when β = 0."""
+    if not mix:
+        return targets
+    assert mc is not None
+    return (1 - mix) * targets + mix * mc
 
 
 class CandidateLearner(TDLearner):
@@ -134,14 +191,15 @@ class CandidateLearner(TDLearner):
     def update(self, batch: dict[str, object]) -> float:
         """One gradient step; returns the loss. Syncs the target network when due."""
         obs, nxt = batch["obs"], batch["next"]
-        actions, rewards, dones = batch["actions"], batch["rewards"], batch["dones"]
+        actions, returns, discounts = batch["actions"], batch["returns"], batch["discounts"]
+        mc = batch["mc"]
         assert isinstance(obs, tuple) and isinstance(nxt, tuple)
-        assert isinstance(actions, torch.Tensor) and isinstance(rewards, torch.Tensor)
-        assert isinstance(dones, torch.Tensor)
+        assert isinstance(actions, torch.Tensor) and isinstance(returns, torch.Tensor)
+        assert isinstance(discounts, torch.Tensor) and (mc is None or isinstance(mc, torch.Tensor))
         assert self.target is not None
         with torch.no_grad():
-            y = double_q_targets(rewards, dones, self.online(*nxt), self.target(*nxt),
-                                 self.learn.gamma)  # fmt: skip
+            y = double_q_targets(returns, discounts, self.online(*nxt), self.target(*nxt))
+            y = mixed_targets(y, mc, self.learn.mc_mix)
         q = self.online(*obs).gather(1, actions[:, None]).squeeze(1)
         loss = td_step(self.optimizer, self._params, q, y, self.learn)
         self.updates += 1
