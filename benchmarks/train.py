@@ -13,16 +13,23 @@ and in-process; SB3 runs `DQN.learn`. After `--warm-up` steps each, the three ru
 machine's load falls on all three alike; ground-truth and RBPF mode (50 particles).
 The table shows steps/s and the ratios to SB3, measured in this one run, and the
 time the paper's 500,000-step RBPF run would take at our RBPF rate. Writes
-benchmarks/results/train.json.
+benchmarks/results/train.json (or `--output`).
 
-    python benchmarks/train.py [--steps-gt N] [--steps-rbpf N] [--warm-up N] [--chunk N] [--seed S]
+`--slam-threads 2` runs the particle filter's per-particle kernels on two numba
+threads for all three (the same results as one: the second core, which our learner
+process leaves idle most of an RBPF step, takes half the filter's work); `--pin`
+puts our learner process on the last core and our actor on the other(s) (set for
+each of our chunks, undone for SB3's).
+
+    python benchmarks/train.py [--steps-gt N] [--steps-rbpf N] [--warm-up N] [--chunk N]
+                               [--seed S] [--slam-threads N] [--pin] [--output FILE]
 """
 
 from __future__ import annotations
 
 import os
 
-os.environ["NUMBA_NUM_THREADS"] = "1"  # before numba is imported
+os.environ["NUMBA_NUM_THREADS"] = "2"  # before numba is imported; main() sets 1, the filter its own
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse
@@ -33,6 +40,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numba
 import torch
 
 from rlslam.adapters.files import write_atomic
@@ -47,29 +55,41 @@ PAPER_RUN_STEPS = 500_000
 """The paper's full run; its time is projected from the faster of our RBPF rates."""
 
 
-def _config(slam: str, overlap: bool, steps: int, seed: int) -> TrainConfig:
+def _config(slam: str, overlap: bool, steps: int, seed: int, slam_threads: int = 1,
+            pin: bool = False) -> TrainConfig:  # fmt: skip
     return TrainConfig(
-        env=EnvConfig(worlds=(WORLD,), slam=slam, reward="completeness"),  # type: ignore[arg-type]
+        env=EnvConfig(worlds=(WORLD,), slam=slam, reward="completeness",  # type: ignore[arg-type]
+                      slam_threads=slam_threads),
         learn=LearnConfig(algo="dqn", batch_size=BATCH, train_every=TRAIN_EVERY,
                           buffer_size=BUFFER, learning_starts=STARTS, hidden=HIDDEN,
                           steps=steps, overlap=overlap, epsilon_start=EPSILON,
                           epsilon_decay=1.0, epsilon_min=EPSILON),
-        run=RunConfig(seed=seed, eval_every=0, threads=1),
+        run=RunConfig(seed=seed, eval_every=0, threads=1, pin=pin and overlap),
     )  # fmt: skip
 
 
 class Ours:
-    """Our training loop, stepped in chunks; a chunk ends with the learner idle."""
+    """Our training loop, stepped in chunks; a chunk ends with the learner idle.
 
-    def __init__(self, slam: str, overlap: bool, seed: int, out: Path) -> None:
-        self.config = _config(slam, overlap, 10**9, seed)
+    A pinned trainer's actor cores hold only during its own chunks."""
+
+    def __init__(self, slam: str, overlap: bool, seed: int, out: Path, slam_threads: int,
+                 pin: bool) -> None:  # fmt: skip
+        self.config = _config(slam, overlap, 10**9, seed, slam_threads, pin)
+        self.cores = os.sched_getaffinity(0)
         self.trainer = Trainer(self.config, out, progress=False)
+        self.actor_cores = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, self.cores)
 
     def run(self, steps: int) -> None:
-        end = self.trainer.env_steps + steps
-        while self.trainer.env_steps < end:
-            self.trainer.step(epsilon(self.trainer.env_steps, self.config.learn))
-        self.trainer._drain()  # no update left running while the next contender is timed
+        os.sched_setaffinity(0, self.actor_cores)
+        try:
+            end = self.trainer.env_steps + steps
+            while self.trainer.env_steps < end:
+                self.trainer.step(epsilon(self.trainer.env_steps, self.config.learn))
+            self.trainer._drain()  # no update left running while the next contender is timed
+        finally:
+            os.sched_setaffinity(0, self.cores)
 
     def close(self) -> None:
         self.trainer.close()
@@ -78,10 +98,11 @@ class Ours:
 class Sb3:
     """stable-baselines3's DQN with the same settings, learning in chunks."""
 
-    def __init__(self, slam: str, seed: int) -> None:
+    def __init__(self, slam: str, seed: int, slam_threads: int) -> None:
         from stable_baselines3 import DQN
 
-        self.env = ExploreEnv(world=WORLD, reward="completeness", slam=slam, seed=seed)  # type: ignore[arg-type]
+        self.env = ExploreEnv(world=WORLD, reward="completeness", slam=slam,  # type: ignore[arg-type]
+                              seed=seed, slam_threads=slam_threads)  # fmt: skip
         self.model = DQN(
             "MlpPolicy", self.env, learning_rate=1e-3, buffer_size=BUFFER,
             learning_starts=STARTS, batch_size=BATCH, gamma=0.99, train_freq=TRAIN_EVERY,
@@ -99,14 +120,15 @@ class Sb3:
         self.env.close()
 
 
-def measure(slam: str, steps: int, warm_up: int, chunk: int, seed: int) -> dict[str, Any]:
+def measure(slam: str, steps: int, args: argparse.Namespace) -> dict[str, Any]:
     """Steps/s of ours (in-process learner and learner process) and SB3, timed in
     alternating chunks so that a change of the machine's load hits all three alike."""
+    warm_up, chunk, seed, threads = args.warm_up, args.chunk, args.seed, args.slam_threads
     with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
         contenders = {
-            "ours_overlap": Ours(slam, True, seed, Path(a)),
-            "ours_inprocess": Ours(slam, False, seed, Path(b)),
-            "sb3": Sb3(slam, seed),
+            "ours_overlap": Ours(slam, True, seed, Path(a), threads, args.pin),
+            "ours_inprocess": Ours(slam, False, seed, Path(b), threads, False),
+            "sb3": Sb3(slam, seed, threads),
         }
         try:
             for c in contenders.values():
@@ -137,12 +159,17 @@ def main() -> None:
     parser.add_argument("--warm-up", type=int, default=600)
     parser.add_argument("--chunk", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--slam-threads", type=int, choices=(1, 2), default=1)
+    parser.add_argument("--pin", action="store_true", help="our learner process on its own core")
+    parser.add_argument("--output", type=Path,
+                        default=Path(__file__).parent / "results" / "train.json")  # fmt: skip
     args = parser.parse_args()
     torch.set_num_threads(1)
+    numba.set_num_threads(1)  # the filter takes --slam-threads for its own kernels
     rows: list[dict[str, Any]] = []
     for slam in ("ground-truth", "rbpf"):
         steps = args.steps_gt if slam == "ground-truth" else args.steps_rbpf
-        rows.append(measure(slam, steps, args.warm_up, args.chunk, args.seed))
+        rows.append(measure(slam, steps, args))
         print(rows[-1], flush=True)
     print(
         f"{'slam':12} {'steps':>6} {'overlap/s':>9} {'in-proc/s':>9} {'SB3/s':>8} "
@@ -162,16 +189,16 @@ def main() -> None:
         "network": [HIDDEN, HIDDEN], "batch_size": BATCH, "train_every": TRAIN_EVERY,
         "buffer_size": BUFFER, "learning_starts": STARTS, "warm_up": args.warm_up,
         "chunk": args.chunk, "epsilon": EPSILON, "ours_algo": "dqn", "sb3_algo": "DQN",
-        "torch_threads": 1, "numba_threads": 1, "cores": len(os.sched_getaffinity(0)),
+        "torch_threads": 1, "numba_threads": 1, "slam_threads": args.slam_threads,
+        "pin": args.pin, "cores": len(os.sched_getaffinity(0)),
         "seed": args.seed,
         "cpus": os.cpu_count(), "python": platform.python_version(),
         "torch": str(torch.__version__), "load_average_1min": round(os.getloadavg()[0], 2),
         "results": rows,
         "paper_run": {"steps": PAPER_RUN_STEPS, "steps_per_s": best, "hours": round(hours, 2)},
     }  # fmt: skip
-    out = Path(__file__).parent / "results" / "train.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(out, (json.dumps(report, indent=2) + "\n").encode())
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(args.output, (json.dumps(report, indent=2) + "\n").encode())
 
 
 if __name__ == "__main__":

@@ -103,7 +103,8 @@ class TrainingEnv:
             self._built[case] = SimExploration(
                 world, world.start(start), make_reward(env.reward, self.spec.reward),
                 sim=env.sim, slam=env.slam, step_limit=env.step_limit, collision=env.collision,
-                particles=env.particles, state=self.spec.state, tee=self.tee,
+                particles=env.particles, slam_threads=env.slam_threads,
+                state=self.spec.state, tee=self.tee,
             )  # fmt: skip
         return self._built[case]
 

@@ -58,15 +58,15 @@ def sim_seeds(seed: int) -> tuple[int, np.random.Generator]:
     return int(sim_seq.generate_state(1)[0]), np.random.default_rng(slam_seq)
 
 
-def slam_config(robot: RobotConfig, particles: int = 50) -> SlamConfig:
-    """SLAM settings for `robot`'s LiDAR.
+def slam_config(robot: RobotConfig, particles: int = 50, threads: int = 1) -> SlamConfig:
+    """SLAM settings for `robot`'s LiDAR, the filter's kernels on `threads` threads.
 
     The sensor's range bounds what a scan can map or match (the defaults suit 12 m
     logs; a no-return beam is free space up to range_max, not beyond).
     """
     return SlamConfig(
         particles=particles, grid=GridConfig(max_free_range=robot.range_max),
-        match_range=robot.range_max,
+        match_range=robot.range_max, threads=threads,
     )  # fmt: skip
 
 
@@ -114,6 +114,8 @@ class SimExploration:
         step_limit: steps per episode; None for the world's.
         collision: "no-reset" (penalty, go on) or "reset" (penalty, terminate).
         particles: RBPF particles.
+        slam_threads: threads of the filter's per-particle kernels (at most numba's
+            NUMBA_NUM_THREADS; the same results for any count).
         actions: what the actions command.
         state: how the observation is built.
         robot: the simulated robot model.
@@ -133,6 +135,7 @@ class SimExploration:
         step_limit: int | None = None,
         collision: CollisionMode = "no-reset",
         particles: int = 50,
+        slam_threads: int = 1,
         actions: ActionConfig | None = None,
         state: StateConfig | None = None,
         robot: RobotConfig | None = None,
@@ -142,7 +145,7 @@ class SimExploration:
         self.world = world
         self.start = start
         self.slam: SlamMode = slam
-        self.slam_config = slam_config(robot, particles)
+        self.slam_config = slam_config(robot, particles, slam_threads)
         self.sim = make_sim(sim, world, start, robot)
         episode = EpisodeConfig(
             known_free_area_m2=world.known_free_area_m2(start),

@@ -67,6 +67,7 @@ class ExploreEnv(gymnasium.Env[npt.NDArray[np.float32], np.int64]):
         start: the world's start pose name; None for its first.
         beams: beams in the state (a divisor of the LiDAR's 360); None for all.
         particles: RBPF particles.
+        slam_threads: threads of the filter's per-particle kernels (same results for any).
         reward_config: reward values and scales.
         actions: what the actions command.
         robot: the simulated robot model.
@@ -86,6 +87,7 @@ class ExploreEnv(gymnasium.Env[npt.NDArray[np.float32], np.int64]):
         start: str | None = None,
         beams: int | None = None,
         particles: int = 50,
+        slam_threads: int = 1,
         reward_config: RewardConfig | None = None,
         actions: ActionConfig | None = None,
         robot: RobotConfig | None = None,
@@ -98,6 +100,7 @@ class ExploreEnv(gymnasium.Env[npt.NDArray[np.float32], np.int64]):
         self._exploration = SimExploration(
             self.world, self.world.start(start), make_reward(reward, reward_config),
             sim=sim, slam=slam, seed=seed, collision=collision, particles=particles,
+            slam_threads=slam_threads,
             actions=actions, state=StateConfig(beams=beams, window=window), robot=robot,
         )  # fmt: skip
         low, high = self.explorer.observation_bounds(robot.beams)

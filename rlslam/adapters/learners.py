@@ -6,7 +6,9 @@ the trainer hands it a sampled batch (`update_async`) and goes on stepping the
 environments; at the next update it collects the loss (`wait`) and reads the new
 weights from shared memory. The worker writes the shared weights only between
 receiving a batch and answering, and the trainer reads them only after `wait`, so
-neither sees half an update.
+neither sees half an update. The weights live in two shared buffers, update u's in
+buffer u mod 2: the actor can act on update u's buffer itself (`lend`, no copy of
+the network per update) while the worker writes update u + 1 into the other.
 
 The weights therefore reach the actor one update later than with the in-process
 learner (the batch of update u is sampled, the actor goes on with the weights of
@@ -18,12 +20,14 @@ is a different run (`LearnConfig.overlap`).
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import torch
 import torch.multiprocessing as tmp
+from torch import nn
 
 from rlslam.domain.policy.config import LearnConfig
 from rlslam.domain.policy.learner import Learner
@@ -54,16 +58,20 @@ def _batch_view(tensors: tuple[torch.Tensor, ...]) -> Batch:
 
 
 def _worker(config: LearnConfig, observation_size: int, seed: int, threads: int,
-            flat: torch.Tensor, batch: tuple[torch.Tensor, ...], conn: Any) -> None:  # fmt: skip
+            cores: set[int] | None, flats: tuple[torch.Tensor, torch.Tensor],
+            batch: tuple[torch.Tensor, ...], conn: Any) -> None:  # fmt: skip
+    if cores:
+        os.sched_setaffinity(0, cores)
     torch.set_num_threads(threads)
     learner = Learner(config, observation_size, seed)
     params = list(learner.online.parameters())
-    shared = list(_split(flat, params))
+    shared = [_split(flat, params) for flat in flats]
     incoming = _batch_view(batch)
 
     def publish() -> None:
+        """The weights after `learner.updates` updates, into that count's buffer."""
         with torch.no_grad():
-            for theirs, mine in zip(shared, params, strict=True):
+            for theirs, mine in zip(shared[learner.updates % 2], params, strict=True):
                 theirs.copy_(mine)
 
     publish()
@@ -99,9 +107,11 @@ class LearnerProcess:
         observation_size: the network's input.
         seed: initial weights (the same as an in-process `Learner` with this seed).
         threads: torch threads of the worker.
+        cores: the cores the worker runs on (`os.sched_setaffinity`); None: any.
     """
 
-    def __init__(self, config: LearnConfig, observation_size: int, seed: int, threads: int) -> None:
+    def __init__(self, config: LearnConfig, observation_size: int, seed: int, threads: int,
+                 cores: set[int] | None = None) -> None:  # fmt: skip
         self.config = config
         self.online = build_network(
             observation_size, recurrent=config.recurrent, window=config.effective_window,
@@ -109,24 +119,36 @@ class LearnerProcess:
         )  # fmt: skip
         self.online.requires_grad_(False)
         size = sum(p.numel() for p in self.online.parameters())
-        self._flat = torch.zeros(size).share_memory_()
+        flats = (torch.zeros(size).share_memory_(), torch.zeros(size).share_memory_())
         params = list(self.online.parameters())
-        for p, view in zip(params, _split(self._flat, params), strict=True):
-            p.data = view  # the worker writes the weights here
+        self._buffers = [_split(flat, params) for flat in flats]  # the worker writes here
+        self.updates = 0
+        self.lend(self.online)
         shared_batch = _shared_batch(config.batch_size, observation_size)
         self._batch = _batch_view(shared_batch)
         ctx = tmp.get_context("spawn")
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(
             target=_worker, daemon=True,
-            args=(config, observation_size, seed, threads, self._flat, shared_batch, child),
+            args=(config, observation_size, seed, threads, cores, flats, shared_batch, child),
         )  # fmt: skip
         self._proc.start()
         child.close()
         self._pending = False
-        self.updates = 0
         if self._conn.recv() != "ready":
             raise RuntimeError("the learner process did not start")
+
+    def lend(self, network: nn.Module) -> None:
+        """Point `network`'s parameters (the learner's architecture) at the newest
+        collected weights, without copying them: what `online` holds now.
+
+        They stay valid until the update after the next one starts (which writes the
+        same buffer), so an actor lent the weights before every update starts always
+        reads a finished update; one that takes them less often must copy them.
+        """
+        buffer = self._buffers[self.updates % 2]
+        for p, view in zip(network.parameters(), buffer, strict=True):
+            p.data = view
 
     def update_async(self, batch: Batch) -> None:
         """Start one gradient step on `batch` (collect it with `wait`)."""
@@ -143,7 +165,9 @@ class LearnerProcess:
         if not self._pending:
             return None
         self._pending = False
-        return float(self._conn.recv())
+        loss = float(self._conn.recv())
+        self.lend(self.online)
+        return loss
 
     def state_dict(self) -> dict[str, object]:
         """The worker learner's `Learner.state_dict()` (after the update under way)."""
@@ -160,6 +184,7 @@ class LearnerProcess:
         if status == "error":
             raise RuntimeError(message)
         self.updates = int(state["updates"])  # type: ignore[call-overload]
+        self.lend(self.online)
 
     def close(self) -> None:
         """Stop the worker."""

@@ -274,7 +274,7 @@ class MapTrainer:
             "world": world, "completeness": report.completeness, "return": round(ret, 4),
             "steps": report.steps, "path_length_m": report.path_length_m,
             "collisions": report.collisions, "epsilon": round(eps, 4),
-            "loss": f"{self.loss:.5g}", "wall_s": round(self.clock.session_s(), 1),
+            "loss": f"{self.loss:.5g}", "wall_s": round(self.clock.total_s(), 1),
         }  # fmt: skip
         self.rows.append(row)
         self._writer.writerow(row)

@@ -29,6 +29,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -100,6 +101,16 @@ def rng_state(rng: np.random.Generator) -> dict[str, Any]:
 
 def set_rng_state(rng: np.random.Generator, state: dict[str, Any]) -> None:
     rng.bit_generator.state = state
+
+
+def pin_learner(pin: bool) -> set[int] | None:
+    """With `pin` (and two cores or more): this process (the actor) moves off the last
+    core it may run on, and that core is returned for the learner process; else None."""
+    cores = sorted(os.sched_getaffinity(0))
+    if not pin or len(cores) < 2:
+        return None
+    os.sched_setaffinity(0, cores[:-1])
+    return {cores[-1]}
 
 
 class RunClock:
@@ -195,7 +206,8 @@ class Trainer:
         net_seed = int(net_seq.generate_state(1)[0])
         self.learner: Learner | LearnerProcess
         if learn.overlap:
-            self.learner = LearnerProcess(learn, self.observation_size, net_seed, run.threads)
+            self.learner = LearnerProcess(learn, self.observation_size, net_seed, run.threads,
+                                          pin_learner(run.pin))  # fmt: skip
         else:
             self.learner = Learner(learn, self.observation_size, net_seed)
         self.actor = Actor(self.learner.online, np.random.default_rng(actor_seq))
@@ -315,14 +327,18 @@ class Trainer:
         """One update; the actor takes the weights every `actor_sync` updates.
 
         In-process: the update now, the actor gets its weights at once. Learner process
-        (`overlap`): collect the update under way (the actor gets those weights), then
-        start this one, which runs while the environments step.
+        (`overlap`): collect the update under way (the actor gets those weights: lent
+        when it takes every update, else copied), then start this one, which runs while
+        the environments step.
         """
         every = self.config.learn.actor_sync
         if isinstance(self.learner, LearnerProcess):
             self._drain()
             if self._behind and self.learner.updates % every == 0:
-                self.actor.copy_from(self.learner.online)
+                if every == 1:
+                    self.learner.lend(self.actor.network)
+                else:
+                    self.actor.copy_from(self.learner.online)
             self._behind = False
             self.learner.update_async(batch)
             return

@@ -92,3 +92,6 @@ def test_a_resumed_map_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
     assert a["env_steps"] >= 160 and a["learner"]["updates"] > 0
     record = json.loads((split / "run.json").read_text())
     assert record["env_steps"] == a["env_steps"] and record["wall_s"] > 0
+    lines = (split / "metrics.csv").read_text().splitlines()[1:]
+    walls = [float(r.rsplit(",", 1)[1]) for r in lines]  # the run's time, not a session's
+    assert walls == sorted(walls) and walls[-1] <= record["wall_s"]

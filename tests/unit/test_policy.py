@@ -190,6 +190,19 @@ def test_drqn_network_reads_the_window_as_a_sequence() -> None:
     assert not torch.allclose(net(x), net(shuffled))  # order matters: it is a sequence
 
 
+def test_the_q_networks_forward_is_its_layers_bit_for_bit() -> None:
+    """`QNetwork.forward` skips the modules' calls: the same Q-values and gradients as
+    `layers(x)`, for one row (acting) and a batch (learning)."""
+    net = QNetwork(6, hidden=16)
+    for rows in (1, 64):
+        x = torch.from_numpy(np.random.default_rng(rows).random((rows, 6), dtype=np.float32))
+        ours, theirs = net(x), net.layers(x)
+        assert torch.equal(ours, theirs)
+        mine = torch.autograd.grad(ours.square().sum(), list(net.parameters()))
+        reference = torch.autograd.grad(theirs.square().sum(), list(net.parameters()))
+        assert all(torch.equal(a, b) for a, b in zip(mine, reference, strict=True))
+
+
 def test_actor_draws_the_same_amount_whatever_epsilon_and_acts_greedily_at_zero() -> None:
     net = QNetwork(6, hidden=8)
     obs = np.random.default_rng(0).random((5, 6), dtype=np.float32)

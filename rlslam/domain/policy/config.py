@@ -163,6 +163,10 @@ class EnvConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     """Beams in the state (a divisor of the LiDAR's 360); None: all."""
     particles: int = 50
     """RBPF particles (slam = rbpf)."""
+    slam_threads: int = 1
+    """Threads of the particle filter's per-particle kernels (slam = rbpf; at most
+    numba's NUMBA_NUM_THREADS): the same results for any count, so a second core
+    that the learner leaves idle can take half the filter's step."""
     step_limit: int | None = None
     """Steps per episode; None: each world's own."""
     envs: int = 1
@@ -171,7 +175,7 @@ class EnvConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     def __post_init__(self) -> None:
         if not self.worlds and not self.generated:
             raise ValueError("env: no training world (worlds is empty and generated = 0)")
-        _positive("env", envs=self.envs, particles=self.particles)
+        _positive("env", envs=self.envs, particles=self.particles, slam_threads=self.slam_threads)
         if self.generated < 0 or self.validation < 0:
             raise ValueError("env.generated and env.validation must be >= 0")
         if self.step_limit is not None:
@@ -191,6 +195,9 @@ class RunConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     """Environment steps between checkpoints (and one at the end)."""
     threads: int = 1
     """Torch threads of the learner (the machine's cores are shared with the envs)."""
+    pin: bool = False
+    """With `learn.overlap`: the learner process on the last core this process may run
+    on, the actor (and the filter's threads) on the others, so neither migrates."""
 
     def __post_init__(self) -> None:
         if self.seed < 0:

@@ -59,10 +59,14 @@ def td_targets(
 def clip_gradients(params: Sequence[nn.Parameter], max_norm: float) -> None:
     """`clip_grad_norm_(params, max_norm)`, bit for bit, without its multiplication by
     1.0 when the norm is below the bound (a pass over every gradient, on most updates)."""
-    grads = [p.grad for p in params if p.grad is not None]
+    with_grad, grads = [], []
+    for p in params:
+        if p.grad is not None:
+            with_grad.append(p)
+            grads.append(p.grad)
     total = nn.utils.get_total_norm(grads)
     if max_norm / (total + 1e-6) < 1.0:  # clip_grad_norm_'s coefficient
-        nn.utils.clip_grads_with_norm_([p for p in params if p.grad is not None], max_norm, total)
+        nn.utils.clip_grads_with_norm_(with_grad, max_norm, total)
 
 
 def td_step(
@@ -168,8 +172,9 @@ class Learner(TDLearner):
 
 
 def action_values(network: nn.Module, observations: np.ndarray) -> torch.Tensor:
-    """Q(s, ·) per row of observations (N, D) → (N, actions), without gradients."""
-    with torch.no_grad():
+    """Q(s, ·) per row of observations (N, D) → (N, actions), without gradients (inference
+    mode: no autograd bookkeeping at all; the result only leaves as numbers)."""
+    with torch.inference_mode():
         return network(torch.from_numpy(np.ascontiguousarray(observations, dtype=np.float32)))
 
 

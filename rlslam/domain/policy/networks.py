@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn import functional
 
 from rlslam.domain.state import ACTIONS
 
@@ -26,17 +27,22 @@ class QNetwork(nn.Module):
 
     def __init__(self, observation_size: int, hidden: int = 512) -> None:
         super().__init__()
-        self.layers = nn.Sequential(
-            nn.Linear(observation_size, hidden),
-            nn.ReLU(),
-            nn.Linear(hidden, hidden),
-            nn.ReLU(),
-            nn.Linear(hidden, ACTIONS),
-        )
+        first, second = nn.Linear(observation_size, hidden), nn.Linear(hidden, hidden)
+        out = nn.Linear(hidden, ACTIONS)
+        self.layers = nn.Sequential(first, nn.ReLU(), second, nn.ReLU(), out)
+        self._linears = (first, second, out)  # the same modules, typed, for `forward`
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        """Q-values (B, 4) of observations (B, w · d)."""
-        return self.layers(observations)
+        """Q-values (B, 4) of observations (B, w · d).
+
+        The layers' own operations (linear, relu) on their parameters, without calling
+        the five modules: the same numbers and gradients as `self.layers(observations)`,
+        at about half the time of a one-row forward (an actor's step), which the
+        modules' calls dominated."""
+        first, second, out = self._linears
+        h = functional.relu(functional.linear(observations, first.weight, first.bias))
+        h = functional.relu(functional.linear(h, second.weight, second.bias))
+        return functional.linear(h, out.weight, out.bias)
 
 
 class RecurrentQNetwork(nn.Module):
