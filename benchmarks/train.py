@@ -31,6 +31,7 @@ import os
 
 os.environ["NUMBA_NUM_THREADS"] = "2"  # before numba is imported; main() sets 1, the filter its own
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as rlslam-train: idle threads sleep
 
 import argparse
 import json

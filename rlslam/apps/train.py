@@ -24,6 +24,7 @@ prints one line `rlslam-train: error: ...` and exits with status 2.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -106,6 +107,11 @@ def _with_flags(config: TrainConfig, args: argparse.Namespace) -> TrainConfig:
 
 def _body(argv: Sequence[str]) -> int:
     args = _parser().parse_args(argv)
+    # idle OpenMP threads sleep instead of spinning: with env.slam_threads = 2 the
+    # filter's second thread spun on the core of the learner process (and of other
+    # jobs), and under load 7 two filter threads ran at 0.3x one; read when torch
+    # and numba load their OpenMP runtimes, so before they do
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     from rlslam.adapters.worlds import WorldError
     from rlslam.apps.training import CHECKPOINT, Trainer, load_checkpoint
 

@@ -166,7 +166,8 @@ class EnvConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     slam_threads: int = 1
     """Threads of the particle filter's per-particle kernels (slam = rbpf; at most
     numba's NUMBA_NUM_THREADS): the same results for any count, so a second core
-    that the learner leaves idle can take half the filter's step."""
+    that the learner leaves idle can take half the filter's step (rlslam-train lets
+    idle OpenMP threads sleep, OMP_WAIT_POLICY=PASSIVE, so they do not spin there)."""
     step_limit: int | None = None
     """Steps per episode; None: each world's own."""
     envs: int = 1
