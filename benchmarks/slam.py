@@ -23,11 +23,16 @@ this script in a subprocess) on every RBPF row, interleaved with the current one
 repeat by repeat so that both see the same machine, and reports the speed ratio
 and whether the trajectories are the same bits. `--profile` adds, per log, where
 a scan's time goes (the filter's steps and kernels, first seed, one thread).
+`--omp-wait passive` makes numba's OpenMP threads sleep between parallel regions
+(OMP_WAIT_POLICY, for this run and the baseline's): by default they spin for a
+while, which the CPU times count, and on a machine busy with other work a
+spinning thread holds a core that the other thread needs (two threads ran 3-4x
+slower than one at load 6 on 2 cores; passive: same CPU as one thread).
 
     python benchmarks/slam.py [--logs intel aces freiburg-079] [--particles 50]
         [--seeds 0 1] [--threads 1 2] [--repeats 3] [--scans K]
         [--odom-noise 0.05,0.05,0.05,0.05] [--motion-noise ...] [--no-layouts]
-        [--baseline REV] [--profile]
+        [--baseline REV] [--profile] [--omp-wait active|passive]
 """
 
 from __future__ import annotations
@@ -379,8 +384,12 @@ def main() -> None:
     parser.add_argument("--no-layouts", action="store_true", help="skip the scanner rewrites")
     parser.add_argument("--baseline", metavar="REV", help="also time this git revision's filter")
     parser.add_argument("--profile", action="store_true", help="per-step time of a run per log")
+    parser.add_argument("--omp-wait", choices=["active", "passive"],
+                        help="OMP_WAIT_POLICY of numba's threads (default: OpenMP's)")  # fmt: skip
     parser.add_argument("--output", type=Path, default=RESULTS)
     args = parser.parse_args()
+    if args.omp_wait:  # read when numba starts its threads: at the first parallel kernel
+        os.environ["OMP_WAIT_POLICY"] = args.omp_wait.upper()
     with tempfile.TemporaryDirectory() as tmp:
         args.baseline_source = checkout(args.baseline, Path(tmp)) if args.baseline else None
         _bench(args)
@@ -403,6 +412,7 @@ def _bench(args: argparse.Namespace) -> None:
         "baseline": args.baseline,
         "baseline_commit": _commit(args.baseline) if args.baseline else None,
         "load_average_1min": round(os.getloadavg()[0], 2),
+        "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"),
         "lost_above_dead_reckoning_fraction": LOST,
         "logs": results,
         "other_layouts": [] if args.no_layouts else _layouts(first, args),

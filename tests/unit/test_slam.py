@@ -18,7 +18,13 @@ from rlslam.domain.slam.resampling import (
     effective_sample_size,
     systematic_resample,
 )
-from rlslam.domain.slam.scan_matcher import _nearest_match, matching_beams, refine_pose
+from rlslam.domain.slam.scan_matcher import (
+    _nearest_match,
+    log_likelihood,
+    match_particles,
+    matching_beams,
+    refine_pose,
+)
 
 INTEL_200 = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"
 
@@ -222,6 +228,28 @@ def test_refinement_pulls_each_particle_onto_its_own_map() -> None:
         refine_pose(np.zeros_like(grid.cells), *grid.origin, grid.resolution, pose, *beams,
                     threshold, 2, 10)  # fmt: skip
     np.testing.assert_array_equal(stuck, truth + offsets)  # an empty map pulls nowhere
+
+
+@pytest.mark.parametrize("iterations", [0, 3])
+def test_match_particles_refines_and_weighs_each_particle_on_its_own_map(iterations: int) -> None:
+    truth = np.array([1.6, 2.1, 0.3])
+    grid = _room_grid(truth)
+    beams = matching_beams(*_room_scan(truth), 15.0, 60, 0.5, 1)
+    maps = np.stack([grid.cells, np.zeros_like(grid.cells), grid.cells])  # particle 1: empty
+    poses = truth + np.array([[0.06, -0.05, 0.02], [0.03, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    threshold = grid.config.units()[3]
+    origin = (*grid.origin, grid.resolution)
+    start, expected, one_by_one = poses.copy(), poses.copy(), []
+    for cells, pose in zip(maps, expected, strict=True):
+        refine_pose(cells, *origin, pose, *beams, threshold, 2, iterations)
+        one_by_one.append(log_likelihood(cells, *origin, pose, *beams[:4], threshold, 2, 0.1, -7))
+    got = match_particles(maps, origin, poses, beams, threshold, (2, iterations), (2, 0.1, -7))
+    np.testing.assert_array_equal(got, one_by_one)
+    np.testing.assert_array_equal(poses, expected)
+    assert got[1] == pytest.approx(-7 * beams[0].size)  # nothing matches on an empty map
+    assert np.array_equal(poses[1], start[1])  # nothing pulls on an empty map
+    moved = np.hypot(*(poses[0, :2] - truth[:2])) < 0.015
+    assert moved if iterations else np.array_equal(poses, start)
 
 
 def _nearest_by_scan(cells, ex, ey, fx, fy, threshold, window):  # type: ignore[no-untyped-def]
