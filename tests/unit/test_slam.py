@@ -10,8 +10,10 @@ import pytest
 
 from rlslam.adapters.carmen import noisy_odometry, odometry_messages, read_carmen
 from rlslam.domain.grid import OccupancyGrid, beam_stride
+from rlslam.domain.motion import MotionNoise, compose, decompose, step_sd
 from rlslam.domain.slam import RBPF, SlamConfig
 from rlslam.domain.slam.likelihood_field import distance_field, match_field
+from rlslam.domain.slam.recovery import match_cost
 from rlslam.domain.slam.resampling import (
     assign_slots,
     copy_slots,
@@ -342,3 +344,49 @@ def test_best_map_statistics_stay_right_after_updates_and_resampling() -> None:
     before = filt.grid.statistics()
     filt.update(log.scans[60], odometry_messages(odom[[0]] + [5.0, 0.0, 0.0], log.scans[:1])[0])
     assert filt.grid.statistics() != before  # a scan from 5 m away adds known cells
+
+
+@pytest.mark.parametrize("recovery_sd", [3.0, 0.0])
+def test_match_reaches_as_far_as_the_motion_model_admits(recovery_sd: float) -> None:
+    """A 3 cm sideways step: the motion model turns a quarter, drives and turns back, so
+    its translation deviation (0.31 m here) far exceeds the grid's 10 cm, and the
+    odometry says 73 cm, beyond the 0.5 m field's reach of the walls across. The
+    stretched grid finds the pose; the grid alone does not."""
+    truth = np.array([1.6, 2.1, 0.3])
+    grid = _room_grid(truth)
+    side = np.array([-np.sin(truth[2]), np.cos(truth[2]), 0.0])
+    config = SlamConfig(particles=1, motion_noise=(0.05, 0.1, 0.05, 0.05), recovery_sd=recovery_sd)
+    filt = RBPF(config, rng=np.random.default_rng(0))
+    filt.maps, filt.origin = grid.cells[None].copy(), grid.origin
+    filt.poses[0] = truth - 0.03 * side
+    beams = filt._matching_beams(*_room_scan(truth))
+    step = decompose(filt.poses[0], truth + 0.7 * side)
+    assert step_sd(step, MotionNoise(*filt.config.motion_noise)).trans > 0.3
+    matched = filt.match_scans(step, beams)
+    assert matched is not None
+    error = np.hypot(*(compose(filt.poses[0], *matched)[:2] - truth[:2]))
+    assert (error < 0.02) if recovery_sd else (error > 0.1)
+
+
+def test_match_cost_is_the_field_matchs_objective() -> None:
+    """Cauchy loss per beam (the cap off the field) plus the prior's squared deviations."""
+    truth = np.array([1.6, 2.1, 0.3])
+    grid = _room_grid(truth)
+    angles, ranges = _room_scan(truth)
+    bx, by = (ranges * np.cos(angles)).astype(float), (ranges * np.sin(angles)).astype(float)
+    h, w = grid.shape
+    res = grid.resolution
+    field = distance_field(grid.cells, 0, 0, w, h, grid.config.units()[3], 10.0)
+    at = (field, grid.origin[0] + 0.5 * res, grid.origin[1] + 0.5 * res, res)
+    sd = np.array([0.05, 0.05, 0.1])
+    on_walls = match_cost(*at, truth, truth, bx, by, 0.05, sd)
+    assert on_walls < 0.2 * len(bx)
+    guess = truth + np.array([0.1, 0.0, -0.2])  # 2 and 2 deviations: 4 + 4
+    assert match_cost(*at, truth, guess, bx, by, 0.05, sd) == pytest.approx(on_walls + 8.0)
+    assert match_cost(*at, truth + [0.2, 0.0, 0.0], truth + [0.2, 0.0, 0.0], bx, by, 0.05, sd) > (
+        on_walls + 0.5 * len(bx)
+    )
+    far = truth + np.array([100.0, 0.0, 0.0])  # every end point off the field: the cap
+    cap = float(field.max()) * res
+    expected = len(bx) * np.log1p(cap**2 / 0.05**2)
+    assert match_cost(*at, far, far, bx, by, 0.05, sd) == pytest.approx(expected)

@@ -33,6 +33,20 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     search_step: tuple[float, float, float] = (0.05, 0.05, 0.03)
     """Grid of the field match's start search: offsets k·step, k in -2..2 for x and y
     [m], -4..4 for theta [rad]."""
+    recovery_sd: float = 3.0
+    """Where this many of the odometry prior's translation deviations reach beyond the
+    start search's grid, and the match leaves beams off the walls (`recovery_below`),
+    a second match searches a grid that wide (x and y steps stretched to reach it) ..."""
+    recovery_below: float = 0.8
+    """... (when fewer than this fraction of the beams end within `inlier_distance` of
+    a wall) ..."""
+    recovery_margin: float = 0.5
+    """... and replaces the first where its match objective (see `recovery`) is lower
+    by this much per beam [Cauchy loss], the margin of the heading sweep. A short
+    sideways step that the motion model splits into two quarter turns and a drive
+    has a wide prior: on Freiburg 079 (seed 2, scan 4571) the odometry was 0.5 m off
+    there (2.8 deviations), beyond the grid's 10 cm, and the match settled 31
+    degrees off, moving every particle with it."""
     match_iterations: int = 10
     """Gauss–Newton steps of the field match."""
     refine_iterations: int = 2

@@ -41,6 +41,7 @@ from rlslam.domain.motion import (
 )
 from rlslam.domain.slam.config import SlamConfig
 from rlslam.domain.slam.likelihood_field import distance_field, match_field
+from rlslam.domain.slam.recovery import match_cost
 from rlslam.domain.slam.resampling import (
     assign_slots,
     copy_slots,
@@ -161,9 +162,13 @@ class RBPF:
         """The odometry `step` corrected by registering the scan to the best map.
 
         The best particle's prediction (its pose plus `step`) starts a likelihood
-        field match on its own map, with the motion model as the prior. Returns the
-        step from its pose to the matched pose, or None when the scan overlaps the
-        map too little to trust the match.
+        field match on its own map, with the motion model as the prior. Where the
+        prior admits more than the match's start grid spans, a second match from a
+        grid stretched to `recovery_sd` deviations may replace it (see
+        `SlamConfig.recovery_margin`): the step is the same for every particle, so a
+        match that the grid could not reach would move the whole cloud off. Returns
+        the step from its pose to the matched pose, or None when the scan overlaps
+        the map too little to trust the match.
         """
         cfg = self.config
         if beams is None or self.maps.shape[1] == 0:
@@ -171,18 +176,6 @@ class RBPF:
         bx, by = beams[0], beams[1]
         b = self._best
         guess = compose(self.poses[b], *step)
-        res = cfg.grid.resolution
-        margin = cfg.field_distance + 2 * max(cfg.search_step[:2]) + 0.5
-        c, s = np.cos(guess[2]), np.sin(guess[2])
-        ex = guess[0] + c * bx - s * by
-        ey = guess[1] + s * bx + c * by
-        x0 = int(np.floor((ex.min() - margin - self.origin[0]) / res))
-        y0 = int(np.floor((ey.min() - margin - self.origin[1]) / res))
-        width = int(np.ceil((ex.max() - ex.min() + 2 * margin) / res)) + 1
-        height = int(np.ceil((ey.max() - ey.min() + 2 * margin) / res)) + 1
-        field = distance_field(
-            self.maps[b], x0, y0, width, height, self._threshold, cfg.field_distance / res
-        )
         sd = step_sd(step, MotionNoise(*cfg.motion_noise))
         scale = 1.0 / np.sqrt(cfg.odometry_weight)
         prior_sd = scale * np.array([
@@ -190,12 +183,21 @@ class RBPF:
             max(float(sd.trans), cfg.min_motion_sd[0]),
             max(float(sd.rot1 + sd.rot2), cfg.min_motion_sd[1]),
         ])  # fmt: skip
-        pose, inliers = match_field(
-            field, self.origin[0] + (x0 + 0.5) * res, self.origin[1] + (y0 + 0.5) * res,
-            res, guess, bx, by, cfg.field_kernel, cfg.inlier_distance, prior_sd,
-            np.asarray(cfg.search_step),
-            cfg.match_iterations,
-        )  # fmt: skip
+        search = np.asarray(cfg.search_step)
+        options = (cfg.field_kernel, cfg.inlier_distance, prior_sd)
+        grid_reach = 2 * float(search[:2].max())
+        at = self._field(guess, bx, by, grid_reach)
+        pose, inliers = match_field(*at, guess, bx, by, *options, search, cfg.match_iterations)
+        reach = cfg.recovery_sd * float(prior_sd[0])
+        if reach > grid_reach and inliers < cfg.recovery_below * bx.size:
+            wide = search.copy()
+            wide[:2] = reach / 2
+            at = self._field(guess, bx, by, reach)
+            other, found = match_field(*at, guess, bx, by, *options, wide, cfg.match_iterations)
+            costs = [match_cost(*at, p, guess, bx, by, cfg.field_kernel, prior_sd)
+                     for p in (pose, other)]  # fmt: skip
+            if costs[1] < costs[0] - cfg.recovery_margin * bx.size:
+                pose, inliers = other, found
         if inliers < cfg.min_inlier_fraction * bx.size:
             return None
         return decompose(self.poses[b], pose)
@@ -280,6 +282,31 @@ class RBPF:
             beam_stride(angles, cfg.normal_beam_spacing),
         )  # fmt: skip
         return None if beams[0].size == 0 else beams
+
+    def _field(
+        self,
+        guess: npt.NDArray[np.float64],
+        bx: npt.NDArray[np.float64],
+        by: npt.NDArray[np.float64],
+        reach: float,
+    ) -> tuple[npt.NDArray[np.float32], float, float, float]:
+        """The best map's likelihood field around the beams' end points seen from
+        `guess`, wide enough for a search `reach` [m] from it: (field, world x and y
+        [m] of field[0, 0]'s centre, resolution [m]), as `match_field` takes them."""
+        cfg, res = self.config, self.config.grid.resolution
+        margin = cfg.field_distance + reach + 0.5
+        c, s = np.cos(guess[2]), np.sin(guess[2])
+        ex = guess[0] + c * bx - s * by
+        ey = guess[1] + s * bx + c * by
+        x0 = int(np.floor((ex.min() - margin - self.origin[0]) / res))
+        y0 = int(np.floor((ey.min() - margin - self.origin[1]) / res))
+        width = int(np.ceil((ex.max() - ex.min() + 2 * margin) / res)) + 1
+        height = int(np.ceil((ey.max() - ey.min() + 2 * margin) / res)) + 1
+        field = distance_field(
+            self.maps[self._best], x0, y0, width, height, self._threshold,
+            cfg.field_distance / res,
+        )  # fmt: skip
+        return field, self.origin[0] + (x0 + 0.5) * res, self.origin[1] + (y0 + 0.5) * res, res
 
     def _grow(self, lo: tuple[float, float], hi: tuple[float, float]) -> None:
         """Grow the maps so that the world box [lo, hi] [m] fits, and mark it written.
