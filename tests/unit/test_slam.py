@@ -383,9 +383,8 @@ def test_match_cost_is_the_field_matchs_objective() -> None:
     assert on_walls < 0.2 * len(bx)
     guess = truth + np.array([0.1, 0.0, -0.2])  # 2 and 2 deviations: 4 + 4
     assert match_cost(*at, truth, guess, bx, by, 0.05, sd) == pytest.approx(on_walls + 8.0)
-    assert match_cost(*at, truth + [0.2, 0.0, 0.0], truth + [0.2, 0.0, 0.0], bx, by, 0.05, sd) > (
-        on_walls + 0.5 * len(bx)
-    )
+    off = truth + np.array([0.2, 0.0, 0.0])  # the prior follows: only the beams pay
+    assert match_cost(*at, off, off, bx, by, 0.05, sd) > on_walls + 0.5 * len(bx)
     far = truth + np.array([100.0, 0.0, 0.0])  # every end point off the field: the cap
     cap = float(field.max()) * res
     expected = len(bx) * np.log1p(cap**2 / 0.05**2)
