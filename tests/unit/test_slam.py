@@ -110,15 +110,21 @@ def test_field_match_recovers_a_known_offset_in_a_synthetic_room() -> None:
     assert inliers > 0.9 * len(bx)
 
 
-def test_field_match_sweeps_the_headings_that_the_motion_model_admits() -> None:
-    truth = np.array([1.6, 2.1, 0.3])
+def _room_field(truth: np.ndarray):  # type: ignore[no-untyped-def]
+    """(end points bx, by [m] of a scan from `truth`, (field, its centre x, y [m],
+    resolution [m])) of the synthetic room, as `match_field` takes them."""
     grid = _room_grid(truth)
     angles, ranges = _room_scan(truth)
     bx, by = (ranges * np.cos(angles)).astype(float), (ranges * np.sin(angles)).astype(float)
     h, w = grid.shape
     res = grid.resolution
     field = distance_field(grid.cells, 0, 0, w, h, grid.config.units()[3], 10.0)
-    centre = (grid.origin[0] + 0.5 * res, grid.origin[1] + 0.5 * res)
+    return bx, by, (field, grid.origin[0] + 0.5 * res, grid.origin[1] + 0.5 * res, res)
+
+
+def test_field_match_sweeps_the_headings_that_the_motion_model_admits() -> None:
+    truth = np.array([1.6, 2.1, 0.3])
+    bx, by, (field, *centre, res) = _room_field(truth)
     guess = truth + np.array([0.03, -0.02, 0.45])  # 26°, far beyond the grid's ±0.12 rad
 
     def match(heading_sd: float) -> np.ndarray:
@@ -371,13 +377,8 @@ def test_match_reaches_as_far_as_the_motion_model_admits(recovery_sd: float) -> 
 def test_match_cost_is_the_field_matchs_objective() -> None:
     """Cauchy loss per beam (the cap off the field) plus the prior's squared deviations."""
     truth = np.array([1.6, 2.1, 0.3])
-    grid = _room_grid(truth)
-    angles, ranges = _room_scan(truth)
-    bx, by = (ranges * np.cos(angles)).astype(float), (ranges * np.sin(angles)).astype(float)
-    h, w = grid.shape
-    res = grid.resolution
-    field = distance_field(grid.cells, 0, 0, w, h, grid.config.units()[3], 10.0)
-    at = (field, grid.origin[0] + 0.5 * res, grid.origin[1] + 0.5 * res, res)
+    bx, by, at = _room_field(truth)
+    field, res = at[0], at[3]
     sd = np.array([0.05, 0.05, 0.1])
     on_walls = match_cost(*at, truth, truth, bx, by, 0.05, sd)
     assert on_walls < 0.2 * len(bx)
