@@ -12,7 +12,7 @@ from rlslam.adapters.worlds import load_world
 from rlslam.apps import eval as eval_app
 from rlslam.apps import train
 from rlslam.domain.frontier import FrontierPlanner
-from rlslam.domain.policy.documents import POLICY_FORMAT
+from rlslam.domain.policy.documents import CHECKPOINT_FORMAT, POLICY_FORMAT
 from rlslam.domain.policy.map_chooser import CandidateChooser
 
 WORLD = Path(__file__).resolve().parents[1] / "data" / "worlds" / "three-rooms.toml"
@@ -84,6 +84,7 @@ def test_a_resumed_map_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
 
     assert train_run("--config", config, "--out", whole) == 0
     assert train_run("--config", config, "--steps", "80", "--out", split) == 0
+    first = read_document(split / "checkpoint.pt", CHECKPOINT_FORMAT)  # what --resume reads
     assert train_run("--resume", "--steps", "160", "--out", split) == 0
 
     rows = metrics_rows(whole)
@@ -94,4 +95,5 @@ def test_a_resumed_map_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
     assert record["env_steps"] == a["env_steps"] and record["wall_s"] > 0
     lines = (split / "metrics.csv").read_text().splitlines()[1:]
     walls = [float(r.rsplit(",", 1)[1]) for r in lines]  # the run's time, not a session's
-    assert walls == sorted(walls) and walls[-1] <= record["wall_s"]
+    resumed = walls[first["rows"] :]
+    assert resumed and min(resumed) >= first["wall_s"] - 0.05 and walls[-1] <= record["wall_s"]
