@@ -63,6 +63,11 @@ def _worker(config: LearnConfig, observation_size: int, seed: int, threads: int,
     if cores:
         os.sched_setaffinity(0, cores)
     torch.set_num_threads(threads)
+    # L2 decay drives the weights of dead units towards zero: after 12,000 steps of the
+    # paper's RBPF run half of the second layer's weights (and of Adam's first moments)
+    # were subnormal floats, which the CPU handles in microcode, and each update had
+    # slowed about threefold. Flushed to zero (in this process only) they cost nothing.
+    torch.set_flush_denormal(True)
     learner = Learner(config, observation_size, seed)
     params = list(learner.online.parameters())
     shared = [_split(flat, params) for flat in flats]
