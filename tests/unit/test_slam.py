@@ -12,8 +12,7 @@ from rlslam.adapters.carmen import noisy_odometry, odometry_messages, read_carme
 from rlslam.domain.grid import OccupancyGrid, beam_stride
 from rlslam.domain.motion import MotionNoise, compose, decompose, step_sd
 from rlslam.domain.slam import RBPF, SlamConfig
-from rlslam.domain.slam.likelihood_field import distance_field, match_field
-from rlslam.domain.slam.recovery import match_cost
+from rlslam.domain.slam.likelihood_field import distance_field, match_cost, match_field
 from rlslam.domain.slam.resampling import (
     assign_slots,
     copy_slots,

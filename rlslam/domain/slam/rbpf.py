@@ -40,8 +40,7 @@ from rlslam.domain.motion import (
     wrap_angle,
 )
 from rlslam.domain.slam.config import SlamConfig
-from rlslam.domain.slam.likelihood_field import distance_field, match_field
-from rlslam.domain.slam.recovery import match_cost
+from rlslam.domain.slam.likelihood_field import distance_field, match_cost, match_field
 from rlslam.domain.slam.resampling import (
     assign_slots,
     copy_slots,
