@@ -15,6 +15,9 @@ learner (the batch of update u is sampled, the actor goes on with the weights of
 update u − 1 until update u + 1 is due). That lag is fixed, not a matter of timing:
 a run is as deterministic as without the process, and resumes bit for bit, but it
 is a different run (`LearnConfig.overlap`).
+
+Subnormal floats are flushed inside `Learner.update` itself (`subnormals_flushed`),
+so this process and the in-process learner flush alike.
 """
 
 from __future__ import annotations
@@ -63,11 +66,6 @@ def _worker(config: LearnConfig, observation_size: int, seed: int, threads: int,
     if cores:
         os.sched_setaffinity(0, cores)
     torch.set_num_threads(threads)
-    # L2 decay drives the weights of dead units towards zero: after 12,000 steps of the
-    # paper's RBPF run half of the second layer's weights (and of Adam's first moments)
-    # were subnormal floats, which the CPU handles in microcode, and each update had
-    # slowed about threefold. Flushed to zero (in this process only) they cost nothing.
-    torch.set_flush_denormal(True)
     learner = Learner(config, observation_size, seed)
     params = list(learner.online.parameters())
     shared = [_split(flat, params) for flat in flats]

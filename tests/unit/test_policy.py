@@ -67,6 +67,33 @@ def test_target_network_follows_the_online_network_every_target_sync_updates() -
     assert not same()
 
 
+def test_learner_updates_flush_subnormals_and_leave_the_rest_alone(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The in-process learner and the learner process share `Learner.update`: its
+    arithmetic flushes subnormals (the ~3x slowdown of session 7), and the flag is
+    cleared after, for the environment's arithmetic in the same thread."""
+    import rlslam.domain.policy.learner as learner_module
+
+    def doubled_subnormal() -> float:
+        return float((torch.tensor([1e-39]) * 2.0).item())
+
+    seen: list[float] = []
+    real = learner_module.td_step
+
+    def probe(*args: object, **kwargs: object) -> float:
+        seen.append(doubled_subnormal())
+        return real(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(learner_module, "td_step", probe)
+    config = LearnConfig(algo="dqn", hidden=16, batch_size=8, buffer_size=200)
+    learner = Learner(config, 6, seed=0)
+    assert doubled_subnormal() > 0  # not flushed outside an update
+    learner.update(_filled(6).sample(8, np.random.default_rng(1)))
+    assert seen == [0.0]
+    assert doubled_subnormal() > 0
+
+
 def test_plain_dqn_has_no_target_network() -> None:
     learner = Learner(LearnConfig(algo="dqn", hidden=16, buffer_size=200), 6, seed=0)
     assert learner.target is None

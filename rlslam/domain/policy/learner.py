@@ -12,9 +12,10 @@ Targets (paper eq. 5 and §3.2.1):
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import torch
@@ -67,6 +68,26 @@ def clip_gradients(params: Sequence[nn.Parameter], max_norm: float) -> None:
     total = nn.utils.get_total_norm(grads)
     if max_norm / (total + 1e-6) < 1.0:  # clip_grad_norm_'s coefficient
         nn.utils.clip_grads_with_norm_(with_grad, max_norm, total)
+
+
+@contextlib.contextmanager
+def subnormals_flushed() -> Iterator[None]:
+    """Within: subnormal floats read and written as zero (`torch.set_flush_denormal`).
+
+    L2 decay drives the weights of dead units towards zero: after 12,000 steps of the
+    paper's RBPF run half of the second layer's weights (and of Adam's first moments)
+    were subnormal, which the CPU handles in microcode, and each update had slowed
+    about threefold (`train-denormal-session7.json`). Every learner update runs in
+    here, in the learner process and in-process alike, so its weights never become
+    subnormal. The flag is the calling thread's: it is set only around the learner's
+    arithmetic and cleared after, so the environment's and the SLAM filter's
+    arithmetic in the same thread stays as `rlslam-eval`'s (bit for bit).
+    """
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
 
 
 def td_step(
@@ -150,7 +171,12 @@ class Learner(TDLearner):
         self.updates = 0
 
     def update(self, batch: Batch) -> float:
-        """One gradient step on `batch`; returns the loss. Syncs the target when due."""
+        """One gradient step on `batch` (subnormals flushed); returns the loss. Syncs the
+        target when due."""
+        with subnormals_flushed():
+            return self._update(batch)
+
+    def _update(self, batch: Batch) -> float:
         obs = torch.from_numpy(batch.observations)
         next_obs = torch.from_numpy(batch.next_observations)
         actions = torch.from_numpy(batch.actions).unsqueeze(1)

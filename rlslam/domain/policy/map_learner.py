@@ -28,7 +28,7 @@ import numpy.typing as npt
 import torch
 
 from rlslam.domain.policy.config import LearnConfig, MapConfig
-from rlslam.domain.policy.learner import TDLearner, td_step
+from rlslam.domain.policy.learner import TDLearner, subnormals_flushed, td_step
 from rlslam.domain.policy.map_chooser import build_candidate_network
 from rlslam.domain.policy.map_crop import CANDIDATE_FEATURES, ChoiceObservation
 
@@ -189,7 +189,12 @@ class CandidateLearner(TDLearner):
         self.updates = 0
 
     def update(self, batch: dict[str, object]) -> float:
-        """One gradient step; returns the loss. Syncs the target network when due."""
+        """One gradient step (subnormals flushed); returns the loss. Syncs the target
+        network when due."""
+        with subnormals_flushed():
+            return self._update(batch)
+
+    def _update(self, batch: dict[str, object]) -> float:
         obs, nxt = batch["obs"], batch["next"]
         actions, returns, discounts = batch["actions"], batch["returns"], batch["discounts"]
         mc = batch["mc"]

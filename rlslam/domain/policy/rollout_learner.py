@@ -24,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
+from rlslam.domain.policy.learner import subnormals_flushed
 from rlslam.domain.policy.map_chooser import CandidateQNetwork
 from rlslam.domain.policy.rollout_config import RolloutConfig
 
@@ -104,10 +105,11 @@ class RolloutFit:
             order = rng.permutation(len(targets))
             for i in range(0, len(order), self.settings.batch_size):
                 index = torch.from_numpy(order[i : i + self.settings.batch_size])
-                loss = self.loss(tuple(x[index] for x in inputs), targets[index])
-                self.optimizer.zero_grad()
-                loss.backward()
-                self.optimizer.step()
+                with subnormals_flushed():
+                    loss = self.loss(tuple(x[index] for x in inputs), targets[index])
+                    self.optimizer.zero_grad()
+                    loss.backward()
+                    self.optimizer.step()
                 losses.append(loss.item())
         self.network.eval()
         return float(np.mean(losses)) if losses else float("nan")
