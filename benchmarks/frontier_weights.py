@@ -44,10 +44,11 @@ from rlslam.domain.planning import Planner
 DEFAULT = (3.0, 1.0)
 
 
-def cases(worlds: int, seed: int, named: list[str]) -> list[tuple[World, str, int]]:
-    """(world, start, episode seed) of every case, in a fixed order."""
+def cases(worlds: int, seed: int, named: list[str], first: int = 0) -> list[tuple[World, str, int]]:
+    """(world, start, episode seed) of every case, in a fixed order (apartments
+    first … first + worlds − 1)."""
     out = []
-    for index in range(worlds):
+    for index in range(first, first + worlds):
         world = generate_apartment(seed, index)
         starts = list(world.starts)
         out += [(world, s, index) for s in dict.fromkeys((starts[0], starts[-1]))]
@@ -97,7 +98,8 @@ def _earlier(path: Path, doc: dict[str, Any]) -> dict[str, list[dict[str, Any]]]
     if not path.is_file():
         return {}
     old = msgspec.json.decode(path.read_bytes())
-    same = all(old.get(k) == doc[k] for k in ("worlds", "seed", "named_worlds", "slam"))
+    same = all(old.get(k, 0 if k == "first" else None) == doc[k]
+               for k in ("worlds", "first", "seed", "named_worlds", "slam"))  # fmt: skip
     return old.get("runs", {}) if same else {}
 
 
@@ -105,6 +107,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--worlds", type=int, default=30, help="generated apartments")
     parser.add_argument("--seed", type=int, default=0, help="generator seed")
+    parser.add_argument("--first", type=int, default=0,
+                        help="first apartment index (past the training ones)")  # fmt: skip
     parser.add_argument("--world", nargs="*", default=[], help="named worlds (all starts)")
     parser.add_argument("--slam", default="ground-truth", choices=["ground-truth", "rbpf"])
     parser.add_argument("--weights", nargs="+", type=frontier_weights, default=[DEFAULT],
@@ -114,9 +118,10 @@ def main() -> None:
     args = parser.parse_args()
     weights = [DEFAULT, *[w for w in args.weights if w != DEFAULT]]
     keys = [f"{w[0]:g},{w[1]:g}" for w in weights] + list(args.policy)
-    todo = cases(args.worlds, args.seed, args.world)
+    todo = cases(args.worlds, args.seed, args.world, args.first)
     doc: dict[str, Any] = {
-        "worlds": args.worlds, "seed": args.seed, "named_worlds": args.world, "slam": args.slam,
+        "worlds": args.worlds, "first": args.first, "seed": args.seed,
+        "named_worlds": args.world, "slam": args.slam,
         "sim": "raster", "starts": "first and last room (apartments), all (named worlds)",
         "weights": [list(w) for w in weights], "policies": args.policy, "runs": {},
         "summary": {},

@@ -13,13 +13,22 @@ uint8, features, valid) and per rank the path [m], completion and collisions.
 The dataset is one .npz file, rewritten atomically after each world, with the
 settings that made it: generation resumes after the last world written, and a
 file made with other settings is refused (UsageError).
+
+Labelling is parallel per world: a shard labels worlds `first` … (its file records
+`first`), and `merge` joins shards of adjoining ranges into one dataset, which
+`rlslam-train` then continues or fits::
+
+    python -m rlslam.apps.rollout_data label --config C.toml --first 70 --out SHARD.npz
+    python -m rlslam.apps.rollout_data merge RUN/dataset.npz SHARD.npz --out RUN/dataset.npz
 """
 
 from __future__ import annotations
 
 import io
 import json
+import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +39,7 @@ import numpy.typing as npt
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.worlds import World, load_world
 from rlslam.adapters.worlds.generator import generate_apartment
-from rlslam.apps.cli import UsageError
+from rlslam.apps.cli import Parser, UsageError, bounded_int, output_path, run_tool
 from rlslam.apps.forking import ForkableEpisode, fork_choices
 from rlslam.domain.policy.config import TrainConfig
 from rlslam.domain.policy.map_documents import frontier_config
@@ -38,7 +47,7 @@ from rlslam.domain.policy.map_documents import frontier_config
 Arrays = dict[str, npt.NDArray[Any]]
 _PER_DECISION = ("robot", "candidates", "features", "valid", "path_m", "completed",
                  "collisions", "world", "call", "step")  # fmt: skip
-_PROGRESS = ("worlds_done", "wall_s")
+_PROGRESS = ("worlds_done", "wall_s", "first")
 """Meta entries that count progress, not settings."""
 
 
@@ -127,30 +136,89 @@ def save_dataset(path: Path, meta: dict[str, Any], arrays: Arrays) -> None:
     write_atomic(path, buffer.getvalue())
 
 
-def generate(config: TrainConfig, path: Path, progress: bool = True) -> tuple[Arrays, float]:
-    """The labelled decisions of all training worlds, resuming `path` if it holds
-    some, and the labelling's wall time [s] over all sessions."""
+def _same_settings(path: Path, meta: dict[str, Any], wanted: dict[str, Any]) -> None:
+    if {k: v for k, v in meta.items() if k not in _PROGRESS} != wanted:
+        raise UsageError(f"{path}: made with other settings; use another --out")
+
+
+def generate(config: TrainConfig, path: Path, progress: bool = True,
+             first: int = 0) -> tuple[Arrays, float]:  # fmt: skip
+    """The labelled decisions of the training worlds from `first` on (0: all), resuming
+    `path` if it holds some, and the labelling's wall time [s] over all sessions."""
     from tqdm import tqdm
 
-    meta: dict[str, Any] = {**settings(config), "worlds_done": 0, "wall_s": 0.0}
+    meta: dict[str, Any] = {**settings(config), "worlds_done": 0, "wall_s": 0.0, "first": first}
     arrays: Arrays = {}
     if path.is_file():
         old, arrays = load_dataset(path)
-        if {k: v for k, v in old.items() if k not in _PROGRESS} != settings(config):
-            raise UsageError(f"{path}: made with other settings; use another --out")
+        _same_settings(path, old, settings(config))
+        if old.get("first", 0) != first:
+            raise UsageError(f"{path}: a shard from world {old.get('first', 0)}, not {first}")
         meta["worlds_done"], meta["wall_s"] = old["worlds_done"], old["wall_s"]
     worlds = training_worlds(config)
-    total = len(worlds)
+    total = len(worlds) - first
     with tqdm(total=total, initial=min(meta["worlds_done"], total), disable=not progress,
               unit="world", desc="rollout labels") as bar:  # fmt: skip
         while meta["worlds_done"] < total:
             began = time.perf_counter()
-            new = label_world(config, meta["worlds_done"], worlds[meta["worlds_done"]])
+            index = first + meta["worlds_done"]
+            new = label_world(config, index, worlds[index])
             arrays = new if not arrays else {
                 k: np.concatenate([arrays[k], new[k]]) for k in _PER_DECISION}  # fmt: skip
             meta["worlds_done"] += 1
             meta["wall_s"] = round(meta["wall_s"] + time.perf_counter() - began, 1)
             save_dataset(path, meta, arrays)
             bar.update(1)
-    keep = arrays["world"] < total
+    keep = arrays["world"] < len(worlds)
     return {k: v[keep] for k, v in arrays.items()}, meta["wall_s"]
+
+
+def merge(paths: Sequence[Path], out: Path) -> int:
+    """Join shards of adjoining world ranges, the first from world 0, into one dataset
+    at `out` (which may be one of them); the number of worlds it holds."""
+    shards = sorted(((*load_dataset(p), p) for p in paths), key=lambda s: s[0].get("first", 0))
+    meta = {**shards[0][0], "first": 0, "worlds_done": 0, "wall_s": 0.0}
+    wanted = {k: v for k, v in meta.items() if k not in _PROGRESS}
+    for old, _, path in shards:
+        _same_settings(path, old, wanted)
+        if old.get("first", 0) != meta["worlds_done"]:
+            raise UsageError(f"{path}: starts at world {old.get('first', 0)}, "
+                             f"not {meta['worlds_done']} where the others end")  # fmt: skip
+        meta["worlds_done"] += old["worlds_done"]
+        meta["wall_s"] = round(meta["wall_s"] + old["wall_s"], 1)
+    parts = [a for _, a, _ in shards if a]
+    save_dataset(out, meta, {k: np.concatenate([a[k] for a in parts]) for k in _PER_DECISION})
+    return int(meta["worlds_done"])
+
+
+def _body(argv: Sequence[str]) -> int:
+    from rlslam.apps.train import load_config
+
+    parser = Parser(prog=PROG, description="Label a shard of rollout data, or merge shards.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    label = sub.add_parser("label", help="label the training worlds from --first on")
+    label.add_argument("--config", type=Path, required=True)
+    label.add_argument("--first", type=bounded_int(0, "--first"), required=True)
+    label.add_argument("--out", type=output_path("--out"), required=True)
+    join = sub.add_parser("merge", help="join shards of adjoining world ranges")
+    join.add_argument("shards", type=Path, nargs="+")
+    join.add_argument("--out", type=output_path("--out"), required=True)
+    args = parser.parse_args(argv)
+    if args.command == "label":
+        arrays, wall = generate(load_config(args.config), args.out, first=args.first)
+        print(f"{len(arrays['world'])} decisions from world {args.first} on, {wall:.0f} s")
+    else:
+        print(f"{merge(args.shards, args.out)} worlds in {args.out}")
+    return 0
+
+
+PROG = "rollout_data"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point (`python -m rlslam.apps.rollout_data`); returns the exit status."""
+    return run_tool(PROG, _body, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -174,11 +174,14 @@ def _train_rollout(config: TrainConfig, args: argparse.Namespace) -> int:
     from rlslam.apps.rollout_training import train_rollout
     from rlslam.apps.training import POLICY
 
-    if not len(config.env.worlds) + config.env.generated > config.map.rollout.holdout:
+    r = config.map.rollout
+    if not len(config.env.worlds) + config.env.generated > r.holdout + max(r.folds - 1, 0):
         raise UsageError("algo rollout: need more training worlds (env.worlds + env.generated) "
-                         "than map.rollout.holdout")  # fmt: skip
+                         "than map.rollout.holdout (and at least folds more)")  # fmt: skip
     record = train_rollout(config, args.out, progress=not args.no_progress)
-    print(f"{record['decisions']} labelled decisions from {record['worlds']} worlds; "
+    oof = (f"out-of-fold gain {record['oof_gain_m']:.2f} m of {record['oof_best_gain_m']:.2f} "
+           f"(margin {record['margin_m']:g} m), " if r.folds else "")  # fmt: skip
+    print(f"{record['decisions']} labelled decisions from {record['worlds']} worlds; {oof}"
           f"held-out gain {record['val_gain_m']:.2f} m per decision (epoch {record['epoch']}, "
           f"best candidate {record['val_best_gain_m']:.2f} m); {args.out / POLICY}")  # fmt: skip
     return 0

@@ -114,3 +114,27 @@ def test_a_dataset_made_with_other_settings_is_refused(
     config.write_text(TINY)
     assert train.main(["--config", str(config), "--out", str(run), "--no-progress"]) == 2
     assert "made with other settings" in capsys.readouterr().err
+
+
+def test_shards_of_adjoining_worlds_merge_and_others_are_refused(tmp_path: Path) -> None:
+    from rlslam.apps.cli import UsageError
+    from rlslam.apps.rollout_data import merge, save_dataset
+
+    def shard(name: str, first: int, worlds: list[int], weights: float = 1.0) -> Path:
+        n = len(worlds)
+        arrays = {k: np.zeros((n, 3)) for k in ("path_m", "completed", "collisions", "valid")}
+        arrays |= {k: np.zeros((n, 3, 2)) for k in ("robot", "candidates", "features")}
+        arrays |= {"world": np.array(worlds), "call": np.arange(n), "step": np.arange(n)}
+        meta = {"weights": [weights, 8.0], "first": first, "worlds_done": len(set(worlds)),
+                "wall_s": 10.0}  # fmt: skip
+        save_dataset(tmp_path / name, meta, arrays)
+        return tmp_path / name
+
+    late, early = shard("b.npz", 2, [2, 2, 3]), shard("a.npz", 0, [0, 1])
+    assert merge([late, early], tmp_path / "a.npz") == 4  # in place, in world order
+    meta, data = load_dataset(tmp_path / "a.npz")
+    assert meta["first"] == 0 and meta["wall_s"] == 20.0 and list(data["world"]) == [0, 1, 2, 2, 3]
+    with pytest.raises(UsageError, match="not 4 where the others end"):
+        merge([tmp_path / "a.npz", shard("c.npz", 5, [5])], tmp_path / "x.npz")
+    with pytest.raises(UsageError, match="other settings"):
+        merge([tmp_path / "a.npz", shard("d.npz", 4, [4], weights=3.0)], tmp_path / "x.npz")

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
-from rlslam.domain.policy.map_chooser import build_candidate_network
+from rlslam.domain.policy.map_chooser import EnsembleQNetwork, build_candidate_network
 from rlslam.domain.policy.map_crop import CANDIDATE_FEATURES, CropConfig
 from rlslam.domain.policy.rollout_config import RolloutConfig
 from rlslam.domain.policy.rollout_learner import (
@@ -15,6 +16,8 @@ from rlslam.domain.policy.rollout_learner import (
     chosen_gain_m,
     decision_costs,
     network_inputs,
+    picked_gain_m,
+    predict,
 )
 
 CROP = CropConfig(candidates=3, robot_cells=8, robot_cell_m=0.5, candidate_cells=4,
@@ -80,3 +83,48 @@ def test_a_weaker_cost_prior_still_starts_at_the_cheapest() -> None:
         inputs[0], inputs[1], features, inputs[3])  # fmt: skip
     assert torch.allclose(q[1], torch.tensor([0.0, -0.03, -0.07])) and q[1].argmax() == 0
     assert q[0, 2] == float("-inf")  # rank 2 is missing in every fourth decision
+
+
+def test_the_ensemble_is_its_members_mean_with_a_margin_on_the_cheapest() -> None:
+    inputs = network_inputs(_arrays(4, np.random.default_rng(3)))
+    members = [build_candidate_network(CROP, 8, seed=s) for s in (0, 1)]
+    for net in members:  # nonzero outputs: the scorer's last layer starts at zero
+        torch.nn.init.normal_(
+            net.scorer[-1].weight, std=1.0, generator=torch.Generator().manual_seed(5)
+        )
+    q = [net(*inputs) for net in members]
+    mean = (q[0] + q[1]) / 2
+    both = EnsembleQNetwork(members, margin=0.3)(*inputs)
+    assert torch.allclose(both[:, 0], mean[:, 0] + 0.3) and torch.equal(both[:, 1:], mean[:, 1:])
+    assert torch.all(EnsembleQNetwork(members, margin=1e6)(*inputs).argmax(1) == 0)
+
+
+def test_cross_validated_members_are_scored_on_the_folds_they_did_not_fit() -> None:
+    import msgspec
+
+    from rlslam.apps.rollout_training import fit_cross_validated
+    from rlslam.domain.policy.config import TrainConfig
+    from rlslam.domain.policy.map_documents import map_planner
+
+    rng = np.random.default_rng(4)
+    arrays = {**_arrays(48, rng), "world": np.repeat(np.arange(12), 4).astype(np.int32)}
+    config = msgspec.convert({
+        "policy": "map", "learn": {"algo": "rollout"},
+        "env": {"worlds": [], "generated": 12},
+        "map": {"width": 8, "crop": msgspec.to_builtins(CROP), "rollout": {
+            "folds": 3, "holdout": 3, "epochs": 4, "batch_size": 8, "learning_rate": 3e-3,
+            "margins_m": [0.0, 1.0, 5.0]}}}, TrainConfig)  # fmt: skip
+    cost = decision_costs(arrays, 20.0, 1.0)
+    held = arrays["world"] >= 9
+    weights, metrics, _, rows = fit_cross_validated(config, arrays, cost, held, 0.0)
+    assert len(rows) == 5 and metrics["epoch"] < 5 and metrics["val_decisions"] == 12
+    network = map_planner(config, weights).chooser.network  # the policy file's network
+    assert isinstance(network, EnsembleQNetwork) and len(network.members) == 3
+    margin = metrics["margin_m"] * 0.1
+    assert float(network.margin) == pytest.approx(margin)
+    gains = []  # out of fold: member f on the decisions of world index mod 3 = f
+    for f, member in enumerate(network.members):
+        fold = ~held & (arrays["world"] % 3 == f)
+        part = network_inputs({k: v[fold] for k, v in arrays.items()})
+        gains.append(picked_gain_m(predict(member, part), cost[fold], margin) * fold.sum())
+    assert sum(gains) / (~held).sum() == pytest.approx(metrics["oof_gain_m"], abs=1e-4)

@@ -91,6 +91,31 @@ class CandidateQNetwork(nn.Module):
         return q.masked_fill(~valid, float("-inf"))
 
 
+class EnsembleQNetwork(nn.Module):
+    """The mean Q (B, K) of member candidate networks, the cheapest candidate's raised
+    by `margin` [Q units]: another is chosen only where the members agree, on average,
+    that it is better by more than the margin (a conservative policy-improvement step;
+    the rollout fit's cross-validated ensemble, `map.rollout.folds`).
+    """
+
+    def __init__(self, members: Sequence[CandidateQNetwork], margin: float = 0.0) -> None:
+        super().__init__()
+        self.members = nn.ModuleList(members)
+        self.margin: torch.Tensor
+        self.register_buffer("margin", torch.tensor(float(margin)))
+
+    def forward(
+        self,
+        robot: torch.Tensor,
+        candidates: torch.Tensor,
+        features: torch.Tensor,
+        valid: torch.Tensor,
+    ) -> torch.Tensor:
+        """As `CandidateQNetwork.forward` (rank 0 always exists)."""
+        q = torch.stack([m(robot, candidates, features, valid) for m in self.members]).mean(0)
+        return torch.cat([q[:, :1] + self.margin, q[:, 1:]], dim=1)
+
+
 def build_candidate_network(
     config: CropConfig, width: int, seed: int, cost_scale: float = 1.0
 ) -> CandidateQNetwork:
@@ -98,6 +123,15 @@ def build_candidate_network(
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         return CandidateQNetwork(config, width, cost_scale)
+
+
+def build_ensemble(
+    config: CropConfig, width: int, seeds: Sequence[int], cost_scale: float = 1.0,
+    margin: float = 0.0,
+) -> EnsembleQNetwork:  # fmt: skip
+    """An ensemble of freshly initialised networks, one per seed."""
+    members = [build_candidate_network(config, width, s, cost_scale) for s in seeds]
+    return EnsembleQNetwork(members, margin)
 
 
 def batch_tensors(observations: Sequence[ChoiceObservation]) -> tuple[torch.Tensor, ...]:

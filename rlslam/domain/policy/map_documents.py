@@ -10,7 +10,11 @@ import torch
 
 from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
 from rlslam.domain.policy.config import TrainConfig
-from rlslam.domain.policy.map_chooser import CandidateChooser, build_candidate_network
+from rlslam.domain.policy.map_chooser import (
+    CandidateChooser,
+    build_candidate_network,
+    build_ensemble,
+)
 
 VARIANT = "map-candidates"
 """The `variant` entry of a map-aware policy file."""
@@ -40,7 +44,11 @@ def map_policy_document(
 def map_planner(config: TrainConfig, weights: dict[str, torch.Tensor]) -> FrontierPlanner:
     """The greedy planner of a map-aware policy (RuntimeError/KeyError if weights misfit)."""
     m = config.map
-    network = build_candidate_network(m.crop, m.width, seed=0, cost_scale=m.cost_scale)
+    network: torch.nn.Module
+    if m.rollout.folds and config.learn.algo == "rollout":  # a cross-validated ensemble
+        network = build_ensemble(m.crop, m.width, range(m.rollout.folds), m.cost_scale)
+    else:
+        network = build_candidate_network(m.crop, m.width, seed=0, cost_scale=m.cost_scale)
     network.load_state_dict(weights)
     chooser = CandidateChooser(network, config.map.crop)
     return FrontierPlanner(frontier_config(config), chooser=chooser)

@@ -32,6 +32,15 @@ class RolloutConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fi
     """Adam's L2 coefficient."""
     label_clip_m: float = 20.0
     """Advantages are clipped to ± this [m] (an unfinished fork pays the penalty once)."""
+    folds: int = 0
+    """0: one network, fitted on all but the `holdout` worlds, its epoch picked on them.
+    F ≥ 2: F networks, network f fitted on all but fold f of the other worlds (world
+    index mod F) and scored there; the policy is their mean (`EnsembleQNetwork`), at
+    the epoch and margin of the largest out-of-fold gain, and the `holdout` worlds,
+    used by no choice, report the ensemble's gain."""
+    margins_m: tuple[float, ...] = (0.0,)
+    """With folds: the margins [m] tried, the out-of-fold best kept: a candidate other
+    than the cheapest is taken only if its predicted advantage exceeds the margin."""
 
     def __post_init__(self) -> None:
         for name in ("decisions", "epochs", "batch_size", "learning_rate", "label_clip_m"):
@@ -39,3 +48,7 @@ class RolloutConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fi
                 raise ValueError(f"map.rollout.{name} must be > 0, got {getattr(self, name)}")
         if self.holdout < 0 or self.weight_decay < 0:
             raise ValueError("map.rollout.holdout and weight_decay must be >= 0")
+        if self.folds < 0 or self.folds == 1:
+            raise ValueError(f"map.rollout.folds must be 0 or >= 2, got {self.folds}")
+        if not self.margins_m or min(self.margins_m) < 0:
+            raise ValueError("map.rollout.margins_m must be a non-empty list of margins >= 0")

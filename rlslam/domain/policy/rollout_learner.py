@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import torch
+from torch import nn
 
 from rlslam.domain.policy.learner import subnormals_flushed
 from rlslam.domain.policy.map_chooser import CandidateQNetwork
@@ -62,17 +63,27 @@ def network_inputs(arrays: Arrays, mirror: bool = False) -> tuple[torch.Tensor, 
             torch.from_numpy(arrays["valid"].copy()))  # fmt: skip
 
 
-def chosen_gain_m(network: CandidateQNetwork, inputs: tuple[torch.Tensor, ...],
-                  cost: npt.NDArray[np.float64]) -> float:  # fmt: skip
-    """Mean over decisions of cost_0 − cost of the network's greedy pick [m] (labelled
-    candidates only; 0 where there are no decisions)."""
+def predict(network: nn.Module, inputs: tuple[torch.Tensor, ...]) -> npt.NDArray[np.float32]:
+    """Q (N, K) of every decision, without gradients."""
+    with torch.no_grad():
+        return network(*inputs).numpy()
+
+
+def picked_gain_m(q: npt.NDArray[Any], cost: npt.NDArray[np.float64], margin: float = 0.0) -> float:
+    """Mean over decisions of cost_0 − cost of the greedy pick of Q (N, K) [m], the
+    cheapest's Q raised by `margin` (labelled candidates only; 0 for no decisions)."""
     if not len(cost):
         return 0.0
-    with torch.no_grad():
-        q = network(*inputs).numpy()
     q = np.where(np.isfinite(cost), q, -np.inf)
+    q[:, 0] += margin
     pick = q.argmax(axis=1)
     return float(np.mean(cost[:, 0] - cost[np.arange(len(cost)), pick]))
+
+
+def chosen_gain_m(network: nn.Module, inputs: tuple[torch.Tensor, ...],
+                  cost: npt.NDArray[np.float64]) -> float:  # fmt: skip
+    """`picked_gain_m` of the network's own Q-values."""
+    return picked_gain_m(predict(network, inputs), cost) if len(cost) else 0.0
 
 
 class RolloutFit:
