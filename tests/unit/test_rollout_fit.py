@@ -128,3 +128,20 @@ def test_cross_validated_members_are_scored_on_the_folds_they_did_not_fit() -> N
         part = network_inputs({k: v[fold] for k, v in arrays.items()})
         gains.append(picked_gain_m(predict(member, part), cost[fold], margin) * fold.sum())
     assert sum(gains) / (~held).sum() == pytest.approx(metrics["oof_gain_m"], abs=1e-4)
+
+
+def test_the_softmax_loss_by_hand() -> None:
+    class Fixed(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.unused = torch.nn.Parameter(torch.zeros(1))  # Adam needs one
+
+        def forward(self, *_: torch.Tensor) -> torch.Tensor:
+            return torch.tensor([[0.1, 0.0, float("-inf")]])
+
+    settings = RolloutConfig(loss="softmax", temperature_m=1.0)
+    fit = RolloutFit(Fixed(), settings, scale=0.1)
+    targets = torch.tensor([[0.0, -0.1, float("nan")]])  # rank 1 is 1 m worse; rank 2 unlabelled
+    wanted = np.exp([0.0, -1.0]) / np.exp([0.0, -1.0]).sum()
+    log_p = np.array([1.0, 0.0]) - np.log(np.exp([1.0, 0.0]).sum())
+    assert float(fit.loss((), targets)) == pytest.approx(-(wanted * log_p).sum(), rel=1e-6)

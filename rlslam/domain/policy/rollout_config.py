@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import msgspec
 
 
@@ -32,6 +34,12 @@ class RolloutConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fi
     """Adam's L2 coefficient."""
     label_clip_m: float = 20.0
     """Advantages are clipped to ± this [m] (an unfinished fork pays the penalty once)."""
+    loss: Literal["mse", "softmax"] = "mse"
+    """mse: squared error on every labelled advantage. softmax: cross-entropy between
+    softmax(Q / τ) and softmax(advantage / τ) over the labelled candidates (which is
+    best, not by how much: a 20 m outlier weighs no more than a 2 m lead)."""
+    temperature_m: float = 1.0
+    """τ of the softmax loss [m]."""
     folds: int = 0
     """0: one network, fitted on all but the `holdout` worlds, its epoch picked on them.
     F ≥ 2: F networks, network f fitted on all but fold f of the other worlds (world
@@ -43,7 +51,9 @@ class RolloutConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fi
     than the cheapest is taken only if its predicted advantage exceeds the margin."""
 
     def __post_init__(self) -> None:
-        for name in ("decisions", "epochs", "batch_size", "learning_rate", "label_clip_m"):
+        positive = ("decisions", "epochs", "batch_size", "learning_rate", "label_clip_m",
+                    "temperature_m")  # fmt: skip
+        for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"map.rollout.{name} must be > 0, got {getattr(self, name)}")
         if self.holdout < 0 or self.weight_decay < 0:

@@ -26,7 +26,6 @@ import torch
 from torch import nn
 
 from rlslam.domain.policy.learner import subnormals_flushed
-from rlslam.domain.policy.map_chooser import CandidateQNetwork
 from rlslam.domain.policy.rollout_config import RolloutConfig
 
 Arrays = dict[str, npt.NDArray[Any]]
@@ -65,6 +64,8 @@ def network_inputs(arrays: Arrays, mirror: bool = False) -> tuple[torch.Tensor, 
 
 def predict(network: nn.Module, inputs: tuple[torch.Tensor, ...]) -> npt.NDArray[np.float32]:
     """Q (N, K) of every decision, without gradients."""
+    if not len(inputs[3]):  # no decisions (valid is N × K)
+        return np.zeros(tuple(inputs[3].shape), np.float32)
     with torch.no_grad():
         return network(*inputs).numpy()
 
@@ -96,16 +97,21 @@ class RolloutFit:
         scale: targets are metres times this (`map.reward_scale`).
     """
 
-    def __init__(self, network: CandidateQNetwork, settings: RolloutConfig, scale: float) -> None:
+    def __init__(self, network: nn.Module, settings: RolloutConfig, scale: float) -> None:
         self.network, self.settings, self.scale = network, settings, scale
         self.optimizer = torch.optim.Adam(network.parameters(), lr=settings.learning_rate,
                                           weight_decay=settings.weight_decay)  # fmt: skip
 
     def loss(self, inputs: tuple[torch.Tensor, ...], targets: torch.Tensor) -> torch.Tensor:
-        """Mean squared error over the labelled candidates of a batch."""
+        """The batch's loss over its labelled candidates (`RolloutConfig.loss`)."""
         mask = torch.isfinite(targets)
         q = self.network(*inputs)
-        return ((q[mask] - targets[mask]) ** 2).mean()
+        if self.settings.loss == "mse":
+            return ((q[mask] - targets[mask]) ** 2).mean()
+        t = self.settings.temperature_m * self.scale  # τ in the units of Q and the targets
+        wanted = torch.softmax(targets.masked_fill(~mask, float("-inf")) / t, dim=1)
+        log_p = torch.log_softmax(q.masked_fill(~mask, float("-inf")) / t, dim=1)
+        return -torch.where(mask, wanted * log_p, 0.0).sum(1).mean()
 
     def epoch(self, data: list[tuple[tuple[torch.Tensor, ...], torch.Tensor]],
               rng: np.random.Generator) -> float:  # fmt: skip
