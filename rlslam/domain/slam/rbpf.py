@@ -52,7 +52,6 @@ from rlslam.domain.slam.resampling import (
 from rlslam.domain.slam.scan_matcher import Beams, match_particles, matching_beams
 
 _NORMAL_REACH = 0.5  # [m] see `matching_beams`
-_SPREAD_HALF = 3  # `match_spread`'s grid: -3..3 steps of a third of 2 prior deviations
 
 
 class Match(NamedTuple):
@@ -213,9 +212,7 @@ class RBPF:
                 pose, inliers = other, found
         if inliers < cfg.min_inlier_fraction * bx.size:
             return None
-        steps = 2.0 * prior_sd / (2 * _SPREAD_HALF)
-        spread = match_spread(*at, pose, guess, bx, by, cfg.field_kernel, prior_sd, steps,
-                              _SPREAD_HALF)  # fmt: skip
+        spread = match_spread(at, pose, bx, by, cfg.field_kernel, prior_sd, cfg.grid.resolution)
         return Match(decompose(self.poses[b], pose), spread)
 
     def sample_motion(self, step: Step, spread: npt.NDArray[np.float64] | None) -> None:
