@@ -369,7 +369,7 @@ def test_match_reaches_as_far_as_the_motion_model_admits(recovery_sd: float) -> 
     assert step_sd(step, MotionNoise(*filt.config.motion_noise)).trans > 0.3
     matched = filt.match_scans(step, beams)
     assert matched is not None
-    error = np.hypot(*(compose(filt.poses[0], *matched.step)[:2] - truth[:2]))
+    error = np.hypot(*(compose(filt.poses[0], *matched)[:2] - truth[:2]))
     assert (error < 0.02) if recovery_sd else (error > 0.1)
 
 

@@ -16,7 +16,6 @@ is the odometry frame at the first scan.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -42,7 +41,6 @@ from rlslam.domain.motion import (
 )
 from rlslam.domain.slam.config import SlamConfig
 from rlslam.domain.slam.likelihood_field import distance_field, match_cost, match_field
-from rlslam.domain.slam.proposal import match_spread
 from rlslam.domain.slam.resampling import (
     assign_slots,
     copy_slots,
@@ -52,16 +50,6 @@ from rlslam.domain.slam.resampling import (
 from rlslam.domain.slam.scan_matcher import Beams, match_particles, matching_beams
 
 _NORMAL_REACH = 0.5  # [m] see `matching_beams`
-
-
-class Match(NamedTuple):
-    """The scan match of the best particle: its step and how well the scan pins it."""
-
-    step: Step
-    """From the best particle's pose to the matched pose."""
-    spread: npt.NDArray[np.float64]
-    """Covariance (3, 3) of the matched pose in its robot frame (forward [m], left [m],
-    heading [rad]), see `match_spread`."""
 
 
 def memory_bytes(config: SlamConfig, width: float, height: float, scans: int) -> int:
@@ -125,9 +113,9 @@ class RBPF:
             ):
                 return False
             beams = self._matching_beams(angles, ranges)
-            match = self.match_scans(step, beams)
-            self.sample_motion(*(match or (step, None)))
-            self.refine_and_weigh(beams, match is not None)
+            matched = self.match_scans(step, beams)
+            self.sample_motion(step if matched is None else matched, matched is not None)
+            self.refine_and_weigh(beams, matched is not None)
             self.resample()
         self._last_odom = odom_pose
         self.update_maps(angles, ranges)
@@ -169,7 +157,7 @@ class RBPF:
 
     # -- the filter's steps -------------------------------------------------------------
 
-    def match_scans(self, step: Step, beams: Beams | None) -> Match | None:
+    def match_scans(self, step: Step, beams: Beams | None) -> Step | None:
         """The odometry `step` corrected by registering the scan to the best map.
 
         The best particle's prediction (its pose plus `step`) starts a likelihood
@@ -178,8 +166,7 @@ class RBPF:
         grid stretched to `recovery_sd` deviations may replace it (see
         `SlamConfig.recovery_margin`): the step is the same for every particle, so a
         match that the grid could not reach would move the whole cloud off. Returns
-        the step from its pose to the matched pose with the matched pose's spread
-        (`match_spread`, on the field it matched on), or None when the scan overlaps
+        the step from its pose to the matched pose, or None when the scan overlaps
         the map too little to trust the match.
         """
         cfg = self.config
@@ -212,20 +199,15 @@ class RBPF:
                 pose, inliers = other, found
         if inliers < cfg.min_inlier_fraction * bx.size:
             return None
-        spread = match_spread(at, pose, bx, by, cfg.field_kernel, prior_sd, cfg.grid.resolution)
-        return Match(decompose(self.poses[b], pose), spread)
+        return decompose(self.poses[b], pose)
 
-    def sample_motion(self, step: Step, spread: npt.NDArray[np.float64] | None) -> None:
+    def sample_motion(self, step: Step, matched: bool) -> None:
         """Move every particle by `step` plus noise.
 
-        A matched step (`spread` given) takes the (small) proposal noise around the
-        scan match and, on top of it, the match's `spread` in each particle's own
-        robot frame: where the scan leaves the pose free (along a corridor) the cloud
-        keeps the odometry's width there, and later scans choose. Without a match
-        the step is raw odometry and takes the filter's motion model.
+        A `matched` step takes the (small) proposal noise around the scan match;
+        otherwise the step is raw odometry and takes the filter's motion model.
         """
         cfg = self.config
-        matched = spread is not None
         noise = MotionNoise(*(cfg.proposal_noise if matched else cfg.motion_noise))
         sd = step_sd(step, noise)
         if matched:
@@ -239,13 +221,6 @@ class RBPF:
             rot2=self._rng.normal(step.rot2, sd.rot2, n),
         )
         self.poses = compose(self.poses, *noisy)
-        if spread is not None:
-            values, vectors = np.linalg.eigh(spread)
-            moves = self._rng.standard_normal((n, 3)) @ (vectors * np.sqrt(np.maximum(values, 0))).T
-            c, s = np.cos(self.poses[:, 2]), np.sin(self.poses[:, 2])
-            self.poses[:, 0] += c * moves[:, 0] - s * moves[:, 1]
-            self.poses[:, 1] += s * moves[:, 0] + c * moves[:, 1]
-            self.poses[:, 2] = wrap_angle(self.poses[:, 2] + moves[:, 2])
 
     def refine_and_weigh(self, beams: Beams | None, refine: bool) -> None:
         """Refine each particle on its own map (if `refine`) and weigh it there.
