@@ -44,10 +44,24 @@ class GridConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Only beams at least this far apart [deg] mark free space; every beam marks its
     hit. A scanner with denser beams would otherwise mark a cell free several times
     in one scan and erase walls that its beams graze (0.5° scanners on CARMEN logs)."""
+    free_fan_gap: float = 0.0
+    """Near the robot the free-marking beams pass closer together than a cell, and
+    each cell there is traced by several beams per scan; with a gap g > 0 [cells],
+    only every second free-marking beam marks free space where beams twice as far
+    apart still pass within g cells of each other, every fourth where beams four
+    times as far apart do, and so on (beam j, counted from the first, starts
+    marking free space at the distance where beams 2^k apart come g cells apart,
+    2^k the largest power of two dividing j; beam 0 marks from the robot). Cells
+    still get marked at least every g cells across the beams, and the free-space
+    cells traced per scan fall by about half on Env-1 (4 m beams) and a third on
+    the Intel log; a cell near the robot takes one or two misses per scan instead
+    of several. 0 marks every beam's whole length."""
 
     def __post_init__(self) -> None:
         if self.resolution <= 0:
             raise ValueError(f"GridConfig.resolution must be > 0, got {self.resolution}")
+        if self.free_fan_gap < 0:
+            raise ValueError(f"GridConfig.free_fan_gap must be >= 0, got {self.free_fan_gap}")
         if not 0.5 < self.occupied_threshold < 1:
             raise ValueError(
                 f"GridConfig.occupied_threshold must be in (0.5, 1), got {self.occupied_threshold}"
@@ -79,6 +93,15 @@ ENTROPY_TABLE: Final = _entropy_table()
 INFORMATION_TABLE: Final = _LOG2 - ENTROPY_TABLE  # exactly 0 for unknown cells
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _floor_div(a: int, n: int) -> int:
+    """a // n for n > 0 and |a| < 2**52, in double precision: the same integer (a
+    quotient that is not an integer lies at least 1/n from one, far beyond the
+    division's rounding), and a 64-bit integer division costs 40-90 cycles on this
+    machine's Xeon, twice per beam (ray-casting 0.87-0.96x as long)."""
+    return int(math.floor(float(a) / float(n)))
+
+
 @nb.njit(cache=True, nogil=True)
 def _trace(
     cells: npt.NDArray[np.int8],
@@ -103,8 +126,8 @@ def _trace(
     # one cell per step along the major axis, the minor axis in 16.16 fixed point:
     # an 8-connected line like Bresenham's, without its unpredictable branches
     n = max(abs(ex - cx), abs(ey - cy))
-    step_x = ((ex - cx) << 16) // n if n else 0
-    step_y = ((ey - cy) << 16) // n if n else 0
+    step_x = _floor_div((ex - cx) << 16, n) if n else 0
+    step_y = _floor_div((ey - cy) << 16, n) if n else 0
     fx = (cx << 16) + 32768
     fy = (cy << 16) + 32768
     # a line between two cells of the map stays in it: then no cell needs a check
@@ -156,6 +179,20 @@ def _traced_length(r: float, max_free_range: float) -> tuple[float, bool]:
     return (r if hit else max_free_range), hit
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _fan_start(j: int, fan: float) -> float:
+    """Where [cells] the j-th free-marking beam starts to mark: fan / 2^k, 2^k the
+    largest power of two dividing j (see `GridConfig.free_fan_gap`); 0 for j = 0 or
+    no fan."""
+    if fan == 0.0 or j == 0:
+        return 0.0
+    start = fan
+    while j % 2 == 0:
+        j //= 2
+        start *= 0.5
+    return start
+
+
 @nb.njit(cache=True, nogil=True)
 def integrate_scan(
     cells: npt.NDArray[np.int8],
@@ -171,13 +208,16 @@ def integrate_scan(
     hit_units: int,
     clamp: int,
     counts: npt.NDArray[np.int64] | None,
-    free_stride: int,
+    free: tuple[int, float],
 ) -> None:
     """Ray-cast one scan from `pose` (x [m], y [m], theta [rad]) into `cells` in place.
 
     The beams' angles in the robot frame arrive as their cos and sin, computed once
-    per scan for all the maps it goes into. Every beam marks its hit; every
-    `free_stride`-th beam also marks free space (see `free_stride`).
+    per scan for all the maps it goes into. Every beam marks its hit; with `free`
+    (stride, fan start [cells]) from `free_marking`, every stride-th beam also marks
+    free space, from the robot or, with a fan start f > 0, the j-th of them from
+    f / 2^k on (2^k the largest power of two dividing j; see
+    `GridConfig.free_fan_gap`).
 
     Within one scan a hit wins over the misses of other beams that graze the same
     cell: hit cells get their value from before the scan plus `hit_units`, so walls
@@ -195,6 +235,7 @@ def integrate_scan(
     hit_y = np.empty(n, np.int64)
     before = np.empty(n, np.int64)
     hits = 0
+    stride, fan = free
     for i in range(n):
         r = ranges[i]
         if r == -np.inf:
@@ -210,8 +251,13 @@ def integrate_scan(
             if 0 <= ix < w and 0 <= iy < h:
                 hit_x[hits], hit_y[hits], before[hits] = ix, iy, cells[iy, ix]
                 hits += 1
-        if i % free_stride == 0:
-            _trace(cells, px, py, ex, ey, not hit, miss, clamp, counts)
+        if i % stride == 0:
+            start = _fan_start(i // stride, fan)
+            if start == 0.0:
+                _trace(cells, px, py, ex, ey, not hit, miss, clamp, counts)
+            elif start < d * inv:
+                sx, sy = px + start * dx, py + start * dy
+                _trace(cells, sx, sy, ex, ey, not hit, miss, clamp, counts)
     for k in range(hits):
         new = min(before[k] + hit_units, clamp)
         if counts is not None:
@@ -234,7 +280,7 @@ def integrate_scans(
     miss: int,
     hit_units: int,
     clamp: int,
-    free_stride: int,
+    free: tuple[int, float],
 ) -> None:
     """`integrate_scan` of one scan into each map maps[k] (N, H, W) from poses[k] (N, 3).
 
@@ -244,7 +290,7 @@ def integrate_scans(
     for k in nb.prange(poses.shape[0]):
         integrate_scan(
             maps[k], origin_x, origin_y, resolution, poses[k], cos_a, sin_a, ranges,
-            max_free_range, miss, hit_units, clamp, None, free_stride,
+            max_free_range, miss, hit_units, clamp, None, free,
         )  # fmt: skip
 
 
@@ -256,9 +302,15 @@ def beam_stride(angles: npt.NDArray[np.float64], spacing_deg: float) -> int:
     return max(1, int(math.radians(spacing_deg) / increment + 1e-6))
 
 
-def free_stride(angles: npt.NDArray[np.float64], config: GridConfig) -> int:
-    """Every how many beams one marks free space, for beams `free_beam_spacing` apart."""
-    return beam_stride(angles, config.free_beam_spacing)
+def free_marking(angles: npt.NDArray[np.float64], config: GridConfig) -> tuple[int, float]:
+    """(every how many beams one marks free space, for beams `free_beam_spacing`
+    apart; the distance [cells] from which every other one of them does, for
+    `free_fan_gap`, 0 if all do from the robot), as `integrate_scan` takes them."""
+    stride = beam_stride(angles, config.free_beam_spacing)
+    if config.free_fan_gap == 0 or angles.shape[0] < 2:
+        return stride, 0.0
+    spacing = stride * abs(float(angles[1] - angles[0]))  # [rad] between free-marking beams
+    return stride, config.free_fan_gap / (2.0 * spacing)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -382,6 +434,24 @@ def growth(
     return (bottom, top, left, right), (ox - left * resolution, oy - bottom * resolution)
 
 
+def _fits(
+    shape: tuple[int, ...],
+    origin: tuple[float, float],
+    resolution: float,
+    lo: npt.ArrayLike,
+    hi: npt.ArrayLike,
+) -> bool:
+    """Whether the world box [lo, hi] [m] lies inside a grid of `shape` (..., H, W):
+    exactly when `growth` says no growth, decided without its array work (the common
+    case: the filter asks once per scan, and `growth` took 0.1-0.3 ms of it)."""
+    (lo_x, lo_y), (hi_x, hi_y) = np.asarray(lo, float).tolist(), np.asarray(hi, float).tolist()
+    h, w = shape[-2:]
+    ox, oy = origin
+    res = resolution
+    inside_low = ox <= lo_x and oy <= lo_y
+    return bool(h and w) and inside_low and hi_x <= ox + w * res and hi_y <= oy + h * res
+
+
 def grow_to_fit(
     cells: npt.NDArray[np.int8],
     origin: tuple[float, float],
@@ -398,6 +468,8 @@ def grow_to_fit(
     not unknown, and only those are copied: the new array's memory is faulted in
     page by page as it is first written, which is most of the cost of a growth.
     """
+    if _fits(cells.shape, origin, resolution, lo, hi):
+        return cells, origin
     (bottom, top, left, right), grown_origin = growth(cells.shape, origin, resolution, lo, hi)
     if not (bottom or top or left or right):
         return cells, origin
@@ -480,17 +552,13 @@ class OccupancyGrid:
         integrate_scan(
             self._cells, self.origin[0], self.origin[1], self.resolution, pose,
             cos_a, sin_a, ranges, cap, self._miss,
-            self._hit, self._clamp, self._value_counts(), free_stride(angles, self.config),
+            self._hit, self._clamp, self._value_counts(), free_marking(angles, self.config),
         )  # fmt: skip
 
     def ensure(self, lo: npt.ArrayLike, hi: npt.ArrayLike) -> None:
         """Grow the grid so the world box [lo, hi] [m] lies inside it."""
-        (lo_x, lo_y), (hi_x, hi_y) = np.asarray(lo, float).tolist(), np.asarray(hi, float).tolist()
-        h, w = self._cells.shape
-        ox, oy = self.origin
-        res = self.resolution
-        if h and w and ox <= lo_x and oy <= lo_y and hi_x <= ox + w * res and hi_y <= oy + h * res:
-            return  # it fits: the common case, decided without `grow_to_fit`'s array work
+        if _fits(self._cells.shape, self.origin, self.resolution, lo, hi):
+            return
         before = self._cells.size
         self._cells, self.origin = grow_to_fit(self._cells, self.origin, self.resolution, lo, hi)
         if self._counts is not None:

@@ -235,7 +235,7 @@ def test_scan_bounds_hold_every_cell_the_scan_changes(
     maps = np.zeros((len(poses), 400, 400), np.int8)  # 20 m square around (0, 0)
     origin = (-10.0, -10.0)
     integrate_scans(maps, *origin, res, poses, np.cos(angles), np.sin(angles), ranges,
-                    cfg.max_free_range, miss, hit, clamp, 1)  # fmt: skip
+                    cfg.max_free_range, miss, hit, clamp, (1, 0.0))  # fmt: skip
     rows, cols = np.nonzero(maps.any(axis=0))
     # every changed cell lies wholly inside the box, which holds the robots
     assert np.all(origin[0] + cols * res >= lo_x - 1e-9)

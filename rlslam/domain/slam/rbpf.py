@@ -24,7 +24,7 @@ import numpy.typing as npt
 from rlslam.domain.grid import (
     OccupancyGrid,
     beam_stride,
-    free_stride,
+    free_marking,
     grow_to_fit,
     integrate_scans,
     scan_bounds,
@@ -266,7 +266,7 @@ class RBPF:
         integrate_scans(
             self.maps, self.origin[0], self.origin[1], g.resolution, self.poses,
             cos_a, sin_a, ranges, g.max_free_range, self._miss, self._hit, self._clamp,
-            free_stride(angles, g),
+            free_marking(angles, g),
         )  # fmt: skip
 
     # -- bookkeeping --------------------------------------------------------------------
