@@ -236,7 +236,10 @@ def integrate_scan(
     before = np.empty(n, np.int64)
     hits = 0
     stride, fan = free
+    j = -1  # free-marking beams so far, counted as they come: no integer division per beam
     for i in range(n):
+        marks_free = i == (j + 1) * stride
+        j += marks_free
         r = ranges[i]
         if r == -np.inf:
             continue
@@ -251,8 +254,8 @@ def integrate_scan(
             if 0 <= ix < w and 0 <= iy < h:
                 hit_x[hits], hit_y[hits], before[hits] = ix, iy, cells[iy, ix]
                 hits += 1
-        if i % stride == 0:
-            start = _fan_start(i // stride, fan)
+        if marks_free:
+            start = _fan_start(j, fan)
             if start == 0.0:
                 _trace(cells, px, py, ex, ey, not hit, miss, clamp, counts)
             elif start < d * inv:
