@@ -23,6 +23,9 @@ this script in a subprocess) on every RBPF row, interleaved with the current one
 repeat by repeat so that both see the same machine, and reports the speed ratio
 and whether the trajectories are the same bits. `--profile` adds, per log, where
 a scan's time goes (the filter's steps and kernels, first seed, one thread).
+`--slam KEY=VALUE` (repeatable; KEY a `SlamConfig` field, `grid.FIELD` for its
+grid's, VALUE JSON) runs the filter with other settings than the defaults, for the
+accuracy table of a knob; a `--baseline` revision runs with its own defaults.
 `--omp-wait passive` makes numba's OpenMP threads sleep between parallel regions
 (OMP_WAIT_POLICY, for this run and the baseline's): by default they spin for a
 while, which the CPU times count, and on a machine busy with other work a
@@ -32,7 +35,7 @@ slower than one at load 6 on 2 cores; passive: same CPU as one thread).
     python benchmarks/slam.py [--logs intel aces freiburg-079] [--particles 50]
         [--seeds 0 1] [--threads 1 2] [--repeats 3] [--scans K]
         [--odom-noise 0.05,0.05,0.05,0.05] [--motion-noise ...] [--no-layouts]
-        [--baseline REV] [--profile] [--omp-wait active|passive]
+        [--baseline REV] [--profile] [--omp-wait active|passive] [--slam KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -53,7 +56,9 @@ from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
+import msgspec
 import numpy as np
 
 from rlslam.adapters.carmen import (
@@ -65,6 +70,7 @@ from rlslam.adapters.carmen import (
     write_carmen,
 )
 from rlslam.adapters.files import write_atomic
+from rlslam.domain.grid import GridConfig
 from rlslam.domain.messages import LaserScan
 from rlslam.domain.metrics import ate_rmse, rpe
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
@@ -80,6 +86,18 @@ NOISE = (0.05, 0.05, 0.05, 0.05)
 LOST = 0.1  # a run is lost when its ATE exceeds this fraction of dead reckoning's
 VARIANTS = ((361, 50.0), (360, 32.76))  # beams, no-return reading [m]
 Noise = tuple[float, float, float, float]
+Settings = dict[str, Any]  # `--slam`: SlamConfig fields to change, nested for `grid`
+
+
+def slam_config(settings: Settings | None = None, **fields: Any) -> SlamConfig:
+    """SlamConfig with `fields`, then `settings` (nested dicts for `grid`) on top."""
+    doc = msgspec.to_builtins(SlamConfig(**fields))
+    for key, value in (settings or {}).items():
+        if isinstance(value, dict):
+            doc[key] = doc.get(key, {}) | value
+        else:
+            doc[key] = value
+    return msgspec.convert(doc, SlamConfig)
 
 
 def other_layout(log: CarmenLog, beams: int, no_return: float, path: Path) -> CarmenLog:
@@ -134,6 +152,7 @@ def run_mapper(
     odom_noise: Noise = NOISE,
     motion_noise: Noise | None = None,
     baseline: Callable[[int], tuple[float, float, str]] | None = None,
+    settings: Settings | None = None,
 ) -> Run:
     """Run a mapper over the log; particles 0 is ground-truth mapping.
 
@@ -143,7 +162,7 @@ def run_mapper(
     machine (as `timeit` reports). `baseline(threads)`, when given, runs the
     baseline filter once after each repeat: (ms per scan, CPU ms per scan,
     trajectory digest). CPU time (all threads, spinning ones too) is what a
-    shared machine distorts least on one thread.
+    shared machine distorts least on one thread. `settings`: see `slam_config`.
     """
     timings: dict[str, list[float]] = {}
     cpu_timings: dict[str, float] = {}
@@ -157,11 +176,11 @@ def run_mapper(
             odometry = noisy_odometry(log.reference_poses, odom_noise, rng=odom_rng)
             mapper: Mapper
             if particles == 0:
-                mapper = GroundTruthMapper(SlamConfig())
+                mapper = GroundTruthMapper(slam_config(settings))
                 messages = odometry_messages(log.reference_poses, log.scans)
             else:
-                config = SlamConfig(particles=particles, motion_noise=motion_noise or odom_noise,
-                                    threads=t)  # fmt: skip
+                noise = motion_noise or odom_noise
+                config = slam_config(settings, particles=particles, motion_noise=noise, threads=t)
                 mapper = RBPF(config, rng=filter_rng)
                 messages = odometry_messages(odometry, log.scans)
             start, cpu = time.perf_counter(), time.process_time()
@@ -269,13 +288,43 @@ def profile(
     patched = [timed(RBPF, n) for n in steps] + [timed(rbpf_module, n) for n in kernels]
     try:
         start = time.thread_time()
-        run_mapper(log, particles, seed, odom_noise=args.odom_noise, motion_noise=args.motion_noise)
+        noise = {"odom_noise": args.odom_noise, "motion_noise": args.motion_noise}
+        run_mapper(log, particles, seed, settings=args.slam, **noise)
         total = time.thread_time() - start
     finally:
         for owner, name, original in patched:
             setattr(owner, name, original)
     scans = len(log.scans)
     return {"total": 1000 * total / scans} | {n: 1000 * spent[n] / scans for n in steps + kernels}
+
+
+def _setting(text: str) -> tuple[str, Any]:
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        raise argparse.ArgumentTypeError(f"{key}: VALUE must be JSON, got {value!r}") from None
+
+
+def _settings(pairs: list[tuple[str, Any]], parser: argparse.ArgumentParser) -> Settings:
+    """`--slam` pairs as nested settings, checked by building the config once."""
+    settings: Settings = {}
+    for key, value in pairs:
+        head, _, field_name = key.partition(".")
+        known = GridConfig.__struct_fields__ if field_name else SlamConfig.__struct_fields__
+        if (field_name or head) not in known or (field_name and head != "grid"):
+            parser.error(f"--slam: no setting {key!r}")
+        if field_name:
+            settings.setdefault(head, {})[field_name] = value
+        else:
+            settings[key] = value
+    try:
+        slam_config(settings)
+    except (msgspec.ValidationError, ValueError, TypeError) as exc:
+        parser.error(f"--slam: {exc}")
+    return settings
 
 
 def _noise(text: str) -> Noise:
@@ -293,7 +342,7 @@ def _log(name: str, scans: int) -> CarmenLog:
 def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str, object]:
     """Ground truth and every (particles, seed) row of one log; prints its table."""
     options = {"repeats": args.repeats, "odom_noise": args.odom_noise,
-               "motion_noise": args.motion_noise}  # fmt: skip
+               "motion_noise": args.motion_noise, "settings": args.slam}  # fmt: skip
     gt_ms = run_mapper(log, 0, 0, **options).ms_per_scan["1"]
     rows = []
     for n in args.particles:
@@ -353,7 +402,8 @@ def _layouts(log: CarmenLog, args: argparse.Namespace) -> list[dict[str, object]
         for beams, no_return in VARIANTS:
             other = other_layout(log, beams, no_return, Path(tmp) / f"{beams}.log")
             runs = [run_mapper(other, max(args.particles), seed, repeats=args.repeats,
-                               odom_noise=args.odom_noise, motion_noise=args.motion_noise)
+                               odom_noise=args.odom_noise, motion_noise=args.motion_noise,
+                               settings=args.slam)
                     for seed in args.seeds]  # fmt: skip
             variants.append({"beams": beams, "no_return_m": other.no_return,
                              "runs": [asdict(run) for run in runs]})  # fmt: skip
@@ -386,8 +436,11 @@ def main() -> None:
     parser.add_argument("--profile", action="store_true", help="per-step time of a run per log")
     parser.add_argument("--omp-wait", choices=["active", "passive"],
                         help="OMP_WAIT_POLICY of numba's threads (default: OpenMP's)")  # fmt: skip
+    parser.add_argument("--slam", type=_setting, action="append", default=[], metavar="KEY=VALUE",
+                        help="a SlamConfig field (grid.FIELD: the grid's), VALUE JSON")  # fmt: skip
     parser.add_argument("--output", type=Path, default=RESULTS)
     args = parser.parse_args()
+    args.slam = _settings(args.slam, parser)
     if args.omp_wait:  # read when numba starts its threads: at the first parallel kernel
         os.environ["OMP_WAIT_POLICY"] = args.omp_wait.upper()
     with tempfile.TemporaryDirectory() as tmp:
@@ -399,7 +452,7 @@ def _bench(args: argparse.Namespace) -> None:
     logs = {name: _log(name, args.scans) for name in args.logs}
     first = next(iter(logs.values()))
     short = CarmenLog(first.path, first.scans[:5], first.reference_poses[:5], first.no_return)
-    run_mapper(short, 2, 0, threads=tuple(args.threads))  # numba compiles outside the timings
+    run_mapper(short, 2, 0, threads=tuple(args.threads), settings=args.slam)  # numba compiles here
     run_mapper(short, 0, 0)
     results = [_bench_log(name, log, args) for name, log in logs.items()]
     result = {
@@ -413,6 +466,7 @@ def _bench(args: argparse.Namespace) -> None:
         "baseline_commit": _commit(args.baseline) if args.baseline else None,
         "load_average_1min": round(os.getloadavg()[0], 2),
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"),
+        "slam_settings": args.slam,
         "lost_above_dead_reckoning_fraction": LOST,
         "logs": results,
         "other_layouts": [] if args.no_layouts else _layouts(first, args),
