@@ -113,8 +113,11 @@ def _trace(
     miss: int,
     clamp: int,
     counts: npt.NDArray[np.int64] | None,
+    start: float,
 ) -> None:
-    """Add `miss` to the cells from (x0, y0) to (x1, y1), in cell units.
+    """Add `miss` to the cells from (x0, y0) to (x1, y1), in cell units, leaving out
+    those of the line's first `start` cells of length (the cells beyond are the
+    whole line's: a line drawn from there would round to other cells).
 
     `counts` (see `value_counts`) is kept in step unless None; None compiles the
     counting away (numba prunes `is not None` branches on a None argument), so the
@@ -132,7 +135,13 @@ def _trace(
     fy = (cy << 16) + 32768
     # a line between two cells of the map stays in it: then no cell needs a check
     inside = 0 <= cx < w and 0 <= ex < w and 0 <= cy < h and 0 <= ey < h
-    for _ in range(n + 1 if include_end else n):
+    steps = n + 1 if include_end else n
+    if start > 0.0:
+        skip = min(int(start / math.hypot(x1 - x0, y1 - y0) * n), steps)
+        fx += skip * step_x
+        fy += skip * step_y
+        steps -= skip
+    for _ in range(steps):
         x = fx >> 16
         y = fy >> 16
         fx += step_x
@@ -256,11 +265,7 @@ def integrate_scan(
                 hits += 1
         if marks_free:
             start = _fan_start(j, fan)
-            if start == 0.0:
-                _trace(cells, px, py, ex, ey, not hit, miss, clamp, counts)
-            elif start < d * inv:
-                sx, sy = px + start * dx, py + start * dy
-                _trace(cells, sx, sy, ex, ey, not hit, miss, clamp, counts)
+            _trace(cells, px, py, ex, ey, not hit, miss, clamp, counts, start)
     for k in range(hits):
         new = min(before[k] + hit_units, clamp)
         if counts is not None:

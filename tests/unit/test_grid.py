@@ -80,6 +80,27 @@ def test_dense_beams_mark_free_space_at_the_configured_spacing_and_every_hit() -
     assert every.cells.sum() < dense.cells.sum()  # each beam's misses count
 
 
+def test_free_fan_marks_the_same_cells_free_with_fewer_misses_near_the_robot() -> None:
+    """`free_fan_gap`: near the robot only some beams mark free space, from where
+    the beams they leave out would pass closer than the gap; every cell that the
+    full trace frees is still free (up to a few at the fan's seams), beyond the
+    first fan start nothing changes, and the cells near the robot take fewer misses."""
+    a = beams(360)  # 1 degree apart: beams pass within a cell of each other inside 2.9 m
+    ranges = np.full(360, 3.0, np.float32)
+    full, fan = OccupancyGrid(), OccupancyGrid(GridConfig(free_fan_gap=1.0))
+    for g in (full, fan):
+        g.integrate([0.0, 0.0, 0.0], a, ranges)
+    free_full, free_fan = full.free(), fan.free()
+    assert free_fan.sum() >= 0.98 * free_full.sum() and (free_fan & ~free_full).sum() == 0
+    centres = full.cell_to_world(np.argwhere(np.ones(full.shape, bool))[:, ::-1])
+    reach = np.hypot(*centres.T).reshape(full.shape)
+    far = reach > 1.0 / (2 * math.radians(1.0)) * full.resolution + 2 * full.resolution
+    assert np.array_equal(full.cells[far], fan.cells[far])
+    near = reach < 0.5
+    assert fan.cells[near].mean() > full.cells[near].mean() + 10  # misses are negative
+    assert np.array_equal(full.occupied(), fan.occupied())
+
+
 def test_entropy_of_unknown_map_is_n_log_2_and_falls_when_observed() -> None:
     g = OccupancyGrid()
     g.ensure([0, 0], [1, 1])

@@ -91,7 +91,10 @@ class RBPF:
         or turned `process_rotation` since the last processed scan.
         """
         previous = nb.get_num_threads()
-        nb.set_num_threads(min(self.config.threads, nb.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
+        wanted = min(self.config.threads, nb.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+        if wanted == previous:  # the common case, without two calls of numba's checks
+            return self._update(scan, odom)
+        nb.set_num_threads(wanted)
         try:
             return self._update(scan, odom)
         finally:
