@@ -44,24 +44,10 @@ class GridConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Only beams at least this far apart [deg] mark free space; every beam marks its
     hit. A scanner with denser beams would otherwise mark a cell free several times
     in one scan and erase walls that its beams graze (0.5° scanners on CARMEN logs)."""
-    free_fan_gap: float = 0.0
-    """Near the robot the free-marking beams pass closer together than a cell, and
-    each cell there is traced by several beams per scan; with a gap g > 0 [cells],
-    only every second free-marking beam marks free space where beams twice as far
-    apart still pass within g cells of each other, every fourth where beams four
-    times as far apart do, and so on (beam j, counted from the first, starts
-    marking free space at the distance where beams 2^k apart come g cells apart,
-    2^k the largest power of two dividing j; beam 0 marks from the robot). Cells
-    still get marked at least every g cells across the beams, and the free-space
-    cells traced per scan fall by about half on Env-1 (4 m beams) and a third on
-    the Intel log; a cell near the robot takes one or two misses per scan instead
-    of several. 0 marks every beam's whole length."""
 
     def __post_init__(self) -> None:
         if self.resolution <= 0:
             raise ValueError(f"GridConfig.resolution must be > 0, got {self.resolution}")
-        if self.free_fan_gap < 0:
-            raise ValueError(f"GridConfig.free_fan_gap must be >= 0, got {self.free_fan_gap}")
         if not 0.5 < self.occupied_threshold < 1:
             raise ValueError(
                 f"GridConfig.occupied_threshold must be in (0.5, 1), got {self.occupied_threshold}"
@@ -191,7 +177,7 @@ def _traced_length(r: float, max_free_range: float) -> tuple[float, bool]:
 @nb.njit(cache=True, nogil=True, inline="always")
 def _fan_start(j: int, fan: float) -> float:
     """Where [cells] the j-th free-marking beam starts to mark: fan / 2^k, 2^k the
-    largest power of two dividing j (see `GridConfig.free_fan_gap`); 0 for j = 0 or
+    largest power of two dividing j (see `SlamConfig.free_fan_gap`); 0 for j = 0 or
     no fan."""
     if fan == 0.0 or j == 0:
         return 0.0
@@ -226,7 +212,7 @@ def integrate_scan(
     (stride, fan start [cells]) from `free_marking`, every stride-th beam also marks
     free space, from the robot or, with a fan start f > 0, the j-th of them from
     f / 2^k on (2^k the largest power of two dividing j; see
-    `GridConfig.free_fan_gap`).
+    `SlamConfig.free_fan_gap`).
 
     Within one scan a hit wins over the misses of other beams that graze the same
     cell: hit cells get their value from before the scan plus `hit_units`, so walls
@@ -310,15 +296,18 @@ def beam_stride(angles: npt.NDArray[np.float64], spacing_deg: float) -> int:
     return max(1, int(math.radians(spacing_deg) / increment + 1e-6))
 
 
-def free_marking(angles: npt.NDArray[np.float64], config: GridConfig) -> tuple[int, float]:
+def free_marking(
+    angles: npt.NDArray[np.float64], config: GridConfig, fan_gap: float = 0.0
+) -> tuple[int, float]:
     """(every how many beams one marks free space, for beams `free_beam_spacing`
-    apart; the distance [cells] from which every other one of them does, for
-    `free_fan_gap`, 0 if all do from the robot), as `integrate_scan` takes them."""
+    apart; the distance [cells] from which every other one of them does, for a fan
+    gap of `fan_gap` [cells] (`SlamConfig.free_fan_gap`), 0 if all do from the
+    robot), as `integrate_scan` takes them."""
     stride = beam_stride(angles, config.free_beam_spacing)
-    if config.free_fan_gap == 0 or angles.shape[0] < 2:
+    if fan_gap == 0 or angles.shape[0] < 2:
         return stride, 0.0
     spacing = stride * abs(float(angles[1] - angles[0]))  # [rad] between free-marking beams
-    return stride, config.free_fan_gap / (2.0 * spacing)
+    return stride, fan_gap / (2.0 * spacing)
 
 
 @nb.njit(cache=True, nogil=True)

@@ -13,6 +13,7 @@ from rlslam.domain.grid import (
     INFORMATION_TABLE,
     GridConfig,
     OccupancyGrid,
+    free_marking,
     grow_to_fit,
     integrate_scans,
     scan_bounds,
@@ -81,15 +82,24 @@ def test_dense_beams_mark_free_space_at_the_configured_spacing_and_every_hit() -
 
 
 def test_free_fan_marks_the_same_cells_free_with_fewer_misses_near_the_robot() -> None:
-    """`free_fan_gap`: near the robot only some beams mark free space, from where
-    the beams they leave out would pass closer than the gap; every cell that the
-    full trace frees is still free (up to a few at the fan's seams), beyond the
-    first fan start nothing changes, and the cells near the robot take fewer misses."""
+    """`SlamConfig.free_fan_gap`: near the robot only some beams mark free space,
+    from where the beams they leave out would pass closer than the gap; every cell
+    that the full trace frees is still free (up to a few at the fan's seams), beyond
+    the first fan start nothing changes, and the cells near the robot take fewer
+    misses."""
     a = beams(360)  # 1 degree apart: beams pass within a cell of each other inside 2.9 m
     ranges = np.full(360, 3.0, np.float32)
-    full, fan = OccupancyGrid(), OccupancyGrid(GridConfig(free_fan_gap=1.0))
-    for g in (full, fan):
-        g.integrate([0.0, 0.0, 0.0], a, ranges)
+    full = OccupancyGrid()
+    full.integrate([0.0, 0.0, 0.0], a, ranges)
+    maps = np.zeros((2, *full.shape), np.int8)
+    ca, sa, cfg = np.cos(a), np.sin(a), full.config
+    hit, miss, clamp, _ = cfg.units()
+    for k, gap in enumerate((0.0, 1.0)):
+        free = free_marking(a, cfg, gap)
+        integrate_scans(maps[k : k + 1], *full.origin, cfg.resolution, np.zeros((1, 3)), ca, sa,
+                        ranges, cfg.max_free_range, miss, hit, clamp, free)  # fmt: skip
+    assert np.array_equal(maps[0], full.cells)  # no fan: as the grid itself
+    fan = OccupancyGrid(cfg, maps[1], full.origin)
     free_full, free_fan = full.free(), fan.free()
     assert free_fan.sum() >= 0.98 * free_full.sum() and (free_fan & ~free_full).sum() == 0
     centres = full.cell_to_world(np.argwhere(np.ones(full.shape, bool))[:, ::-1])

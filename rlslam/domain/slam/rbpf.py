@@ -269,7 +269,7 @@ class RBPF:
         integrate_scans(
             self.maps, self.origin[0], self.origin[1], g.resolution, self.poses,
             cos_a, sin_a, ranges, g.max_free_range, self._miss, self._hit, self._clamp,
-            free_marking(angles, g),
+            free_marking(angles, g, self.config.free_fan_gap),
         )  # fmt: skip
 
     # -- bookkeeping --------------------------------------------------------------------

@@ -53,17 +53,40 @@ def _nearest_match(
     iy = int(math.floor(ey))
     ox = int(math.floor(ex - fx)) - ix
     oy = int(math.floor(ey - fy)) - iy
-    best = -1.0
-    best_x = best_y = 0.0
     # rows and columns where both the cell and its free neighbour lie in the map
     y_lo = max(iy - window, -min(oy, 0))
     y_hi = min(iy + window, h - 1 - max(oy, 0))
     x_lo = max(ix - window, -min(ox, 0))
     x_hi = min(ix + window, w - 1 - max(ox, 0))
-    for cy in range(y_lo, y_hi + 1):
+    corner = (x_lo, y_lo, ox, oy)
+    if x_hi - x_lo == 4 and y_hi - y_lo == 4:
+        # the default window, whole: constant trip counts, which the compiler
+        # unrolls (refinement and weighing 0.89-0.92x as long, same results)
+        return _scan_window(cells, ex, ey, corner, 5, 5, threshold)
+    return _scan_window(cells, ex, ey, corner, x_hi - x_lo + 1, y_hi - y_lo + 1, threshold)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _scan_window(
+    cells: npt.NDArray[np.int8],
+    ex: float,
+    ey: float,
+    corner: tuple[int, int, int, int],
+    columns: int,
+    rows: int,
+    threshold: int,
+) -> tuple[float, float, float]:
+    """`_nearest_match` over the cells [y_lo, y_lo + rows) x [x_lo, x_lo + columns),
+    their free neighbours offset by (ox, oy): corner = (x_lo, y_lo, ox, oy)."""
+    x_lo, y_lo, ox, oy = corner
+    best = -1.0
+    best_x = best_y = 0.0
+    for dy in range(rows):
+        cy = y_lo + dy
         row = cells[cy]
         free_row = cells[cy + oy]
-        for cx in range(x_lo, x_hi + 1):
+        for dx in range(columns):
+            cx = x_lo + dx
             if row[cx] >= threshold and free_row[cx + ox] <= -threshold:
                 mx = ex - (cx + 0.5)
                 my = ey - (cy + 0.5)
