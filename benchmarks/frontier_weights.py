@@ -114,9 +114,13 @@ def main() -> None:
     parser.add_argument("--weights", nargs="+", type=frontier_weights, default=[DEFAULT],
                         help="DISTANCE,GAIN pairs (the default 3,1 always runs first)")  # fmt: skip
     parser.add_argument("--policy", nargs="*", default=[], help="policy files to run too")
+    parser.add_argument("--no-default", action="store_true",
+                        help="no default pair; ratios to the first pair given")  # fmt: skip
     parser.add_argument("--output", type=Path, required=True)
     args = parser.parse_args()
     weights = [DEFAULT, *[w for w in args.weights if w != DEFAULT]]
+    if args.no_default:
+        weights = list(dict.fromkeys(args.weights))
     keys = [f"{w[0]:g},{w[1]:g}" for w in weights] + list(args.policy)
     todo = cases(args.worlds, args.seed, args.world, args.first)
     doc: dict[str, Any] = {
@@ -132,9 +136,9 @@ def main() -> None:
         rows = doc["runs"][key] = done.get(key, [])[: len(todo)]
         for world, start, seed in todo[len(rows) :]:
             rows.append(run(world, start, seed, key, args.slam))
-            doc["summary"][key] = summarise(rows, doc["runs"]["3,1"])
+            doc["summary"][key] = summarise(rows, doc["runs"][keys[0]])
             write_atomic(args.output, msgspec.json.format(msgspec.json.encode(doc)))
-        doc["summary"][key] = summarise(rows, doc["runs"]["3,1"])
+        doc["summary"][key] = summarise(rows, doc["runs"][keys[0]])
         s = doc["summary"][key]
         print(f"{key:>8.40} path {s['path_m_mean']:6.2f} m (sd {s['path_m_std']:5.2f})"
               f"  x{s['path_vs_default_of_means']:.3f} of default"
@@ -142,7 +146,7 @@ def main() -> None:
               f" [p10 {s['path_ratio_case_p10']:.2f}, p90 {s['path_ratio_case_p90']:.2f}]"
               f"  completed {s['completed']}/{s['cases']}  collisions {s['collisions']}"
               f"  {time.perf_counter() - began:.0f} s", flush=True)  # fmt: skip
-    default = doc["summary"]["3,1"]
+    default = doc["summary"][keys[0]]
     eligible = {k: s for k, s in doc["summary"].items()
                 if s["completed"] >= default["completed"] and k not in args.policy}  # fmt: skip
     doc["best_weights"] = min(eligible, key=lambda k: eligible[k]["path_m_mean"])
