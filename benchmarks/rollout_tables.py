@@ -32,8 +32,8 @@ def table(doc: dict[str, Any], references: list[str]) -> dict[str, dict[str, Any
         row: dict[str, Any] = {
             "cases": n, "completed": sum(r["completed"] for r in rows[:n]),
             "collisions": sum(r["collisions"] for r in rows[:n]),
-            "path_m_mean": round(float(paths.mean()), 3),
-            "path_m_std": round(float(paths.std()), 3),
+            "path_m_mean": round(float(paths.mean()), 4),
+            "path_m_std": round(float(paths.std()), 4),
             "per_case_m": [float(p) for p in paths],
         }  # fmt: skip
         for ref in references:
