@@ -99,11 +99,11 @@ def _trace(
     miss: int,
     clamp: int,
     counts: npt.NDArray[np.int64] | None,
-    start: float,
+    skip: float,
 ) -> None:
     """Add `miss` to the cells from (x0, y0) to (x1, y1), in cell units, leaving out
-    those of the line's first `start` cells of length (the cells beyond are the
-    whole line's: a line drawn from there would round to other cells).
+    the line's first `skip` steps (the cells beyond are the whole line's: a line
+    drawn from there would round to other cells).
 
     `counts` (see `value_counts`) is kept in step unless None; None compiles the
     counting away (numba prunes `is not None` branches on a None argument), so the
@@ -122,11 +122,11 @@ def _trace(
     # a line between two cells of the map stays in it: then no cell needs a check
     inside = 0 <= cx < w and 0 <= ex < w and 0 <= cy < h and 0 <= ey < h
     steps = n + 1 if include_end else n
-    if start > 0.0:
-        skip = min(int(start / math.hypot(x1 - x0, y1 - y0) * n), steps)
-        fx += skip * step_x
-        fy += skip * step_y
-        steps -= skip
+    if skip > 0.0:
+        skipped = min(int(skip), steps)
+        fx += skipped * step_x
+        fy += skipped * step_y
+        steps -= skipped
     for _ in range(steps):
         x = fx >> 16
         y = fy >> 16
@@ -250,8 +250,9 @@ def integrate_scan(
                 hit_x[hits], hit_y[hits], before[hits] = ix, iy, cells[iy, ix]
                 hits += 1
         if marks_free:
-            start = _fan_start(j, fan)
-            _trace(cells, px, py, ex, ey, not hit, miss, clamp, counts, start)
+            # a line takes one step per cell along its major axis
+            skip = _fan_start(j, fan) * max(abs(dx), abs(dy))
+            _trace(cells, px, py, ex, ey, not hit, miss, clamp, counts, skip)
     for k in range(hits):
         new = min(before[k] + hit_units, clamp)
         if counts is not None:

@@ -91,10 +91,13 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     the first, leaves out the part of its line nearer than where beams 2^k apart come
     g cells apart, 2^k the largest power of two dividing j; beam 0 marks all of it).
     With g = 1 the free-space cells traced per scan fall by 40-45 % on Env-1 (4 m
-    beams) and 20-45 % on the Intel log, a scan leaves about 0.6 % of the cells it
+    beams) and 20-45 % on the Intel log (ray-casting 0.79x as long on saved Env-1
+    filter states; 0.92x with g = 0.5), a scan leaves about 0.6 % of the cells it
     frees unmarked (at the fan's seams; the next scans mark them), and a cell near
     the robot takes one or two misses per scan instead of several. Hits and the
-    cells beyond the fan are as with 0, which marks every beam's whole length."""
+    cells beyond the fan are as with 0, which marks every beam's whole length. Off
+    by default: with g = 1 one of Freiburg 079's seeds 0-7 was lost (README, SLAM
+    speed)."""
     threads: int = 1
     """Threads of the per-particle kernels (particles are independent between
     resamplings; at most numba's NUMBA_NUM_THREADS). Same results for any count."""
