@@ -555,8 +555,6 @@ class OccupancyGrid:
 
     def ensure(self, lo: npt.ArrayLike, hi: npt.ArrayLike) -> None:
         """Grow the grid so the world box [lo, hi] [m] lies inside it."""
-        if _fits(self._cells.shape, self.origin, self.resolution, lo, hi):
-            return
         before = self._cells.size
         self._cells, self.origin = grow_to_fit(self._cells, self.origin, self.resolution, lo, hi)
         if self._counts is not None:
