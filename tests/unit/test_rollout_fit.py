@@ -13,7 +13,6 @@ from rlslam.domain.policy.rollout_learner import (
     SIN,
     RolloutFit,
     advantage_targets,
-    chosen_gain_m,
     decision_costs,
     network_inputs,
     picked_gain_m,
@@ -66,13 +65,14 @@ def test_the_fit_lowers_the_loss_and_the_untrained_network_gains_nothing() -> No
     network = build_candidate_network(CROP, 16, seed=0)
     features = inputs[2].clone()
     features[..., 6] = 0.0  # equal frontier costs: the untrained network picks rank 0
-    assert chosen_gain_m(network, (inputs[0], inputs[1], features, inputs[3]), cost) == 0.0
+    assert picked_gain_m(predict(network, (inputs[0], inputs[1], features, inputs[3])), cost) == 0.0
     fit = RolloutFit(network, RolloutConfig(batch_size=16, learning_rate=1e-3), scale=0.1)
     before = fit.evaluate(inputs, targets)
     for _ in range(30):
         fit.epoch([(inputs, targets)], rng)
     assert fit.evaluate(inputs, targets) < 0.5 * before
-    assert chosen_gain_m(network, inputs, cost) > 0.0  # it learned to pick cheaper candidates
+    # it learned to pick cheaper candidates
+    assert picked_gain_m(predict(network, inputs), cost) > 0.0
 
 
 def test_a_weaker_cost_prior_still_starts_at_the_cheapest() -> None:

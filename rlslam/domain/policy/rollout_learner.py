@@ -81,12 +81,6 @@ def picked_gain_m(q: npt.NDArray[Any], cost: npt.NDArray[np.float64], margin: fl
     return float(np.mean(cost[:, 0] - cost[np.arange(len(cost)), pick]))
 
 
-def chosen_gain_m(network: nn.Module, inputs: tuple[torch.Tensor, ...],
-                  cost: npt.NDArray[np.float64]) -> float:  # fmt: skip
-    """`picked_gain_m` of the network's own Q-values."""
-    return picked_gain_m(predict(network, inputs), cost) if len(cost) else 0.0
-
-
 class RolloutFit:
     """Adam on the squared error between Q and the advantage targets, masked to the
     labelled candidates, over a decision set and its mirror images.
