@@ -3,13 +3,15 @@
 The frontier planner's `FrontierChooser` seam picks which of its cheapest candidates
 becomes the target. A `ForkableEpisode` runs one episode of the planner (raster or
 PyBullet simulator, ground-truth or RBPF mapping, the world's step limit) with a
-`ScriptedChooser` that takes the cheapest candidate except at the calls it is told
-otherwise, and is deep-copyable at any step (simulator, mapper, planner and all
-generators): a copy taken just before a choice and driven to the end with rank r
-there and the cheapest everywhere after gives Q_greedy(s, r), the episode's path
-with that one choice changed. `fork_choices` does that for chosen calls of an
-episode; `benchmarks/choice_bound.py` (what choosing can gain at all) and the
-rollout-labelled chooser's data (`rlslam.apps.rollout_data`) are built on it.
+`ScriptedChooser` that takes the base policy's candidate (the cheapest, or a learned
+chooser's) except at the calls it is told otherwise, and is deep-copyable at any
+step (simulator, mapper, planner, base chooser and all generators): a copy taken
+just before a choice and driven to the end with rank r there and the base policy
+everywhere after gives Q_base(s, r), the episode's path with that one choice
+changed. `fork_choices` does that for chosen calls of an episode;
+`benchmarks/choice_bound.py` (what choosing can gain at all) and the
+rollout-labelled chooser's data (`rlslam.apps.rollout_data`; a learned base policy
+is its second round of policy iteration) are built on it.
 """
 
 from __future__ import annotations
@@ -23,38 +25,49 @@ from rlslam.adapters.worlds import World
 from rlslam.apps.episode import complete
 from rlslam.apps.eval import REWARD
 from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
-from rlslam.domain.frontier_search import Frontier
+from rlslam.domain.frontier_search import Frontier, FrontierChooser
 from rlslam.domain.planning import Costmap, FloatArray
 from rlslam.domain.policy.map_crop import ChoiceObservation, CropConfig, observe
 from rlslam.domain.rewards import make_reward
 
 
 class ScriptedChooser:
-    """The cheapest candidate, except at the calls named in `override` (call → rank).
+    """The base policy's candidate, except at the calls named in `override` (call → rank).
 
-    Records, per call, the explorer's step before the action and the candidates
-    offered; at the calls in `watch` also the map-aware observation (`crop` sizes).
+    The base policy is `base` (a `FrontierChooser`, e.g. a learned one), or the
+    cheapest candidate when None. Records, per call, the explorer's step before the
+    action and the candidates offered (`calls`) and the rank taken (`taken`); at the
+    calls in `watch` also the map-aware observation (`crop` sizes).
     """
 
-    def __init__(self, crop: CropConfig | None = None) -> None:
+    def __init__(self, crop: CropConfig | None = None, base: FrontierChooser | None = None) -> None:
         self.override: dict[int, int] = {}
         self.calls: list[tuple[int, int]] = []
+        self.taken: list[int] = []
         self.step = 0
         self.crop = crop
+        self.base = base
         self.watch: set[int] = set()
         self.observations: dict[int, ChoiceObservation] = {}
 
     def reset(self) -> None:
-        """A new episode: no calls yet."""
-        self.calls = []
+        """A new episode: no calls yet (the base chooser reset too)."""
+        self.calls, self.taken = [], []
+        if self.base is not None:
+            self.base.reset()
 
     def choose(self, frontiers: Sequence[Frontier], costmap: Costmap, pose: FloatArray) -> int:
-        """Rank `override[call]` (if offered), else 0."""
+        """Rank `override[call]` (the last offered if fewer), else the base policy's."""
         call = len(self.calls)
         self.calls.append((self.step, len(frontiers)))
         if call in self.watch and self.crop is not None:
             self.observations[call] = observe(frontiers, costmap, pose, self.crop)
-        return min(self.override.get(call, 0), len(frontiers) - 1)
+        if call in self.override:
+            rank = min(self.override[call], len(frontiers) - 1)
+        else:
+            rank = 0 if self.base is None else self.base.choose(frontiers, costmap, pose)
+        self.taken.append(rank)
+        return rank
 
 
 class ForkableEpisode:
@@ -66,12 +79,15 @@ class ForkableEpisode:
         frontier: the planner's settings (cost weights).
         slam: "ground-truth" or "rbpf"; `sim`: "raster" or "pybullet".
         crop: sizes of the observations recorded at watched calls.
+        base: the base policy's chooser (None: the cheapest candidate); the episode
+            owns it (it is deep-copied with every fork).
     """
 
     def __init__(self, world: World, start: str, seed: int, frontier: FrontierConfig,
                  slam: str = "ground-truth", sim: str = "raster",
-                 crop: CropConfig | None = None) -> None:  # fmt: skip
-        self.chooser = ScriptedChooser(crop)
+                 crop: CropConfig | None = None,
+                 base: FrontierChooser | None = None) -> None:  # fmt: skip
+        self.chooser = ScriptedChooser(crop, base)
         self.planner = FrontierPlanner(frontier, chooser=self.chooser)
         self.exploration = SimExploration(world, world.start(start), make_reward(REWARD),
                                           sim=sim, slam=slam, seed=seed)  # type: ignore[arg-type]  # fmt: skip
@@ -107,15 +123,17 @@ class ForkableEpisode:
 
 def fork_choices(
     episode: ForkableEpisode, calls: Sequence[tuple[int, int]], picked: Iterable[int],
-    ranks: int,
+    ranks: int, taken: Sequence[int] | None = None,
 ) -> list[dict[str, Any]]:  # fmt: skip
-    """Drive `episode` (fresh, the same case as the episode whose `calls` were recorded)
-    and, just before each picked call, fork it once per rank 1 … min(ranks, offered) − 1
-    and run each fork to the end with that rank at the call and the cheapest elsewhere.
+    """Drive `episode` (fresh, the same case as the episode whose `calls` and `taken`
+    ranks were recorded) and, just before each picked call, fork it once per rank
+    0 … min(ranks, offered) − 1 but the one the base policy took there (`taken[call]`;
+    0, the cheapest, when `taken` is None) and run each fork to the end with that rank
+    at the call and the base policy elsewhere (the unforked episode is the taken rank's).
 
     The picked calls are watched, so `episode.chooser.observations` holds what the
     chooser saw there. Returns per picked call (in call order): call, step, candidates
-    offered, and the forks' outcomes (see `ForkableEpisode.finish`) by rank.
+    offered, the rank taken, and the forks' outcomes (see `ForkableEpisode.finish`) by rank.
     """
     by_step: dict[int, list[int]] = {}
     for c in sorted(set(picked)):
@@ -124,14 +142,15 @@ def fork_choices(
     rows = []
     while not episode.done:
         for c in by_step.pop(episode.exploration.explorer.steps, []):
+            base = 0 if taken is None else taken[c]
             forks = []
-            for rank in range(1, min(ranks, calls[c][1])):
+            for rank in (r for r in range(min(ranks, calls[c][1])) if r != base):
                 fork = copy.deepcopy(episode)
                 fork.chooser.override = {c: rank}
                 fork.chooser.watch = set()
                 forks.append({"rank": rank, **fork.finish()})
             rows.append({"call": c, "step": calls[c][0], "candidates": calls[c][1],
-                         "forks": forks})  # fmt: skip
+                         "taken": base, "forks": forks})  # fmt: skip
         episode.step()  # makes the calls just forked (their observations are recorded)
         if not by_step:
             break

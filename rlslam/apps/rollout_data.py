@@ -3,11 +3,13 @@
 For each training world (the `env.worlds` listed, then the generated apartments
 `generate_apartment(env.generated_seed, i)`, i < `env.generated`; world index w,
 one start drawn per world, episode seed = w, the run's simulator and mapping) the
-frontier planner with the `[map]` weights drives one
-episode; `map.rollout.decisions` of its choices with ≥ 2 candidates are drawn, and
-at each the episode is forked once per rank 1 … K−1 (`rlslam.apps.forking`), every
-fork driven to the end with the cheapest choice thereafter. Rank 0's outcome is
-the unforked episode's. Stored per decision: the chooser's observation (crops as
+base policy drives one episode: the frontier planner with the `[map]` weights, or,
+with `map.rollout.base` a policy file, that learned chooser on the same planner
+(the next round of policy iteration). `map.rollout.decisions` of its choices with
+≥ 2 candidates are drawn, and at each the episode is forked once per rank 0 … K−1
+but the one the base policy takes there (`rlslam.apps.forking`), every fork driven
+to the end with the base policy thereafter; the taken rank's outcome is the
+unforked episode's. Stored per decision: the chooser's observation (crops as
 uint8, features, valid) and per rank the path [m], completion and collisions.
 
 The dataset is one .npz file, rewritten atomically after each world, with the
@@ -16,7 +18,8 @@ file made with other settings is refused (UsageError).
 
 Labelling is parallel per world: a shard labels worlds `first` … (its file records
 `first`), and `merge` joins shards of adjoining ranges into one dataset, which
-`rlslam-train` then continues or fits::
+`rlslam-train` then continues or fits (from `map.rollout.first`, with the decisions
+of the `map.rollout.extra` datasets of earlier rounds)::
 
     python -m rlslam.apps.rollout_data label --config C.toml --first 70 --out SHARD.npz
     python -m rlslam.apps.rollout_data merge RUN/dataset.npz SHARD.npz --out RUN/dataset.npz
@@ -24,6 +27,8 @@ Labelling is parallel per world: a shard labels worlds `first` … (its file rec
 
 from __future__ import annotations
 
+import copy
+import hashlib
 import io
 import json
 import sys
@@ -36,12 +41,16 @@ import msgspec
 import numpy as np
 import numpy.typing as npt
 
+from rlslam.adapters.checkpoints import load_policy_file
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.worlds import World, load_world
 from rlslam.adapters.worlds.generator import generate_apartment
 from rlslam.apps.cli import Parser, UsageError, bounded_int, output_path, run_tool
 from rlslam.apps.forking import ForkableEpisode, fork_choices
+from rlslam.domain.frontier import FrontierPlanner
+from rlslam.domain.frontier_search import FrontierChooser
 from rlslam.domain.policy.config import TrainConfig
+from rlslam.domain.policy.errors import DocumentError
 from rlslam.domain.policy.map_documents import frontier_config
 
 Arrays = dict[str, npt.NDArray[Any]]
@@ -58,7 +67,33 @@ def settings(config: TrainConfig) -> dict[str, Any]:
             "slam": env.slam, "sim": env.sim,
             "seed": config.run.seed, "crop": msgspec.to_builtins(m.crop),
             "weights": [m.distance_scale, m.gain_scale],
-            "decisions": m.rollout.decisions}  # fmt: skip
+            "decisions": m.rollout.decisions, **_base_settings(m.rollout.base)}  # fmt: skip
+
+
+def _base_settings(path: str) -> dict[str, str]:
+    """The base policy file's SHA-256 (nothing for the frontier planner, as before)."""
+    if not path:
+        return {}
+    try:
+        return {"base_sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+    except OSError as exc:
+        raise UsageError(f"map.rollout.base: {path}: {exc.strerror}") from None
+
+
+def base_chooser(config: TrainConfig) -> FrontierChooser | None:
+    """The chooser of the base policy file (`map.rollout.base`; None: the frontier
+    planner); UsageError unless it is a map-aware policy with the run's weights."""
+    path = config.map.rollout.base
+    if not path:
+        return None
+    planner = load_policy_file(Path(path))
+    wanted = frontier_config(config)
+    if not isinstance(planner, FrontierPlanner) or (
+        planner.config.distance_scale, planner.config.gain_scale) != (
+            wanted.distance_scale, wanted.gain_scale):  # fmt: skip
+        raise UsageError(f"map.rollout.base: {path}: not a map-aware policy with the weights "
+                         f"{wanted.distance_scale:g},{wanted.gain_scale:g} of [map]")  # fmt: skip
+    return planner.chooser
 
 
 def training_worlds(config: TrainConfig) -> list[World]:
@@ -68,8 +103,10 @@ def training_worlds(config: TrainConfig) -> list[World]:
         generate_apartment(env.generated_seed, i) for i in range(env.generated)]  # fmt: skip
 
 
-def label_world(config: TrainConfig, index: int, world: World) -> Arrays:
-    """The labelled decisions of training world `index` (see the module docstring)."""
+def label_world(config: TrainConfig, index: int, world: World,
+                base: FrontierChooser | None = None) -> Arrays:  # fmt: skip
+    """The labelled decisions of training world `index` under the `base` policy's
+    chooser (None: the cheapest candidate; see the module docstring)."""
     rng = np.random.default_rng([config.run.seed, index])
     starts = list(world.starts)
     start = starts[int(rng.integers(len(starts)))]
@@ -77,7 +114,8 @@ def label_world(config: TrainConfig, index: int, world: World) -> Arrays:
 
     def episode() -> ForkableEpisode:
         return ForkableEpisode(world, start, index, frontier_config(config),
-                               slam=config.env.slam, sim=config.env.sim, crop=crop)  # fmt: skip
+                               slam=config.env.slam, sim=config.env.sim, crop=crop,
+                               base=copy.deepcopy(base))  # fmt: skip
 
     first = episode()
     greedy = first.finish()
@@ -86,7 +124,7 @@ def label_world(config: TrainConfig, index: int, world: World) -> Arrays:
     count = min(config.map.rollout.decisions, len(choices))
     picked = sorted(int(c) for c in rng.choice(choices, size=count, replace=False))
     second = episode()
-    rows = fork_choices(second, calls, picked, k)
+    rows = fork_choices(second, calls, picked, k, first.chooser.taken)
     n = len(rows)
     out: Arrays = {
         "path_m": np.full((n, k), np.nan, np.float32),
@@ -104,8 +142,10 @@ def label_world(config: TrainConfig, index: int, world: World) -> Arrays:
     out["features"] = np.array([o.features for o in observations], np.float32).reshape(n, k, -1)
     out["valid"] = np.array([o.valid for o in observations], np.bool_).reshape(n, k)
     for i, row in enumerate(rows):
-        for outcome in [{"rank": 0, **greedy}, *row["forks"]]:
+        for outcome in [{"rank": row["taken"], **greedy}, *row["forks"]]:
             j = outcome["rank"]
+            if j >= k:  # a base policy of more candidates took one past the K labelled
+                continue
             out["path_m"][i, j] = outcome["path_m"]
             out["completed"][i, j] = outcome["completed"]
             out["collisions"][i, j] = outcome["collisions"]
@@ -156,13 +196,14 @@ def generate(config: TrainConfig, path: Path, progress: bool = True,
             raise UsageError(f"{path}: a shard from world {old.get('first', 0)}, not {first}")
         meta["worlds_done"], meta["wall_s"] = old["worlds_done"], old["wall_s"]
     worlds = training_worlds(config)
+    base = base_chooser(config)
     total = len(worlds) - first
     with tqdm(total=total, initial=min(meta["worlds_done"], total), disable=not progress,
               unit="world", desc="rollout labels") as bar:  # fmt: skip
         while meta["worlds_done"] < total:
             began = time.perf_counter()
             index = first + meta["worlds_done"]
-            new = label_world(config, index, worlds[index])
+            new = label_world(config, index, worlds[index], base)
             arrays = new if not arrays else {
                 k: np.concatenate([arrays[k], new[k]]) for k in _PER_DECISION}  # fmt: skip
             meta["worlds_done"] += 1
@@ -174,21 +215,50 @@ def generate(config: TrainConfig, path: Path, progress: bool = True,
 
 
 def merge(paths: Sequence[Path], out: Path) -> int:
-    """Join shards of adjoining world ranges, the first from world 0, into one dataset
-    at `out` (which may be one of them); the number of worlds it holds."""
+    """Join shards of adjoining world ranges into one dataset at `out` (which may be
+    one of them), starting at the lowest shard's first world; the number of worlds
+    it holds."""
     shards = sorted(((*load_dataset(p), p) for p in paths), key=lambda s: s[0].get("first", 0))
-    meta = {**shards[0][0], "first": 0, "worlds_done": 0, "wall_s": 0.0}
+    first = shards[0][0].get("first", 0)
+    meta = {**shards[0][0], "first": first, "worlds_done": 0, "wall_s": 0.0}
     wanted = {k: v for k, v in meta.items() if k not in _PROGRESS}
     for old, _, path in shards:
         _same_settings(path, old, wanted)
-        if old.get("first", 0) != meta["worlds_done"]:
+        if old.get("first", 0) != first + meta["worlds_done"]:
             raise UsageError(f"{path}: starts at world {old.get('first', 0)}, "
-                             f"not {meta['worlds_done']} where the others end")  # fmt: skip
+                             f"not {first + meta['worlds_done']} where the others end")  # fmt: skip
         meta["worlds_done"] += old["worlds_done"]
         meta["wall_s"] = round(meta["wall_s"] + old["wall_s"], 1)
     parts = [a for _, a, _ in shards if a]
     save_dataset(out, meta, {k: np.concatenate([a[k] for a in parts]) for k in _PER_DECISION})
     return int(meta["worlds_done"])
+
+
+def earlier_rounds(config: TrainConfig) -> list[Arrays]:
+    """The decisions of the `map.rollout.extra` datasets (UsageError if one was made
+    with other settings than the base policy and a prefix of the listed worlds, or
+    holds worlds of this run's range)."""
+    free = ("base_sha256", "worlds")
+    wanted = {k: v for k, v in settings(config).items() if k not in free}
+    lo, hi = config.map.rollout.first, len(config.env.worlds) + config.env.generated
+    parts = []
+    for name in config.map.rollout.extra:
+        meta, extra = load_dataset(Path(name))
+        listed = meta.get("worlds", [])
+        if {k: v for k, v in meta.items() if k not in (*_PROGRESS, *free)} != wanted or (
+            listed != list(config.env.worlds[: len(listed)])):  # fmt: skip
+            raise UsageError(f"map.rollout.extra: {name}: made with other settings")
+        if len(extra["world"]) and ((extra["world"] >= lo) & (extra["world"] < hi)).any():
+            raise UsageError(f"map.rollout.extra: {name}: holds worlds of {lo} … {hi - 1}")
+        parts.append({k: extra[k] for k in _PER_DECISION})
+    return parts
+
+
+def join_rounds(parts: Sequence[Arrays]) -> Arrays:
+    """Decision sets of different worlds joined, ordered by world."""
+    joined = {k: np.concatenate([p[k] for p in parts if p]) for k in _PER_DECISION}
+    order = np.argsort(joined["world"], kind="stable")
+    return {k: v[order] for k, v in joined.items()}
 
 
 def _body(argv: Sequence[str]) -> int:
@@ -217,7 +287,7 @@ PROG = "rollout_data"
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point (`python -m rlslam.apps.rollout_data`); returns the exit status."""
-    return run_tool(PROG, _body, argv)
+    return run_tool(PROG, _body, argv, errors=(DocumentError,))
 
 
 if __name__ == "__main__":

@@ -1,9 +1,11 @@
 """The rollout-labelled candidate chooser (`rlslam-train --policy map`, `[learn] algo = "rollout"`).
 
-    data:   RUN_DIR/dataset.npz — per training world, the tuned frontier planner's
-            episode forked at sampled choices, every candidate rolled out to the end
+    data:   RUN_DIR/dataset.npz — per training world (from `map.rollout.first`), the
+            base policy's episode (the tuned frontier planner's, or `map.rollout.base`'s)
+            forked at sampled choices, every candidate rolled out to the end
             (`rlslam.apps.rollout_data`; rewritten after each world, so a killed
-            run's rerun with the same --out continues it)
+            run's rerun with the same --out continues it), joined for the fit by
+            the decisions of earlier rounds' datasets (`map.rollout.extra`)
     fit:    the candidate network regresses each candidate's advantage over the
             cheapest (`rlslam.domain.policy.rollout_learner`), the last
             `map.rollout.holdout` worlds held out.
@@ -39,7 +41,7 @@ import torch
 
 from rlslam.adapters.checkpoints import write_document
 from rlslam.adapters.files import write_atomic
-from rlslam.apps.rollout_data import generate
+from rlslam.apps.rollout_data import earlier_rounds, generate, join_rounds
 from rlslam.apps.training import METRICS, POLICY, RUN_RECORD
 from rlslam.domain.policy.config import TrainConfig
 from rlslam.domain.policy.documents import FORMAT_VERSION, POLICY_FORMAT
@@ -112,7 +114,9 @@ def train_rollout(config: TrainConfig, out: Path, progress: bool = True) -> dict
     the run record."""
     torch.set_num_threads(config.run.threads)
     out.mkdir(parents=True, exist_ok=True)
-    arrays, label_s = generate(config, out / DATASET, progress)
+    extra = earlier_rounds(config)  # checked before any labelling
+    arrays, label_s = generate(config, out / DATASET, progress, config.map.rollout.first)
+    arrays = join_rounds([arrays, *extra]) if extra else arrays
     began = time.perf_counter()
     m, r = config.map, config.map.rollout
     cost = decision_costs(arrays, m.unfinished_penalty, m.collision_penalty)
@@ -126,7 +130,7 @@ def train_rollout(config: TrainConfig, out: Path, progress: bool = True) -> dict
     writer.writeheader()
     writer.writerows(rows)
     write_atomic(out / METRICS, text.getvalue().encode())
-    record = {**metrics, "worlds": len(config.env.worlds) + config.env.generated,
+    record = {**metrics, "worlds": len(np.unique(arrays["world"])),
               "label_wall_s": label_s,
               "fit_wall_s": round(time.perf_counter() - began, 1)}  # fmt: skip
     write_atomic(out / RUN_RECORD, msgspec.json.format(msgspec.json.encode(record)))

@@ -175,9 +175,11 @@ def _train_rollout(config: TrainConfig, args: argparse.Namespace) -> int:
     from rlslam.apps.training import POLICY
 
     r = config.map.rollout
-    if not len(config.env.worlds) + config.env.generated > r.holdout + max(r.folds - 1, 0):
-        raise UsageError("algo rollout: need more training worlds (env.worlds + env.generated) "
-                         "than map.rollout.holdout (and at least folds more)")  # fmt: skip
+    worlds = len(config.env.worlds) + config.env.generated - r.first
+    if not worlds > r.holdout + max(r.folds - 1, 0):
+        raise UsageError("algo rollout: need more training worlds (env.worlds + env.generated "
+                         "past map.rollout.first) than map.rollout.holdout (and at least folds "
+                         "more)")  # fmt: skip
     record = train_rollout(config, args.out, progress=not args.no_progress)
     oof = (f"out-of-fold gain {record['oof_gain_m']:.2f} m of {record['oof_best_gain_m']:.2f} "
            f"(margin {record['margin_m']:g} m), " if r.folds else "")  # fmt: skip

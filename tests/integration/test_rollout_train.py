@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,8 @@ from rlslam.apps import train
 from rlslam.apps.forking import ForkableEpisode
 from rlslam.apps.rollout_data import load_dataset
 from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
+from rlslam.domain.frontier_search import Frontier
+from rlslam.domain.planning import Costmap, FloatArray
 from rlslam.domain.policy.documents import POLICY_FORMAT
 from rlslam.domain.policy.map_chooser import CandidateChooser
 
@@ -138,3 +141,85 @@ def test_shards_of_adjoining_worlds_merge_and_others_are_refused(tmp_path: Path)
         merge([tmp_path / "a.npz", shard("c.npz", 5, [5])], tmp_path / "x.npz")
     with pytest.raises(UsageError, match="other settings"):
         merge([tmp_path / "a.npz", shard("d.npz", 4, [4], weights=3.0)], tmp_path / "x.npz")
+    later = [shard("e.npz", 7, [7, 8]), shard("f.npz", 9, [9])]  # a later round, from world 7
+    assert merge(later, tmp_path / "g.npz") == 3
+    assert load_dataset(tmp_path / "g.npz")[0]["first"] == 7
+
+
+class _Second:
+    """A base policy other than the cheapest: the second candidate when offered."""
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def choose(self, frontiers: Sequence[Frontier], costmap: Costmap, pose: FloatArray) -> int:
+        return min(1, len(frontiers) - 1)
+
+
+def test_labels_under_a_base_policy_equal_direct_forks_that_follow_it(tmp_path: Path) -> None:
+    from rlslam.apps.rollout_data import label_world
+
+    world = load_world(str(WORLD))
+    (tmp_path / "c.toml").write_text(TINY)
+    data = label_world(train.load_config(tmp_path / "c.toml"), 0, world, _Second())
+    frontier = FrontierConfig(distance_scale=1.0, gain_scale=1.0)
+    base = ForkableEpisode(world, "middle", 0, frontier, base=_Second())
+    greedy = copy.deepcopy(base).finish()
+    cheapest = ForkableEpisode(world, "middle", 0, frontier).finish()
+    assert greedy["path_m"] != cheapest["path_m"]  # the base policy drives another episode
+    checked = 0
+    for i in np.argsort(data["step"], kind="stable"):
+        while base.exploration.explorer.steps < data["step"][i]:
+            base.step()
+        call = int(data["call"][i])
+        for rank in range(int(data["valid"][i].sum())):
+            fork = copy.deepcopy(base)
+            fork.chooser.override = {call: rank}
+            assert data["path_m"][i, rank] == np.float32(fork.finish()["path_m"]), (i, rank)
+            checked += 1
+        assert data["path_m"][i, 1] == np.float32(greedy["path_m"])  # the rank it takes
+    assert checked >= 4
+
+
+def test_a_policy_file_as_base_is_labelled_under_its_chooser_and_a_changed_file_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    first = _train(tmp_path, "a")
+    second = TINY.replace("decisions = 2", f'decisions = 2\nbase = "{first / "policy.pt"}"')
+    run = _train(tmp_path, "b", second)
+    meta, data = load_dataset(run / "dataset.npz")
+    assert len(meta["base_sha256"]) == 64 and len(data["call"]) == 2
+    planner = load_policy_file(first / "policy.pt")
+    assert isinstance(planner, FrontierPlanner)
+    frontier = FrontierConfig(distance_scale=1.0, gain_scale=1.0)
+    greedy = ForkableEpisode(load_world(str(WORLD)), "middle", 0, frontier,
+                             base=planner.chooser).finish()  # fmt: skip
+    assert np.float32(greedy["path_m"]) in data["path_m"][0]  # the rank its chooser took
+    (first / "policy.pt").write_bytes((first / "policy.pt").read_bytes() + b"\0")
+    config = tmp_path / "b.toml"
+    assert train.main(["--config", str(config), "--out", str(run), "--no-progress"]) == 2
+    assert "made with other settings" in capsys.readouterr().err
+    config.write_text(second.replace(str(first / "policy.pt"), str(tmp_path / "none.pt")))
+    assert train.main(["--config", str(config), "--out", str(tmp_path / "c")]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "map.rollout.base" in lines[0], lines
+
+
+def test_a_later_round_labels_from_its_first_world_and_fits_with_the_earlier_rounds(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import msgspec
+
+    first = _train(tmp_path, "a")
+    later = TINY.replace(f'worlds = ["{WORLD}"]', f'worlds = ["{WORLD}", "{WORLD}"]').replace(
+        "decisions = 2", f'decisions = 2\nbase = "{first / "policy.pt"}"\nfirst = 1\n'
+        f'extra = ["{first / "dataset.npz"}"]')  # fmt: skip
+    run = _train(tmp_path, "b", later)
+    meta, data = load_dataset(run / "dataset.npz")
+    assert meta["first"] == 1 and set(data["world"]) == {1}  # only the worlds from first on
+    record = msgspec.json.decode((run / "run.json").read_bytes())
+    assert record["decisions"] == 4 and record["worlds"] == 2  # with the first round's 2
+    config = tmp_path / "c.toml"
+    config.write_text(later.replace("first = 1", "first = 0"))  # the extra overlaps world 0
+    assert train.main(["--config", str(config), "--out", str(tmp_path / "c")]) == 2
+    assert "holds worlds of 0" in capsys.readouterr().err

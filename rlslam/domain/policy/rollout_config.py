@@ -14,7 +14,8 @@ class RolloutConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fi
     (`[env] worlds`, then `generated` apartments of `generated_seed`; one start
     drawn per world); at `decisions` of its target choices, drawn at random, the episode
     is forked once per candidate rank and each fork driven to the end with the
-    cheapest choice thereafter: the path [m] each candidate leads to. Learning: the
+    cheapest choice thereafter (or the `base` policy's): the path [m] each candidate
+    leads to. Learning: the
     network regresses −(path_r − path_0 + penalties) · `map.reward_scale` (the
     advantage of candidate r over the cheapest), on all but the `holdout` last
     worlds; the epoch of least held-out regret is kept.
@@ -22,6 +23,18 @@ class RolloutConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fi
 
     decisions: int = 4
     """Forked decisions per training episode (choices with ≥ 2 candidates)."""
+    base: str = ""
+    """The base policy the episodes and forks follow: "" the frontier planner (the
+    cheapest candidate; the first round of policy iteration), or the path of a
+    map-aware policy file with the same `[map]` weights, whose chooser is followed
+    instead (the next round: labels are Q of that policy)."""
+    first: int = 0
+    """The first training world labelled (and fitted): the worlds before it are
+    skipped, e.g. a later round's labels on apartments no earlier round saw."""
+    extra: tuple[str, ...] = ()
+    """Datasets of earlier rounds (paths) whose decisions join the fit: the same
+    crops, weights, decisions, mapping and seed, any base policy, and worlds outside
+    this run's `first` … end."""
     holdout: int = 5
     """The last this many training worlds only validate the fit."""
     epochs: int = 60
@@ -56,8 +69,8 @@ class RolloutConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fi
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"map.rollout.{name} must be > 0, got {getattr(self, name)}")
-        if self.holdout < 0 or self.weight_decay < 0:
-            raise ValueError("map.rollout.holdout and weight_decay must be >= 0")
+        if self.holdout < 0 or self.weight_decay < 0 or self.first < 0:
+            raise ValueError("map.rollout.holdout, weight_decay and first must be >= 0")
         if self.folds < 0 or self.folds == 1:
             raise ValueError(f"map.rollout.folds must be 0 or >= 2, got {self.folds}")
         if not self.margins_m or min(self.margins_m) < 0:
