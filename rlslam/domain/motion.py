@@ -10,17 +10,27 @@ as a half turn.
 
 Every function is vectorised: poses are arrays of shape (..., 3) and motion
 components arrays of shape (...), broadcast against each other. Angles come back
-wrapped to (−π, π].
+wrapped to (−π, π]. The `_one` forms take one pose (pair) and give Python floats:
+the same operations in the same order, bit for bit (a test holds them equal), for
+the particle filter's per-scan work on one pose, where NumPy's overhead on 0-d
+arrays cost ten times the arithmetic. Their trigonometry stays NumPy's: its SIMD
+`arctan2`, `hypot`, `cos` and `sin` differ from `math`'s in the last bit.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
+import numba as nb
 import numpy as np
 import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
+Pose = Sequence[float] | FloatArray
+"""One pose (x [m], y [m], theta [rad]): a sequence of three floats or an array (3,)."""
+_TWO_PI = 2.0 * math.pi
 
 
 class MotionNoise(NamedTuple):
@@ -61,6 +71,17 @@ def wrap_angle(angle: npt.ArrayLike) -> FloatArray:
     return wrapped + (wrapped <= -np.pi) * (2.0 * np.pi)
 
 
+def wrap_one(angle: float) -> float:
+    """`wrap_angle` of one angle [rad]: Python's float modulo is NumPy's (fmod, then
+    the divisor's sign)."""
+    wrapped = math.pi - (math.pi - angle) % _TWO_PI
+    return wrapped + (_TWO_PI if wrapped <= -math.pi else 0.0)
+
+
+wrap_jit = nb.njit(cache=True, nogil=True, inline="always")(wrap_one)
+"""`wrap_one` compiled, for kernels (numba's float modulo is Python's)."""
+
+
 def decompose(p0: npt.ArrayLike, p1: npt.ArrayLike) -> Step:
     """Split the motion from pose `p0` to pose `p1` into rot1, trans, rot2.
 
@@ -79,6 +100,16 @@ def decompose(p0: npt.ArrayLike, p1: npt.ArrayLike) -> Step:
     rot1 = np.where(trans > 0.0, wrap_angle(np.arctan2(dy, dx) - a[..., 2]), 0.0)
     rot2 = wrap_angle(b[..., 2] - a[..., 2] - rot1)
     return Step(rot1=rot1, trans=trans, rot2=rot2)
+
+
+def decompose_one(p0: Pose, p1: Pose) -> tuple[float, float, float]:
+    """`decompose` of one pair of poses: (rot1 [rad], trans [m], rot2 [rad])."""
+    a0, a1, a2 = float(p0[0]), float(p0[1]), float(p0[2])
+    dx = float(p1[0]) - a0
+    dy = float(p1[1]) - a1
+    trans = float(np.hypot(dx, dy))
+    rot1 = wrap_one(float(np.arctan2(dy, dx)) - a2) if trans > 0.0 else 0.0
+    return rot1, trans, wrap_one(float(p1[2]) - a2 - rot1)
 
 
 def compose(
@@ -100,6 +131,14 @@ def compose(
     y = a[..., 1] + t * np.sin(heading)
     theta = wrap_angle(heading + np.asarray(rot2, dtype=np.float64))
     return np.stack(np.broadcast_arrays(x, y, theta), axis=-1)
+
+
+def compose_one(p0: Pose, rot1: float, trans: float, rot2: float) -> tuple[float, float, float]:
+    """`compose` of one pose and one step: the end pose (x [m], y [m], theta [rad])."""
+    heading = float(p0[2]) + rot1
+    x = float(p0[0]) + trans * float(np.cos(heading))
+    y = float(p0[1]) + trans * float(np.sin(heading))
+    return x, y, wrap_one(heading + rot2)
 
 
 def rotation_size(angle: npt.ArrayLike) -> FloatArray:
@@ -130,6 +169,16 @@ def step_sd(step: Step, noise: MotionNoise) -> Step:
         trans=srr * t + srt * (r1 + r2),
         rot2=stt * r2 + s_rt * t,
     )
+
+
+def step_sd_one(step: Sequence[float], noise: MotionNoise) -> tuple[float, float, float]:
+    """`step_sd` of one step (rot1 [rad], trans [m], rot2 [rad]): the deviations of
+    (rot1, trans, rot2)."""
+    srr, srt, s_rt, stt = noise
+    rot1, t, rot2 = step
+    a1, a2 = abs(wrap_one(rot1)), abs(wrap_one(rot2))
+    r1, r2 = min(a1, math.pi - a1), min(a2, math.pi - a2)
+    return stt * r1 + s_rt * t, srr * t + srt * (r1 + r2), stt * r2 + s_rt * t
 
 
 def sample_step(

@@ -6,18 +6,23 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rlslam.domain.motion import (
     MotionNoise,
     Step,
     compose,
+    compose_one,
     decompose,
+    decompose_one,
     rotation_size,
     sample_step,
     step_sd,
+    step_sd_one,
     wrap_angle,
+    wrap_jit,
+    wrap_one,
 )
 
 coordinate = st.floats(-50.0, 50.0, allow_nan=False)
@@ -116,3 +121,37 @@ def test_zero_noise_leaves_the_step_unchanged() -> None:
     step = Step(np.float64(0.1), np.float64(0.5), np.float64(0.2))
     out = sample_step(step, MotionNoise(0.0, 0.0, 0.0, 0.0), np.random.default_rng(0))
     assert (float(out.rot1), float(out.trans), float(out.rot2)) == pytest.approx((0.1, 0.5, 0.2))
+
+
+def _bits(values: object) -> bytes:
+    return np.asarray(values, dtype=np.float64).tobytes()
+
+
+# angles where wrapping rounds: multiples of pi, their neighbours, signed zeros
+_EDGES = [k * math.pi / 2 for k in range(-12, 13)] + [-0.0, 1e-300, -1e-300]
+_EDGES += [float(np.nextafter(a, b)) for a in _EDGES[:25] for b in (-np.inf, np.inf)]
+
+
+@settings(max_examples=300, deadline=None)  # the first example compiles `wrap_jit`
+@given(st.lists(st.one_of(heading, st.sampled_from(_EDGES)), min_size=1, max_size=40))
+def test_the_scalar_wrap_is_wrap_angle_bit_for_bit(angles: list[float]) -> None:
+    expected = _bits(wrap_angle(np.array(angles)))
+    assert _bits([wrap_one(a) for a in angles]) == expected
+    assert _bits([wrap_jit(a) for a in angles]) == expected
+
+
+@settings(max_examples=300)
+@given(pose, pose, st.booleans())
+def test_the_one_pose_forms_are_the_vectorised_ones_bit_for_bit(
+    p0: tuple[float, float, float], p1: tuple[float, float, float], turn_only: bool
+) -> None:
+    """The particle filter's per-scan steps take the `_one` forms: its maps and
+    trajectories stay those of the vectorised forms only if every bit agrees."""
+    if turn_only:
+        p1 = (p0[0], p0[1], p1[2])
+    step = decompose(np.array(p0), np.array(p1))
+    one = decompose_one(p0, p1)
+    assert _bits(one) == _bits(step)
+    assert _bits(compose_one(p0, *one)) == _bits(compose(np.array(p0), *step))
+    noise = MotionNoise(0.1, 0.05, 0.02, 0.2)
+    assert _bits(step_sd_one(one, noise)) == _bits(step_sd(step, noise))

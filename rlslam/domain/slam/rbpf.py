@@ -16,6 +16,7 @@ is the odometry frame at the first scan.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -33,11 +34,11 @@ from rlslam.domain.grid import (
 from rlslam.domain.messages import LaserScan, Odometry
 from rlslam.domain.motion import (
     MotionNoise,
-    Step,
-    compose,
-    decompose,
-    step_sd,
-    wrap_angle,
+    compose_one,
+    decompose_one,
+    step_sd_one,
+    wrap_jit,
+    wrap_one,
 )
 from rlslam.domain.slam.config import SlamConfig
 from rlslam.domain.slam.likelihood_field import distance_field, match_cost, match_field
@@ -50,6 +51,57 @@ from rlslam.domain.slam.resampling import (
 from rlslam.domain.slam.scan_matcher import Beams, match_particles, matching_beams
 
 _NORMAL_REACH = 0.5  # [m] see `matching_beams`
+Step3 = tuple[float, float, float]
+"""A step (rot1 [rad], trans [m], rot2 [rad]), as `motion.decompose_one` gives it."""
+
+
+@nb.njit(cache=True, nogil=True)
+def _drive(
+    poses: npt.NDArray[np.float64],
+    heading: npt.NDArray[np.float64],
+    cos_h: npt.NDArray[np.float64],
+    sin_h: npt.NDArray[np.float64],
+    trans: npt.NDArray[np.float64],
+    rot2: npt.NDArray[np.float64],
+) -> None:
+    """`motion.compose` of each pose (N, 3) with its step, in place: `heading` (N,) the
+    headings after rot1 [rad], `cos_h` and `sin_h` NumPy's cos and sin of them (numba's
+    differ in the last bit), `trans` [m] and `rot2` [rad] (N,) the rest of the steps.
+    The same operations as `compose`, bit for bit, in one pass instead of ten arrays."""
+    for k in range(poses.shape[0]):
+        poses[k, 0] += trans[k] * cos_h[k]
+        poses[k, 1] += trans[k] * sin_h[k]
+        poses[k, 2] = wrap_jit(heading[k] + rot2[k])
+
+
+@nb.njit(cache=True, nogil=True)
+def _field_box(
+    guess: npt.NDArray[np.float64],
+    turn: tuple[float, float],
+    bx: npt.NDArray[np.float64],
+    by: npt.NDArray[np.float64],
+    margin: float,
+    origin: tuple[float, float],
+    resolution: float,
+) -> tuple[int, int, int, int]:
+    """(column, row of the first cell, columns, rows) of the field `RBPF._field` needs:
+    the box of the beams' end points (bx, by) [m] seen from `guess`, whose heading's
+    (cos, sin) is `turn`, widened by `margin` [m], in cells of the maps at `origin`.
+    The same operations as on the end points' arrays, bit for bit."""
+    c, s = turn
+    lo_x = lo_y = math.inf
+    hi_x = hi_y = -math.inf
+    for i in range(bx.shape[0]):
+        ex = guess[0] + c * bx[i] - s * by[i]
+        ey = guess[1] + s * bx[i] + c * by[i]
+        lo_x, hi_x = min(lo_x, ex), max(hi_x, ex)
+        lo_y, hi_y = min(lo_y, ey), max(hi_y, ey)
+    return (
+        math.floor((lo_x - margin - origin[0]) / resolution),
+        math.floor((lo_y - margin - origin[1]) / resolution),
+        math.ceil((hi_x - lo_x + 2 * margin) / resolution) + 1,
+        math.ceil((hi_y - lo_y + 2 * margin) / resolution) + 1,
+    )
 
 
 def memory_bytes(config: SlamConfig, width: float, height: float, scans: int) -> int:
@@ -59,6 +111,21 @@ def memory_bytes(config: SlamConfig, width: float, height: float, scans: int) ->
     res = config.grid.resolution
     cells = math.ceil(width / res) * math.ceil(height / res)
     return config.particles * (cells + 3 * 8 * (max(scans, 64) + 2))
+
+
+class BeamLayout(NamedTuple):
+    """What the beam angles of a scan give the ray-casting, for every scan with them.
+
+    Attributes:
+        angles: the beams' angles in the robot frame [rad], (n,).
+        cos, sin: their cos and sin (NumPy's), (n,).
+        free: (stride, fan start [cells]) of the free-marking beams (see `free_marking`).
+    """
+
+    angles: npt.NDArray[np.float64]
+    cos: npt.NDArray[np.float64]
+    sin: npt.NDArray[np.float64]
+    free: tuple[int, float]
 
 
 class RBPF:
@@ -75,11 +142,16 @@ class RBPF:
         self._written = (0, 0, 0, 0)  # rows r0:r1, columns c0:c1 of the maps scans changed
         self.resamples = 0
         self._hit, self._miss, self._clamp, self._threshold = self.config.grid.units()
+        cfg = self.config
+        self._noise = MotionNoise(*cfg.motion_noise), MotionNoise(*cfg.proposal_noise)
+        self._prior_scale = 1.0 / math.sqrt(cfg.odometry_weight)
+        self._search = np.asarray(cfg.search_step, dtype=np.float64)
+        self._layout: tuple[tuple[float, float, int], BeamLayout] | None = None  # `_layout_of`
         self._history = np.zeros((n, 64, 3))
         self._indices: list[int] = []
         self._calls = 0
         self._best = 0
-        self._last_odom: npt.NDArray[np.float64] | None = None
+        self._last_odom: tuple[float, float, float] | None = None
         self._grid: tuple[tuple[object, ...], OccupancyGrid] | None = None  # see `grid`
 
     # -- public interface -------------------------------------------------------------
@@ -103,25 +175,22 @@ class RBPF:
     def _update(self, scan: LaserScan, odom: Odometry) -> bool:
         index = self._calls
         self._calls += 1
-        angles, ranges = scan.angles(), scan.ranges_array()
-        odom_pose = odom.pose()
+        ranges = scan.ranges_array()
+        odom_pose = (odom.x, odom.y, odom.theta)
         if self._last_odom is None:
             self.poses[:] = odom_pose
         else:
-            step = decompose(self._last_odom, odom_pose)
-            turned = abs(float(wrap_angle(odom_pose[2] - self._last_odom[2])))
-            if (
-                float(step.trans) < self.config.process_translation
-                and turned < self.config.process_rotation
-            ):
+            step = decompose_one(self._last_odom, odom_pose)
+            turned = abs(wrap_one(odom_pose[2] - self._last_odom[2]))
+            if step[1] < self.config.process_translation and turned < self.config.process_rotation:
                 return False
-            beams = self._matching_beams(angles, ranges)
+            beams = self._matching_beams(self._layout_of(scan).angles, ranges)
             matched = self.match_scans(step, beams)
             self.sample_motion(step if matched is None else matched, matched is not None)
             self.refine_and_weigh(beams, matched is not None)
             self.resample()
         self._last_odom = odom_pose
-        self.update_maps(angles, ranges)
+        self.update_maps(self._layout_of(scan), ranges)
         self._record(index)
         return True
 
@@ -160,7 +229,7 @@ class RBPF:
 
     # -- the filter's steps -------------------------------------------------------------
 
-    def match_scans(self, step: Step, beams: Beams | None) -> Step | None:
+    def match_scans(self, step: Step3, beams: Beams | None) -> Step3 | None:
         """The odometry `step` corrected by registering the scan to the best map.
 
         The best particle's prediction (its pose plus `step`) starts a likelihood
@@ -177,15 +246,9 @@ class RBPF:
             return None
         bx, by = beams[0], beams[1]
         b = self._best
-        guess = compose(self.poses[b], *step)
-        sd = step_sd(step, MotionNoise(*cfg.motion_noise))
-        scale = 1.0 / np.sqrt(cfg.odometry_weight)
-        prior_sd = scale * np.array([
-            max(float(sd.trans), cfg.min_motion_sd[0]),
-            max(float(sd.trans), cfg.min_motion_sd[0]),
-            max(float(sd.rot1 + sd.rot2), cfg.min_motion_sd[1]),
-        ])  # fmt: skip
-        search = np.asarray(cfg.search_step)
+        guess = np.array(compose_one(self.poses[b], *step))
+        prior_sd = self._prior_sd(step)
+        search = self._search
         options = (cfg.field_kernel, cfg.inlier_distance, prior_sd)
         grid_reach = 2 * float(search[:2].max())
         at = self._field(guess, bx, by, grid_reach)
@@ -202,28 +265,22 @@ class RBPF:
                 pose, inliers = other, found
         if inliers < cfg.min_inlier_fraction * bx.size:
             return None
-        return decompose(self.poses[b], pose)
+        return decompose_one(self.poses[b], pose)
 
-    def sample_motion(self, step: Step, matched: bool) -> None:
+    def sample_motion(self, step: Step3, matched: bool) -> None:
         """Move every particle by `step` plus noise.
 
         A `matched` step takes the (small) proposal noise around the scan match;
         otherwise the step is raw odometry and takes the filter's motion model.
         """
-        cfg = self.config
-        noise = MotionNoise(*(cfg.proposal_noise if matched else cfg.motion_noise))
-        sd = step_sd(step, noise)
+        sd = step_sd_one(step, self._noise[1] if matched else self._noise[0])
         if matched:
-            lo_t, lo_r = cfg.min_proposal_sd
-            sd = Step(rot1=np.maximum(sd.rot1, lo_r), trans=np.maximum(sd.trans, lo_t),
-                      rot2=np.maximum(sd.rot2, lo_r))  # fmt: skip
-        n = cfg.particles
-        noisy = Step(
-            rot1=self._rng.normal(step.rot1, sd.rot1, n),
-            trans=self._rng.normal(step.trans, sd.trans, n),
-            rot2=self._rng.normal(step.rot2, sd.rot2, n),
-        )
-        self.poses = compose(self.poses, *noisy)
+            lo_t, lo_r = self.config.min_proposal_sd
+            sd = (max(sd[0], lo_r), max(sd[1], lo_t), max(sd[2], lo_r))
+        rot1, trans, rot2 = (self._rng.normal(m, d, self.config.particles)
+                             for m, d in zip(step, sd, strict=True))  # fmt: skip
+        heading = self.poses[:, 2] + rot1
+        _drive(self.poses, heading, np.cos(heading), np.sin(heading), trans, rot2)
 
     def refine_and_weigh(self, beams: Beams | None, refine: bool) -> None:
         """Refine each particle on its own map (if `refine`) and weigh it there.
@@ -258,10 +315,10 @@ class RBPF:
         self.log_weights[:] = 0.0
         self.resamples += 1
 
-    def update_maps(self, angles: npt.NDArray[np.float64], ranges: npt.NDArray[np.float32]) -> None:
-        """Ray-cast the scan into every particle's map from its pose."""
+    def update_maps(self, layout: BeamLayout, ranges: npt.NDArray[np.float32]) -> None:
+        """Ray-cast the scan (its beams' `layout`) into every particle's map from its pose."""
         g = self.config.grid
-        cos_a, sin_a = np.cos(angles), np.sin(angles)
+        cos_a, sin_a = layout.cos, layout.sin
         lo_x, lo_y, hi_x, hi_y = scan_bounds(
             self.poses, cos_a, sin_a, ranges, g.max_free_range, g.resolution
         )
@@ -269,10 +326,20 @@ class RBPF:
         integrate_scans(
             self.maps, self.origin[0], self.origin[1], g.resolution, self.poses,
             cos_a, sin_a, ranges, g.max_free_range, self._miss, self._hit, self._clamp,
-            free_marking(angles, g, self.config.free_fan_gap),
+            layout.free,
         )  # fmt: skip
 
     # -- bookkeeping --------------------------------------------------------------------
+
+    def _layout_of(self, scan: LaserScan) -> BeamLayout:
+        """The `BeamLayout` of `scan`'s beams, computed once for a run of scans that share
+        it (their angles come from angle_min, the increment and the beam count alone)."""
+        key = (scan.angle_min, scan.angle_increment, scan.beam_count)
+        if self._layout is None or self._layout[0] != key:
+            angles = scan.angles()
+            free = free_marking(angles, self.config.grid, self.config.free_fan_gap)
+            self._layout = key, BeamLayout(angles, np.cos(angles), np.sin(angles), free)
+        return self._layout[1]
 
     def _matching_beams(
         self, angles: npt.NDArray[np.float64], ranges: npt.NDArray[np.float32]
@@ -284,6 +351,17 @@ class RBPF:
             beam_stride(angles, cfg.normal_beam_spacing),
         )  # fmt: skip
         return None if beams[0].size == 0 else beams
+
+    def _prior_sd(self, step: Step3) -> npt.NDArray[np.float64]:
+        """Deviations (x [m], y [m], theta [rad]) of the odometry prior of `step`
+        that the field match takes (see `SlamConfig.odometry_weight`)."""
+        cfg, scale = self.config, self._prior_scale
+        sd_rot1, sd_trans, sd_rot2 = step_sd_one(step, self._noise[0])
+        return np.array([
+            scale * max(sd_trans, cfg.min_motion_sd[0]),
+            scale * max(sd_trans, cfg.min_motion_sd[0]),
+            scale * max(sd_rot1 + sd_rot2, cfg.min_motion_sd[1]),
+        ])  # fmt: skip
 
     def _field(
         self,
@@ -297,13 +375,8 @@ class RBPF:
         [m] of field[0, 0]'s centre, resolution [m]), as `match_field` takes them."""
         cfg, res = self.config, self.config.grid.resolution
         margin = cfg.field_distance + reach + 0.5
-        c, s = np.cos(guess[2]), np.sin(guess[2])
-        ex = guess[0] + c * bx - s * by
-        ey = guess[1] + s * bx + c * by
-        x0 = int(np.floor((ex.min() - margin - self.origin[0]) / res))
-        y0 = int(np.floor((ey.min() - margin - self.origin[1]) / res))
-        width = int(np.ceil((ex.max() - ex.min() + 2 * margin) / res)) + 1
-        height = int(np.ceil((ey.max() - ey.min() + 2 * margin) / res)) + 1
+        turn = float(np.cos(guess[2])), float(np.sin(guess[2]))
+        x0, y0, width, height = _field_box(guess, turn, bx, by, margin, self.origin, res)
         field = distance_field(
             self.maps[self._best], x0, y0, width, height, self._threshold,
             cfg.field_distance / res,
