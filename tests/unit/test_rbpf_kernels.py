@@ -1,4 +1,4 @@
-"""The particle filter's small kernels give the bits of the NumPy code they replace."""
+"""The particle filter's small kernels give the bits of the code they replace."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from rlslam.domain.motion import compose
+from rlslam.domain.slam.likelihood_field import distance_field, field_max
 from rlslam.domain.slam.rbpf import _drive, _field_box
 
 
@@ -38,3 +39,14 @@ def test_the_field_box_is_the_end_points_box_bit_for_bit() -> None:
             int(np.ceil((ey.max() - ey.min() + 2 * margin) / res)) + 1,
         )
         assert _field_box(guess, (float(c), float(s)), bx, by, margin, origin, res) == expected
+
+
+def test_the_field_maximum_is_numpys_bit_for_bit() -> None:
+    rng = np.random.default_rng(6)
+    for walls in (0, 3, 40, 400):
+        cells = np.zeros((60, 80), np.int8)
+        cells.flat[rng.choice(cells.size, walls, replace=False)] = 30
+        for cap in (2.5, 10.0):
+            field = distance_field(cells, -5, 3, 70, 50, 7, cap)
+            assert field_max(field) == float(field.max())
+            assert np.float64(field_max(field)).tobytes() == np.float64(field.max()).tobytes()

@@ -88,6 +88,21 @@ def distance_field(
     return field
 
 
+@nb.njit(cache=True, nogil=True)
+def field_max(field: npt.NDArray[np.float32]) -> float:
+    """The largest value of a C-contiguous `distance_field` result, bit for bit.
+
+    Its values are +0.0 or more, so their float32 bits as int32 compare as the values
+    do: an integer maximum, which the compiler vectorises (a tenth of the time of
+    `field.max()`, which handles NaN, over a 126 x 146 field; once per match).
+    """
+    bits = field.reshape(-1).view(np.int32)
+    top = np.int32(0)
+    for i in range(bits.shape[0]):
+        top = max(top, bits[i])
+    return float(np.array([top], np.int32).view(np.float32)[0])
+
+
 _LOSS_BINS = 32  # table entries per cell of distance, see `_cost`
 _SWEEP_MARGIN = 0.5  # [loss per beam] how much better a swept heading must match, see `match_field`
 
@@ -166,7 +181,7 @@ def match_cost(
     `prior_sd` (3,) [m, m, rad] the deviations of the prior around `guess`.
     """
     inv = 1.0 / resolution
-    cap = float(field.max())
+    cap = field_max(field)
     k2 = (kernel * inv) ** 2
     px, py, c, s = robot_in_cells(field_x, field_y, resolution, pose)
     total = 0.0
@@ -299,7 +314,7 @@ def match_field(
     number of beams that end within `inlier` [m] of a wall there.
     """
     inv = 1.0 / resolution
-    cap = float(field.max())
+    cap = field_max(field)
     k2 = (kernel * inv) ** 2
     inlier2 = (inlier * inv) ** 2
     loss = np.log1p((np.arange(int(cap * _LOSS_BINS) + 2) / _LOSS_BINS) ** 2 / k2)
