@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import msgspec
 
 from rlslam.domain.grid import GridConfig
@@ -98,6 +100,21 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     cells beyond the fan are as with 0, which marks every beam's whole length. Off
     by default: with g = 1 one of Freiburg 079's seeds 0-7 was lost (README, SLAM
     speed)."""
+    proposal_spread: Literal["none", "pose", "position", "free"] = "none"
+    """Where the scan leaves the pose free (along a corridor), spread the particles
+    as wide as the odometry leaves it: once weighed and resampled, each particle is
+    drawn around its refined pose from the matched pose's covariance (the beams' fit
+    information plus the motion model's, floored at `min_proposal_sd`, inverted; see
+    `proposal.match_spread`), in its heading and position ("pose") or its position
+    only ("position"), then refined again on its own map, which takes back the draw
+    where the scan pins the pose. "none": every particle keeps the best particle's
+    matched step with `proposal_noise`, so along a corridor the whole cloud shares
+    one match's error."""
+    weigh_odometry: bool = False
+    """Weights also take the odometry prior's density at each particle's refined
+    pose (around its own pose moved by the odometry step; the deviations the match
+    takes), untempered: Grisetti et al. 2007's weight η at its mode, the
+    likelihood tempered as gmapping does (its `likelihood` with odometry)."""
     threads: int = 1
     """Threads of the per-particle kernels (particles are independent between
     resamplings; at most numba's NUMBA_NUM_THREADS). Same results for any count."""

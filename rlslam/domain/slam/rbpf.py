@@ -7,7 +7,8 @@ moves every particle by that step plus proposal noise; `refine_and_weigh`
 registers the scan to each particle's own map from there (so particles carry
 their own hypotheses, not clones of the best one's) and weighs it by the
 particle's observation likelihood on that map; `resample` runs when N_eff < N/2,
-and `update_maps` adds the scan to every map. Particles are arrays:
+`spread` (opt-in, `SlamConfig.proposal_spread`) draws each particle as wide as
+the scan leaves its pose free, and `update_maps` adds the scan to every map. Particles are arrays:
 poses (N, 3), log-weights (N,), maps (N, H, W) int8 sharing one origin, and the
 pose history (N, K, 3) that gives each particle's whole trajectory. The map frame
 is the odometry frame at the first scan.
@@ -34,6 +35,7 @@ from rlslam.domain.grid import (
 from rlslam.domain.messages import LaserScan, Odometry
 from rlslam.domain.motion import (
     MotionNoise,
+    compose,
     compose_one,
     decompose_one,
     step_sd_one,
@@ -42,6 +44,12 @@ from rlslam.domain.motion import (
 )
 from rlslam.domain.slam.config import SlamConfig
 from rlslam.domain.slam.likelihood_field import distance_field, match_cost, match_field
+from rlslam.domain.slam.proposal import (
+    match_spread,
+    odometry_log_prior,
+    refine_particles,
+    spread_poses,
+)
 from rlslam.domain.slam.resampling import (
     assign_slots,
     copy_slots,
@@ -152,6 +160,7 @@ class RBPF:
         self._calls = 0
         self._best = 0
         self._last_odom: tuple[float, float, float] | None = None
+        self._spread: npt.NDArray[np.float64] | None = None  # see `match_scans`
         self._grid: tuple[tuple[object, ...], OccupancyGrid] | None = None  # see `grid`
 
     # -- public interface -------------------------------------------------------------
@@ -186,9 +195,14 @@ class RBPF:
                 return False
             beams = self._matching_beams(self._layout_of(scan).angles, ranges)
             matched = self.match_scans(step, beams)
+            previous = self.poses.copy() if self.config.weigh_odometry else None
             self.sample_motion(step if matched is None else matched, matched is not None)
             self.refine_and_weigh(beams, matched is not None)
+            if previous is not None and matched is not None:
+                self._weigh_odometry(previous, step)
             self.resample()
+            if self._spread is not None and beams is not None:
+                self.spread(beams)
         self._last_odom = odom_pose
         self.update_maps(self._layout_of(scan), ranges)
         self._record(index)
@@ -239,9 +253,12 @@ class RBPF:
         `SlamConfig.recovery_margin`): the step is the same for every particle, so a
         match that the grid could not reach would move the whole cloud off. Returns
         the step from its pose to the matched pose, or None when the scan overlaps
-        the map too little to trust the match.
+        the map too little to trust the match. With `SlamConfig.proposal_spread`
+        it also keeps the matched pose's covariance, which the particles are drawn
+        from once weighed (`_spread`, None without a match; see `match_spread`).
         """
         cfg = self.config
+        self._spread = None
         if beams is None or self.maps.shape[1] == 0:
             return None
         bx, by = beams[0], beams[1]
@@ -265,6 +282,10 @@ class RBPF:
                 pose, inliers = other, found
         if inliers < cfg.min_inlier_fraction * bx.size:
             return None
+        if cfg.proposal_spread != "none":
+            self._spread = match_spread(at, pose, bx, by, cfg.field_kernel, prior_sd,
+                                        heading=cfg.proposal_spread == "pose",
+                                        free=cfg.proposal_spread == "free")  # fmt: skip
         return decompose_one(self.poses[b], pose)
 
     def sample_motion(self, step: Step3, matched: bool) -> None:
@@ -302,6 +323,27 @@ class RBPF:
         self.log_weights += gain * loglik
         self.log_weights -= self.log_weights.max()
         self._best = int(np.argmax(self.log_weights))
+
+    def _weigh_odometry(self, previous: npt.NDArray[np.float64], step: Step3) -> None:
+        """Add to each particle's log-weight the odometry prior's log-density at its
+        refined pose (see `SlamConfig.weigh_odometry`), and pick the best anew."""
+        guess = compose(previous, *step)
+        prior = odometry_log_prior(self.poses, guess, self._prior_sd(step))
+        self.log_weights += prior - prior.max()
+        self.log_weights -= self.log_weights.max()
+        self._best = int(np.argmax(self.log_weights))
+
+    def spread(self, beams: Beams) -> None:
+        """Draw each particle from the matched pose's covariance around its refined
+        pose, in its own frame, and refine it again on its own map (see
+        `SlamConfig.proposal_spread`): it keeps the draw only where its scan leaves
+        the pose free. After resampling, so that copies of a particle differ."""
+        cfg = self.config
+        assert self._spread is not None, "spread follows a match that kept its covariance"
+        spread_poses(self.poses, self._spread, self._rng)
+        refine_particles(self.maps, (self.origin[0], self.origin[1], cfg.grid.resolution),
+                         self.poses, beams, self._threshold,
+                         (cfg.refine_window, cfg.refine_iterations))  # fmt: skip
 
     def resample(self) -> None:
         """Systematic resampling when N_eff < N/2; copies state into the slots of the dead."""
