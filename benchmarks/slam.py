@@ -285,8 +285,8 @@ def profile(
     steps = ["match_scans", "sample_motion", "refine_and_weigh", "resample", "spread",
              "update_maps"]  # fmt: skip
     kernels = ["distance_field", "match_field", "match_particles", "match_spread",
-               "refine_particles", "integrate_scans", "grow_to_fit", "scan_bounds",
-               "matching_beams", "compose_one", "decompose_one"]  # fmt: skip
+               "integrate_scans", "grow_to_fit", "scan_bounds", "matching_beams",
+               "compose_one", "decompose_one"]  # fmt: skip
     patched = [timed(RBPF, n) for n in steps] + [timed(rbpf_module, n) for n in kernels]
     try:
         start = time.thread_time()

@@ -8,8 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from rlslam.adapters.carmen import noisy_odometry, odometry_messages, read_carmen
-from rlslam.domain.grid import OccupancyGrid
-from rlslam.domain.motion import decompose
+from rlslam.domain.motion import decompose_one
 from rlslam.domain.slam import RBPF, SlamConfig
 from rlslam.domain.slam.likelihood_field import distance_field
 from rlslam.domain.slam.proposal import match_spread, odometry_log_prior, spread_poses
@@ -18,45 +17,38 @@ INTEL_200 = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"
 _PRIOR = np.array([0.05, 0.05, 0.02])  # [m, m, rad]
 
 
-def _corridor_scan(pose: np.ndarray, beams: int = 180) -> tuple[np.ndarray, np.ndarray]:
-    """Ranges [m] from `pose` between the walls y = 0 and y = 2, endless along x;
-    beams that would reach beyond 12 m return nothing (inf)."""
-    angles = np.linspace(-np.pi, np.pi, beams, endpoint=False)
-    s = np.sin(angles + pose[2])
+def _corridor() -> tuple[tuple[np.ndarray, float, float, float], np.ndarray, np.ndarray]:
+    """(field (as `match_field` takes it), end points bx, by [m]) of a scan from
+    (20 m, 1.5 m, heading 0) in a 40 m corridor of 5 cm cells, its walls rows 10 and 50
+    (through their centres, y = 0.525 m and 2.525 m); beams beyond 12 m return nothing."""
+    res = 0.05
+    cells = np.full((61, 800), -50, np.int8)
+    cells[[10, 50]] = 50
+    field = distance_field(cells, 0, 0, 800, 61, 10, 10.0)
+    angles = np.linspace(-np.pi, np.pi, 180, endpoint=False)
+    s = np.sin(angles)
     with np.errstate(divide="ignore"):
-        ranges = np.where(s > 0, (2.0 - pose[1]) / s, np.where(s < 0, -pose[1] / s, np.inf))
-    return angles, np.where(ranges <= 12.0, ranges, np.inf).astype(np.float32)
-
-
-def _field(grid: OccupancyGrid):  # type: ignore[no-untyped-def]
-    h, w = grid.shape
-    res = grid.resolution
-    field = distance_field(grid.cells, 0, 0, w, h, grid.config.units()[3], 10.0)
-    return field, grid.origin[0] + 0.5 * res, grid.origin[1] + 0.5 * res, res
-
-
-def _end_points(angles: np.ndarray, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    keep = np.isfinite(ranges)
-    r, a = ranges[keep].astype(float), angles[keep]
-    return r * np.cos(a), r * np.sin(a)
+        ranges = np.where(s > 0, (2.525 - 1.5) / s, np.where(s < 0, (0.525 - 1.5) / s, np.inf))
+    keep = ranges <= 12.0
+    r, a = ranges[keep], angles[keep]
+    return (field, 0.5 * res, 0.5 * res, res), r * np.cos(a), r * np.sin(a)
 
 
 def test_spread_along_a_corridor_is_the_priors_and_across_it_the_matchs() -> None:
     """Walls along x only: the beams pin y and the heading, not x."""
-    truth = np.array([5.0, 0.9, 0.0])
-    grid = OccupancyGrid()
-    for dx in (-1.0, 0.0, 1.0):
-        pose = truth + np.array([dx, 0.0, 0.0])
-        grid.integrate(pose, *_corridor_scan(pose))
-    bx, by = _end_points(*_corridor_scan(truth))
-    cov = match_spread(_field(grid), truth, bx, by, 0.05, _PRIOR, heading=True)
+    at, bx, by = _corridor()
+    pose = np.array([20.0, 1.5, 0.0])
+    cov = match_spread(at, pose, bx, by, 0.05, _PRIOR, heading=True)
     sd = np.sqrt(np.diag(cov))
-    assert abs(sd[0] - _PRIOR[0]) < 0.002  # along: the odometry's
+    assert abs(sd[0] - _PRIOR[0]) < 1e-6  # along: the odometry's
     assert sd[1] < 0.2 * _PRIOR[1] and sd[2] < 0.2 * _PRIOR[2]  # across and heading: the match's
     np.testing.assert_allclose(cov, cov.T)
-    position = match_spread(_field(grid), truth, bx, by, 0.05, _PRIOR, heading=False)
+    position = match_spread(at, pose, bx, by, 0.05, _PRIOR, heading=False)
     np.testing.assert_allclose(position[:2, :2], cov[:2, :2])
     assert not position[2].any() and not position[:, 2].any()
+    # only where the beams tell less than the odometry (along): the prior's deviation there
+    free = match_spread(at, pose, bx, by, 0.05, _PRIOR, heading=False, free=True)
+    np.testing.assert_allclose(free, np.diag([_PRIOR[0] ** 2, 0.0, 0.0]), atol=1e-12)
 
 
 def test_spread_is_drawn_in_each_particles_own_frame() -> None:
@@ -109,6 +101,6 @@ def test_weighing_the_odometry_adds_each_particles_prior_at_its_refined_pose() -
     previous = np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     filt.poses = previous + np.array([[1.0, 0.0, 0.0], [1.1, 0.0, 0.0]])
     filt.log_weights[:] = [-0.5, 0.0]
-    filt._weigh_odometry(previous, decompose(previous[0], filt.poses[0]))
+    filt._weigh_odometry(previous, decompose_one(previous[0], filt.poses[0]))
     np.testing.assert_allclose(filt.log_weights, [0.0, -2.0 + 0.5])
     assert filt.pose[0] == 1.0

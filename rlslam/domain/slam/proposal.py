@@ -18,7 +18,7 @@ central differences of a cell) plus the motion model's, inverted, in the matched
 pose's robot frame. The filter weighs each particle at its refined pose (the mode,
 the one-point estimate of η, with `odometry_log_prior` as η's other factor where
 `SlamConfig.weigh_odometry` asks), then draws it from that covariance around the
-mode (`spread_poses`) and refines it again on its own map (`refine_particles`),
+mode (`spread_poses`) and refines it again on its own map (`RBPF.spread`),
 which takes the draw back where the scan pins the pose and keeps it where the scan
 leaves it free. So a draw no longer costs a particle its weight: the spreads tried
 in session 8 drew before refining and weighing, and on ACES the weights then chose
@@ -35,7 +35,6 @@ import numpy.typing as npt
 
 from rlslam.domain.motion import wrap_angle
 from rlslam.domain.slam.likelihood_field import match_cost
-from rlslam.domain.slam.scan_matcher import Beams, refine_pose
 
 _Floats = npt.NDArray[np.float64]
 Field = tuple[npt.NDArray[np.float32], float, float, float]
@@ -132,27 +131,6 @@ def spread_poses(poses: _Floats, cov: _Floats, rng: np.random.Generator) -> None
     poses[:, 0] += c * moves[:, 0] - s * moves[:, 1]
     poses[:, 1] += s * moves[:, 0] + c * moves[:, 1]
     poses[:, 2] = wrap_angle(poses[:, 2] + moves[:, 2])
-
-
-@nb.njit(cache=True, nogil=True, parallel=True)
-def refine_particles(
-    maps: npt.NDArray[np.int8],
-    origin: tuple[float, float, float],
-    poses: _Floats,
-    beams: Beams,
-    threshold: int,
-    refinement: tuple[int, int],
-) -> None:
-    """Refine poses[k] on maps[k] in place (`refine_pose`), as `match_particles`
-    does, without weighing: a drawn particle is pulled back onto its own map where
-    the scan pins it, and keeps its draw where the scan leaves it free. Particles
-    spread over numba's threads; each changes only its own pose."""
-    ox, oy, res = origin
-    bx, by, ux, uy, nx, ny = beams
-    window, iterations = refinement
-    for k in nb.prange(poses.shape[0]):
-        refine_pose(maps[k], ox, oy, res, poses[k], bx, by, ux, uy, nx, ny, threshold, window,
-                    iterations)  # fmt: skip
 
 
 def odometry_log_prior(poses: _Floats, guess: _Floats, prior_sd: _Floats) -> _Floats:

@@ -47,7 +47,6 @@ from rlslam.domain.slam.likelihood_field import distance_field, match_cost, matc
 from rlslam.domain.slam.proposal import (
     match_spread,
     odometry_log_prior,
-    refine_particles,
     spread_poses,
 )
 from rlslam.domain.slam.resampling import (
@@ -341,9 +340,11 @@ class RBPF:
         cfg = self.config
         assert self._spread is not None, "spread follows a match that kept its covariance"
         spread_poses(self.poses, self._spread, self._rng)
-        refine_particles(self.maps, (self.origin[0], self.origin[1], cfg.grid.resolution),
-                         self.poses, beams, self._threshold,
-                         (cfg.refine_window, cfg.refine_iterations))  # fmt: skip
+        # the refinement of `match_particles`; its likelihood (in a window of one
+        # cell, the cheapest) is not used
+        match_particles(self.maps, (self.origin[0], self.origin[1], cfg.grid.resolution),
+                        self.poses, beams, self._threshold,
+                        (cfg.refine_window, cfg.refine_iterations), (0, 1.0, 0.0))  # fmt: skip
 
     def resample(self) -> None:
         """Systematic resampling when N_eff < N/2; copies state into the slots of the dead."""
