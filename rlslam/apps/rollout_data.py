@@ -237,7 +237,7 @@ def merge(paths: Sequence[Path], out: Path) -> int:
 def earlier_rounds(config: TrainConfig) -> list[Arrays]:
     """The decisions of the `map.rollout.extra` datasets (UsageError if one was made
     with other settings than the base policy and a prefix of the listed worlds, or
-    holds worlds of this run's range)."""
+    holds worlds of this run's range or of another of them)."""
     free = ("base_sha256", "worlds")
     wanted = {k: v for k, v in settings(config).items() if k not in free}
     lo, hi = config.map.rollout.first, len(config.env.worlds) + config.env.generated
@@ -250,6 +250,9 @@ def earlier_rounds(config: TrainConfig) -> list[Arrays]:
             raise UsageError(f"map.rollout.extra: {name}: made with other settings")
         if len(extra["world"]) and ((extra["world"] >= lo) & (extra["world"] < hi)).any():
             raise UsageError(f"map.rollout.extra: {name}: holds worlds of {lo} … {hi - 1}")
+        seen = np.concatenate([p["world"] for p in parts]) if parts else np.zeros(0, np.int32)
+        if np.isin(extra["world"], seen).any():
+            raise UsageError(f"map.rollout.extra: {name}: holds worlds of an earlier one")
         parts.append({k: extra[k] for k in _PER_DECISION})
     return parts
 

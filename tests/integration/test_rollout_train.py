@@ -223,3 +223,7 @@ def test_a_later_round_labels_from_its_first_world_and_fits_with_the_earlier_rou
     config.write_text(later.replace("first = 1", "first = 0"))  # the extra overlaps world 0
     assert train.main(["--config", str(config), "--out", str(tmp_path / "c")]) == 2
     assert "holds worlds of 0" in capsys.readouterr().err
+    twice = f'extra = ["{first / "dataset.npz"}", "{first / "dataset.npz"}"]'
+    config.write_text(later.replace(f'extra = ["{first / "dataset.npz"}"]', twice))
+    assert train.main(["--config", str(config), "--out", str(tmp_path / "d")]) == 2
+    assert "holds worlds of an earlier one" in capsys.readouterr().err
