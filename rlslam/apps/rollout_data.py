@@ -237,10 +237,10 @@ def merge(paths: Sequence[Path], out: Path) -> int:
 def earlier_rounds(config: TrainConfig) -> list[Arrays]:
     """The decisions of the `map.rollout.extra` datasets (UsageError if one was made
     with other settings than the base policy and a prefix of the listed worlds, or
-    holds worlds of this run's range or of another of them)."""
+    holds worlds from `map.rollout.first` on or of another of them)."""
     free = ("base_sha256", "worlds")
     wanted = {k: v for k, v in settings(config).items() if k not in free}
-    lo, hi = config.map.rollout.first, len(config.env.worlds) + config.env.generated
+    lo = config.map.rollout.first
     parts = []
     for name in config.map.rollout.extra:
         meta, extra = load_dataset(Path(name))
@@ -248,8 +248,9 @@ def earlier_rounds(config: TrainConfig) -> list[Arrays]:
         if {k: v for k, v in meta.items() if k not in (*_PROGRESS, *free)} != wanted or (
             listed != list(config.env.worlds[: len(listed)])):  # fmt: skip
             raise UsageError(f"map.rollout.extra: {name}: made with other settings")
-        if len(extra["world"]) and ((extra["world"] >= lo) & (extra["world"] < hi)).any():
-            raise UsageError(f"map.rollout.extra: {name}: holds worlds of {lo} … {hi - 1}")
+        if (extra["world"] >= lo).any():  # the fit holds out the last worlds of the run's
+            raise UsageError(f"map.rollout.extra: {name}: holds worlds from "
+                             f"map.rollout.first = {lo} on")  # fmt: skip
         seen = np.concatenate([p["world"] for p in parts]) if parts else np.zeros(0, np.int32)
         if np.isin(extra["world"], seen).any():
             raise UsageError(f"map.rollout.extra: {name}: holds worlds of an earlier one")

@@ -222,7 +222,7 @@ def test_a_later_round_labels_from_its_first_world_and_fits_with_the_earlier_rou
     config = tmp_path / "c.toml"
     config.write_text(later.replace("first = 1", "first = 0"))  # the extra overlaps world 0
     assert train.main(["--config", str(config), "--out", str(tmp_path / "c")]) == 2
-    assert "holds worlds of 0" in capsys.readouterr().err
+    assert "holds worlds from map.rollout.first = 0 on" in capsys.readouterr().err
     twice = f'extra = ["{first / "dataset.npz"}", "{first / "dataset.npz"}"]'
     config.write_text(later.replace(f'extra = ["{first / "dataset.npz"}"]', twice))
     assert train.main(["--config", str(config), "--out", str(tmp_path / "d")]) == 2

@@ -33,8 +33,8 @@ class RolloutConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fi
     skipped, e.g. a later round's labels on apartments no earlier round saw."""
     extra: tuple[str, ...] = ()
     """Datasets of earlier rounds (paths) whose decisions join the fit: the same
-    crops, weights, decisions, mapping and seed, any base policy, and worlds outside
-    this run's `first` … end."""
+    crops, weights, decisions, mapping and seed, any base policy, and only worlds
+    before this run's `first`, none in two of them."""
     holdout: int = 5
     """The last this many training worlds only validate the fit."""
     epochs: int = 60
