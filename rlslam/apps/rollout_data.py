@@ -241,7 +241,7 @@ def earlier_rounds(config: TrainConfig) -> list[Arrays]:
     free = ("base_sha256", "worlds")
     wanted = {k: v for k, v in settings(config).items() if k not in free}
     lo = config.map.rollout.first
-    parts = []
+    parts: list[Arrays] = []
     for name in config.map.rollout.extra:
         meta, extra = load_dataset(Path(name))
         listed = meta.get("worlds", [])

@@ -145,3 +145,21 @@ def test_the_softmax_loss_by_hand() -> None:
     wanted = np.exp([0.0, -1.0]) / np.exp([0.0, -1.0]).sum()
     log_p = np.array([1.0, 0.0]) - np.log(np.exp([1.0, 0.0]).sum())
     assert float(fit.loss((), targets)) == pytest.approx(-(wanted * log_p).sum(), rel=1e-6)
+
+
+def test_policy_files_leave_the_newer_rollout_settings_out_at_their_defaults() -> None:
+    import msgspec
+
+    from rlslam.domain.policy.config import TrainConfig
+    from rlslam.domain.policy.map_documents import ROUND_FIELDS, config_document
+
+    plain = TrainConfig(policy="map")
+    document = config_document(plain)
+    assert not set(ROUND_FIELDS) & set(document["map"]["rollout"])  # an older file's keys
+    assert "decisions" in document["map"]["rollout"]
+    assert msgspec.convert(document, TrainConfig) == plain
+    rollout = RolloutConfig(base="b.pt", first=3, extra=("a.npz",))
+    later = msgspec.structs.replace(plain, map=msgspec.structs.replace(plain.map, rollout=rollout))
+    document = config_document(later)
+    assert document["map"]["rollout"]["first"] == 3 and list(document["map"]["rollout"]["extra"])
+    assert msgspec.convert(document, TrainConfig) == later

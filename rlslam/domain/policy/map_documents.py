@@ -15,6 +15,7 @@ from rlslam.domain.policy.map_chooser import (
     build_candidate_network,
     build_ensemble,
 )
+from rlslam.domain.policy.rollout_config import RolloutConfig
 
 VARIANT = "map-candidates"
 """The `variant` entry of a map-aware policy file."""
@@ -26,6 +27,23 @@ def frontier_config(config: TrainConfig) -> FrontierConfig:
                           gain_scale=config.map.gain_scale)  # fmt: skip
 
 
+ROUND_FIELDS = ("base", "first", "extra")
+"""`[map.rollout]` settings newer than the first rollout policies (session 9), left out
+of a policy file at their defaults: a refit of an older config writes its file's
+bytes again, and decoding fills them in."""
+
+
+def config_document(config: TrainConfig) -> dict[str, Any]:
+    """The config as a policy file stores it (plain types, `ROUND_FIELDS` at their
+    defaults left out)."""
+    document: dict[str, Any] = msgspec.to_builtins(config)
+    default = RolloutConfig()
+    for key in ROUND_FIELDS:
+        if getattr(config.map.rollout, key) == getattr(default, key):
+            del document["map"]["rollout"][key]
+    return document
+
+
 def map_policy_document(
     config: TrainConfig, weights: dict[str, torch.Tensor], metrics: dict[str, float | int],
     format_name: str, version: int,
@@ -35,7 +53,7 @@ def map_policy_document(
         "format": format_name,
         "version": version,
         "variant": VARIANT,
-        "config": msgspec.to_builtins(config),
+        "config": config_document(config),
         "weights": {k: v.detach().clone() for k, v in weights.items()},
         "metrics": dict(metrics),
     }
