@@ -176,8 +176,13 @@ def save_dataset(path: Path, meta: dict[str, Any], arrays: Arrays) -> None:
     write_atomic(path, buffer.getvalue())
 
 
+def _settings_of(meta: dict[str, Any], ignore: Sequence[str] = ()) -> dict[str, Any]:
+    """A dataset's settings: its meta without the progress entries and `ignore`."""
+    return {k: v for k, v in meta.items() if k not in (*_PROGRESS, *ignore)}
+
+
 def _same_settings(path: Path, meta: dict[str, Any], wanted: dict[str, Any]) -> None:
-    if {k: v for k, v in meta.items() if k not in _PROGRESS} != wanted:
+    if _settings_of(meta) != wanted:
         raise UsageError(f"{path}: made with other settings; use another --out")
 
 
@@ -239,13 +244,13 @@ def earlier_rounds(config: TrainConfig) -> list[Arrays]:
     with other settings than the base policy and a prefix of the listed worlds, or
     holds worlds from `map.rollout.first` on or of another of them)."""
     free = ("base_sha256", "worlds")
-    wanted = {k: v for k, v in settings(config).items() if k not in free}
+    wanted = _settings_of(settings(config), free)
     lo = config.map.rollout.first
     parts: list[Arrays] = []
     for name in config.map.rollout.extra:
         meta, extra = load_dataset(Path(name))
         listed = meta.get("worlds", [])
-        if {k: v for k, v in meta.items() if k not in (*_PROGRESS, *free)} != wanted or (
+        if _settings_of(meta, free) != wanted or (
             listed != list(config.env.worlds[: len(listed)])):  # fmt: skip
             raise UsageError(f"map.rollout.extra: {name}: made with other settings")
         if (extra["world"] >= lo).any():  # the fit holds out the last worlds of the run's

@@ -183,7 +183,7 @@ class RBPF:
     def _update(self, scan: LaserScan, odom: Odometry) -> bool:
         index = self._calls
         self._calls += 1
-        ranges = scan.ranges_array()
+        ranges, layout = scan.ranges_array(), self._layout_of(scan)
         odom_pose = (odom.x, odom.y, odom.theta)
         if self._last_odom is None:
             self.poses[:] = odom_pose
@@ -192,7 +192,7 @@ class RBPF:
             turned = abs(wrap_one(odom_pose[2] - self._last_odom[2]))
             if step[1] < self.config.process_translation and turned < self.config.process_rotation:
                 return False
-            beams = self._matching_beams(self._layout_of(scan).angles, ranges)
+            beams = self._matching_beams(layout.angles, ranges)
             matched = self.match_scans(step, beams)
             previous = self.poses.copy() if self.config.weigh_odometry else None
             self.sample_motion(step if matched is None else matched, matched is not None)
@@ -203,7 +203,7 @@ class RBPF:
             if self._spread is not None and beams is not None:
                 self.spread(beams)
         self._last_odom = odom_pose
-        self.update_maps(self._layout_of(scan), ranges)
+        self.update_maps(layout, ranges)
         self._record(index)
         return True
 
