@@ -99,7 +99,7 @@ class RobotServer:
         }
         # zenoh-python's callback thread, not Zenoh's receiving thread (indirect=False):
         # there a put on the low-latency transport goes through tokio's block_in_place,
-        # and lockstep steps were slower (README, "Robot link")
+        # and lockstep steps were slower (docs/benchmarks.md, "Robot link")
         self._sub = session.declare_subscriber(
             self.keys.cmd_vel, lambda s: handle(s.payload.to_bytes())
         )

@@ -98,7 +98,7 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     frees unmarked (at the fan's seams; the next scans mark them), and a cell near
     the robot takes one or two misses per scan instead of several. Hits and the
     cells beyond the fan are as with 0, which marks every beam's whole length. Off
-    by default: with g = 1 one of Freiburg 079's seeds 0-7 was lost (README, SLAM
+    by default: with g = 1 one of Freiburg 079's seeds 0-7 was lost (docs/slam.md, SLAM
     speed)."""
     proposal_spread: Literal["none", "pose", "position", "free"] = "none"
     """Where the scan leaves the pose free (along a corridor), spread the particles
