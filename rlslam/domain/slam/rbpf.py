@@ -319,16 +319,19 @@ class RBPF:
              cfg.no_hit_likelihood / cfg.likelihood_sigma),
         )  # fmt: skip
         gain = 1.0 / (cfg.likelihood_temperature * cfg.particles)
-        self.log_weights += gain * loglik
-        self.log_weights -= self.log_weights.max()
-        self._best = int(np.argmax(self.log_weights))
+        self._add_log_weights(gain * loglik)
 
     def _weigh_odometry(self, previous: npt.NDArray[np.float64], step: Step3) -> None:
         """Add to each particle's log-weight the odometry prior's log-density at its
         refined pose (see `SlamConfig.weigh_odometry`), and pick the best anew."""
         guess = compose(previous, *step)
         prior = odometry_log_prior(self.poses, guess, self._prior_sd(step))
-        self.log_weights += prior - prior.max()
+        self._add_log_weights(prior - prior.max())
+
+    def _add_log_weights(self, terms: npt.NDArray[np.float64]) -> None:
+        """Add `terms` (N,) to the log-weights, rebase them to a maximum of 0 and
+        pick the best particle anew."""
+        self.log_weights += terms
         self.log_weights -= self.log_weights.max()
         self._best = int(np.argmax(self.log_weights))
 
