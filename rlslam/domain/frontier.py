@@ -4,7 +4,8 @@ Each step, on the current SLAM map and pose estimate only:
 
 1. `build_costmap`: crop the map, inflate the occupied cells by robot radius + margin.
 2. `distance_field`: one Dijkstra pass from the robot over traversable cells.
-3. `find_frontiers`: frontier cells (known free with an unknown 4-neighbour) grouped
+3. `find_frontiers`: frontier cells (known free with an unknown 4-neighbour, and no
+   wall within `wall_gap`: a SLAM map's walls have gaps that no scan reveals) grouped
    into 8-connected clusters; clusters under `min_frontier_cells` are dropped. Each
    cluster is approached from the reachable traversable cell nearest to it through free space
    (not across a wall), at most `goal_radius` away, that has one of the frontier's
@@ -63,7 +64,7 @@ from rlslam.domain.frontier_search import (
     Frontier,
     FrontierChooser,
     find_frontiers,
-    frontier_mask,
+    frontier_cells,
     label_clusters,
     mark_near,
 )
@@ -96,6 +97,9 @@ class FrontierConfig(msgspec.Struct, frozen=True, kw_only=True):
     """What the actions do: the follower checks each step's motion."""
     min_frontier_cells: int = 5
     """Frontier clusters with fewer cells are ignored."""
+    wall_gap: float = 0.1
+    """Free cells this close to an occupied cell are no frontier cells [m]: the gaps of
+    a SLAM map's walls (see `frontier_search.frontier_cells`)."""
     distance_scale: float = 3.0
     """Cost per metre of path to a frontier (explore-lite potential_scale) [1/m]."""
     gain_scale: float = 1.0
@@ -326,11 +330,7 @@ class FrontierPlanner:
         """
         cfg = self.config
         margin = round(cfg.blacklist_margin / costmap.resolution)
-        mask = frontier_mask(costmap.free, costmap.unknown)
-        ignore = self._blacklisted(costmap)
-        if ignore is not None:
-            mask &= ~ignore
-        labels, n = label_clusters(mask)
+        labels, n = label_clusters(frontier_cells(costmap, cfg, self._blacklisted(costmap)))
         sizes = np.bincount(labels.ravel(), minlength=n + 1)
         sizes[0] = 0
         labels[sizes[labels] < cfg.min_frontier_cells] = 0

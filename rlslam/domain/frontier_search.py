@@ -2,9 +2,9 @@
 
 The search half of the frontier planner (`rlslam.domain.frontier`, whose docstring
 describes the whole method): frontier cells are known free cells with an unknown
-4-neighbour, grouped into 8-connected clusters; each cluster is approached from a
-reachable traversable cell that sees one of its unknown cells, and priced with
-explore-lite's cost. `FrontierChooser` is the seam for other target choices.
+4-neighbour and no wall within `wall_gap`, grouped into 8-connected clusters; each
+cluster is approached from a reachable traversable cell that sees one of its unknown
+cells, and priced with explore-lite's cost. `FrontierChooser` is the seam for other target choices.
 """
 
 from __future__ import annotations
@@ -191,6 +191,26 @@ def _approach(labels, n, free, unknown, traversable, dist, radius_cells):
     return seeing
 
 
+def frontier_cells(
+    costmap: Costmap, config: FrontierConfig, ignore: BoolArray | None = None
+) -> BoolArray:
+    """(H, W) frontier cells of the planning map: `frontier_mask` less the cells within
+    `config.wall_gap` of an occupied cell (`costmap.clearance`) and the `ignore`d ones.
+
+    A wall in a SLAM map has gaps: where two passes drew it a few centimetres apart, or
+    a beam grazed it, a free cell lies in or beside the wall line with an unknown cell
+    inside the wall, and no scan from anywhere reveals what lies behind a wall. Such
+    frontiers lured the robot back and forth (a maze of 2 m corridors with thin walls,
+    RBPF mode: 105 m driven, stopped incomplete; a hall of 0.4 m pillars whose unknown
+    insides leaked: 108 m). A true frontier, an opening into unknown space, only loses
+    the cells at its ends, where it meets a wall.
+    """
+    mask = frontier_mask(costmap.free, costmap.unknown) & (costmap.clearance > config.wall_gap)
+    if ignore is not None:
+        mask &= ~ignore
+    return mask
+
+
 def find_frontiers(
     costmap: Costmap,
     dist: FloatArray,
@@ -205,10 +225,7 @@ def find_frontiers(
         config: cluster size, goal radius and cost weights.
         ignore: (H, W) cells that may not be frontier cells (e.g. blacklisted), or None.
     """
-    mask = frontier_mask(costmap.free, costmap.unknown)
-    if ignore is not None:
-        mask &= ~ignore
-    labels, n = label_clusters(mask)
+    labels, n = label_clusters(frontier_cells(costmap, config, ignore))
     sizes = np.bincount(labels.ravel(), minlength=n + 1)
     labels[sizes[labels] < config.min_frontier_cells] = 0
     radius = max(1, round(config.goal_radius / costmap.resolution))

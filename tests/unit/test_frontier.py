@@ -79,10 +79,28 @@ def test_tiny_frontier_clusters_are_dropped_and_the_rest_priced() -> None:
     frontiers = find_frontiers(costmap, dist, FrontierConfig(min_frontier_cells=5))
     assert len(frontiers) == 1
     (frontier,) = frontiers
-    assert len(frontier.cells) == 20 + 2 * 4  # the pocket's three free sides
+    # the pocket's three free sides, less the cells within `wall_gap` (2 cells) of the wall
+    assert len(frontier.cells) == 20 + 2 * 2
     gx, gy = costmap.centre_of(frontier.goal)
     assert 2.45 < gx < 2.75 and 1.0 < gy < 2.0  # approached from just inside the room
     assert frontier.distance == pytest.approx(math.hypot(gx - pose[0], gy - pose[1]), rel=0.2)
+
+
+def test_a_wall_drawn_twice_with_gaps_makes_no_frontier() -> None:
+    # RBPF maps: a wall seen from two passes a few cm apart is drawn twice; the sliver
+    # of free cells between the copies looks through the outer copy's gaps into the
+    # unknown behind the wall, and no scan from the room can ever reveal it
+    cells = room()
+    cells[1:-1:2, 40] = OCC  # the inner copy, every other cell
+    cells[1:-1, 41] = FREE  # the sliver
+    cells[1:-1, 42:59] = UNKNOWN
+    cells[10:60:20, 42] = OCC  # the few cells of the outer copy that were drawn
+    grid = grid_of(cells)
+    pose = centre(30, 20)
+    costmap = build_costmap(grid, pose, CostmapConfig())
+    dist, _ = distance_field(costmap, costmap.cell_of(pose))
+    assert find_frontiers(costmap, dist, FrontierConfig(wall_gap=0.0))  # the old rule's lure
+    assert not find_frontiers(costmap, dist, FrontierConfig())
 
 
 def test_inflation_keeps_cells_near_walls_out_of_reach() -> None:
