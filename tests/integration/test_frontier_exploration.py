@@ -94,6 +94,7 @@ def test_an_apartment_where_the_planner_chose_a_reached_target_forever_goes_on()
     chosen there was reached in the same step and stood 0.58 m from every cell of its
     frontier, beyond `blacklist_radius`, so nothing was blacklisted and it was chosen
     again, forever (the sweep's missing episode; tests/unit/test_frontier.py has the
-    mechanism). 360 steps take it past that point."""
-    report, _ = explore(generate_apartment(0, 20), "room-7", seed=20, slam="rbpf", max_steps=360)
-    assert report.steps == 360 and report.collisions == 0, report
+    mechanism). Since frontier cells keep `wall_gap` from the walls the episode no longer
+    passes that state and completes in 289 steps; the timeout still catches a hang."""
+    report, _ = explore(generate_apartment(0, 20), "room-7", seed=20, slam="rbpf", max_steps=500)
+    assert report.end == "completed" and report.collisions == 0, report
