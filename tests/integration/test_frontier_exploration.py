@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from rlslam.adapters.worlds import StartPose, Wall, World, load_world
@@ -10,6 +12,7 @@ from rlslam.apps.eval import EvalConfig, run_episode
 from rlslam.domain.frontier import FrontierPlanner
 from rlslam.domain.planning import CostmapConfig
 
+PLANS = Path(__file__).parent.parent / "data" / "worlds"
 DOOR = 0.7  # [m]: 0.1 m wider than the inflated robot (2 x (0.2 radius + 0.1 margin))
 
 
@@ -37,9 +40,11 @@ def explore(
     seed: int = 0,
     slam: str = "ground-truth",
     max_steps: int | None = None,
+    weights: tuple[float, float] = (3.0, 1.0),
 ):
     config = EvalConfig(planner="frontier", world=world.name, slam=slam, max_steps=max_steps)  # type: ignore[arg-type]
-    return run_episode(world, world.start(start), FrontierPlanner(), config, seed)
+    planner = FrontierPlanner(distance_scale=weights[0], gain_scale=weights[1])
+    return run_episode(world, world.start(start), planner, config, seed)
 
 
 def test_a_room_seen_at_an_angle_through_a_door_just_wider_than_the_robot_is_explored() -> None:
@@ -98,3 +103,25 @@ def test_an_apartment_where_the_planner_chose_a_reached_target_forever_goes_on()
     passes that state and completes in 289 steps; the timeout still catches a hang."""
     report, _ = explore(generate_apartment(0, 20), "room-7", seed=20, slam="rbpf", max_steps=500)
     assert report.end == "completed" and report.collisions == 0, report
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize(
+    ("plan", "start", "weights", "max_steps"),
+    [
+        ("maze", "top", (1.0, 32.0), 900),  # 1,500 steps, 104.8 m, stopped at c = 0.86
+        ("hall", "side", (3.0, 1.0), 1400),  # 1,500 steps, 107.6 m, stopped at c = 0.92
+    ],
+)
+def test_hand_drawn_plans_where_wall_gaps_lured_the_planner_are_completed_in_rbpf_mode(
+    plan: str, start: str, weights: tuple[float, float], max_steps: int
+) -> None:
+    """Two of the hand-drawn plans (tests/data/worlds/) that the planner did not complete
+    in RBPF mode before `FrontierConfig.wall_gap`: it drove back and forth to frontier
+    cells in the gaps of thin walls (the maze) and in the leaky outlines of pillars (the
+    hall), which no scan can reveal; the numbers are those episodes' as drawn on a 5 cm
+    raster, before the plans were written as world files."""
+    world = load_world(str(PLANS / f"{plan}.toml"))
+    report, _ = explore(world, start, slam="rbpf", max_steps=max_steps, weights=weights)
+    assert report.end == "completed", report
+    assert report.collisions == 0
