@@ -109,18 +109,18 @@ def test_an_apartment_where_the_planner_chose_a_reached_target_forever_goes_on()
 @pytest.mark.parametrize(
     ("plan", "start", "weights", "max_steps"),
     [
-        ("maze", "top", (1.0, 32.0), 900),  # 1,500 steps, 104.8 m, stopped at c = 0.86
-        ("hall", "side", (3.0, 1.0), 1400),  # 1,500 steps, 107.6 m, stopped at c = 0.92
+        ("maze", "top", (3.0, 1.0), 900),  # before: 2,852 steps, 177.8 m, one collision
+        ("hall", "side", (3.0, 1.0), 1300),  # before: 1,615 steps, 107.2 m
     ],
 )
 def test_hand_drawn_plans_where_wall_gaps_lured_the_planner_are_completed_in_rbpf_mode(
     plan: str, start: str, weights: tuple[float, float], max_steps: int
 ) -> None:
-    """Two of the hand-drawn plans (tests/data/worlds/) that the planner did not complete
-    in RBPF mode before `FrontierConfig.wall_gap`: it drove back and forth to frontier
-    cells in the gaps of thin walls (the maze) and in the leaky outlines of pillars (the
-    hall), which no scan can reveal; the numbers are those episodes' as drawn on a 5 cm
-    raster, before the plans were written as world files."""
+    """Two of the hand-drawn plans (tests/data/worlds/) where the planner, before
+    `FrontierConfig.wall_gap`, drove back and forth in RBPF mode to frontier cells in
+    the gaps of thin walls (the maze) and in the leaky outlines of pillars (the hall),
+    which no scan can reveal (`benchmarks/results/floor_plans_rbpf_before.json`); now
+    451 and 982 steps (`floor_plans_rbpf.json`). The step limits fail the old planner."""
     world = load_world(str(PLANS / f"{plan}.toml"))
     report, _ = explore(world, start, slam="rbpf", max_steps=max_steps, weights=weights)
     assert report.end == "completed", report
