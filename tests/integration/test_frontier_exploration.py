@@ -40,11 +40,9 @@ def explore(
     seed: int = 0,
     slam: str = "ground-truth",
     max_steps: int | None = None,
-    weights: tuple[float, float] = (3.0, 1.0),
 ):
     config = EvalConfig(planner="frontier", world=world.name, slam=slam, max_steps=max_steps)  # type: ignore[arg-type]
-    planner = FrontierPlanner(distance_scale=weights[0], gain_scale=weights[1])
-    return run_episode(world, world.start(start), planner, config, seed)
+    return run_episode(world, world.start(start), FrontierPlanner(), config, seed)
 
 
 def test_a_room_seen_at_an_angle_through_a_door_just_wider_than_the_robot_is_explored() -> None:
@@ -107,21 +105,21 @@ def test_an_apartment_where_the_planner_chose_a_reached_target_forever_goes_on()
 
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize(
-    ("plan", "start", "weights", "max_steps"),
+    ("plan", "start", "max_steps"),
     [
-        ("maze", "top", (3.0, 1.0), 900),  # before: 2,852 steps, 177.8 m, one collision
-        ("hall", "side", (3.0, 1.0), 1300),  # before: 1,615 steps, 107.2 m
+        ("maze", "top", 900),  # before: 2,852 steps, 177.8 m, one collision
+        ("hall", "side", 1300),  # before: 1,615 steps, 107.2 m
     ],
 )
 def test_hand_drawn_plans_where_wall_gaps_lured_the_planner_are_completed_in_rbpf_mode(
-    plan: str, start: str, weights: tuple[float, float], max_steps: int
+    plan: str, start: str, max_steps: int
 ) -> None:
-    """Two of the hand-drawn plans (tests/data/worlds/) where the planner, before
-    `FrontierConfig.wall_gap`, drove back and forth in RBPF mode to frontier cells in
-    the gaps of thin walls (the maze) and in the leaky outlines of pillars (the hall),
+    """Two of the hand-drawn plans (tests/data/worlds/) where the planner (weights 3,1),
+    before `FrontierConfig.wall_gap`, drove back and forth in RBPF mode to frontier
+    cells in the gaps of thin walls (the maze) and in the leaky outlines of pillars (the hall),
     which no scan can reveal (`benchmarks/results/floor_plans_rbpf_before.json`); now
     451 and 982 steps (`floor_plans_rbpf.json`). The step limits fail the old planner."""
     world = load_world(str(PLANS / f"{plan}.toml"))
-    report, _ = explore(world, start, slam="rbpf", max_steps=max_steps, weights=weights)
+    report, _ = explore(world, start, slam="rbpf", max_steps=max_steps)
     assert report.end == "completed", report
     assert report.collisions == 0
