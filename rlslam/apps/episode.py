@@ -90,7 +90,7 @@ def run_loop(
                                      planner=planner))  # fmt: skip
         trace.end = "completed" if complete(explorer) else "step-limit"
         while trace.end != "completed":
-            action = planner.act(mapper.grid, pose, observation)
+            action = planner.act(mapper.grid, pose, observation, explorer.scan)
             if action is None or (give_up is not None and give_up()):
                 trace.end = "no-frontier"
                 break

@@ -101,7 +101,7 @@ class ForkableEpisode:
         """One action of the planner (ends the episode as `run_loop` does)."""
         explorer = self.exploration.explorer
         self.chooser.step = explorer.steps
-        action = self.planner.act(explorer.mapper.grid, self.pose, self.observation)
+        action = self.planner.act(explorer.mapper.grid, self.pose, self.observation, explorer.scan)
         if action is None:
             self.done, self.end = True, "no-frontier"
             return

@@ -53,6 +53,7 @@ from rlslam.apps.training import (
 )
 from rlslam.domain.frontier import FrontierPlanner
 from rlslam.domain.grid import OccupancyGrid
+from rlslam.domain.messages import LaserScan
 from rlslam.domain.planning import FloatArray, Observation
 from rlslam.domain.policy.config import TrainConfig
 from rlslam.domain.policy.documents import FORMAT_VERSION, POLICY_FORMAT
@@ -79,14 +80,18 @@ class Odometer:
         self.travelled, self._last = 0.0, None
 
     def act(
-        self, grid: OccupancyGrid, pose: FloatArray, observation: Observation | None = None
+        self,
+        grid: OccupancyGrid,
+        pose: FloatArray,
+        observation: Observation | None = None,
+        scan: LaserScan | None = None,
     ) -> int | None:
         """The planner's action; the pose's move since the last call is added first."""
         pose = np.asarray(pose, dtype=np.float64)
         if self._last is not None:
             self.travelled += float(np.hypot(*(pose[:2] - self._last)))
         self._last = pose[:2].copy()
-        return self.planner.act(grid, pose, observation)
+        return self.planner.act(grid, pose, observation, scan)
 
 
 def decision_rewards(

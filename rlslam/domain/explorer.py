@@ -236,6 +236,9 @@ class Explorer:
         self._progress: MapProgress | None = None
         self.steps = 0
         self.collisions = 0
+        self.scan: LaserScan | None = None
+        """The scan the last `reset` or `step` read: what the robot sees now, for a
+        planner that keeps it off the walls whatever the map's error."""
 
     @property
     def mapper(self) -> Mapper:
@@ -261,6 +264,7 @@ class Explorer:
         self.steps = 0
         self.collisions = 0
         status, scan, odom = self._sense(-1, 0.0)
+        self.scan = scan
         # a robot that served another explorer drops our commands until seq passes its own
         self._seq = max(self._seq, status.last_seq + 1)
         mapper.update(scan, odom)
@@ -278,6 +282,7 @@ class Explorer:
         seq = self._send(linear, angular)
         self.steps += 1
         status, scan, odom = self._sense(seq, self.actions.control_period)
+        self.scan = scan
         collided = status.collided
         self.collisions += collided
         mapper.update(scan, odom)

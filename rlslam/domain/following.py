@@ -15,37 +15,83 @@ close only moves away); it turns towards that heading, or drives when it faces i
 With no safe heading it backs off if that is safe, else it turns (a turn never
 collides). The choice depends on the position and heading only, so turning on the
 spot converges on one heading instead of swinging between two.
+
+The map shows the walls where past poses drew them; the live scan shows them where
+they are now, relative to the robot, whatever the pose estimate's error. So a step is
+also checked against the last scan's returns (`scan_returns`), like a costmap's
+obstacle layer: it keeps the body `body_floor` from each of them, or moves away. In
+RBPF mode the map can put a door jamb a few cm from where it is (generated apartment
+2-40 from room-1, generator seed 2: pose estimate 4 cm off, the jamb 0.15 m from the
+robot centre in the map), and steps that moved away from the mapped jamb drove the
+body into the real one.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from rlslam.domain.explorer import Action
+from rlslam.domain.messages import LaserScan
 from rlslam.domain.planning import Costmap, FloatArray, IntArray, line_of_sight
 
 
+class LiveObstacles(NamedTuple):
+    """The last scan's returns near the robot and the distance a step keeps from them.
+
+    Attributes:
+        points: the returns (x, y) [m] in the map frame, (M, 2) (see `scan_returns`).
+        floor: least distance [m] from the robot centre to any of them after a step.
+    """
+
+    points: FloatArray
+    floor: float
+
+
+def scan_returns(scan: LaserScan, pose: FloatArray, reach: float) -> FloatArray:
+    """The returns (x, y) [m] of `scan` within `reach` [m] of the robot, in the map frame
+    seen from `pose` (x, y, theta), (M, 2). Beams with no return (+inf) and those
+    closer than range_min (-inf) are no obstacle."""
+    ranges = scan.ranges_array().astype(np.float64)
+    near = (ranges >= scan.range_min) & (ranges < reach)
+    angles = scan.angle_min + scan.angle_increment * np.flatnonzero(near) + float(pose[2])
+    r = ranges[near]
+    return pose[:2] + np.stack([r * np.cos(angles), r * np.sin(angles)], axis=1)
+
+
 def step_is_safe(
-    costmap: Costmap, here: FloatArray, heading: float, length: float, floor: float
+    costmap: Costmap,
+    here: FloatArray,
+    heading: float,
+    length: float,
+    floor: float,
+    live: LiveObstacles | None = None,
 ) -> bool:
     """Whether driving `length` [m] from `here` (x, y) along `heading` [rad] is safe.
 
     Safe: every point of the motion, at half-cell spacing, lies in a known free cell of
     the crop whose clearance exceeds `floor` [m], or is no less than the clearance of
-    the robot's own cell (a robot already closer than `floor` may move away).
+    the robot's own cell (a robot already closer than `floor` may move away); and,
+    with `live` returns, is farther than `live.floor` from each of them or no nearer
+    to them than `here` is.
     """
     n = max(1, math.ceil(length / (costmap.resolution / 2)))
-    t = np.arange(1, n + 1) / n * length
+    t = np.arange(0, n + 1) / n * length
     points = here[:2] + t[:, None] * np.array([math.cos(heading), math.sin(heading)])
-    rc = costmap.cell_of(np.vstack([here[None, :2], points]))
+    rc = costmap.cell_of(points)
     h, w = costmap.free.shape
     if (rc < 0).any() or (rc[:, 0] >= h).any() or (rc[:, 1] >= w).any():
         return False
     clearance = costmap.clearance[rc[:, 0], rc[:, 1]]
     free = costmap.free[rc[1:, 0], rc[1:, 1]]
-    return bool((free & ((clearance[1:] > floor) | (clearance[1:] >= clearance[0]))).all())
+    if not (free & ((clearance[1:] > floor) | (clearance[1:] >= clearance[0]))).all():
+        return False
+    if live is None or not len(live.points):
+        return True
+    gaps = np.hypot(*(points[:, None, :] - live.points[None, :, :]).transpose(2, 0, 1)).min(axis=1)
+    return bool(((gaps[1:] > live.floor) | (gaps[1:] >= gaps[0])).all())
 
 
 def lookahead_point(
@@ -78,6 +124,7 @@ def follow_action(
     angular_step: float,
     heading_tolerance: float,
     floor: float,
+    live: LiveObstacles | None = None,
 ) -> Action:
     """The action that brings the robot at `pose` (x, y, theta) towards `target` (x, y).
 
@@ -89,6 +136,7 @@ def follow_action(
         angular_step: angle of a turn [rad].
         heading_tolerance: the current heading counts as aligned within this [rad].
         floor: least clearance [m] a forward step keeps (`step_is_safe`).
+        live: the last scan's returns near the robot, if known (`step_is_safe`).
     """
     here, theta = pose[:2], float(pose[2])
     bearing = math.atan2(target[1] - here[1], target[0] - here[0])
@@ -104,11 +152,11 @@ def follow_action(
     for k in sorted(range(-turns, turns + 1), key=preference):
         if error(k) >= math.pi / 2:
             break
-        if step_is_safe(costmap, here, theta + k * angular_step, linear_step, floor):
+        if step_is_safe(costmap, here, theta + k * angular_step, linear_step, floor, live):
             if k == 0:
                 return Action.FORWARD
             return Action.TURN_LEFT if k > 0 else Action.TURN_RIGHT
-    if step_is_safe(costmap, here, theta + math.pi, linear_step, floor):
+    if step_is_safe(costmap, here, theta + math.pi, linear_step, floor, live):
         return Action.BACKWARD
     toward = math.remainder(bearing - theta, 2.0 * math.pi)
     return Action.TURN_LEFT if toward > 0 else Action.TURN_RIGHT

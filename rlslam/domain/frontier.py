@@ -58,7 +58,7 @@ import msgspec
 import numpy as np
 
 from rlslam.domain.explorer import Action, ActionConfig
-from rlslam.domain.following import follow_action, lookahead_point
+from rlslam.domain.following import LiveObstacles, follow_action, lookahead_point, scan_returns
 from rlslam.domain.frontier_search import (
     CheapestFrontier,
     Frontier,
@@ -69,6 +69,7 @@ from rlslam.domain.frontier_search import (
     mark_near,
 )
 from rlslam.domain.grid import OccupancyGrid
+from rlslam.domain.messages import LaserScan
 from rlslam.domain.planning import (
     BoolArray,
     Costmap,
@@ -95,6 +96,10 @@ class FrontierConfig(msgspec.Struct, frozen=True, kw_only=True):
     that a forward step keeps."""
     actions: ActionConfig = ActionConfig()
     """What the actions do: the follower checks each step's motion."""
+    scan_margin: float = 0.02
+    """A step keeps the robot centre farther than robot radius + this [m] from the
+    last scan's returns, or moves away from them (see `rlslam.domain.following`):
+    the scan sees a wall where it is, the map where the pose estimate drew it."""
     min_frontier_cells: int = 5
     """Frontier clusters with fewer cells are ignored."""
     wall_gap: float = 0.1
@@ -126,18 +131,25 @@ class FrontierConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Frontier cells this close to a blacklisted cluster's cells are ignored [m]."""
 
 
-def follow(costmap: Costmap, path: IntArray, pose: FloatArray, config: FrontierConfig) -> Action:
+def follow(
+    costmap: Costmap,
+    path: IntArray,
+    pose: FloatArray,
+    config: FrontierConfig,
+    live: LiveObstacles | None = None,
+) -> Action:
     """The action that moves the robot along `path` (K >= 1 cells from the robot's cell).
 
     Steers at the lookahead point (`following.lookahead_point`) with the safe-step rule
     of `following.follow_action`: no forward step ends closer than robot radius +
-    `tight_margin` to an obstacle of the map or the bumper layer.
+    `tight_margin` to an obstacle of the map or the bumper layer, nor closer than
+    robot radius + `scan_margin` to a `live` scan return, unless it moves away.
     """
     target = lookahead_point(costmap, path, pose, config.lookahead)
     return follow_action(
         costmap, target, pose, linear_step=config.actions.linear_step,
         angular_step=config.actions.angular_step, heading_tolerance=config.heading_tolerance,
-        floor=config.costmap.robot_radius + config.tight_margin,
+        floor=config.costmap.robot_radius + config.tight_margin, live=live,
     )  # fmt: skip
 
 
@@ -186,10 +198,15 @@ class FrontierPlanner:
         self._best_distance = math.inf
         self._since_progress = 0
         self._tight = False
+        self._live: LiveObstacles | None = None
         self.chooser.reset()
 
     def act(
-        self, grid: OccupancyGrid, pose: FloatArray, observation: Observation | None = None
+        self,
+        grid: OccupancyGrid,
+        pose: FloatArray,
+        observation: Observation | None = None,
+        scan: LaserScan | None = None,
     ) -> int | None:
         """The next action towards the chosen frontier; None when none is reachable.
 
@@ -205,8 +222,18 @@ class FrontierPlanner:
             grid: the current SLAM map.
             pose: the pose estimate (x [m], y [m], theta [rad]) in the map frame, (3,).
             observation: unused.
+            scan: the scan the map and pose were last updated with: no step drives
+                the body into its returns (`FrontierConfig.scan_margin`). None: the
+                map alone keeps the robot off the walls.
         """
         pose = np.asarray(pose, dtype=np.float64)
+        self._live = None
+        if scan is not None:
+            cfg = self.config
+            floor = cfg.costmap.robot_radius + cfg.scan_margin
+            # returns farther than floor + a step from the robot cannot stop one
+            reach = 2.0 * (floor + cfg.actions.linear_step)
+            self._live = LiveObstacles(scan_returns(scan, pose, reach), floor)
         last = self._last
         moved = math.inf if last is None else float(np.hypot(*(pose[:2] - last[0][:2])))
         if last is not None and last[1] == Action.FORWARD and moved < self.config.blocked_m:
@@ -224,7 +251,7 @@ class FrontierPlanner:
             costmap = self._costmap(grid, pose, self._tight)
             path = self._keep(costmap, costmap.cell_of(pose), pose, _known(costmap))
             if path is not None:
-                return int(follow(costmap, path, pose, self.config))
+                return int(follow(costmap, path, pose, self.config, self._live))
         action = self._new_target(grid, pose)
         if action is None and self._forget_bumps():
             action = self._new_target(grid, pose)
@@ -245,7 +272,7 @@ class FrontierPlanner:
                 assert self.target is not None
                 if not self._reached(costmap, robot, pose):
                     path = extract_path(parent, costmap.cell_of(self.target))
-                    return int(follow(costmap, path, pose, cfg))
+                    return int(follow(costmap, path, pose, cfg, self._live))
                 self._abandon(from_nearest=True)  # else this same choice again, forever
                 self.frontiers = find_frontiers(costmap, dist, cfg, self._blacklisted(costmap))
         return None

@@ -26,6 +26,7 @@ import numpy.typing as npt
 
 from rlslam.domain.explorer import Action
 from rlslam.domain.grid import OccupancyGrid
+from rlslam.domain.messages import LaserScan
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -50,7 +51,11 @@ class Planner(Protocol):
         ...
 
     def act(
-        self, grid: OccupancyGrid, pose: FloatArray, observation: Observation | None = None
+        self,
+        grid: OccupancyGrid,
+        pose: FloatArray,
+        observation: Observation | None = None,
+        scan: LaserScan | None = None,
     ) -> int | None:
         """The next action (an `Action` value), or None when there is nothing left to do.
 
@@ -58,6 +63,8 @@ class Planner(Protocol):
             grid: the current SLAM map.
             pose: the pose estimate (x [m], y [m], theta [rad]) in the map frame, (3,).
             observation: the RL state s_t^e (float32), for planners that use it.
+            scan: the scan that map and pose were last updated with, for planners
+                that keep the robot off what it sees now.
         """
         ...
 
@@ -76,7 +83,11 @@ class RandomPlanner:
         """Nothing to forget: the generator's stream simply goes on."""
 
     def act(
-        self, grid: OccupancyGrid, pose: FloatArray, observation: Observation | None = None
+        self,
+        grid: OccupancyGrid,
+        pose: FloatArray,
+        observation: Observation | None = None,
+        scan: LaserScan | None = None,
     ) -> int:
         """A uniformly drawn action; never finishes on its own."""
         return int(self._rng.integers(len(Action)))

@@ -103,6 +103,17 @@ def test_an_apartment_where_the_planner_chose_a_reached_target_forever_goes_on()
     assert report.end == "completed" and report.collisions == 0, report
 
 
+def test_a_door_jamb_the_map_drew_off_is_not_hit_in_rbpf_mode() -> None:
+    """Held-out apartment 2-40 (generator seed 2) from room-1, RBPF: the pose estimate
+    4 cm off, the map put a door jamb 0.15 m from the robot centre, and steps that moved
+    away from the mapped jamb drove the body into the real one (2 collisions,
+    `benchmarks/results/frontier_sweep_seed2_before_scan.json`). The follower now also
+    keeps the body off the last scan's returns."""
+    report, _ = explore(generate_apartment(2, 40), "room-1", seed=40, slam="rbpf")
+    assert report.end == "completed", report
+    assert report.collisions == 0
+
+
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize(
     ("plan", "start", "max_steps"),

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 from rlslam.domain.explorer import Action
-from rlslam.domain.following import step_is_safe
+from rlslam.domain.following import LiveObstacles, scan_returns, step_is_safe
 from rlslam.domain.frontier import FrontierConfig, FrontierPlanner, follow
 from rlslam.domain.grid import GridConfig, OccupancyGrid
+from rlslam.domain.messages import LaserScan
 from rlslam.domain.planning import CostmapConfig, build_costmap, distance_field
 
 RES = 0.05
@@ -109,3 +110,51 @@ def test_the_full_inflation_is_preferred_while_it_reaches_a_frontier() -> None:
     planner = FrontierPlanner()
     assert planner.act(grid_of(cells), np.array([1.0, 1.5, 0.0])) is not None
     assert planner.target is not None and planner.target[0] < 1.0
+
+
+def wall_ahead_scan(distance: float) -> LaserScan:
+    """A 360-beam scan of a straight wall `distance` [m] ahead of the robot (x = distance
+    in its frame); beams that miss it have no return."""
+    angles = -math.pi + np.arange(360) * (2 * math.pi / 360)
+    with np.errstate(divide="ignore"):
+        ranges = np.where(np.cos(angles) > 1e-6, distance / np.cos(angles), np.inf)
+    ranges[ranges > 4.0] = np.inf
+    return LaserScan.from_ranges(ranges, angle_min=-math.pi, angle_increment=2 * math.pi / 360,
+                                 range_min=0.05, range_max=4.0)  # fmt: skip
+
+
+def test_scan_returns_are_the_near_returns_in_the_map_frame() -> None:
+    pose = np.array([1.0, 2.0, math.pi / 2])  # facing +y: the wall is the line y = 2.3
+    points = scan_returns(wall_ahead_scan(0.3), pose, reach=0.5)
+    assert len(points) > 0
+    np.testing.assert_allclose(points[:, 1], 2.3, atol=1e-6)
+    assert np.hypot(*(points - pose[:2]).T).max() < 0.5
+    assert len(scan_returns(wall_ahead_scan(0.6), pose, reach=0.5)) == 0
+
+
+def test_a_wall_the_map_misplaces_stops_a_step_the_scan_sees() -> None:
+    """The map shows free space ahead (a wall it drew too far off, as a pose error
+    does); the scan shows the wall 0.28 m ahead. A forward step would end 0.18 m from
+    it, inside the body: unsafe with the scan, safe on the map alone. Backing away
+    stays safe, and so does a step that, though short of the floor, gains distance."""
+    pose = np.array([1.5, 1.5, 0.0])
+    costmap = build_costmap(grid_of(room()), pose, CostmapConfig())
+    floor = CostmapConfig().robot_radius + FrontierConfig().scan_margin
+    live = LiveObstacles(scan_returns(wall_ahead_scan(0.28), pose, 1.0), floor)
+    assert step_is_safe(costmap, pose[:2], 0.0, 0.1, FLOOR)
+    assert not step_is_safe(costmap, pose[:2], 0.0, 0.1, FLOOR, live)
+    assert step_is_safe(costmap, pose[:2], math.pi, 0.1, FLOOR, live)
+    close = LiveObstacles(scan_returns(wall_ahead_scan(0.15), pose, 1.0), floor)
+    assert step_is_safe(costmap, pose[:2], math.pi, 0.04, FLOOR, close)  # still < floor
+
+
+def test_the_planner_turns_instead_of_driving_into_what_the_scan_sees() -> None:
+    """The frontier lies straight ahead across a free room; the map is empty there, the
+    last scan shows a wall 0.28 m ahead. Without the scan the planner drives; with it
+    it does not drive forward."""
+    cells = room()
+    cells[1:59, 70:89] = UNKNOWN
+    pose = np.array([1.5, 1.5, 0.0])
+    assert FrontierPlanner().act(grid_of(cells), pose) == Action.FORWARD
+    action = FrontierPlanner().act(grid_of(cells), pose, scan=wall_ahead_scan(0.28))
+    assert action is not None and action != Action.FORWARD

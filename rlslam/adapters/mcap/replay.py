@@ -337,7 +337,7 @@ def _replay_explore(
         planner.reset()
     for step, action in enumerate(ep.actions, start=1):
         if planner is not None:
-            now = planner.act(mapper.grid, mapper.pose, observation)
+            now = planner.act(mapper.grid, mapper.pose, observation, explorer.scan)
             result.check(ep.index, step, "action", action, now)
         out = explorer.step(action)
         observation = out.observation
@@ -346,5 +346,5 @@ def _replay_explore(
         result.steps += 1
     result.grid = mapper.grid.copy()
     if planner is not None and ep.end is not None and ep.end.end == "no-frontier":
-        now = planner.act(mapper.grid, mapper.pose, observation)
+        now = planner.act(mapper.grid, mapper.pose, observation, explorer.scan)
         result.check(ep.index, len(ep.actions) + 1, "action", None, now)

@@ -16,6 +16,7 @@ import torch
 from torch import nn
 
 from rlslam.domain.grid import OccupancyGrid
+from rlslam.domain.messages import LaserScan
 from rlslam.domain.planning import FloatArray, Observation
 from rlslam.domain.policy.learner import action_values, greedy_actions
 from rlslam.domain.state import ACTIONS, StateConfig
@@ -85,10 +86,15 @@ class PolicyPlanner:
         self.q_values = None
 
     def act(
-        self, grid: OccupancyGrid, pose: FloatArray, observation: Observation | None = None
+        self,
+        grid: OccupancyGrid,
+        pose: FloatArray,
+        observation: Observation | None = None,
+        scan: LaserScan | None = None,
     ) -> int:
-        """argmax_a Q(observation, a), keeping Q(observation, ·) in `q_values`;
-        ValueError without an observation."""
+        """argmax_a Q(observation, a), keeping Q(observation, ·) in `q_values` (the
+        scan reaches the network through the observation); ValueError without an
+        observation."""
         if observation is None:
             raise ValueError(f"{self.name} acts on the RL state; no observation was given")
         q = action_values(self.network, observation[None, :])
