@@ -32,6 +32,7 @@ from typing import Any
 
 import msgspec
 import numpy as np
+from frontier_sweep import code_fingerprint  # benchmarks/, the script's folder
 
 from rlslam.adapters.checkpoints import load_policy_file
 from rlslam.adapters.files import write_atomic
@@ -94,12 +95,13 @@ def summarise(rows: list[dict[str, Any]], base: list[dict[str, Any]]) -> dict[st
 
 
 def _earlier(path: Path, doc: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
-    """The runs of an interrupted sweep with the same settings in `path` (resumed), or {}."""
+    """The runs of an interrupted sweep with the same settings and planner code (the
+    fingerprint of `frontier_sweep.code_fingerprint`) in `path` (resumed), or {}."""
     if not path.is_file():
         return {}
     old = msgspec.json.decode(path.read_bytes())
     same = all(old.get(k, 0 if k == "first" else None) == doc[k]
-               for k in ("worlds", "first", "seed", "named_worlds", "slam"))  # fmt: skip
+               for k in ("worlds", "first", "seed", "named_worlds", "slam", "code"))  # fmt: skip
     return old.get("runs", {}) if same else {}
 
 
@@ -125,7 +127,7 @@ def main() -> None:
     todo = cases(args.worlds, args.seed, args.world, args.first)
     doc: dict[str, Any] = {
         "worlds": args.worlds, "first": args.first, "seed": args.seed,
-        "named_worlds": args.world, "slam": args.slam,
+        "named_worlds": args.world, "slam": args.slam, "code": code_fingerprint(),
         "sim": "raster", "starts": "first and last room (apartments), all (named worlds)",
         "weights": [list(w) for w in weights], "policies": args.policy, "runs": {},
         "summary": {},
