@@ -129,7 +129,7 @@ def test_hand_drawn_plans_where_wall_gaps_lured_the_planner_are_completed_in_rbp
     before `FrontierConfig.wall_gap`, drove back and forth in RBPF mode to frontier
     cells in the gaps of thin walls (the maze) and in the leaky outlines of pillars (the hall),
     which no scan can reveal (`benchmarks/results/floor_plans_rbpf_before.json`); now
-    451 and 982 steps (`floor_plans_rbpf.json`). The step limits fail the old planner."""
+    451 and 1,132 steps (`floor_plans_rbpf.json`). The step limits fail the old planner."""
     world = load_world(str(PLANS / f"{plan}.toml"))
     report, _ = explore(world, start, slam="rbpf", max_steps=max_steps)
     assert report.end == "completed", report
