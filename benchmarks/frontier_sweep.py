@@ -3,7 +3,8 @@
 Apartments `generate_apartment(seed, k)` for k < `--worlds` (doors 0.8–1.2 m, inner
 rooms entered only through other rooms), each from two starts (its first and its
 last room, on opposite sides of the corridor), in ground-truth and RBPF mode
-(50 particles), raster simulator, the world's step limit, episode seed = k. Each
+(50 particles), raster simulator (`--sim pybullet` for PyBullet's physics and
+LiDAR), the world's step limit, episode seed = k. Each
 episode runs through `rlslam-eval`'s own episode loop, so "no-frontier" here is
 what the evaluator would report. Per mode: completion rate, collisions, and the
 mean path length per m² of floor over the completed episodes; every episode that
@@ -11,7 +12,7 @@ did not complete is listed with its world seed, index and start. Prints a table
 and writes benchmarks/results/frontier_sweep.json.
 
     python benchmarks/frontier_sweep.py [--worlds N] [--seed S] [--slam MODE ...]
-        [--workers N] [--output PATH] [--resume]
+        [--sim raster|pybullet] [--workers N] [--output PATH] [--resume]
         [--episodes INDEX:START,... --output PATH [--compare SWEEP.json]]
 
 `--episodes 39:room-6,56:room-6` runs only those apartments and starts (in each
@@ -37,6 +38,7 @@ os.environ["NUMBA_NUM_THREADS"] = "1"
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse
+import functools
 import hashlib
 import multiprocessing
 import platform
@@ -137,10 +139,10 @@ def compare(rows: list[dict[str, Any]], doc: dict[str, Any]) -> dict[str, Any]:
             "identical": sum(e["identical"] for e in out), "episodes": out}  # fmt: skip
 
 
-def run_case(case: Case) -> dict[str, Any]:
-    """One episode of `case`: the evaluator's report plus the floor area [m²]."""
+def run_case(case: Case, sim: str = "raster") -> dict[str, Any]:
+    """One episode of `case` in `sim`: the evaluator's report plus the floor area [m²]."""
     world = generate_apartment(case.seed, case.index, ApartmentConfig())
-    config = EvalConfig(planner="frontier", world=world.name, slam=case.slam)  # type: ignore[arg-type]
+    config = EvalConfig(planner="frontier", world=world.name, slam=case.slam, sim=sim)  # type: ignore[arg-type]
     report, _ = run_episode(world, world.start(case.start), FrontierPlanner(), config, case.index)
     return {
         **msgspec.structs.asdict(report),
@@ -196,7 +198,7 @@ def report(rows: list[dict[str, Any]], cases: list[Case], args: argparse.Namespa
         "seed": args.seed,
         "generator": msgspec.structs.asdict(ApartmentConfig()),
         "starts": "first and last room",
-        "sim": "raster",
+        "sim": args.sim,
         "particles": 50,
         "workers": args.workers,
         "machine": platform.processor() or platform.machine(),
@@ -226,8 +228,9 @@ def resumed_rows(args: argparse.Namespace, cases: list[Case]) -> list[dict[str, 
         doc = msgspec.json.decode(args.output.read_bytes())
     except (OSError, msgspec.DecodeError) as exc:
         _fail(f"--resume: cannot read {args.output}: {exc}")
-    theirs = {k: doc.get(k) for k in ("code", "seed", "generator")}
-    ours = {"code": args.code, "seed": args.seed,
+    theirs = {k: doc.get(k, "raster" if k == "sim" else None)
+              for k in ("code", "seed", "generator", "sim")}  # fmt: skip
+    ours = {"code": args.code, "seed": args.seed, "sim": args.sim,
             "generator": msgspec.json.decode(msgspec.json.encode(ApartmentConfig()))}  # fmt: skip
     for key in ours:
         if theirs[key] != ours[key]:
@@ -255,6 +258,7 @@ def main() -> None:
     parser.add_argument(
         "--slam", nargs="+", default=["ground-truth", "rbpf"], choices=["ground-truth", "rbpf"]
     )
+    parser.add_argument("--sim", default="raster", choices=["raster", "pybullet"])
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     parser.add_argument("--output", type=Path, default=OUTPUT)
     parser.add_argument(
@@ -276,8 +280,9 @@ def main() -> None:
     todo = [c for c in cases if c not in done]
     print(f"{len(cases)} episodes, {len(rows)} already run, {len(todo)} to run", flush=True)
     began = time.perf_counter()
+    episode = functools.partial(run_case, sim=args.sim)
     with multiprocessing.get_context("fork").Pool(args.workers) as pool:
-        for k, row in enumerate(pool.imap_unordered(run_case, todo), len(rows) + 1):
+        for k, row in enumerate(pool.imap_unordered(episode, todo), len(rows) + 1):
             rows.append(row)
             if not row["completed"] or row["collisions"]:
                 print(

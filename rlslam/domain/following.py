@@ -50,12 +50,14 @@ class LiveObstacles(NamedTuple):
     floor: float
 
 
-def scan_returns(scan: LaserScan, pose: FloatArray, reach: float) -> FloatArray:
-    """The returns (x, y) [m] of `scan` within `reach` [m] of the robot, in the map frame
-    seen from `pose` (x, y, theta), (M, 2). Beams with no return (+inf) and those
-    closer than range_min (-inf) are no obstacle."""
+def scan_returns(scan: LaserScan, pose: FloatArray, reach: float, body: float = 0.0) -> FloatArray:
+    """The returns (x, y) [m] of `scan` from `body` to `reach` [m] from the robot, in the
+    map frame seen from `pose` (x, y, theta), (M, 2). Beams with no return (+inf) and
+    those closer than range_min (-inf) are no obstacle, and neither is a return inside
+    the robot's `body` radius: that is the robot itself (a real LiDAR that sees a mast
+    or a cable of its own robot) or noise, not a wall a step could keep away from."""
     ranges = scan.ranges_array().astype(np.float64)
-    near = (ranges >= scan.range_min) & (ranges < reach)
+    near = (ranges >= max(scan.range_min, body)) & (ranges < reach)
     angles = scan.angle_min + scan.angle_increment * np.flatnonzero(near) + float(pose[2])
     r = ranges[near]
     return pose[:2] + np.stack([r * np.cos(angles), r * np.sin(angles)], axis=1)

@@ -233,7 +233,8 @@ class FrontierPlanner:
             floor = cfg.costmap.robot_radius + cfg.scan_margin
             # returns farther than floor + a step from the robot cannot stop one
             reach = 2.0 * (floor + cfg.actions.linear_step)
-            self._live = LiveObstacles(scan_returns(scan, pose, reach), floor)
+            returns = scan_returns(scan, pose, reach, body=cfg.costmap.robot_radius)
+            self._live = LiveObstacles(returns, floor)
         last = self._last
         moved = math.inf if last is None else float(np.hypot(*(pose[:2] - last[0][:2])))
         if last is not None and last[1] == Action.FORWARD and moved < self.config.blocked_m:

@@ -130,6 +130,21 @@ def test_scan_returns_are_the_near_returns_in_the_map_frame() -> None:
     np.testing.assert_allclose(points[:, 1], 2.3, atol=1e-6)
     assert np.hypot(*(points - pose[:2]).T).max() < 0.5
     assert len(scan_returns(wall_ahead_scan(0.6), pose, reach=0.5)) == 0
+    assert len(scan_returns(wall_ahead_scan(0.1), pose, reach=0.5, body=0.2)) > 0  # oblique
+    assert np.hypot(*(scan_returns(wall_ahead_scan(0.1), pose, 0.5, 0.2) - pose[:2]).T).min() >= 0.2
+
+
+def test_a_return_inside_the_body_does_not_stop_the_robot() -> None:
+    """A real LiDAR can see the robot's own mast: a return 0.1 m ahead, inside the 0.2 m
+    body, is the robot itself, and the planner still drives to the frontier ahead."""
+    cells = room()
+    cells[1:59, 70:89] = UNKNOWN
+    pose = np.array([1.5, 1.5, 0.0])
+    ranges = np.full(360, np.inf)
+    ranges[180] = 0.1  # the beam straight ahead
+    mast = LaserScan.from_ranges(ranges, angle_min=-math.pi, angle_increment=2 * math.pi / 360,
+                                 range_min=0.05, range_max=4.0)  # fmt: skip
+    assert FrontierPlanner().act(grid_of(cells), pose, scan=mast) == Action.FORWARD
 
 
 def test_a_wall_the_map_misplaces_stops_a_step_the_scan_sees() -> None:
