@@ -12,7 +12,8 @@ did not complete is listed with its world seed, index and start. Prints a table
 and writes benchmarks/results/frontier_sweep.json.
 
     python benchmarks/frontier_sweep.py [--worlds N] [--seed S] [--slam MODE ...]
-        [--sim raster|pybullet] [--workers N] [--output PATH] [--resume]
+        [--sim raster|pybullet] [--generator FIELD=VALUE ...] [--workers N]
+        [--output PATH] [--resume]
         [--episodes INDEX:START,... --output PATH [--compare SWEEP.json]]
 
 `--episodes 39:room-6,56:room-6` runs only those apartments and starts (in each
@@ -20,6 +21,10 @@ and writes benchmarks/results/frontier_sweep.json.
 against the same one in an earlier sweep's JSON (path length, steps, completeness,
 end, collisions), e.g. that a planner change leaves the completed episodes
 bit-identical, so only the others need a rerun.
+
+`--generator FIELD=VALUE` (repeatable; a range as LO,HI) changes the apartments, e.g.
+`--generator width=14,20 --generator door=0.7,0.8` for bigger ones with doors just
+wider than the inflated robot: layouts the planner was not developed on.
 
 Episodes are independent, so `--workers N` runs them in N processes (one numba
 thread each); the results do not depend on N. The JSON is rewritten (atomically)
@@ -74,17 +79,17 @@ class Case(msgspec.Struct, frozen=True):
     slam: str
 
 
-def sweep_cases(worlds: int, seed: int, slams: list[str]) -> list[Case]:
+def sweep_cases(worlds: int, seed: int, slams: list[str], generator: ApartmentConfig) -> list[Case]:
     """Every (apartment, start, mode) of the sweep, in a fixed order."""
     cases = []
     for index in range(worlds):
-        starts = list(generate_apartment(seed, index).starts)
+        starts = list(generate_apartment(seed, index, generator).starts)
         for start in dict.fromkeys((starts[0], starts[-1])):
             cases += [Case(seed, index, start, slam) for slam in slams]
     return cases
 
 
-def chosen_cases(spec: str, seed: int, slams: list[str]) -> list[Case]:
+def chosen_cases(spec: str, seed: int, slams: list[str], generator: ApartmentConfig) -> list[Case]:
     """The cases of `--episodes` ("INDEX:START,..."), in the order given.
 
     Raises:
@@ -96,7 +101,7 @@ def chosen_cases(spec: str, seed: int, slams: list[str]) -> list[Case]:
         index, _, start = entry.partition(":")
         if not index.isdigit() or not start:
             _fail(f"--episodes: {entry!r} is not INDEX:START (e.g. 39:room-6)")
-        starts = generate_apartment(seed, int(index)).starts
+        starts = generate_apartment(seed, int(index), generator).starts
         if start not in starts:
             valid = ", ".join(starts)
             _fail(f"--episodes: apartment {seed}-{index} has no start {start!r}; valid: {valid}")
@@ -139,9 +144,9 @@ def compare(rows: list[dict[str, Any]], doc: dict[str, Any]) -> dict[str, Any]:
             "identical": sum(e["identical"] for e in out), "episodes": out}  # fmt: skip
 
 
-def run_case(case: Case, sim: str = "raster") -> dict[str, Any]:
+def run_case(case: Case, sim: str, generator: ApartmentConfig) -> dict[str, Any]:
     """One episode of `case` in `sim`: the evaluator's report plus the floor area [m²]."""
-    world = generate_apartment(case.seed, case.index, ApartmentConfig())
+    world = generate_apartment(case.seed, case.index, generator)
     config = EvalConfig(planner="frontier", world=world.name, slam=case.slam, sim=sim)  # type: ignore[arg-type]
     report, _ = run_episode(world, world.start(case.start), FrontierPlanner(), config, case.index)
     return {
@@ -196,7 +201,7 @@ def report(rows: list[dict[str, Any]], cases: list[Case], args: argparse.Namespa
         "worlds": args.worlds,
         "episodes_chosen": args.episodes,
         "seed": args.seed,
-        "generator": msgspec.structs.asdict(ApartmentConfig()),
+        "generator": msgspec.structs.asdict(args.generator),
         "starts": "first and last room",
         "sim": args.sim,
         "particles": 50,
@@ -231,7 +236,7 @@ def resumed_rows(args: argparse.Namespace, cases: list[Case]) -> list[dict[str, 
     theirs = {k: doc.get(k, "raster" if k == "sim" else None)
               for k in ("code", "seed", "generator", "sim")}  # fmt: skip
     ours = {"code": args.code, "seed": args.seed, "sim": args.sim,
-            "generator": msgspec.json.decode(msgspec.json.encode(ApartmentConfig()))}  # fmt: skip
+            "generator": msgspec.json.decode(msgspec.json.encode(args.generator))}  # fmt: skip
     for key in ours:
         if theirs[key] != ours[key]:
             _fail(
@@ -240,6 +245,26 @@ def resumed_rows(args: argparse.Namespace, cases: list[Case]) -> list[dict[str, 
             )
     wanted = set(cases)
     return [r for r in doc.get("episodes", []) if _case_of(r) in wanted]
+
+
+def generator_config(settings: list[str]) -> ApartmentConfig:
+    """The default `ApartmentConfig` with `--generator FIELD=VALUE` settings (a range as
+    LO,HI).
+
+    Raises:
+        SystemExit: (status 2, one line) an unknown field or a value of the wrong type.
+    """
+    fields: dict[str, Any] = msgspec.structs.asdict(ApartmentConfig())
+    for setting in settings:
+        name, _, value = setting.partition("=")
+        if name not in fields or not value:
+            _fail(f"--generator: {setting!r} is not FIELD=VALUE, FIELD one of {', '.join(fields)}")
+        parts = [float(v) if v.replace(".", "", 1).isdigit() else v for v in value.split(",")]
+        fields[name] = parts if len(parts) > 1 else parts[0]
+    try:
+        return msgspec.convert(fields, ApartmentConfig)
+    except msgspec.ValidationError as exc:
+        _fail(f"--generator: {exc}")
 
 
 def _fail(message: str) -> NoReturn:
@@ -259,6 +284,8 @@ def main() -> None:
         "--slam", nargs="+", default=["ground-truth", "rbpf"], choices=["ground-truth", "rbpf"]
     )
     parser.add_argument("--sim", default="raster", choices=["raster", "pybullet"])
+    parser.add_argument("--generator", action="append", default=[], metavar="FIELD=VALUE",
+                        help="ApartmentConfig field, e.g. door=0.7,0.8 (repeatable)")  # fmt: skip
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     parser.add_argument("--output", type=Path, default=OUTPUT)
     parser.add_argument(
@@ -270,17 +297,18 @@ def main() -> None:
     if args.episodes and args.output == OUTPUT:
         _fail(f"--episodes runs a subset: give an --output other than {OUTPUT}")
     args.code = code_fingerprint()  # of the code this process imported, before any edit
+    args.generator = generator_config(args.generator)
     if args.episodes:
-        cases = chosen_cases(args.episodes, args.seed, args.slam)
+        cases = chosen_cases(args.episodes, args.seed, args.slam, args.generator)
     else:
-        cases = sweep_cases(args.worlds, args.seed, args.slam)
+        cases = sweep_cases(args.worlds, args.seed, args.slam, args.generator)
     before = reference(args.compare, cases) if args.compare else None
     rows = resumed_rows(args, cases) if args.resume else []
     done = {_case_of(r) for r in rows}
     todo = [c for c in cases if c not in done]
     print(f"{len(cases)} episodes, {len(rows)} already run, {len(todo)} to run", flush=True)
     began = time.perf_counter()
-    episode = functools.partial(run_case, sim=args.sim)
+    episode = functools.partial(run_case, sim=args.sim, generator=args.generator)
     with multiprocessing.get_context("fork").Pool(args.workers) as pool:
         for k, row in enumerate(pool.imap_unordered(episode, todo), len(rows) + 1):
             rows.append(row)
