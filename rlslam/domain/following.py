@@ -19,11 +19,11 @@ spot converges on one heading instead of swinging between two.
 The map shows the walls where past poses drew them; the live scan shows them where
 they are now, relative to the robot, whatever the pose estimate's error. So a step is
 also checked against the last scan's returns (`scan_returns`), like a costmap's
-obstacle layer: it keeps the body `body_floor` from each of them, or moves away. In
-RBPF mode the map can put a door jamb a few cm from where it is (generated apartment
-2-40 from room-1, generator seed 2: pose estimate 4 cm off, the jamb 0.15 m from the
-robot centre in the map), and steps that moved away from the mapped jamb drove the
-body into the real one.
+obstacle layer: it keeps the robot centre `LiveObstacles.floor` from each of them, or
+moves away. In RBPF mode the map can put a door jamb a few cm from where it is
+(generated apartment 2-40 from room-1, generator seed 2: pose estimate 4 cm off, the
+jamb 0.15 m from the robot centre in the map), and steps that moved away from the
+mapped jamb drove the body into the real one.
 """
 
 from __future__ import annotations
