@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rlslam.adapters.files import write_atomic
+from rlslam.domain import libm
 from rlslam.domain.messages import LaserScan, MessageError, Odometry
 from rlslam.domain.motion import MotionNoise, decompose, sample_step, wrap_angle
 
@@ -212,8 +213,8 @@ def noisy_odometry(
     theta = ref[0, 2] + np.concatenate([[0.0], np.cumsum(step.rot1 + step.rot2)])
     heading = theta[:-1] + step.rot1
     out = np.empty_like(ref)
-    out[:, 0] = ref[0, 0] + np.concatenate([[0.0], np.cumsum(step.trans * np.cos(heading))])
-    out[:, 1] = ref[0, 1] + np.concatenate([[0.0], np.cumsum(step.trans * np.sin(heading))])
+    out[:, 0] = ref[0, 0] + np.concatenate([[0.0], np.cumsum(step.trans * libm.cos(heading))])
+    out[:, 1] = ref[0, 1] + np.concatenate([[0.0], np.cumsum(step.trans * libm.sin(heading))])
     out[:, 2] = wrap_angle(theta)
     return out
 

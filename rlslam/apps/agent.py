@@ -67,6 +67,7 @@ from rlslam.apps.cli import (
 from rlslam.apps.episode import run_loop
 from rlslam.apps.eval import EpisodeReport, make_planner, summarise
 from rlslam.apps.monitoring import add_monitor_flags, begin_sinks, explore_settings, open_sinks
+from rlslam.domain import libm
 from rlslam.domain.explorer import EpisodeConfig, Explorer, RobotFault, RobotUnresponsive
 from rlslam.domain.frontier import FrontierPlanner
 from rlslam.domain.grid import OccupancyGrid
@@ -257,7 +258,7 @@ def _path_length(link: Link, poses: npt.NDArray[np.float64]) -> tuple[float, str
         except (PortTimeout, RobotLost):
             pass
     steps = np.diff(poses[:, :2], axis=0)
-    return float(np.hypot(steps[:, 0], steps[:, 1]).sum()), "estimate"
+    return float(libm.hypot(steps[:, 0], steps[:, 1]).sum()), "estimate"
 
 
 def map_digest(grid: OccupancyGrid) -> str:

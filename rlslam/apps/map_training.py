@@ -51,6 +51,7 @@ from rlslam.apps.training import (
     truncate_metrics,
     validation_cases,
 )
+from rlslam.domain import libm
 from rlslam.domain.frontier import FrontierPlanner
 from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.messages import LaserScan
@@ -89,7 +90,7 @@ class Odometer:
         """The planner's action; the pose's move since the last call is added first."""
         pose = np.asarray(pose, dtype=np.float64)
         if self._last is not None:
-            self.travelled += float(np.hypot(*(pose[:2] - self._last)))
+            self.travelled += float(libm.hypot(*(pose[:2] - self._last)))
         self._last = pose[:2].copy()
         return self.planner.act(grid, pose, observation, scan)
 

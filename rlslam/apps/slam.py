@@ -53,6 +53,7 @@ from rlslam.apps.monitoring import (
     open_sinks,
     settings_entries,
 )
+from rlslam.domain import libm
 from rlslam.domain.grid import scan_bounds
 from rlslam.domain.messages import LaserScan, MessageError, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe
@@ -302,7 +303,9 @@ def _check_memory(config: SlamConfig, scans: list[LaserScan], poses: np.ndarray)
     lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
     for scan, pose in zip(scans, poses, strict=True):
         angles = scan.angles()
-        box = scan_bounds(pose[None], np.cos(angles), np.sin(angles), scan.ranges_array(), cap, 0.0)
+        box = scan_bounds(
+            pose[None], libm.cos(angles), libm.sin(angles), scan.ranges_array(), cap, 0.0
+        )
         lo, hi = np.minimum(lo, box[:2]), np.maximum(hi, box[2:])
     width, height = hi - lo
     needed = memory_bytes(config, float(width), float(height), len(scans))

@@ -33,6 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from rlslam.domain import libm
 from rlslam.domain.explorer import Action
 from rlslam.domain.messages import LaserScan
 from rlslam.domain.planning import Costmap, FloatArray, IntArray, line_of_sight
@@ -60,7 +61,7 @@ def scan_returns(scan: LaserScan, pose: FloatArray, reach: float, body: float = 
     near = (ranges >= max(scan.range_min, body)) & (ranges < reach)
     angles = scan.angle_min + scan.angle_increment * np.flatnonzero(near) + float(pose[2])
     r = ranges[near]
-    return pose[:2] + np.stack([r * np.cos(angles), r * np.sin(angles)], axis=1)
+    return pose[:2] + np.stack([r * libm.cos(angles), r * libm.sin(angles)], axis=1)
 
 
 def step_is_safe(
@@ -92,7 +93,9 @@ def step_is_safe(
         return False
     if live is None or not len(live.points):
         return True
-    gaps = np.hypot(*(points[:, None, :] - live.points[None, :, :]).transpose(2, 0, 1)).min(axis=1)
+    gaps = libm.hypot(*(points[:, None, :] - live.points[None, :, :]).transpose(2, 0, 1)).min(
+        axis=1
+    )
     return bool(((gaps[1:] > live.floor) | (gaps[1:] >= gaps[0])).all())
 
 
@@ -107,7 +110,7 @@ def lookahead_point(
     if none is.
     """
     points = costmap.centre_of(path)
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+    along = np.concatenate([[0.0], np.cumsum(libm.hypot(*np.diff(points, axis=0).T))])
     open_ = costmap.traversable[path[:, 0], path[:, 1]]
     first = int(np.argmax(open_)) if open_.any() else 0
     origin = pose[:2] if first == 0 else points[first]

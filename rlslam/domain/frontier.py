@@ -57,6 +57,7 @@ import math
 import msgspec
 import numpy as np
 
+from rlslam.domain import libm
 from rlslam.domain.explorer import Action, ActionConfig
 from rlslam.domain.following import LiveObstacles, follow_action, lookahead_point, scan_returns
 from rlslam.domain.frontier_search import (
@@ -236,7 +237,7 @@ class FrontierPlanner:
             returns = scan_returns(scan, pose, reach, body=cfg.costmap.robot_radius)
             self._live = LiveObstacles(returns, floor)
         last = self._last
-        moved = math.inf if last is None else float(np.hypot(*(pose[:2] - last[0][:2])))
+        moved = math.inf if last is None else float(libm.hypot(*(pose[:2] - last[0][:2])))
         if last is not None and last[1] == Action.FORWARD and moved < self.config.blocked_m:
             ahead = self.config.costmap.robot_radius + self.config.costmap.safety_margin / 2
             bump = last[0][:2] + ahead * np.array([math.cos(last[0][2]), math.sin(last[0][2])])
@@ -283,7 +284,7 @@ class FrontierPlanner:
         bumps, forgotten = self.bumps, self.forgotten_bumps
         confirmed = np.zeros(len(bumps), np.bool_)
         if len(bumps) and len(forgotten):
-            gaps = np.hypot(*(bumps[:, None, :] - forgotten[None, :, :]).transpose(2, 0, 1))
+            gaps = libm.hypot(*(bumps[:, None, :] - forgotten[None, :, :]).transpose(2, 0, 1))
             confirmed = gaps.min(axis=1) <= self.config.bump_confirm_radius
         if confirmed.all():
             return False
@@ -311,7 +312,7 @@ class FrontierPlanner:
     def _reached(self, costmap: Costmap, robot: IntArray, pose: FloatArray) -> bool:
         """Whether the robot stands in the target's cell or within `goal_tolerance` of it."""
         assert self.target is not None
-        near = float(np.hypot(*(pose[:2] - self.target))) < self.config.goal_tolerance
+        near = float(libm.hypot(*(pose[:2] - self.target))) < self.config.goal_tolerance
         return near or bool((costmap.cell_of(self.target) == robot).all())
 
     def _keep(
@@ -380,7 +381,10 @@ class FrontierPlanner:
         counts from the nearest cell. Episodes that ended before are unchanged by it.
         """
         assert self.target is not None
-        radius, gaps = self.config.blacklist_radius, np.hypot(*(self._target_cells - self.target).T)
+        radius, gaps = (
+            self.config.blacklist_radius,
+            libm.hypot(*(self._target_cells - self.target).T),
+        )
         near = gaps <= (gaps.min() + radius if from_nearest and gaps.min() > radius else radius)
         cells = np.concatenate([self.blacklist, self._target_cells[near]])
         self.blacklist = np.unique(cells.round(6), axis=0)

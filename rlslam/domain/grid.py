@@ -20,6 +20,8 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from rlslam.domain import libm
+
 LOGODDS_STEP: Final = 0.1  # log-odds per int8 unit
 _LOG2: Final = math.log(2.0)
 _CHUNK: Final = 64  # the grid grows in multiples of this many cells per side
@@ -71,8 +73,8 @@ class GridConfig(msgspec.Struct, frozen=True, kw_only=True):
 def _entropy_table() -> npt.NDArray[np.float64]:
     """Binary entropy [nats] of each int8 log-odds value, indexed by value + 128."""
     logodds = np.arange(-128, 128) * LOGODDS_STEP
-    p = 1.0 / (1.0 + np.exp(-logodds))
-    return -(p * np.log(p) + (1 - p) * np.log1p(-p))
+    p = 1.0 / (1.0 + libm.exp(-logodds))
+    return -(p * libm.log(p) + (1 - p) * libm.log1p(-p))
 
 
 ENTROPY_TABLE: Final = _entropy_table()
@@ -543,7 +545,7 @@ class OccupancyGrid:
     ) -> None:
         """Add one scan seen from `pose` (x [m], y [m], theta [rad]) to the map."""
         pose = np.asarray(pose, dtype=np.float64)
-        cos_a, sin_a = np.cos(angles), np.sin(angles)
+        cos_a, sin_a = libm.cos(angles), libm.sin(angles)
         cap = self.config.max_free_range
         lo_x, lo_y, hi_x, hi_y = scan_bounds(pose[None], cos_a, sin_a, ranges, cap, self.resolution)
         self.ensure((lo_x, lo_y), (hi_x, hi_y))
@@ -572,7 +574,7 @@ class OccupancyGrid:
 
     def probabilities(self) -> npt.NDArray[np.float64]:
         """p(occupied) per cell, shape (H, W); 0.5 where nothing is known."""
-        return 1.0 / (1.0 + np.exp(-LOGODDS_STEP * self._cells.astype(np.float64)))
+        return 1.0 / (1.0 + libm.exp(-LOGODDS_STEP * self._cells.astype(np.float64)))
 
     def occupied(self) -> npt.NDArray[np.bool_]:
         """Cells with p(occupied) >= the occupancy threshold."""

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from rlslam.domain import libm
 from rlslam.domain.motion import wrap_angle
 
 FloatArray = npt.NDArray[np.float64]
@@ -75,7 +76,7 @@ def ate_rmse(estimate: npt.ArrayLike, reference: npt.ArrayLike) -> float:
 def _relative(poses: FloatArray) -> FloatArray:
     """Motion from each pose to the next in the frame of the first, shape (K − 1, 3)."""
     a, b = poses[:-1], poses[1:]
-    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
+    c, s = libm.cos(a[:, 2]), libm.sin(a[:, 2])
     dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
     dtheta = b[:, 2] - a[:, 2]
     return np.stack([c * dx + s * dy, -s * dx + c * dy, dtheta], axis=1)
@@ -101,6 +102,6 @@ def rpe(estimate: npt.ArrayLike, reference: npt.ArrayLike) -> tuple[float, float
     d_est = _relative(est)
     d_ref = _relative(ref)
     # ||trans(δ*⁻¹ ⊕ δ)|| = ||trans(δ) − trans(δ*)||: a rotation keeps the length
-    err_trans = np.hypot(d_est[:, 0] - d_ref[:, 0], d_est[:, 1] - d_ref[:, 1])
+    err_trans = libm.hypot(d_est[:, 0] - d_ref[:, 0], d_est[:, 1] - d_ref[:, 1])
     err_rot = wrap_angle(d_est[:, 2] - d_ref[:, 2])
     return float(err_trans.mean()), float(np.degrees(np.abs(err_rot)).mean())

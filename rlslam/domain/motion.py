@@ -13,8 +13,8 @@ components arrays of shape (...), broadcast against each other. Angles come back
 wrapped to (−π, π]. The `_one` forms take one pose (pair) and give Python floats:
 the same operations in the same order, bit for bit (a test holds them equal), for
 the particle filter's per-scan work on one pose, where NumPy's overhead on 0-d
-arrays cost ten times the arithmetic. Their trigonometry stays NumPy's: its SIMD
-`arctan2`, `hypot`, `cos` and `sin` differ from `math`'s in the last bit.
+arrays cost ten times the arithmetic. Both call the C library's trigonometry
+(`rlslam.domain.libm`, `math`), which NumPy's SIMD kernels on AVX-512 CPUs are not.
 """
 
 from __future__ import annotations
@@ -26,6 +26,8 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 import numpy.typing as npt
+
+from rlslam.domain import libm
 
 FloatArray = npt.NDArray[np.float64]
 Pose = Sequence[float] | FloatArray
@@ -96,8 +98,8 @@ def decompose(p0: npt.ArrayLike, p1: npt.ArrayLike) -> Step:
     b = np.asarray(p1, dtype=np.float64)
     dx = b[..., 0] - a[..., 0]
     dy = b[..., 1] - a[..., 1]
-    trans = np.hypot(dx, dy)
-    rot1 = np.where(trans > 0.0, wrap_angle(np.arctan2(dy, dx) - a[..., 2]), 0.0)
+    trans = libm.hypot(dx, dy)
+    rot1 = np.where(trans > 0.0, wrap_angle(libm.arctan2(dy, dx) - a[..., 2]), 0.0)
     rot2 = wrap_angle(b[..., 2] - a[..., 2] - rot1)
     return Step(rot1=rot1, trans=trans, rot2=rot2)
 
@@ -107,8 +109,8 @@ def decompose_one(p0: Pose, p1: Pose) -> tuple[float, float, float]:
     a0, a1, a2 = float(p0[0]), float(p0[1]), float(p0[2])
     dx = float(p1[0]) - a0
     dy = float(p1[1]) - a1
-    trans = float(np.hypot(dx, dy))
-    rot1 = wrap_one(float(np.arctan2(dy, dx)) - a2) if trans > 0.0 else 0.0
+    trans = float(libm.hypot(dx, dy))  # not math.hypot: Python's own algorithm
+    rot1 = wrap_one(math.atan2(dy, dx) - a2) if trans > 0.0 else 0.0
     return rot1, trans, wrap_one(float(p1[2]) - a2 - rot1)
 
 
@@ -127,8 +129,8 @@ def compose(
     a = np.asarray(p0, dtype=np.float64)
     heading = a[..., 2] + np.asarray(rot1, dtype=np.float64)
     t = np.asarray(trans, dtype=np.float64)
-    x = a[..., 0] + t * np.cos(heading)
-    y = a[..., 1] + t * np.sin(heading)
+    x = a[..., 0] + t * libm.cos(heading)
+    y = a[..., 1] + t * libm.sin(heading)
     theta = wrap_angle(heading + np.asarray(rot2, dtype=np.float64))
     return np.stack(np.broadcast_arrays(x, y, theta), axis=-1)
 
@@ -136,8 +138,8 @@ def compose(
 def compose_one(p0: Pose, rot1: float, trans: float, rot2: float) -> tuple[float, float, float]:
     """`compose` of one pose and one step: the end pose (x [m], y [m], theta [rad])."""
     heading = float(p0[2]) + rot1
-    x = float(p0[0]) + trans * float(np.cos(heading))
-    y = float(p0[1]) + trans * float(np.sin(heading))
+    x = float(p0[0]) + trans * math.cos(heading)
+    y = float(p0[1]) + trans * math.sin(heading)
     return x, y, wrap_one(heading + rot2)
 
 

@@ -24,6 +24,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from rlslam.domain import libm
 from rlslam.domain.explorer import Action
 from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.messages import LaserScan
@@ -430,7 +431,7 @@ def shortest_path(costmap: Costmap, start: IntArray, goal: IntArray) -> IntArray
 
 def line_of_sight(costmap: Costmap, a: FloatArray, b: FloatArray) -> bool:
     """Whether the segment between world points a and b [m] crosses traversable cells only."""
-    length = float(np.hypot(*(b[:2] - a[:2])))
+    length = float(libm.hypot(*(b[:2] - a[:2])))
     n = max(2, math.ceil(length / (costmap.resolution / 2)) + 1)
     points = a[:2] + np.linspace(0.0, 1.0, n)[:, None] * (b[:2] - a[:2])
     rc = costmap.cell_of(points)

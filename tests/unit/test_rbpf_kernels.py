@@ -19,7 +19,7 @@ def test_driving_the_particles_is_compose_bit_for_bit() -> None:
         rot1, trans, rot2 = rng.normal(0.0, 0.5, (3, 50)) * rng.choice([0.0, 1.0, 10.0], (3, 50))
         expected = compose(poses, rot1, trans, rot2)
         heading = poses[:, 2] + rot1
-        _drive(poses, heading, np.cos(heading), np.sin(heading), trans, rot2)
+        _drive(poses, heading, trans, rot2)
         assert poses.tobytes() == expected.tobytes()
 
 

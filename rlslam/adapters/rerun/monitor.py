@@ -36,6 +36,7 @@ import rerun as rr
 from rlslam.adapters.rerun import arrow, paths
 from rlslam.adapters.rerun.maps import grid_map_columns, grid_map_style
 from rlslam.adapters.sinks import StepView
+from rlslam.domain import libm
 from rlslam.domain.explorer import Action
 from rlslam.domain.messages import LaserScan
 
@@ -80,8 +81,8 @@ def scan_points(
     hit = np.isfinite(r)
     r[~hit] = 0.0
     a = first.angles()[None, :] + poses[:, 2:3]
-    x = poses[:, 0:1] + r * np.cos(a)
-    y = poses[:, 1:2] + r * np.sin(a)
+    x = poses[:, 0:1] + r * libm.cos(a)
+    y = poses[:, 1:2] + r * libm.sin(a)
     return np.column_stack((x[hit], y[hit])), hit.sum(axis=1)
 
 

@@ -24,7 +24,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
-from rlslam.domain import motion
+from rlslam.domain import libm, motion
 from rlslam.domain.messages import GroundTruth, LaserScan, Odometry, RobotStatus, VelocityCommand
 from rlslam.domain.ports import PortTimeout
 
@@ -218,8 +218,8 @@ class SimRobot:
         self.reseed(seed)
         self._noise = motion.MotionNoise(*config.odometry_noise)
         self._angle_min, self._angle_inc, angles = config.beam_angles()
-        self.beam_cos = np.cos(angles)
-        self.beam_sin = np.sin(angles)
+        self.beam_cos = libm.cos(angles)
+        self.beam_sin = libm.sin(angles)
         self._unit_noise = np.empty(config.beams, np.float32)
         self._pose = np.zeros(3)
         self._odom = np.zeros(3)

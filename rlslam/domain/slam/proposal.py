@@ -33,6 +33,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from rlslam.domain import libm
 from rlslam.domain.motion import wrap_angle
 from rlslam.domain.slam.likelihood_field import match_cost
 
@@ -127,7 +128,7 @@ def spread_poses(poses: _Floats, cov: _Floats, rng: np.random.Generator) -> None
     frame (forward [m], left [m], heading [rad]; see `match_spread`)."""
     values, vectors = np.linalg.eigh(cov)
     moves = rng.standard_normal((poses.shape[0], 3)) @ (vectors * np.sqrt(np.maximum(values, 0))).T
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    c, s = libm.cos(poses[:, 2]), libm.sin(poses[:, 2])
     poses[:, 0] += c * moves[:, 0] - s * moves[:, 1]
     poses[:, 1] += s * moves[:, 0] + c * moves[:, 1]
     poses[:, 2] = wrap_angle(poses[:, 2] + moves[:, 2])

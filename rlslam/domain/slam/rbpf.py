@@ -23,6 +23,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from rlslam.domain import libm
 from rlslam.domain.grid import (
     OccupancyGrid,
     beam_stride,
@@ -66,18 +67,15 @@ Step3 = tuple[float, float, float]
 def _drive(
     poses: npt.NDArray[np.float64],
     heading: npt.NDArray[np.float64],
-    cos_h: npt.NDArray[np.float64],
-    sin_h: npt.NDArray[np.float64],
     trans: npt.NDArray[np.float64],
     rot2: npt.NDArray[np.float64],
 ) -> None:
     """`motion.compose` of each pose (N, 3) with its step, in place: `heading` (N,) the
-    headings after rot1 [rad], `cos_h` and `sin_h` NumPy's cos and sin of them (numba's
-    differ in the last bit), `trans` [m] and `rot2` [rad] (N,) the rest of the steps.
+    headings after rot1 [rad], `trans` [m] and `rot2` [rad] (N,) the rest of the steps.
     The same operations as `compose`, bit for bit, in one pass instead of ten arrays."""
     for k in range(poses.shape[0]):
-        poses[k, 0] += trans[k] * cos_h[k]
-        poses[k, 1] += trans[k] * sin_h[k]
+        poses[k, 0] += trans[k] * math.cos(heading[k])
+        poses[k, 1] += trans[k] * math.sin(heading[k])
         poses[k, 2] = wrap_jit(heading[k] + rot2[k])
 
 
@@ -125,7 +123,7 @@ class BeamLayout(NamedTuple):
 
     Attributes:
         angles: the beams' angles in the robot frame [rad], (n,).
-        cos, sin: their cos and sin (NumPy's), (n,).
+        cos, sin: their cos and sin, (n,).
         free: (stride, fan start [cells]) of the free-marking beams (see `free_marking`).
     """
 
@@ -237,7 +235,7 @@ class RBPF:
 
     def weights(self) -> npt.NDArray[np.float64]:
         """Normalised particle weights, shape (N,)."""
-        w = np.exp(self.log_weights - self.log_weights.max())
+        w = libm.exp(self.log_weights - self.log_weights.max())
         return w / w.sum()
 
     # -- the filter's steps -------------------------------------------------------------
@@ -300,7 +298,7 @@ class RBPF:
         rot1, trans, rot2 = (self._rng.normal(m, d, self.config.particles)
                              for m, d in zip(step, sd, strict=True))  # fmt: skip
         heading = self.poses[:, 2] + rot1
-        _drive(self.poses, heading, np.cos(heading), np.sin(heading), trans, rot2)
+        _drive(self.poses, heading, trans, rot2)
 
     def refine_and_weigh(self, beams: Beams | None, refine: bool) -> None:
         """Refine each particle on its own map (if `refine`) and weigh it there.
@@ -384,7 +382,7 @@ class RBPF:
         if self._layout is None or self._layout[0] != key:
             angles = scan.angles()
             free = free_marking(angles, self.config.grid, self.config.free_fan_gap)
-            self._layout = key, BeamLayout(angles, np.cos(angles), np.sin(angles), free)
+            self._layout = key, BeamLayout(angles, libm.cos(angles), libm.sin(angles), free)
         return self._layout[1]
 
     def _matching_beams(
@@ -421,7 +419,7 @@ class RBPF:
         [m] of field[0, 0]'s centre, resolution [m]), as `match_field` takes them."""
         cfg, res = self.config, self.config.grid.resolution
         margin = cfg.field_distance + reach + 0.5
-        turn = float(np.cos(guess[2])), float(np.sin(guess[2]))
+        turn = math.cos(guess[2]), math.sin(guess[2])
         x0, y0, width, height = _field_box(guess, turn, bx, by, margin, self.origin, res)
         field = distance_field(
             self.maps[self._best], x0, y0, width, height, self._threshold,
