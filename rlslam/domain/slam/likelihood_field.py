@@ -48,7 +48,10 @@ def distance_field(
     loop over contiguous columns that the compiler vectorises (skipping blocks of
     columns that no wall reached was 2x slower: the loop no longer vectorised
     well). Squares are uint16, so twice as many lanes per vector as int32 (2.2x
-    faster on a 400 x 400 window); a cap of up to 179 cells fits.
+    faster on a 400 x 400 window); a cap of up to 179 cells fits. Both loops take
+    `min` rather than storing only where a value is smaller: without AVX-512's
+    masked stores a conditional store does not vectorise, and on an AVX2 CPU the
+    field took 3.2x as long with it (Intel windows).
     """
     h, w = cells.shape
     cap = int(math.ceil(max_distance))
@@ -68,9 +71,7 @@ def distance_field(
                 c = x - x0
                 lo, hi = max(c - cap, 0), min(c + cap, width - 1)
                 for t in range(lo, hi + 1):
-                    d2 = np.uint16((t - c) * (t - c))
-                    if d2 < row[t]:
-                        row[t] = d2
+                    row[t] = min(row[t], np.uint16((t - c) * (t - c)))
     roots = np.minimum(np.sqrt(np.arange(2 * far * far + 1)), max_distance).astype(np.float32)
     field = np.empty((height, width), np.float32)
     for r in nb.prange(height):
@@ -80,9 +81,7 @@ def distance_field(
             add = np.uint16(dy * dy)
             for c in range(width):
                 # narrowed to uint16 so that the loop vectorises in 16-bit lanes
-                candidate = np.uint16(src[c] + add)
-                if candidate < best[c]:
-                    best[c] = candidate
+                best[c] = min(best[c], np.uint16(src[c] + add))
         for c in range(width):
             field[r, c] = roots[best[c]]
     return field
