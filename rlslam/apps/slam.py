@@ -61,6 +61,7 @@ from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig, memo
 
 PROG = "rlslam-slam"
 DEFAULT_NOISE = (0.05, 0.05, 0.05, 0.05)
+DEFAULT_THREADS = min(2, os.cpu_count() or 1)  # the 3 ms/scan target holds on two (docs/slam.md)
 _WARM_UP_SCANS = 10  # scans a throwaway mapper sees first, so numba compiles untimed
 
 
@@ -85,6 +86,8 @@ class RunConfig:
             save the Rerun recording (see `rlslam.apps.monitoring`).
         scan_topic, odom_topic, reference_topic: the topics of a ROS 2 bag (`.mcap`
             log); without a reference topic the run reports map and trajectory only.
+        threads: threads of the filter's per-particle kernels (the same results for
+            any count; at most numba's NUMBA_NUM_THREADS).
     """
 
     log: Path
@@ -104,6 +107,7 @@ class RunConfig:
     scan_topic: str = "/scan"
     odom_topic: str = "/odom"
     reference_topic: str | None = None
+    threads: int = DEFAULT_THREADS
 
 
 class Report(msgspec.Struct, frozen=True, kw_only=True):
@@ -177,6 +181,12 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     p.add_argument(
         "--ground-truth", action="store_true", help="map with the reference poses, no filter"
     )
+    p.add_argument(
+        "--threads",
+        type=bounded_int(1, "--threads"),
+        default=DEFAULT_THREADS,
+        help=f"threads of the filter (default {DEFAULT_THREADS}; the same results for any)",
+    )
     add_monitor_flags(p)
     a = p.parse_args(argv)
     return RunConfig(
@@ -197,6 +207,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         scan_topic=a.scan_topic,
         odom_topic=a.odom_topic,
         reference_topic=a.reference_topic,
+        threads=a.threads,
     )
 
 
@@ -220,7 +231,9 @@ def run(config: RunConfig) -> Report:
     filter_state = generator_state(None if config.ground_truth else filter_rng)
     log_scans, reference, odometry, no_return = _inputs(config, odom_rng)
     motion_noise = config.motion_noise or config.odom_noise
-    slam_config = SlamConfig(particles=config.particles, motion_noise=motion_noise)
+    slam_config = SlamConfig(
+        particles=config.particles, motion_noise=motion_noise, threads=config.threads
+    )
     if not config.ground_truth:
         _check_memory(slam_config, log_scans, odometry if reference is None else reference)
     mapper: Mapper
@@ -377,7 +390,11 @@ def _summary(report: Report) -> str:
 
 
 def _body(argv: Sequence[str]) -> int:
-    print(_summary(run(parse_args(argv))))
+    config = parse_args(argv)
+    # numba's OpenMP threads otherwise spin after each of a scan's parallel regions,
+    # holding a core that the other thread, or other work, waits for (docs/slam.md)
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    print(_summary(run(config)))
     return 0
 
 

@@ -77,6 +77,7 @@ def test_malformed_line_names_file_and_line(tmp_path: Path) -> None:
         ("--particles", "many"),
         ("--seed", "-1"),
         ("--no-return", "0"),
+        ("--threads", "0"),
         ("--bogus",),
     ],
 )
@@ -134,6 +135,18 @@ def test_ground_truth_mapping_writes_every_output(tmp_path: Path) -> None:
     assert (tmp_path / "map.pgm").read_bytes()[:2] == b"P5"
     assert "resolution: 0.05" in (tmp_path / "map.yaml").read_text()
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_one_thread_or_two_give_the_same_trajectory(tmp_path: Path) -> None:
+    reports = []
+    for threads in ("1", "2"):
+        out = tmp_path / f"t{threads}.json"
+        result = slam(INTEL_200, "--no-progress", "--particles", "6", "--threads", threads,
+                      "--report", out)  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        reports.append(json.loads(out.read_text()))
+    assert reports[0]["trajectory"] == reports[1]["trajectory"]
+    assert len(reports[0]["trajectory"]) == 200
 
 
 def test_same_seed_same_report_and_noise_sets_dead_reckoning(tmp_path: Path) -> None:

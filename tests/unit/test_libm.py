@@ -112,3 +112,19 @@ def test_the_source_check_finds_a_numpy_call(tmp_path: Path) -> None:
         "def plain(x):\n    return np.arctan2(x, 1.0) + np.sqrt(x)\n"
     )
     assert numpy_transcendental_calls(sample, tmp_path) == ["sample.py:7 np.arctan2"]
+
+
+def test_the_filter_and_planners_use_no_blas() -> None:
+    """OpenBLAS picks its kernels by the CPU too: NumPy's `linalg` and `@` are left to
+    the evaluation's metrics and to torch's policies (`slam.linalg3` serves the filter)."""
+    exempt = {"metrics.py"}
+    found = []
+    for path in sorted((ROOT / "rlslam" / "domain").rglob("*.py")):
+        if path.name in exempt or "policy" in path.parts:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            blas = isinstance(node, ast.BinOp) and isinstance(node.op, ast.MatMult)
+            blas |= isinstance(node, ast.Attribute) and node.attr == "linalg"
+            if blas:
+                found.append(f"{path.relative_to(ROOT)}:{getattr(node, 'lineno', 0)}")
+    assert found == [], "NumPy BLAS/LAPACK in the domain: " + ", ".join(found)

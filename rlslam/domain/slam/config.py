@@ -109,7 +109,10 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     only ("position"), then refined again on its own map, which takes back the draw
     where the scan pins the pose. "none": every particle keeps the best particle's
     matched step with `proposal_noise`, so along a corridor the whole cloud shares
-    one match's error."""
+    one match's error. "position" meets Intel's seeds 0 / 1 target (GMapping's 0.084 m)
+    in one realisation of its draws and loses ACES runs in another (the same
+    distribution, drawn with other eigenvector signs: docs/slam.md, session 13), so
+    the default stays "none"."""
     weigh_odometry: bool = False
     """Weights also take the odometry prior's density at each particle's refined
     pose (around its own pose moved by the odometry step; the deviations the match

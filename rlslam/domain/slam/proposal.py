@@ -23,6 +23,7 @@ which takes the draw back where the scan pins the pose and keeps it where the sc
 leaves it free. So a draw no longer costs a particle its weight: the spreads tried
 in session 8 drew before refining and weighing, and on ACES the weights then chose
 particles by their draw (the best-weighted ended metres from the closest).
+The 3 x 3 algebra is `linalg3`'s, not NumPy's (OpenBLAS's kernels depend on the CPU).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ import numpy.typing as npt
 from rlslam.domain import libm
 from rlslam.domain.motion import wrap_angle
 from rlslam.domain.slam.likelihood_field import match_cost
+from rlslam.domain.slam.linalg3 import eigh3, from_eigen, inverse3, times_transpose
 
 _Floats = npt.NDArray[np.float64]
 Field = tuple[npt.NDArray[np.float32], float, float, float]
@@ -107,15 +109,15 @@ def match_spread(
     res = field[3]
     reach = float(np.sqrt(np.mean(bx * bx + by * by))) if bx.size else 1.0
     h = np.array([res, res, res / max(reach, res)])
-    values, vectors = np.linalg.eigh(fit_hessian(field, pose, bx, by, kernel, h))
-    info = (vectors * (0.5 * np.maximum(values, 0.0))) @ vectors.T / np.outer(h, h)
+    values, vectors = eigh3(fit_hessian(field, pose, bx, by, kernel, h))
+    info = from_eigen(0.5 * np.maximum(values, 0.0), vectors) / np.outer(h, h)
     if free:
         w = np.asarray(prior_sd, dtype=np.float64)
-        lam, vec = np.linalg.eigh(info * np.outer(w, w))
+        lam, vec = eigh3(info * np.outer(w, w))
         keep = np.where(lam < 1.0, 1.0 / (1.0 + np.maximum(lam, 0.0)), 0.0)
-        cov = (vec * keep) @ vec.T * np.outer(w, w)
+        cov = from_eigen(keep, vec) * np.outer(w, w)
     else:
-        cov = np.asarray(np.linalg.inv(info + np.diag(1.0 / np.asarray(prior_sd) ** 2)))
+        cov = inverse3(info + np.diag(1.0 / np.asarray(prior_sd) ** 2))
     if not heading:
         position = cov[:2, :2].copy()
         cov[:] = 0.0
@@ -126,8 +128,9 @@ def match_spread(
 def spread_poses(poses: _Floats, cov: _Floats, rng: np.random.Generator) -> None:
     """In place: each pose (N, 3) moved by a draw of N(0, `cov`) in its own robot
     frame (forward [m], left [m], heading [rad]; see `match_spread`)."""
-    values, vectors = np.linalg.eigh(cov)
-    moves = rng.standard_normal((poses.shape[0], 3)) @ (vectors * np.sqrt(np.maximum(values, 0))).T
+    values, vectors = eigh3(cov)
+    root = vectors * np.sqrt(np.maximum(values, 0.0))
+    moves = times_transpose(rng.standard_normal((poses.shape[0], 3)), root)
     c, s = libm.cos(poses[:, 2]), libm.sin(poses[:, 2])
     poses[:, 0] += c * moves[:, 0] - s * moves[:, 1]
     poses[:, 1] += s * moves[:, 0] + c * moves[:, 1]
