@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -27,6 +26,7 @@ import tomllib
 from pathlib import Path
 
 import msgspec
+from machine import describe as describe_machine  # benchmarks/, the script's folder
 
 from rlslam.adapters.files import write_atomic
 
@@ -87,7 +87,7 @@ def main() -> None:
     doc = {
         "baseline": args.baseline,
         "repeats": args.repeats,
-        "machine": platform.processor() or platform.machine(),
+        "machine": describe_machine(),
         "cpus": os.cpu_count(),
         "load_1min": round(os.getloadavg()[0], 2),
         "tools": rows,

@@ -30,6 +30,7 @@ from typing import Any
 
 import gymnasium
 import numpy as np
+from machine import describe as describe_machine  # benchmarks/, the script's folder
 
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.gym import ENV_ID, ExploreEnv  # importing it registers ENV_ID
@@ -157,7 +158,7 @@ def main() -> None:
         "seed": args.seed,
         "repeats": args.repeats,
         "cores": 1,
-        "machine": platform.processor() or platform.machine(),
+        "machine": describe_machine(),
         "cpus": os.cpu_count(),
         "load_average_1min": round(os.getloadavg()[0], 2),  # other work on the machine
         "python": platform.python_version(),

@@ -46,7 +46,6 @@ import argparse
 import functools
 import hashlib
 import multiprocessing
-import platform
 import sys
 import time
 from pathlib import Path
@@ -54,6 +53,7 @@ from typing import Any, NoReturn
 
 import msgspec
 import numpy as np
+from machine import describe as describe_machine  # benchmarks/, the script's folder
 
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.worlds.generator import ApartmentConfig, generate_apartment
@@ -206,7 +206,7 @@ def report(rows: list[dict[str, Any]], cases: list[Case], args: argparse.Namespa
         "sim": args.sim,
         "particles": 50,
         "workers": args.workers,
-        "machine": platform.processor() or platform.machine(),
+        "machine": describe_machine(),
         "cpus": os.cpu_count(),
         "targets": TARGETS,
         "summary": {m: summarise([r for r in rows if r["slam"] == m]) for m in modes},

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 import zenoh
+from machine import describe as describe_machine  # benchmarks/, the script's folder
 
 from rlslam.adapters.exploration import sim_seeds
 from rlslam.adapters.files import write_atomic
@@ -220,7 +221,7 @@ def main() -> None:
     report = {
         "seed": args.seed, "repeats": args.repeats, "beams": 360, "sim": "raster",
         "transport": "tcp loopback, peer, zenoh low-latency transport (the embedded default)",
-        "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+        "machine": describe_machine(), "cpus": os.cpu_count(),
         "load_1min": round(os.getloadavg()[0], 2), "python": platform.python_version(),
         "zenoh": zenoh.__version__ if hasattr(zenoh, "__version__") else "1.10.2",
         "latency": latency, "zenoh_round_trip": echo, "throughput": throughput,

@@ -33,7 +33,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import argparse
 import json
 import math
-import platform
 import sys
 import tempfile
 import time
@@ -44,6 +43,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from machine import describe as describe_machine  # benchmarks/, the script's folder
 
 from rlslam.adapters.carmen import CarmenLog, noisy_odometry, odometry_messages, read_carmen
 from rlslam.adapters.files import write_atomic
@@ -272,7 +272,7 @@ def main() -> int:
         "train_steps": args.train_steps,
         "repeats": args.repeats,
         "python": sys.version.split()[0],
-        "machine": platform.machine(),
+        "machine": describe_machine(),
         "cases": cases,
         "rerun_ms_per_slam_scan": profile,
     }

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from machine import describe as describe_machine  # benchmarks/, the script's folder
 
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.sim import PybulletSim, RasterSim, SimRobot
@@ -96,7 +97,7 @@ def main() -> None:
         "seed": args.seed,
         "steps_raster": args.steps_raster,
         "steps_pybullet": args.steps_pybullet,
-        "machine": platform.processor() or platform.machine(),
+        "machine": describe_machine(),
         "cpus": os.cpu_count(),
         "python": platform.python_version(),
         "results": rows,

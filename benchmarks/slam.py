@@ -47,7 +47,6 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "2")  # the most any row uses; see --
 import argparse
 import hashlib
 import json
-import platform
 import subprocess
 import sys
 import tempfile
@@ -60,6 +59,7 @@ from typing import Any
 
 import msgspec
 import numpy as np
+from machine import describe as describe_machine  # benchmarks/, the script's folder
 
 from rlslam.adapters.carmen import (
     CarmenLog,
@@ -460,7 +460,7 @@ def _bench(args: argparse.Namespace) -> None:
     result = {
         "odom_noise": args.odom_noise,
         "motion_noise": args.motion_noise or args.odom_noise,
-        "machine": platform.processor() or platform.machine(),
+        "machine": describe_machine(),
         "cores": os.cpu_count(),
         "threads": args.threads,
         "repeats": args.repeats,
