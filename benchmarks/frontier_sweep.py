@@ -63,9 +63,12 @@ from rlslam.domain.frontier import FrontierPlanner
 TARGETS = {"ground-truth": 1.0, "rbpf": 0.98}  # completion rate (issue 9)
 OUTPUT = Path(__file__).parent / "results" / "frontier_sweep.json"
 _PACKAGE = Path(__file__).resolve().parent.parent / "rlslam"
-_EPISODE_SOURCES = ("domain", "adapters/sim", "adapters/worlds", "adapters/exploration.py")
+_EPISODE_SOURCES = ("domain", "adapters/sim", "adapters/worlds", "adapters/exploration.py",
+                    "apps/episode.py", "apps/eval.py")  # fmt: skip
 """What an episode's outcome depends on (the fingerprint of a resumable sweep): the
-planner, SLAM and explorer, the simulator, the worlds and their wiring."""
+planner, SLAM and explorer, the simulator, the worlds and their wiring, and the loop
+that steps an episode (`run_loop`, `run_episode`; session 12 changed `run_loop`
+without a change of fingerprint)."""
 _NOT_EPISODE_SOURCES = ("domain/policy",)
 """The learned policies, which a frontier episode does not run."""
 
