@@ -71,10 +71,15 @@ class GridConfig(msgspec.Struct, frozen=True, kw_only=True):
 
 
 def _entropy_table() -> npt.NDArray[np.float64]:
-    """Binary entropy [nats] of each int8 log-odds value, indexed by value + 128."""
-    logodds = np.arange(-128, 128) * LOGODDS_STEP
-    p = 1.0 / (1.0 + libm.exp(-logodds))
-    return -(p * libm.log(p) + (1 - p) * libm.log1p(-p))
+    """Binary entropy [nats] of each int8 log-odds value, indexed by value + 128.
+
+    In scalar `math` (the C library, as `libm`'s ufuncs), so that importing the grid
+    builds none of those ufuncs: 256 values, computed at every import."""
+    table = []
+    for logodds in np.arange(-128, 128) * LOGODDS_STEP:
+        p = 1.0 / (1.0 + math.exp(-logodds))
+        table.append(-(p * math.log(p) + (1 - p) * math.log1p(-p)))
+    return np.array(table)
 
 
 ENTROPY_TABLE: Final = _entropy_table()
