@@ -7,7 +7,8 @@ particle's position error against the corrected reference (the map frame is the
 reference frame at the first scan, so no alignment), the median error, N_eff, the
 resamplings so far and the cloud's extent (x range + y range). A best particle far
 from the closest one is a wrong particle winning; a wide cloud with a high N_eff is
-weights too flat to prune it.
+one whose weights hardly tell its particles apart (docs/slam.md, session 13: making
+them sharper lost more runs).
 
     benchmarks/slam_trace.py aces 0 [--slam KEY=VALUE ...] --output OUT.json
 """

@@ -93,9 +93,8 @@ def step_is_safe(
         return False
     if live is None or not len(live.points):
         return True
-    gaps = libm.hypot(*(points[:, None, :] - live.points[None, :, :]).transpose(2, 0, 1)).min(
-        axis=1
-    )
+    offsets = (points[:, None, :] - live.points[None, :, :]).transpose(2, 0, 1)
+    gaps = libm.hypot(*offsets).min(axis=1)
     return bool(((gaps[1:] > live.floor) | (gaps[1:] >= gaps[0])).all())
 
 

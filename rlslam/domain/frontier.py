@@ -381,10 +381,8 @@ class FrontierPlanner:
         counts from the nearest cell. Episodes that ended before are unchanged by it.
         """
         assert self.target is not None
-        radius, gaps = (
-            self.config.blacklist_radius,
-            libm.hypot(*(self._target_cells - self.target).T),
-        )
+        radius = self.config.blacklist_radius
+        gaps = libm.hypot(*(self._target_cells - self.target).T)
         near = gaps <= (gaps.min() + radius if from_nearest and gaps.min() > radius else radius)
         cells = np.concatenate([self.blacklist, self._target_cells[near]])
         self.blacklist = np.unique(cells.round(6), axis=0)

@@ -11,9 +11,9 @@ for bit on any x86-64 machine with the same C library.
 
 `rlslam/` calls no NumPy transcendental ufunc (`tests/unit/test_libm.py` checks the
 source). Scalars use `math`, except `hypot`: Python's `math.hypot` is its own
-algorithm, not libm's, so scalar code calls `libm.hypot` too. Numba uses Intel's SVML
-in vectorised loops only where the `icc_rt` package is installed; the test fails
-there, as the bits would.
+algorithm, not libm's, so scalar code calls `libm.hypot` too. Numba can use Intel's
+SVML in vectorised loops where the `icc_rt` package is installed (not a dependency of
+rlslam); the bits would then differ, and the test would say so.
 """
 
 from __future__ import annotations
