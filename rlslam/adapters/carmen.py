@@ -1,17 +1,27 @@
 """CARMEN log reader: real 2-D LiDAR data as `LaserScan` messages and reference poses.
 
-Reads the `FLASER` lines of a CARMEN log (plain text or gzip, told apart by the
-file's first bytes)::
+Reads the front laser of a CARMEN log (plain text or gzip, told apart by the
+file's first bytes): its `FLASER` lines (the old format)::
 
     FLASER n r_1 … r_n x y theta odom_x odom_y odom_theta timestamp host logger_timestamp
 
-All other lines are skipped. The n beams span 180° from −90°, `π/n` apart for even
-n and `π/(n − 1)` apart for odd n. The scanner writes its maximum reading for a beam
-with no return; that value differs between logs (81.83, 50.0, 32.76 m …), so unless
-given it is detected as the log's largest reading when that value repeats exactly as
-a spike or stands far above every other reading. Such beams become `+inf` (REP 117), readings
-below `RANGE_MIN` become `-inf`, and `range_max` is the largest real return of the
-log. Timestamps may be zero or rounded: scans keep the file's order.
+or, in a log that has none, its `ROBOTLASER1` lines (the newer format, which states
+its beams' angles; CARMEN's `carmen_robot_laser_message`)::
+
+    ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode
+        n r_1 … r_n m e_1 … e_m x y theta odom_x odom_y odom_theta tv rv
+        forward_safety side_safety turn_axis timestamp host logger_timestamp
+
+All other lines are skipped. FLASER's n beams span 180° from −90°, `π/n` apart for
+even n and `π/(n − 1)` apart for odd n; ROBOTLASER1's start at `start_angle`,
+`resolution` apart. In both, x y theta is the laser's pose.
+
+The scanner writes its maximum reading for a beam with no return; that value
+differs between logs (81.83, 50.0, 32.76 m …), so unless given it is detected as the
+log's largest reading when that value repeats exactly as a spike or stands far above
+every other reading. Such beams become `+inf` (REP 117), readings below `RANGE_MIN`
+become `-inf`, and `range_max` is the largest real return of the log. Timestamps
+may be zero or rounded: scans keep the file's order.
 
 Odometry for a SLAM test is derived from the reference poses (the `x y theta` laser
 poses) by `noisy_odometry`, with the four-parameter motion noise of
@@ -39,6 +49,8 @@ RANGE_MIN = 0.01
 """[m] readings below this are dropouts of the scanner and become -inf (too close)."""
 
 _TRAILER = 9  # fields after the ranges: x y theta odom_x odom_y odom_theta ts host logger_ts
+_ROBOT_HEADER = 9  # fields before the ranges: ROBOTLASER1 type start fov resolution max acc mode n
+_ROBOT_TRAILER = 14  # after the remissions: the two poses, tv rv, 3 safety fields, ts host ts
 _GZIP_MAGIC = b"\x1f\x8b"
 _NO_RETURN_REPEATS = 5  # the maximum reading at least this often in a log, and
 _NO_RETURN_SPIKE = 2.0  # ... this many times as often as all readings within 5 % below it,
@@ -73,12 +85,15 @@ class _Line:
     ranges: npt.NDArray[np.float32]
     pose: tuple[float, float, float]
     stamp_ns: int
+    angles: tuple[float, float]
+    """(angle_min, angle_increment) [rad] of the beams."""
 
 
 def read_carmen(
     path: str | os.PathLike[str], *, no_return: float | None = None, frame_id: str = "laser"
 ) -> CarmenLog:
-    """Read the FLASER lines of a CARMEN log (`.log` or gzip-compressed).
+    """Read the front laser's scans of a CARMEN log (`.log` or gzip-compressed): its
+    FLASER lines, or its ROBOTLASER1 lines where it has no FLASER line.
 
     Args:
         path: the log file.
@@ -92,12 +107,12 @@ def read_carmen(
 
     Raises:
         CarmenFormatError: the file is missing, unreadable, not gzip when it says
-            so, has a malformed FLASER line, or has no FLASER lines at all.
+            so, has a malformed laser line, or has no FLASER or ROBOTLASER1 line.
     """
     name = os.fspath(path)
-    lines = list(_parse(name))
+    lines = _parse(name)
     if not lines:
-        raise CarmenFormatError(f"{name}: no FLASER lines (is this a CARMEN log?)")
+        raise CarmenFormatError(f"{name}: no FLASER or ROBOTLASER1 lines (is this a CARMEN log?)")
     readings = np.concatenate([line.ranges for line in lines])
     if no_return is None:
         no_return = detect_no_return(readings)
@@ -257,56 +272,107 @@ def _text_lines(name: str) -> Iterator[str]:
         raise CarmenFormatError(f"{name}: cannot read: {exc}") from None
 
 
-def _parse(name: str) -> Iterator[_Line]:
-    """The FLASER lines of a log, parsed and checked; CarmenFormatError on the first bad one."""
+def _parse(name: str) -> list[_Line]:
+    """The FLASER lines of a log, else its ROBOTLASER1 lines, parsed and checked;
+    CarmenFormatError on the first bad one (of either kind: a log may write both for
+    the same scans)."""
     base = Path(name).name
+    lines: dict[str, list[_Line]] = {"FLASER": [], "ROBOTLASER1": []}
     for number, text in enumerate(_text_lines(name), start=1):
         fields = text.split()
-        if fields and fields[0] == "FLASER":
+        if fields and fields[0] in lines:
             try:
-                yield _parse_flaser(number, fields)
+                lines[fields[0]].append(_PARSERS[fields[0]](number, fields))
             except ValueError as exc:
                 raise CarmenFormatError(f"{base}:{number}: {exc}") from None
+    return lines["FLASER"] or lines["ROBOTLASER1"]
 
 
 def _parse_flaser(number: int, fields: list[str]) -> _Line:
     """FLASER line `number` split into fields; ValueError saying what is wrong."""
-    if len(fields) < 2:
-        raise ValueError("FLASER line has no beam count")
-    try:
-        n = int(fields[1])
-    except ValueError:
-        raise ValueError(f"FLASER beam count {fields[1]!r} is not an integer") from None
-    if n < 2:
-        raise ValueError(f"FLASER beam count must be at least 2, got {n}")
+    n = _beam_count(fields, 1)
     if len(fields) != n + 2 + _TRAILER:
         got = len(fields) - 2 - _TRAILER
         if got < 0:
             raise ValueError(f"FLASER line is truncated: {len(fields)} fields for {n} ranges")
         raise ValueError(f"FLASER line has {got} ranges, header says {n}")
-    ranges = _floats(fields[2 : 2 + n], "range")
+    return _line(number, fields, 2, n, 2 + n, beam_angles(n))
+
+
+def _parse_robotlaser(number: int, fields: list[str]) -> _Line:
+    """ROBOTLASER1 line `number` split into fields; ValueError saying what is wrong."""
+    if len(fields) < _ROBOT_HEADER:
+        raise ValueError(f"ROBOTLASER1 line is truncated: {len(fields)} fields")
+    start, fov, resolution, _ = _floats(fields[2:6], "beam geometry", "ROBOTLASER1")
+    n = _beam_count(fields, _ROBOT_HEADER - 1)
+    remissions = _ROBOT_HEADER + n
+    if len(fields) <= remissions:
+        raise ValueError(f"ROBOTLASER1 line is truncated: {len(fields)} fields for {n} ranges")
+    try:
+        m = int(fields[remissions])
+    except ValueError:
+        raise ValueError(
+            f"ROBOTLASER1 remission count {fields[remissions]!r} is not an integer"
+        ) from None
+    pose = remissions + 1 + max(m, 0)
+    if m < 0 or len(fields) != pose + _ROBOT_TRAILER:
+        raise ValueError(
+            f"ROBOTLASER1 line has {len(fields)} fields, its counts ({n} ranges, "
+            f"{m} remissions) say {pose + _ROBOT_TRAILER}"
+        )
+    if not 0 < resolution <= fov:
+        raise ValueError(f"ROBOTLASER1 resolution {fields[4]} is not in (0, fov {fields[3]}]")
+    return _line(number, fields, _ROBOT_HEADER, n, pose, (float(start), float(resolution)),
+                 stamp=pose + 11)  # fmt: skip
+
+
+def _beam_count(fields: list[str], at: int) -> int:
+    """The beam count in field `at` of a laser line, at least 2."""
+    kind = fields[0]
+    if len(fields) <= at:
+        raise ValueError(f"{kind} line has no beam count")
+    try:
+        n = int(fields[at])
+    except ValueError:
+        raise ValueError(f"{kind} beam count {fields[at]!r} is not an integer") from None
+    if n < 2:
+        raise ValueError(f"{kind} beam count must be at least 2, got {n}")
+    return n
+
+
+def _line(number: int, fields: list[str], first: int, n: int, pose: int,
+          angles: tuple[float, float], stamp: int | None = None) -> _Line:  # fmt: skip
+    """The `_Line` of a laser line whose n ranges start at field `first`, its laser
+    pose and then its odometry at `pose`, and its timestamp at `stamp` (default:
+    right after the odometry)."""
+    kind = fields[0]
+    ranges = _floats(fields[first : first + n], "range", kind)
     if (ranges < 0).any():
         i = int(np.flatnonzero(ranges < 0)[0])
-        raise ValueError(f"FLASER range {i} is negative: {fields[2 + i]}")
-    x, y, theta = _floats(fields[2 + n : 5 + n], "pose")
-    _floats(fields[5 + n : 8 + n], "odometry")
-    (stamp,) = _floats(fields[8 + n : 9 + n], "timestamp")
-    if stamp < 0:
-        raise ValueError(f"FLASER timestamp is negative: {fields[8 + n]}")
-    pose = (float(x), float(y), float(theta))
-    return _Line(number, ranges.astype(np.float32), pose, round(stamp * 1e9))
+        raise ValueError(f"{kind} range {i} is negative: {fields[first + i]}")
+    x, y, theta = _floats(fields[pose : pose + 3], "pose", kind)
+    _floats(fields[pose + 3 : pose + 6], "odometry", kind)
+    at = pose + 6 if stamp is None else stamp
+    (seconds,) = _floats(fields[at : at + 1], "timestamp", kind)
+    if seconds < 0:
+        raise ValueError(f"{kind} timestamp is negative: {fields[at]}")
+    xyt = (float(x), float(y), float(theta))
+    return _Line(number, ranges.astype(np.float32), xyt, round(seconds * 1e9), angles)
 
 
-def _floats(fields: list[str], what: str) -> npt.NDArray[np.float64]:
-    """Fields as finite floats; ValueError naming the first bad one."""
+_PARSERS = {"FLASER": _parse_flaser, "ROBOTLASER1": _parse_robotlaser}
+
+
+def _floats(fields: list[str], what: str, kind: str) -> npt.NDArray[np.float64]:
+    """Fields of a `kind` line as finite floats; ValueError naming the first bad one."""
     try:
         values = np.array([float(f) for f in fields], dtype=np.float64)
     except ValueError:
         bad = next(f for f in fields if not _is_float(f))
-        raise ValueError(f"FLASER {what} {bad!r} is not a number") from None
+        raise ValueError(f"{kind} {what} {bad!r} is not a number") from None
     if not np.isfinite(values).all():
         bad = fields[int(np.flatnonzero(~np.isfinite(values))[0])]
-        raise ValueError(f"FLASER {what} {bad!r} is not finite")
+        raise ValueError(f"{kind} {what} {bad!r} is not finite")
     return values
 
 
@@ -327,7 +393,7 @@ def _scan(name: str, line: _Line, no_return: float, range_max: float, frame_id: 
     """The LaserScan of a parsed line: no-return readings +inf, dropouts -inf."""
     r = np.where(_is_no_return(line.ranges, no_return), np.float32(np.inf), line.ranges)
     r = np.where(r < RANGE_MIN, np.float32(-np.inf), r)
-    angle_min, increment = beam_angles(len(r))
+    angle_min, increment = line.angles
     try:
         return LaserScan.from_ranges(
             r,

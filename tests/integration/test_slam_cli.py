@@ -39,12 +39,16 @@ def test_missing_file(tmp_path: Path) -> None:
 
 def test_empty_file(tmp_path: Path) -> None:
     (tmp_path / "empty.log").write_bytes(b"")
-    assert_one_line_error(slam(tmp_path / "empty.log", "--no-progress"), "no FLASER lines")
+    assert_one_line_error(
+        slam(tmp_path / "empty.log", "--no-progress"), "no FLASER or ROBOTLASER1 lines"
+    )
 
 
 def test_garbage_file(tmp_path: Path) -> None:
     (tmp_path / "junk.log").write_bytes(bytes(range(256)) * 50)
-    assert_one_line_error(slam(tmp_path / "junk.log", "--no-progress"), "no FLASER lines")
+    assert_one_line_error(
+        slam(tmp_path / "junk.log", "--no-progress"), "no FLASER or ROBOTLASER1 lines"
+    )
 
 
 def test_broken_gzip(tmp_path: Path) -> None:

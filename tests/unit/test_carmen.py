@@ -33,6 +33,22 @@ def flaser(ranges: np.ndarray, pose: tuple[float, float, float], stamp: float) -
     return f"FLASER {len(ranges)} {values} {xyt} {xyt} {stamp:.6f} pippo {stamp:.6f}\n"
 
 
+def robotlaser(
+    ranges: np.ndarray, pose: tuple[float, float, float], stamp: float,
+    start: float = -math.pi / 2, fov: float = math.pi, remissions: int = 0,
+) -> str:  # fmt: skip
+    """One ROBOTLASER1 line with `remissions` remission values; the robot pose is the
+    laser's shifted by 0.1 m (the reader takes the laser's)."""
+    values = " ".join(f"{r:.2f}" for r in ranges)
+    resolution = fov / (len(ranges) - 1)
+    laser = " ".join(f"{v:.6f}" for v in pose)
+    robot = " ".join(f"{v:.6f}" for v in (pose[0] - 0.1, pose[1], pose[2]))
+    rem = " ".join(["7"] * remissions)
+    head = f"ROBOTLASER1 0 {start:.9f} {fov:.9f} {resolution:.9f} 81.83 0.01 0 {len(ranges)}"
+    tail = f"{laser} {robot} 0.3 0.1 0.5 0.2 0.0 {stamp:.6f} pippo {stamp:.6f}"
+    return f"{head} {values} {remissions} {rem} {tail}\n".replace("  ", " ")
+
+
 def write_log(path: Path, lines: list[str]) -> Path:
     text = HEADER + "".join(
         f"ODOM 0 0 0 0 0 0 {i}.0 pippo {i}.0\n{line}" for i, line in enumerate(lines)
@@ -77,6 +93,69 @@ def test_beam_layouts_span_180_degrees_from_minus_90(
     last = log.scans[0].angles()[-1]
     assert last == pytest.approx(math.radians(90 if n % 2 else 90 - increment_deg))
     np.testing.assert_allclose(log.reference_poses, poses, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("n", "start", "fov", "remissions"),
+    [(181, -math.pi / 2, math.pi, 0), (541, -2.356194, 4.712389, 541)],
+)
+def test_robotlaser_lines_give_their_own_beam_angles(
+    tmp_path: Path, n: int, start: float, fov: float, remissions: int
+) -> None:
+    """A log without FLASER lines is read from its ROBOTLASER1 lines, with the angles
+    they state (a 270° scanner here too) and the laser's pose, not the robot's."""
+    _, ranges, poses = synthetic_lines(n)
+    lines = [robotlaser(r, tuple(p), 0.5 * i, start, fov, remissions)
+             for i, (r, p) in enumerate(zip(ranges, poses, strict=True))]  # fmt: skip
+    log = read_carmen(write_log(tmp_path / "robot.log.gz", lines))
+    assert len(log.scans) == len(lines) and log.no_return == 81.83
+    for scan, expected in zip(log.scans, ranges, strict=True):
+        assert scan.beam_count == n
+        assert scan.angle_min == pytest.approx(start, abs=1e-9)
+        assert scan.angles()[-1] == pytest.approx(start + fov, abs=1e-6)
+        real = expected != 81.83
+        np.testing.assert_allclose(scan.ranges_array()[real], expected[real], rtol=1e-6)
+        assert np.isposinf(scan.ranges_array()[~real]).all()
+    np.testing.assert_allclose(log.reference_poses, poses, atol=1e-6)
+    assert [s.stamp_ns for s in log.scans] == [round(0.5 * i * 1e9) for i in range(len(lines))]
+
+
+def test_flaser_lines_win_over_robotlaser_lines_of_the_same_scans(tmp_path: Path) -> None:
+    lines, ranges, poses = synthetic_lines(180)
+    shifted = [(p[0] + 1.0, p[1], p[2]) for p in poses]
+    both = [x for f, r, p in zip(lines, ranges, shifted, strict=True)
+            for x in (f, robotlaser(r[:-1], p, 0.0))]  # fmt: skip
+    log = read_carmen(write_log(tmp_path / "both.log", both))
+    assert [s.beam_count for s in log.scans] == [180] * len(lines)
+    np.testing.assert_allclose(log.reference_poses, poses, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "expected"),
+    [
+        (12, None, "ROBOTLASER1 line is truncated"),
+        (8, "x", "ROBOTLASER1 beam count 'x' is not an integer"),
+        (4, "0", "ROBOTLASER1 resolution 0 is not in (0, fov"),
+        (189, "2", "its counts (180 ranges, 2 remissions) say 206"),
+        (189, "r", "remission count 'r' is not an integer"),
+        (190, "nan", "ROBOTLASER1 pose 'nan' is not finite"),
+        (201, "-1", "ROBOTLASER1 timestamp is negative"),
+    ],
+)
+def test_malformed_robotlaser_lines_give_one_line_errors(
+    tmp_path: Path, field: int, value: str | None, expected: str
+) -> None:
+    """Field `field` of the second line set to `value` (None: the line cut there)."""
+    _, ranges, poses = synthetic_lines(180, k=2)
+    lines = [robotlaser(r, tuple(p), 1.0) for r, p in zip(ranges, poses, strict=True)]
+    fields = lines[1].split()
+    fields = fields[:field] if value is None else [*fields[:field], value, *fields[field + 1 :]]
+    lines[1] = " ".join(fields) + "\n"
+    with pytest.raises(CarmenFormatError) as info:
+        read_carmen(write_log(tmp_path / "bad.log", lines))
+    message = str(info.value)
+    assert message.startswith("bad.log:6: ROBOTLASER1 ") and expected in message, message
+    assert "\n" not in message
 
 
 def test_gzip_is_recognised_by_content_not_name(tmp_path: Path) -> None:
@@ -221,9 +300,9 @@ def test_truncated_line(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("content", "expected"),
     [
-        (b"", "no FLASER lines"),
-        (HEADER.encode() + b"ODOM 0 0 0 0 0 0 1 pippo 1\n", "no FLASER lines"),
-        (bytes(range(256)) * 20, "no FLASER lines"),
+        (b"", "no FLASER or ROBOTLASER1 lines"),
+        (HEADER.encode() + b"ODOM 0 0 0 0 0 0 1 pippo 1\n", "no FLASER or ROBOTLASER1 lines"),
+        (bytes(range(256)) * 20, "no FLASER or ROBOTLASER1 lines"),
         (b"\x1f\x8b\x08\x00garbage", "cannot read"),
         (gzip.compress(b"FLASER 2 1 1 0 0 0 0 0 0 0 h 0\n")[:-10], "cannot read"),
     ],
