@@ -156,9 +156,9 @@ def test_boxes_are_solid_and_reduce_the_free_area(tmp_path: Path) -> None:
     assert load_world(write(tmp_path, text)).known_free_area_m2() == pytest.approx(3.9 * 2.9 - 0.5)
 
 
-def ros_map(tmp_path: Path) -> Path:
-    """A 3 m x 2 m room as a ROS map: a wall ring two pixels wide, free inside."""
-    grid = np.zeros((40, 60), dtype=np.int8)
+def ros_map(tmp_path: Path, rows: int = 40, columns: int = 60) -> Path:
+    """A 3 m x 2 m room (by default) as a ROS map: a wall ring two pixels wide, free inside."""
+    grid = np.zeros((rows, columns), dtype=np.int8)
     grid[:2], grid[-2:], grid[:, :2], grid[:, -2:] = 100, 100, 100, 100
     grid[0, 0] = -1
     _, yaml = save_ros_map_array(tmp_path / "room", grid, 0.05, (1.0, 2.0))
@@ -180,6 +180,21 @@ def test_ros_map_world_reads_a_side_file(tmp_path: Path) -> None:
     world = load_world(yaml)
     assert world.step_limit == 50 and world.name == "room"
     assert world.raster().occupied.shape == (42, 62)
+
+
+@pytest.mark.parametrize(("rows", "columns", "steps"), [(40, 60, 100), (404, 404, 6000)])
+def test_a_ros_map_without_a_step_limit_gets_steps_by_its_free_area(
+    tmp_path: Path, rows: int, columns: int, steps: int
+) -> None:
+    """15 steps per m² of free cells, rounded up to a hundred, as a generated apartment's:
+    5.04 m² -> 100 steps, a 20 m x 20 m hall (400 x 400 free cells) -> 6,000."""
+    yaml = ros_map(tmp_path, rows, columns)
+    assert load_world(yaml, start="2.5,3,0").step_limit == steps
+    (tmp_path / "room.starts.toml").write_text("name = 'hall'\n[starts.a]\nx = 2.5\ny = 3.0\n")
+    assert load_world(yaml).step_limit == steps
+    (tmp_path / "room.starts.toml").write_text("step_limit = 0\n[starts.a]\nx = 2.5\ny = 3.0\n")
+    with pytest.raises(WorldError, match="step_limit: must be > 0"):
+        load_world(yaml)
 
 
 def test_ros_map_world_is_resampled_to_another_resolution(tmp_path: Path) -> None:

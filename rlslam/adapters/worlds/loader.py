@@ -4,7 +4,10 @@
 TOML file, or a path to a ROS map_server YAML. A ROS map's start poses come from
 the `start` argument (the CLI's `--start x,y,theta`) or from a side file
 `<map>.starts.toml` next to the YAML, which holds `[starts.NAME]` tables and may
-set `name`, `description`, `step_limit` and `completeness_threshold`.
+set `name`, `description`, `step_limit` and `completeness_threshold`. Without a
+`step_limit` there, a map's episodes get as many steps per square metre of its free
+cells as a generated apartment's (`ApartmentConfig.steps_per_m2`): a building the
+size of the Intel lab (700 m² of free cells) gets 10,600, not a small room's budget.
 """
 
 from __future__ import annotations
@@ -16,14 +19,15 @@ from pathlib import Path
 from typing import TypeVar
 
 import msgspec
+import numpy as np
 
 from rlslam.adapters.worlds.checks import check_world
+from rlslam.adapters.worlds.generator import ApartmentConfig
 from rlslam.adapters.worlds.model import StartPose, World, WorldError
 
 T = TypeVar("T")
 
 SHIPPED = ("env1", "env2", "env3")
-DEFAULT_MAP_STEP_LIMIT = 1000  # steps per episode of a ROS-map world without a side file
 
 
 class MapSideFile(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
@@ -32,7 +36,8 @@ class MapSideFile(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
     starts: dict[str, StartPose]
     name: str | None = None
     description: str = ""
-    step_limit: int = DEFAULT_MAP_STEP_LIMIT
+    step_limit: int | None = None
+    """None: by the map's free area (see the module docstring)."""
     completeness_threshold: float = 0.95
 
 
@@ -77,14 +82,26 @@ def _from_ros_map(path: Path) -> World:
     meta = MapSideFile(starts={})
     if side.exists():
         meta = _decode(_read(side), MapSideFile, str(side))
-    return World(
+    world = World(
         name=meta.name or path.stem,
         description=meta.description,
-        step_limit=meta.step_limit,
+        step_limit=1,  # replaced below
         completeness_threshold=meta.completeness_threshold,
         starts=meta.starts,
         occupancy_map=str(path.resolve()),
     )
+    steps = _steps_for(world) if meta.step_limit is None else meta.step_limit
+    return msgspec.structs.replace(world, step_limit=steps)
+
+
+def _steps_for(world: World) -> int:
+    """The step limit of a map world without one: by its free cells' area, as a
+    generated apartment's, rounded up to a hundred."""
+    raster = world.raster()
+    area = float(np.count_nonzero(~raster.occupied)) * raster.resolution**2
+    # rounded first: 400 m² of cells sums to 400.00000000000006
+    steps = math.ceil(round(area * ApartmentConfig().steps_per_m2, 6) / 100.0) * 100
+    return max(steps, 100)
 
 
 def load_world(
