@@ -191,7 +191,11 @@ def explore(
 
     `sinks` (a recorder, a Rerun viewer) see every port message and each step's outputs.
     """
-    area = config.area or (world.known_free_area_m2(start) if world and start else None)
+    served = RobotConfig()  # the robot process serves the default robot
+    sight = (served.radius, served.range_max)
+    area = config.area or (
+        world.known_free_area_m2(start, sight=sight) if world and start else None
+    )
     episode = EpisodeConfig(
         known_free_area_m2=area,
         step_limit=config.max_steps or (world.step_limit if world else DEFAULT_STEP_LIMIT),

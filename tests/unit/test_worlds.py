@@ -197,6 +197,39 @@ def test_a_ros_map_without_a_step_limit_gets_steps_by_its_free_area(
         load_world(yaml)
 
 
+def leaky_room(tmp_path: Path) -> Path:
+    """`ros_map`'s room with a SLAM map's leak: a free line one cell wide through the
+    east wall, then 1 m north outside it, in space the map leaves unknown."""
+    grid = np.full((60, 80), -1, dtype=np.int8)
+    grid[:40, :60] = 0
+    grid[:2, :60], grid[38:40, :60], grid[:40, :2], grid[:40, 58:60] = 100, 100, 100, 100
+    grid[20, 58:66] = 0  # out through the wall, 0.3 m beyond it
+    grid[20:40, 65] = 0  # then round a corner, 1 m north
+    _, yaml = save_ros_map_array(tmp_path / "leaky", grid, 0.05, (1.0, 2.0))
+    return yaml
+
+
+def test_a_map_world_counts_only_the_free_cells_a_robot_can_see(tmp_path: Path) -> None:
+    """The fill counts the leak; with the robot's sight only the room and the start
+    of the leak count: through the gap a beam reaches one cell round the corner, and
+    no further."""
+    world = load_world(leaky_room(tmp_path), start="2.5,3,0")
+    cell = 0.05**2
+    room, gap, leg = 56 * 36 * cell, 8 * cell, 19 * cell
+    assert world.known_free_area_m2() == pytest.approx(room + gap + leg)
+    assert world.known_free_area_m2(sight=(0.2, 4.0)) == pytest.approx(room + gap + cell)
+
+
+def test_a_robot_sees_every_floor_cell_of_a_drawn_world() -> None:
+    """On a drawn world the sight changes nothing (it is not applied), and the cells it
+    would count are the fill's, cell for cell: Env-2, both counts 67.98 m²."""
+    world = load_world("env2")
+    raster, start = world.raster(), world.start()
+    seen = raster.observable(start.x, start.y, 0.2, 4.0)
+    assert (seen == raster.reachable(start.x, start.y)).all()
+    assert world.known_free_area_m2(sight=(0.2, 4.0)) == world.known_free_area_m2()
+
+
 def test_ros_map_world_is_resampled_to_another_resolution(tmp_path: Path) -> None:
     world = load_world(ros_map(tmp_path), start="2.5,3,0")
     assert world.known_free_area_m2(resolution=0.1) == pytest.approx(28 * 18 * 0.1**2)

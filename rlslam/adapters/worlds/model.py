@@ -164,7 +164,10 @@ class World(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tru
         return RasterWorld(occupied=occ, origin=(x0, y0), resolution=resolution)
 
     def known_free_area_m2(
-        self, start: str | StartPose | None = None, resolution: float = 0.05
+        self,
+        start: str | StartPose | None = None,
+        resolution: float = 0.05,
+        sight: tuple[float, float] | None = None,
     ) -> float:
         """Free floor area [m²] reachable from a start: the completeness denominator.
 
@@ -173,12 +176,28 @@ class World(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tru
         0 m from every wall: the floor up to the wall faces, not only the part the
         robot's body can reach (the LiDAR maps the floor next to walls too).
 
+        A world made from a map (`occupancy_map`) with `sight` = (robot radius [m],
+        LiDAR range [m]) counts only the cells of that fill which such a robot sees
+        from somewhere it can drive (`RasterWorld.observable`). A SLAM-made map holds
+        free cells that no robot in it sees again: beams that passed through windows
+        and doors into space the map leaves unknown. Counted, they kept c under the
+        threshold after the whole building was mapped (the Intel lab's map from
+        `rlslam-slam --ground-truth --ros-map`: 643.6 m² by the fill, 598.5 m² seen
+        from 0,0; the frontier planner ended with c = 0.944 and no frontier left). A
+        drawn world is counted whole; on Env-1–3 and generated apartments both counts
+        agree to the cell.
+
         Args:
             start: a start name, a pose, or None for the first start.
             resolution: cell size [m] of the raster.
+            sight: the exploring robot's radius and LiDAR range; None: the fill alone.
         """
         pose = start if isinstance(start, StartPose) else self.start(start)
-        return self.raster(resolution).free_area_m2(pose.x, pose.y)
+        raster = self.raster(resolution)
+        if sight is None or self.occupancy_map is None:
+            return raster.free_area_m2(pose.x, pose.y)
+        seen = raster.observable(pose.x, pose.y, *sight)
+        return float(seen.sum()) * resolution**2
 
 
 def _map_raster(yaml_path: str, resolution: float) -> RasterWorld:

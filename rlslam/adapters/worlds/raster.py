@@ -96,6 +96,41 @@ def clearance(occ, x0, y0, res, x, y, max_dist):
     return best
 
 
+@nb.njit(cache=True)
+def _drivable(occ, x0, y0, res, radius):
+    """Cells whose centre lies at least `radius` [m] from every occupied cell's square."""
+    h, w = occ.shape
+    out = np.zeros((h, w), dtype=np.bool_)
+    for i in range(h):
+        for j in range(w):
+            if not occ[i, j]:
+                cx, cy = x0 + (j + 0.5) * res, y0 + (i + 0.5) * res
+                out[i, j] = clearance(occ, x0, y0, res, cx, cy, radius + res) >= radius
+    return out
+
+
+@nb.njit(cache=True)
+def _seen_from(occ, drive, stride, reach_cells, rays):
+    """Free cells a 360° LiDAR of `rays` beams reaching `reach_cells` cells sees from
+    the centre of every `stride`-th cell (in rows and columns) of `drive`."""
+    h, w = occ.shape
+    seen = np.zeros((h, w), dtype=np.bool_)
+    steps = int(2 * reach_cells)
+    for i0 in range(0, h, stride):
+        for j0 in range(0, w, stride):
+            if not drive[i0, j0]:
+                continue
+            for k in range(rays):
+                di, dj = math.sin(2.0 * math.pi * k / rays), math.cos(2.0 * math.pi * k / rays)
+                for n in range(steps + 1):  # half-cell steps along the beam
+                    i = int(math.floor(i0 + 0.5 + 0.5 * n * di))
+                    j = int(math.floor(j0 + 0.5 + 0.5 * n * dj))
+                    if i < 0 or j < 0 or i >= h or j >= w or occ[i, j]:
+                        break
+                    seen[i, j] = True
+    return seen
+
+
 def paint_segment(
     occupied: BoolGrid,
     origin: tuple[float, float],
@@ -151,6 +186,28 @@ class RasterWorld:
         if cell is None:
             return np.zeros(self.shape, dtype=np.bool_)
         return np.asarray(_flood(~self.occupied, cell[0], cell[1]))
+
+    def observable(self, x: float, y: float, robot_radius: float, range_max: float) -> BoolGrid:
+        """Free cells, bool (H, W), that a 360° LiDAR reaching `range_max` [m] sees from
+        somewhere a robot of `robot_radius` [m] can drive to from (x, y) [m].
+
+        The robot's places are the cells at least `robot_radius` from every wall,
+        4-connected to the start's cell; the LiDAR looks from every fourth of them (about
+        0.2 m apart at 0.05 m cells) with 720 beams. Empty where `reachable` is.
+        """
+        start = self.cell_of(x, y)
+        if start is None or self.occupied[start]:
+            return np.zeros(self.shape, dtype=np.bool_)
+        x0, y0 = self.origin
+        drive = _drivable(self.occupied, x0, y0, self.resolution, robot_radius)
+        drive[start] = True  # a start pose off a cell centre may stand a little closer
+        places = np.asarray(_flood(drive, start[0], start[1]))
+        stride = max(1, round(0.2 / self.resolution))
+        seen = _seen_from(self.occupied, places, stride, range_max / self.resolution, 720)
+        lone = np.zeros(self.shape, dtype=np.bool_)
+        lone[start] = True  # the start itself looks too, wherever it falls on the stride
+        seen |= _seen_from(self.occupied, lone, 1, range_max / self.resolution, 720)
+        return seen & self.reachable(x, y)
 
     def free_area_m2(self, x: float, y: float) -> float:
         """Area [m²] of the free cells reachable from (x, y) [m]."""
