@@ -184,8 +184,8 @@ class World(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tru
         threshold after the whole building was mapped (the Intel lab's map from
         `rlslam-slam --ground-truth --ros-map`: 643.6 m² by the fill, 598.5 m² seen
         from 0,0; the frontier planner ended with c = 0.944 and no frontier left). A
-        drawn world is counted whole; on Env-1–3 and generated apartments both counts
-        agree to the cell.
+        drawn world is counted whole; on Env-1–3 and the first generated apartments both
+        counts agree to the cell.
 
         Args:
             start: a start name, a pose, or None for the first start.
