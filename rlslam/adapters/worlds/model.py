@@ -182,7 +182,7 @@ class World(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tru
         free cells that no robot in it sees again: beams that passed through windows
         and doors into space the map leaves unknown. Counted, they kept c under the
         threshold after the whole building was mapped (the Intel lab's map from
-        `rlslam-slam --ground-truth --ros-map`: 643.6 m² by the fill, 598.5 m² seen
+        `rlslam-slam --ground-truth --ros-map`: 643.6 m² by the fill, 598.0 m² seen
         from 0,0; the frontier planner ended with c = 0.944 and no frontier left). A
         drawn world is counted whole; on Env-1–3 and the first generated apartments both
         counts agree to the cell.
