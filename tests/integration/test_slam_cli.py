@@ -226,3 +226,28 @@ def test_filter_handles_other_carmen_layouts(tmp_path: Path, beams: int, no_retu
     assert report["scans"] == 200
     assert report["no_return_m"] == no_return
     assert report["ate_rmse_m"] < 0.5 * report["dead_reckoning_ate_rmse_m"], report
+
+
+def test_a_robotlaser_log_maps_as_its_flaser_twin(tmp_path: Path) -> None:
+    """The Intel scans rewritten as ROBOTLASER1 lines, their angles written as FLASER's
+    are (−π/2, π/180 apart, to the last bit): the same scans, so the same trajectory."""
+    twin = tmp_path / "robotlaser.log"
+    lines = []
+    for line in gzip.decompress(INTEL_200.read_bytes()).decode().splitlines():
+        fields = line.split()
+        if fields[:1] != ["FLASER"]:
+            continue
+        n = int(fields[1])
+        ranges, poses, stamps = fields[2 : 2 + n], fields[2 + n : 8 + n], fields[8 + n :]
+        head = ["ROBOTLASER1", "0", repr(-np.pi / 2), repr(np.pi), repr(np.pi / n), "81.83"]
+        lines.append(" ".join([*head, "0.01", "0", str(n), *ranges, "0", *poses,
+                               "0", "0", "0.3", "0.1", "0", *stamps]))  # fmt: skip
+    twin.write_text("\n".join(lines) + "\n")
+    reports = []
+    for log in (INTEL_200, twin):
+        out = tmp_path / f"{log.stem}.json"
+        result = slam(log, "--no-progress", "--particles", "6", "--report", out)
+        assert result.returncode == 0, result.stderr
+        reports.append(json.loads(out.read_text()))
+    assert reports[0]["trajectory"] == reports[1]["trajectory"]
+    assert reports[0]["ate_rmse_m"] == reports[1]["ate_rmse_m"]
