@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from rlslam.adapters.files import write_atomic
+from rlslam.adapters.sim import RobotConfig
 from rlslam.adapters.worlds import World, WorldError, load_world, world_to_toml
 from rlslam.apps.cli import (
     Parser,
@@ -80,8 +81,10 @@ def generate(seed: int, count: int, out: Path) -> list[Path]:
 def show(world: World, out: Path, resolution: float) -> None:
     """Draw the world's raster, walls and start poses (arrows for headings) to a PNG.
 
-    A world without start poses (a ROS map) is drawn without them and without the
-    free area, which is counted from a start.
+    The title gives the area an episode's completeness counts (from the first start,
+    for the default robot: on a map world only what it can see, see
+    `World.known_free_area_m2`). A world without start poses (a ROS map) is drawn
+    without them and without that area, which is counted from a start.
     """
     import matplotlib
 
@@ -112,8 +115,9 @@ def show(world: World, out: Path, resolution: float) -> None:
             name, (pose.x, pose.y), textcoords="offset points", xytext=(6, 6), color="tab:red"
         )
     if world.starts:
-        area = world.known_free_area_m2(None, resolution)
-        ax.set_title(f"{world.name}: {area:.1f} m² free, {world.step_limit} steps")
+        robot = RobotConfig()  # the completeness denominator of an episode with it
+        area = world.known_free_area_m2(None, resolution, sight=(robot.radius, robot.range_max))
+        ax.set_title(f"{world.name}: {area:.1f} m² to map, {world.step_limit} steps")
     else:
         ax.set_title(f"{world.name}: no start pose")
     ax.set_xlabel("x [m]")
