@@ -148,9 +148,7 @@ class SimExploration:
         self.slam_config = slam_config(robot, particles, slam_threads)
         self.sim = make_sim(sim, world, start, robot)
         episode = EpisodeConfig(
-            known_free_area_m2=world.known_free_area_m2(
-                start, sight=(robot.radius, robot.range_max)
-            ),
+            known_free_area_m2=world.known_free_area_m2(start, sight=robot.sight),
             step_limit=step_limit or world.step_limit,
             completeness_threshold=world.completeness_threshold,
             collision=collision,

@@ -191,8 +191,7 @@ def explore(
 
     `sinks` (a recorder, a Rerun viewer) see every port message and each step's outputs.
     """
-    served = RobotConfig()  # the robot process serves the default robot
-    sight = (served.radius, served.range_max)
+    sight = RobotConfig().sight  # the robot process serves the default robot
     area = config.area or (
         world.known_free_area_m2(start, sight=sight) if world and start else None
     )

@@ -115,8 +115,8 @@ def show(world: World, out: Path, resolution: float) -> None:
             name, (pose.x, pose.y), textcoords="offset points", xytext=(6, 6), color="tab:red"
         )
     if world.starts:
-        robot = RobotConfig()  # the completeness denominator of an episode with it
-        area = world.known_free_area_m2(None, resolution, sight=(robot.radius, robot.range_max))
+        # the completeness denominator of an episode with the default robot
+        area = world.known_free_area_m2(None, resolution, sight=RobotConfig().sight)
         ax.set_title(f"{world.name}: {area:.1f} m² to map, {world.step_limit} steps")
     else:
         ax.set_title(f"{world.name}: no start pose")

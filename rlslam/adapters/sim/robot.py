@@ -69,6 +69,12 @@ class RobotConfig(msgspec.Struct, frozen=True, kw_only=True):
                 "RobotConfig needs beams >= 1, 0 <= range_min < range_max, range_noise >= 0"
             )
 
+    @property
+    def sight(self) -> tuple[float, float]:
+        """(radius [m], range_max [m]): what a world's completeness denominator needs of
+        the robot (`World.known_free_area_m2`)."""
+        return self.radius, self.range_max
+
     def beam_angles(self) -> tuple[float, float, FloatArray]:
         """(angle_min [rad], angle_increment [rad], angles (beams,) [rad]) in the robot frame."""
         full = self.fov >= 2.0 * math.pi - 1e-9

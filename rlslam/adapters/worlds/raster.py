@@ -110,24 +110,22 @@ def _drivable(occ, x0, y0, res, radius):
 
 
 @nb.njit(cache=True)
-def _seen_from(occ, drive, stride, reach_cells, rays):
+def _seen_from(occ, views, reach_cells, rays):
     """Free cells a 360° LiDAR of `rays` beams reaching `reach_cells` cells sees from
-    the centre of every `stride`-th cell (in rows and columns) of `drive`."""
+    the centre of each cell (row, column) of `views` (K, 2)."""
     h, w = occ.shape
     seen = np.zeros((h, w), dtype=np.bool_)
     steps = int(2 * reach_cells)
-    for i0 in range(0, h, stride):
-        for j0 in range(0, w, stride):
-            if not drive[i0, j0]:
-                continue
-            for k in range(rays):
-                di, dj = math.sin(2.0 * math.pi * k / rays), math.cos(2.0 * math.pi * k / rays)
-                for n in range(steps + 1):  # half-cell steps along the beam
-                    i = int(math.floor(i0 + 0.5 + 0.5 * n * di))
-                    j = int(math.floor(j0 + 0.5 + 0.5 * n * dj))
-                    if i < 0 or j < 0 or i >= h or j >= w or occ[i, j]:
-                        break
-                    seen[i, j] = True
+    for v in range(views.shape[0]):
+        i0, j0 = views[v, 0], views[v, 1]
+        for k in range(rays):
+            di, dj = math.sin(2.0 * math.pi * k / rays), math.cos(2.0 * math.pi * k / rays)
+            for n in range(steps + 1):  # half-cell steps along the beam
+                i = int(math.floor(i0 + 0.5 + 0.5 * n * di))
+                j = int(math.floor(j0 + 0.5 + 0.5 * n * dj))
+                if i < 0 or j < 0 or i >= h or j >= w or occ[i, j]:
+                    break
+                seen[i, j] = True
     return seen
 
 
@@ -203,10 +201,11 @@ class RasterWorld:
         drive[start] = True  # a start pose off a cell centre may stand a little closer
         places = np.asarray(_flood(drive, start[0], start[1]))
         stride = max(1, round(0.2 / self.resolution))
-        seen = _seen_from(self.occupied, places, stride, range_max / self.resolution, 720)
-        lone = np.zeros(self.shape, dtype=np.bool_)
-        lone[start] = True  # the start itself looks too, wherever it falls on the stride
-        seen |= _seen_from(self.occupied, lone, 1, range_max / self.resolution, 720)
+        on_grid = np.zeros(self.shape, dtype=np.bool_)
+        on_grid[::stride, ::stride] = True
+        on_grid[start] = True  # the start itself looks too, wherever it falls on the grid
+        views = np.argwhere(places & on_grid)
+        seen = _seen_from(self.occupied, views, range_max / self.resolution, 720)
         return seen & self.reachable(x, y)
 
     def free_area_m2(self, x: float, y: float) -> float:
