@@ -389,3 +389,19 @@ def test_match_cost_is_the_field_matchs_objective() -> None:
     cap = float(field.max()) * res
     expected = len(bx) * np.log1p(cap**2 / 0.05**2)
     assert match_cost(*at, far, far, bx, by, 0.05, sd) == pytest.approx(expected)
+
+
+def test_refinement_window_widens_with_the_steps_uncertainty_up_to_its_maximum() -> None:
+    """Two cells after a short step (the prior's 2 cm floor: 3 deviations are 1.2
+    cells); four after an ACES-like 1 m step with a 0.1 rad turn (5.5 cm deviation,
+    3.3 cells); a 2.9 m step reaches 8.7 cells and takes the maximum."""
+    filt = RBPF(SlamConfig(particles=1), rng=np.random.default_rng(0))
+    assert filt._refine_window((0.0, 0.1, 0.0)) == 2
+    assert filt._refine_window((0.0, 1.0, 0.1)) == 4
+    assert filt._refine_window((0.0, 2.9, 0.0)) == 4
+    fixed = RBPF(SlamConfig(particles=1, refine_window_max=2), rng=np.random.default_rng(0))
+    assert fixed._refine_window((0.0, 2.9, 0.0)) == 2
+    wide = RBPF(SlamConfig(particles=1, refine_window_max=12), rng=np.random.default_rng(0))
+    assert wide._refine_window((0.0, 2.9, 0.0)) == 9
+    with pytest.raises(ValueError, match="refine_window_max"):
+        SlamConfig(refine_window=3, refine_window_max=2)

@@ -22,8 +22,13 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     """Process a scan once the robot moved this far since the last one [m]."""
     process_rotation: float = 0.05
     """... or turned this much [rad]."""
-    match_range: float = 15.0
-    """Beams longer than this take no part in scan matching [m]."""
+    match_range: float = 80.0
+    """Beams longer than this take no part in scan matching or weighting [m]: 80 m,
+    gmapping's `maxUrange` default, so every beam of a SICK-class scanner that
+    returned; a beam far down a corridor is what pins the pose along it. Against the
+    first cut's 15 m, paired over many seeds (docs/slam.md, session 15): better on
+    Freiburg 079 and on Intel at odometry noise 0.1, the same within noise elsewhere.
+    Simulated LiDARs set it to their range (`adapters.exploration.slam_config`)."""
     match_beams: int = 60
     """At most this many beams, evenly spaced, take part in matching and weighting."""
     normal_beam_spacing: float = 1.0
@@ -54,7 +59,15 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     refine_iterations: int = 2
     """At most this many Gauss–Newton steps that register the scan to each particle's own map."""
     refine_window: int = 2
-    """... pairing each end point with a matching cell at most this many cells away."""
+    """... pairing each end point with a matching cell at most this many cells away ..."""
+    refine_window_max: int = 4
+    """... or up to this many, where `recovery_sd` deviations of the odometry prior's
+    translation reach farther: after a long step (ACES's are 1 m) a particle's own
+    map may lie farther from the best particle's match than two cells, and a
+    particle that cannot pair its beams with its walls there takes the no-hit
+    penalty and drifts. Over 200 ACES seeds this lost 15 runs against 29 with two
+    cells everywhere, and on the dense Freiburg 079 log (10 cm steps, where four
+    cells everywhere did harm) it keeps two cells (docs/slam.md, session 15)."""
     odometry_weight: float = 1.0
     """The odometry prior's deviations in the match are the motion model's / sqrt(weight)."""
     min_motion_sd: tuple[float, float] = (0.02, 0.02)
@@ -131,5 +144,10 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
             raise ValueError(f"SlamConfig.threads must be >= 1, got {self.threads}")
         if self.free_fan_gap < 0:
             raise ValueError(f"SlamConfig.free_fan_gap must be >= 0, got {self.free_fan_gap}")
+        if self.refine_window_max < self.refine_window:
+            raise ValueError(
+                f"SlamConfig.refine_window_max must be >= refine_window "
+                f"({self.refine_window}), got {self.refine_window_max}"
+            )
         if self.match_beams < 1:
             raise ValueError(f"SlamConfig.match_beams must be >= 1, got {self.match_beams}")

@@ -192,14 +192,15 @@ class RBPF:
                 return False
             beams = self._matching_beams(layout.angles, ranges)
             matched = self.match_scans(step, beams)
+            window = self._refine_window(step)
             previous = self.poses.copy() if self.config.weigh_odometry else None
             self.sample_motion(step if matched is None else matched, matched is not None)
-            self.refine_and_weigh(beams, matched is not None)
+            self.refine_and_weigh(beams, matched is not None, window)
             if previous is not None and matched is not None:
                 self._weigh_odometry(previous, step)
             self.resample()
             if self._spread is not None and beams is not None:
-                self.spread(beams)
+                self.spread(beams, window)
         self._last_odom = odom_pose
         self.update_maps(layout, ranges)
         self._record(index)
@@ -300,8 +301,9 @@ class RBPF:
         heading = self.poses[:, 2] + rot1
         _drive(self.poses, heading, trans, rot2)
 
-    def refine_and_weigh(self, beams: Beams | None, refine: bool) -> None:
-        """Refine each particle on its own map (if `refine`) and weigh it there.
+    def refine_and_weigh(self, beams: Beams | None, refine: bool, window: int) -> None:
+        """Refine each particle on its own map (if `refine`, pairing within `window`
+        cells) and weigh it there.
 
         Refinement registers the scan to each particle's own map from its sampled
         pose; the weights take each particle's tempered observation likelihood
@@ -312,7 +314,7 @@ class RBPF:
             return
         loglik = match_particles(
             self.maps, (self.origin[0], self.origin[1], cfg.grid.resolution), self.poses,
-            beams, self._threshold, (cfg.refine_window, cfg.refine_iterations if refine else 0),
+            beams, self._threshold, (window, cfg.refine_iterations if refine else 0),
             (cfg.likelihood_window, cfg.likelihood_sigma,
              cfg.no_hit_likelihood / cfg.likelihood_sigma),
         )  # fmt: skip
@@ -333,7 +335,7 @@ class RBPF:
         self.log_weights -= self.log_weights.max()
         self._best = int(np.argmax(self.log_weights))
 
-    def spread(self, beams: Beams) -> None:
+    def spread(self, beams: Beams, window: int) -> None:
         """Draw each particle from the matched pose's covariance around its refined
         pose, in its own frame, and refine it again on its own map (see
         `SlamConfig.proposal_spread`): it keeps the draw only where its scan leaves
@@ -345,7 +347,7 @@ class RBPF:
         # cell, the cheapest) is not used
         match_particles(self.maps, (self.origin[0], self.origin[1], cfg.grid.resolution),
                         self.poses, beams, self._threshold,
-                        (cfg.refine_window, cfg.refine_iterations), (0, 1.0, 0.0))  # fmt: skip
+                        (window, cfg.refine_iterations), (0, 1.0, 0.0))  # fmt: skip
 
     def resample(self) -> None:
         """Systematic resampling when N_eff < N/2; copies state into the slots of the dead."""
@@ -395,6 +397,14 @@ class RBPF:
             beam_stride(angles, cfg.normal_beam_spacing),
         )  # fmt: skip
         return None if beams[0].size == 0 else beams
+
+    def _refine_window(self, step: Step3) -> int:
+        """Cells within which each particle's refinement pairs end points with its own
+        map's walls after `step`: `recovery_sd` deviations of the odometry prior's
+        translation, between `refine_window` and `refine_window_max`."""
+        cfg = self.config
+        reach = cfg.recovery_sd * float(self._prior_sd(step)[0]) / cfg.grid.resolution
+        return min(cfg.refine_window_max, max(cfg.refine_window, math.ceil(reach)))
 
     def _prior_sd(self, step: Step3) -> npt.NDArray[np.float64]:
         """Deviations (x [m], y [m], theta [rad]) of the odometry prior of `step`
