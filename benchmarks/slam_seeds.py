@@ -1,8 +1,9 @@
 """Two SLAM filters compared seed by seed, from `benchmarks/slam.py` results.
 
-A filter's ATE on one log moves a lot from seed to seed (Intel: 0.04-0.36 m, ACES
-lost in about one run of six), so two filters can only be told apart over many
-seeds, and only by pairing each seed's runs (the same noisy odometry for both). For
+A filter's ATE on one log moves a lot from seed to seed (Intel: 0.04-0.36 m; ACES
+loses one run in seven to thirteen, by filter), so two filters can only be told
+apart over many seeds, and only by pairing each seed's runs (the same noisy
+odometry for both). For
 every log that both sets ran: the runs' mean and median ATE and lost count, the
 paired ATE difference (B - A) with its t statistic, how often B was better, and the
 lost runs that only one filter lost with McNemar's exact two-sided p (a binomial
@@ -10,9 +11,9 @@ test on those discordant seeds). |t| below about 2 and p above 0.05 mean the see
 cannot rank the filters.
 
     python benchmarks/slam_seeds.py \\
-        --a 'benchmarks/results/slam/seeds-*/default-*.json' \\
-        --b 'benchmarks/results/slam/seeds-*/match-range-80-*.json' \\
-        --output benchmarks/results/slam/compare.json
+        --a 'benchmarks/results/slam/tried-session15/match-range-inf-*.json' \\
+        --b 'benchmarks/results/slam/tried-session15/window-2-4-*.json' \\
+        --output benchmarks/results/slam/tried-session15/compare-80-window-2-4.json
 """
 
 from __future__ import annotations
