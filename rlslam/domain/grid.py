@@ -481,8 +481,28 @@ def grow_to_fit(
     h, w = cells.shape[-2:]
     r0, r1, c0, c1 = (0, h, 0, w) if written is None else written
     grown = np.zeros((*cells.shape[:-2], h + bottom + top, w + left + right), cells.dtype)
-    grown[..., r0 + bottom : r1 + bottom, c0 + left : c1 + left] = cells[..., r0:r1, c0:c1]
+    if cells.ndim == 3:
+        _copy_maps(grown, cells, (r0, r1, c0, c1), (bottom, left))
+    else:
+        grown[..., r0 + bottom : r1 + bottom, c0 + left : c1 + left] = cells[..., r0:r1, c0:c1]
     return grown, grown_origin
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def _copy_maps(
+    grown: npt.NDArray[np.int8],
+    cells: npt.NDArray[np.int8],
+    box: tuple[int, int, int, int],
+    offset: tuple[int, int],
+) -> None:
+    """grown[k] at rows and columns shifted by offset = (rows, columns) = cells[k]'s
+    rows r0:r1, columns c0:c1 (box), for every map k: the maps spread over numba's
+    threads, so that two threads fault in the new memory (a growth of 50 maps of a
+    50 m square writes a hundred megabytes)."""
+    r0, r1, c0, c1 = box
+    dr, dc = offset
+    for k in nb.prange(cells.shape[0]):
+        grown[k, r0 + dr : r1 + dr, c0 + dc : c1 + dc] = cells[k, r0:r1, c0:c1]
 
 
 class OccupancyGrid:

@@ -15,6 +15,7 @@ from rlslam.domain.slam import RBPF, SlamConfig
 from rlslam.domain.slam.likelihood_field import distance_field, match_cost, match_field
 from rlslam.domain.slam.resampling import (
     assign_slots,
+    copy_map_slots,
     copy_slots,
     effective_sample_size,
     systematic_resample,
@@ -61,6 +62,17 @@ def test_particles_share_no_memory_after_resampling() -> None:
     assert np.array_equal(maps[0], maps[1]) and np.array_equal(maps[2], maps[1])
     maps[0, 0, 0] = 99
     assert maps[1, 0, 0] != 99 and maps[2, 0, 0] != 99
+
+
+def test_map_slots_copy_the_written_box_as_copy_slots_does_and_nothing_outside_it() -> None:
+    rng = np.random.default_rng(3)
+    maps = rng.integers(-100, 100, (6, 9, 11), dtype=np.int8)
+    slots = assign_slots(np.array([0, 0, 0, 2, 3, 3]))
+    expected = maps.copy()
+    copy_slots(expected[:, 2:7, 1:8], slots)
+    copy_map_slots(maps, slots, (2, 7, 1, 8))
+    assert np.array_equal(maps, expected)
+    assert not np.array_equal(maps[1], maps[0])  # outside the box slot 1 keeps its own cells
 
 
 def _room_scan(pose: np.ndarray, size: float = 4.0, beams: int = 360):

@@ -52,6 +52,7 @@ from rlslam.domain.slam.proposal import (
 )
 from rlslam.domain.slam.resampling import (
     assign_slots,
+    copy_map_slots,
     copy_slots,
     effective_sample_size,
     systematic_resample,
@@ -355,9 +356,9 @@ class RBPF:
         if effective_sample_size(weights) >= self.config.resample_fraction * self.config.particles:
             return
         slots = assign_slots(systematic_resample(weights, self._rng))
-        r0, r1, c0, c1 = self._written  # outside it every map is unknown
-        for array in (self.poses, self.maps[:, r0:r1, c0:c1], self._history):
+        for array in (self.poses, self._history):
             copy_slots(array, slots)
+        copy_map_slots(self.maps, slots, self._written)  # outside it every map is unknown
         self.log_weights[:] = 0.0
         self.resamples += 1
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 import numpy.typing as npt
 
@@ -43,3 +44,18 @@ def copy_slots(array: npt.NDArray, slot_parent: npt.NDArray[np.int64]) -> None:
     """In place: array[k] = array[slot_parent[k]] for every slot that changes owner."""
     for k in np.flatnonzero(slot_parent != np.arange(slot_parent.shape[0])):
         array[k] = array[slot_parent[k]]
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def copy_map_slots(
+    maps: npt.NDArray[np.int8], slot_parent: npt.NDArray[np.int64], box: tuple[int, int, int, int]
+) -> None:
+    """`copy_slots` of the maps (N, H, W), only their rows r0:r1 and columns c0:c1
+    (box = (r0, r1, c0, c1)): the slots spread over numba's threads, as no copy reads
+    a slot that another writes (`assign_slots`). Tens of megabytes on a building's
+    maps, so a second thread shortens it."""
+    r0, r1, c0, c1 = box
+    for k in nb.prange(slot_parent.shape[0]):
+        p = slot_parent[k]
+        if p != k:
+            maps[k, r0:r1, c0:c1] = maps[p, r0:r1, c0:c1]
