@@ -291,13 +291,13 @@ def test_ring_search_finds_the_cell_a_scan_of_the_window_finds() -> None:
     """Same cell, same bits, ties to the first in row order, at the map's edges too."""
     rng = np.random.default_rng(0)
     checked = 0
-    for _ in range(3000):
+    for _ in range(4000):
         cells = rng.choice(np.array([-50, 0, 50], np.int8), size=(7, 8), p=[0.5, 0.2, 0.3])
         ex, ey = rng.uniform(-2, 10), rng.uniform(-2, 9)
         if rng.random() < 0.3:  # on cell borders and centres, where distances tie
             ex, ey = np.round(2 * ex) / 2, np.round(2 * ey) / 2
         a = rng.uniform(0, 2 * np.pi)
-        window = int(rng.integers(1, 4))
+        window = int(rng.integers(1, 5))  # 3 and 4: the inner window first
         got = _nearest_match(cells, ex, ey, np.cos(a), np.sin(a), 7, window)
         assert got == _nearest_by_scan(cells, ex, ey, np.cos(a), np.sin(a), 7, window)
         checked += got[0] >= 0

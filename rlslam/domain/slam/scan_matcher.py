@@ -26,6 +26,7 @@ from rlslam.domain.slam.likelihood_field import solve3
 
 _Floats = npt.NDArray[np.float64]
 _MAX_STEP_WINDOWS = 10  # see `refine_pose`
+_INNER_WINDOW = 2  # [cells] see `_nearest_match`
 
 Beams = tuple[_Floats, _Floats, _Floats, _Floats, _Floats, _Floats]
 """(bx, by, ux, uy, nx, ny) of the beams that match: see `matching_beams`."""
@@ -46,13 +47,41 @@ def _nearest_match(
     Distances from end point (ex, ey) [cells]. A cell matches when it is occupied
     and the cell offset by (fx, fy) from it (one step back along the beam) is free.
     The distance is -1 when no cell within `window` cells (a (2 window + 1)²
-    square) matches.
+    square) matches; of equally near cells, the first in row order.
+
+    A window wider than `_INNER_WINDOW` is searched in two steps: the inner
+    window first, and where it holds a match nearer than (_INNER_WINDOW + 0.5)
+    cells, no cell outside it can be as near, so that is the answer; else the
+    whole window. Most beams match within the inner window once refined, so a
+    4-cell window (81 cells) mostly costs a 2-cell one (25).
     """
-    h, w = cells.shape
     ix = int(math.floor(ex))
     iy = int(math.floor(ey))
     ox = int(math.floor(ex - fx)) - ix
     oy = int(math.floor(ey - fy)) - iy
+    end = (ex, ey)
+    near = (ix, iy, ox, oy)
+    if window > _INNER_WINDOW:
+        inner = _window_search(cells, end, near, threshold, _INNER_WINDOW)
+        if 0 <= inner[0] < (_INNER_WINDOW + 0.5) ** 2:
+            return inner
+    return _window_search(cells, end, near, threshold, window)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _window_search(
+    cells: npt.NDArray[np.int8],
+    end: tuple[float, float],
+    near: tuple[int, int, int, int],
+    threshold: int,
+    window: int,
+) -> tuple[float, float, float]:
+    """`_nearest_match` over the whole window around end point `end` = (ex, ey)
+    [cells], whose cell is (ix, iy) and whose free neighbour lies at offset (ox, oy):
+    near = (ix, iy, ox, oy)."""
+    h, w = cells.shape
+    ex, ey = end
+    ix, iy, ox, oy = near
     # rows and columns where both the cell and its free neighbour lie in the map
     y_lo = max(iy - window, -min(oy, 0))
     y_hi = min(iy + window, h - 1 - max(oy, 0))
