@@ -10,7 +10,7 @@ from the closest one is a wrong particle winning; a wide cloud with a high N_eff
 one whose weights hardly tell its particles apart (docs/slam.md, session 13: making
 them sharper lost more runs).
 
-    benchmarks/slam_trace.py aces 0 [--slam KEY=VALUE ...] --output OUT.json
+    benchmarks/slam_trace.py aces 0 [--slam KEY=VALUE ...] [--odom-noise 0,0,0,0] --output OUT.json
 """
 
 from __future__ import annotations
@@ -20,21 +20,25 @@ import json
 from pathlib import Path
 
 import numpy as np
-from slam import NOISE, _log, _setting, _settings, slam_config  # benchmarks/, the script's folder
+from slam import NOISE, Noise, _log, _noise, _setting, _settings, slam_config  # benchmarks/
 
 from rlslam.adapters.carmen import noisy_odometry, odometry_messages
 from rlslam.adapters.files import write_atomic
 from rlslam.domain.slam import RBPF
 
 COLUMNS = ["scan", "best_error_m", "closest_error_m", "median_error_m", "n_eff", "resamples",
-           "cloud_extent_m"]  # fmt: skip
+           "cloud_extent_m", "best_heading_error_deg"]  # fmt: skip
 
 
-def trace(name: str, seed: int, particles: int, settings: dict[str, object]) -> list[list[float]]:
-    """The `COLUMNS` at every scan of the log `name` (odometry noise 0.05, matched)."""
+def trace(
+    name: str, seed: int, particles: int, settings: dict[str, object], odom_noise: Noise = NOISE
+) -> list[list[float]]:
+    """The `COLUMNS` at every scan of the log `name`: odometry with `odom_noise`, the
+    filter's motion model 0.05 ×4 (matched at the default; with no odometry noise the
+    cloud still spreads, and what drifts then is the scan matching)."""
     log = _log(name, 0)
     odom_rng, filter_rng = np.random.default_rng(seed).spawn(2)
-    odometry = noisy_odometry(log.reference_poses, NOISE, rng=odom_rng)
+    odometry = noisy_odometry(log.reference_poses, odom_noise, rng=odom_rng)
     config = slam_config(settings, particles=particles, motion_noise=NOISE, threads=2)
     mapper = RBPF(config, rng=filter_rng)
     rows = []
@@ -45,8 +49,9 @@ def trace(name: str, seed: int, particles: int, settings: dict[str, object]) -> 
         w = mapper.weights()
         extent = np.ptp(mapper.poses[:, 0]) + np.ptp(mapper.poses[:, 1])
         best = float(np.hypot(*(mapper.pose[:2] - log.reference_poses[i, :2])))
+        heading = np.degrees(np.angle(np.exp(1j * (mapper.pose[2] - log.reference_poses[i, 2]))))
         rows.append([i, best, error.min(), np.median(error),
-                     1.0 / np.sum(w * w), mapper.resamples, extent])  # fmt: skip
+                     1.0 / np.sum(w * w), mapper.resamples, extent, heading])  # fmt: skip
     return [[round(float(v), 4) for v in row] for row in rows]
 
 
@@ -57,11 +62,18 @@ def main() -> None:
     parser.add_argument("--particles", type=int, default=50)
     parser.add_argument("--slam", type=_setting, action="append", default=[], metavar="KEY=VALUE",
                         help="a SlamConfig field, VALUE JSON")  # fmt: skip
+    parser.add_argument(
+        "--odom-noise",
+        type=_noise,
+        default=NOISE,
+        metavar="SRR,SRT,STR,STT",
+        help="the odometry's noise (0,0,0,0: the reference poses themselves)",
+    )
     parser.add_argument("--every", type=int, default=20, help="print every N-th scan")
     parser.add_argument("--output", type=Path, required=True)
     args = parser.parse_args()
     settings = _settings(args.slam, parser)
-    rows = trace(args.log, args.seed, args.particles, settings)
+    rows = trace(args.log, args.seed, args.particles, settings, args.odom_noise)
     for row in rows[:: args.every]:
         print("  ".join(f"{c}={v:g}" for c, v in zip(COLUMNS, row, strict=True)))
     gaps = [r[1] - r[2] for r in rows]
@@ -69,7 +81,8 @@ def main() -> None:
     print(f"final best error {rows[-1][1]:.3f} m; best minus closest at most {gaps[worst]:.3f} m "
           f"(scan {worst}); cloud extent at most {max(r[6] for r in rows):.2f} m")  # fmt: skip
     result = {"log": args.log, "seed": args.seed, "particles": args.particles,
-              "slam_settings": settings, "columns": COLUMNS, "rows": rows}  # fmt: skip
+              "odom_noise": list(args.odom_noise), "slam_settings": settings, "columns": COLUMNS,
+              "rows": rows}  # fmt: skip
     write_atomic(args.output, json.dumps(result).encode())
 
 
