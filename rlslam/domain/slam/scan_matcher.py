@@ -52,8 +52,9 @@ def _nearest_match(
     A window wider than `_INNER_WINDOW` is searched in two steps: the inner
     window first, and where it holds a match nearer than (_INNER_WINDOW + 0.5)
     cells, no cell outside it can be as near, so that is the answer; else the
-    whole window. Most beams match within the inner window once refined, so a
-    4-cell window (81 cells) mostly costs a 2-cell one (25).
+    whole window. A 4-cell window has 81 cells, a 2-cell one 25: with the inner
+    window first, a scan of ACES or Intel took 0.66-0.92x as long on one thread
+    (benchmarks/results/slam/speed-session16-inner*.json).
     """
     ix = int(math.floor(ex))
     iy = int(math.floor(ey))
