@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,7 @@ from slam import NOISE, Noise, _log, _noise, _setting, _settings, slam_config  #
 
 from rlslam.adapters.carmen import noisy_odometry, odometry_messages
 from rlslam.adapters.files import write_atomic
+from rlslam.domain.motion import wrap_one
 from rlslam.domain.slam import RBPF
 
 COLUMNS = ["scan", "best_error_m", "closest_error_m", "median_error_m", "n_eff", "resamples",
@@ -35,7 +37,7 @@ def trace(
 ) -> list[list[float]]:
     """The `COLUMNS` at every scan of the log `name`: odometry with `odom_noise`, the
     filter's motion model 0.05 ×4 (matched at the default; with no odometry noise the
-    cloud still spreads, and what drifts then is the scan matching)."""
+    cloud still spreads, from the proposal's noise and each particle's refinement)."""
     log = _log(name, 0)
     odom_rng, filter_rng = np.random.default_rng(seed).spawn(2)
     odometry = noisy_odometry(log.reference_poses, odom_noise, rng=odom_rng)
@@ -49,7 +51,7 @@ def trace(
         w = mapper.weights()
         extent = np.ptp(mapper.poses[:, 0]) + np.ptp(mapper.poses[:, 1])
         best = float(np.hypot(*(mapper.pose[:2] - log.reference_poses[i, :2])))
-        heading = np.degrees(np.angle(np.exp(1j * (mapper.pose[2] - log.reference_poses[i, 2]))))
+        heading = math.degrees(wrap_one(float(mapper.pose[2] - log.reference_poses[i, 2])))
         rows.append([i, best, error.min(), np.median(error),
                      1.0 / np.sum(w * w), mapper.resamples, extent, heading])  # fmt: skip
     return [[round(float(v), 4) for v in row] for row in rows]
