@@ -3,7 +3,7 @@
     rlslam-slam LOG [--particles 50] [--seed 0] [--odom-noise SRR,SRT,STR,STT]
                     [--motion-noise SRR,SRT,STR,STT] [--no-return METRES]
                     [--map OUT.png] [--ros-map OUT_PREFIX] [--report OUT.json]
-                    [--no-progress] [--ground-truth]
+                    [--no-progress] [--ground-truth] [--log-odometry]
 
 The log's reference poses give odometry with seeded motion noise; the filter runs on
 the scans and that odometry, and its final best particle's trajectory is compared with
@@ -11,7 +11,10 @@ the reference poses (ATE after a rigid alignment, RPE over consecutive processed
 scans), as is the noisy odometry alone (dead reckoning). The filter's motion model
 is `--motion-noise`, by default the odometry's noise: a real robot's odometry noise is
 not ours to choose, so the two are set apart. `--ground-truth` maps with
-the reference poses instead (no particles). Bad input gives one line on stderr and
+the reference poses instead (no particles). `--log-odometry` is for a raw log, whose
+poses are the robot's own odometry and no reference: the filter runs on them as they
+are (no noise added, motion model 0.05 each unless `--motion-noise`), and the run
+reports map and trajectory only. Bad input gives one line on stderr and
 exit status 2.
 """
 
@@ -61,6 +64,7 @@ from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig, memo
 
 PROG = "rlslam-slam"
 DEFAULT_NOISE = (0.05, 0.05, 0.05, 0.05)
+NO_NOISE = (0.0, 0.0, 0.0, 0.0)
 DEFAULT_THREADS = min(2, os.cpu_count() or 1)  # the 3 ms/scan target holds on two (docs/slam.md)
 _WARM_UP_SCANS = 10  # scans a throwaway mapper sees first, so numba compiles untimed
 
@@ -88,6 +92,8 @@ class RunConfig:
             log); without a reference topic the run reports map and trajectory only.
         threads: threads of the filter's per-particle kernels (the same results for
             any count; at most numba's NUMBA_NUM_THREADS).
+        log_odometry: a CARMEN log's poses are the robot's own odometry (a raw log):
+            the filter runs on them as they are, and there is no reference.
     """
 
     log: Path
@@ -108,6 +114,7 @@ class RunConfig:
     odom_topic: str = "/odom"
     reference_topic: str | None = None
     threads: int = DEFAULT_THREADS
+    log_odometry: bool = False
 
 
 class Report(msgspec.Struct, frozen=True, kw_only=True):
@@ -156,7 +163,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     p.add_argument(
         "--odom-noise",
         type=_noise,
-        default=DEFAULT_NOISE,
+        default=None,
         metavar="SRR,SRT,STR,STT",
         help="motion noise added to the odometry (default 0.05 each)",
     )
@@ -187,14 +194,26 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         default=DEFAULT_THREADS,
         help=f"threads of the filter (default {DEFAULT_THREADS}; the same results for any)",
     )
+    p.add_argument(
+        "--log-odometry",
+        action="store_true",
+        help="a raw CARMEN log: its poses are the robot's odometry, used as they are "
+        "(no noise added, no reference)",
+    )
     add_monitor_flags(p)
     a = p.parse_args(argv)
+    if a.log_odometry:
+        for given, flag in ((a.odom_noise, "--odom-noise"), (a.ground_truth, "--ground-truth")):
+            if given:
+                raise UsageError(f"{flag}: not with --log-odometry (the log holds no reference)")
+        if a.log.suffix == ".mcap":
+            raise UsageError("--log-odometry: a bag's odometry is always its own (--odom-topic)")
     return RunConfig(
         log=a.log,
         particles=a.particles,
         seed=a.seed,
-        odom_noise=a.odom_noise,
-        motion_noise=a.motion_noise,
+        odom_noise=NO_NOISE if a.log_odometry else a.odom_noise or DEFAULT_NOISE,
+        motion_noise=a.motion_noise or (DEFAULT_NOISE if a.log_odometry else None),
         no_return=a.no_return,
         map_png=a.map_png,
         ros_map=a.ros_map,
@@ -208,6 +227,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         odom_topic=a.odom_topic,
         reference_topic=a.reference_topic,
         threads=a.threads,
+        log_odometry=a.log_odometry,
     )
 
 
@@ -298,13 +318,16 @@ def _inputs(
 ) -> tuple[list[LaserScan], np.ndarray | None, np.ndarray, float | None]:
     """(scans, reference poses or None, odometry poses, no-return reading) of the log.
 
-    A CARMEN log's odometry is its reference poses plus seeded noise; a ROS 2 bag's is
-    as recorded.
+    A CARMEN log's odometry is its reference poses plus seeded noise, or with
+    `log_odometry` its poses as they are, with no reference; a ROS 2 bag's is as
+    recorded.
     """
     if config.log.suffix == ".mcap":
         bag = read_bag(config.log, config.scan_topic, config.odom_topic, config.reference_topic)
         return bag.scans, bag.reference, bag.odometry, None
     log = read_carmen(config.log, no_return=config.no_return)
+    if config.log_odometry:
+        return log.scans, None, log.reference_poses, log.no_return
     odometry = noisy_odometry(log.reference_poses, config.odom_noise, rng=odom_rng)
     return log.scans, log.reference_poses, odometry, log.no_return
 

@@ -11,6 +11,9 @@ import clitools
 import numpy as np
 import pytest
 
+from rlslam.adapters.carmen import noisy_odometry, read_carmen, write_carmen
+from rlslam.domain.metrics import ate_rmse
+
 INTEL_200 = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"
 REPORT_KEYS = {
     "scans",
@@ -251,3 +254,37 @@ def test_a_robotlaser_log_maps_as_its_flaser_twin(tmp_path: Path) -> None:
         reports.append(json.loads(out.read_text()))
     assert reports[0]["trajectory"] == reports[1]["trajectory"]
     assert reports[0]["ate_rmse_m"] == reports[1]["ate_rmse_m"]
+
+
+def test_a_raw_log_runs_on_its_own_odometry(tmp_path: Path) -> None:
+    """A raw log's poses are the robot's odometry: with --log-odometry the filter takes
+    them as they are (no noise, no reference), and its trajectory comes back nearer the
+    corrected poses than that odometry is."""
+    corrected = read_carmen(INTEL_200)
+    odometry = noisy_odometry(corrected.reference_poses, rng=np.random.default_rng(7))
+    raw = tmp_path / "raw.log"
+    write_carmen(raw, corrected.scans, odometry, no_return=81.83)
+    out = tmp_path / "report.json"
+    result = slam(raw, "--log-odometry", "--no-progress", "--particles", "20", "--report", out)
+    assert result.returncode == 0, result.stderr
+    assert "no reference poses" in result.stdout
+    report = json.loads(out.read_text())
+    assert report["ate_rmse_m"] is None and report["dead_reckoning_ate_rmse_m"] is None
+    assert report["odom_noise"] == [0.0] * 4 and report["motion_noise"] == [0.05] * 4
+    estimate = np.asarray(report["trajectory"])
+    assert len(estimate) == 200
+    drift = ate_rmse(odometry, corrected.reference_poses)
+    assert drift > 1.0  # the odometry is metres off by the end ...
+    assert ate_rmse(estimate, corrected.reference_poses) < 0.5 * drift  # ... the filter not
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (("--odom-noise", "0.1,0.1,0.1,0.1"), "--odom-noise"),
+        (("--ground-truth",), "--ground-truth"),
+    ],
+)
+def test_log_odometry_refuses_what_needs_a_reference(args: tuple[str, ...], fragment: str) -> None:
+    result = slam(INTEL_200, "--no-progress", "--log-odometry", *args)
+    assert_one_line_error(result, fragment, "--log-odometry")
