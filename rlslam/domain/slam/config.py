@@ -131,11 +131,6 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     pose (around its own pose moved by the odometry step; the deviations the match
     takes), untempered: Grisetti et al. 2007's weight η at its mode, the
     likelihood tempered as gmapping does (its `likelihood` with odometry)."""
-    best_particle: Literal["weight", "history"] = "weight"
-    """Which particle is the best one (the map matched against, the pose, map and
-    trajectory given out): the greatest weight since the last resampling ("weight"),
-    or the greatest log-weight summed over its whole history, its ancestors' included
-    ("history", gmapping's `getBestParticleIndex` over `weightSum`)."""
     threads: int = 1
     """Threads of the per-particle kernels (particles are independent between
     resamplings; at most numba's NUMBA_NUM_THREADS). Same results for any count."""

@@ -143,7 +143,6 @@ class RBPF:
         n = self.config.particles
         self.poses = np.zeros((n, 3))
         self.log_weights = np.zeros(n)
-        self._history_log_weights = np.zeros(n)  # see `SlamConfig.best_particle`
         self.maps = np.zeros((n, 0, 0), np.int8)
         self.origin = (0.0, 0.0)
         self._written = (0, 0, 0, 0)  # rows r0:r1, columns c0:c1 of the maps scans changed
@@ -335,11 +334,7 @@ class RBPF:
         pick the best particle anew."""
         self.log_weights += terms
         self.log_weights -= self.log_weights.max()
-        self._history_log_weights += terms
-        self._history_log_weights -= self._history_log_weights.max()
-        history = self.config.best_particle == "history"
-        ranking = self._history_log_weights if history else self.log_weights
-        self._best = int(np.argmax(ranking))
+        self._best = int(np.argmax(self.log_weights))
 
     def spread(self, beams: Beams, window: int) -> None:
         """Draw each particle from the matched pose's covariance around its refined
@@ -361,7 +356,7 @@ class RBPF:
         if effective_sample_size(weights) >= self.config.resample_fraction * self.config.particles:
             return
         slots = assign_slots(systematic_resample(weights, self._rng))
-        for array in (self.poses, self._history, self._history_log_weights):
+        for array in (self.poses, self._history):
             copy_slots(array, slots)
         copy_map_slots(self.maps, slots, self._written)  # outside it every map is unknown
         self.log_weights[:] = 0.0
