@@ -23,6 +23,9 @@ from rlslam.domain.policy.documents import (
     policy_from_document,
 )
 
+_ZIP_MAGIC = b"PK\x03\x04"
+"""The first bytes of every file `torch.save` writes (a zip archive, since torch 1.6)."""
+
 
 def versions() -> dict[str, str]:
     """Library versions recorded in every file written."""
@@ -47,6 +50,8 @@ def read_document(path: Path, expected: str) -> dict[str, Any]:
         data = path.read_bytes()
     except OSError as exc:
         raise DocumentError(f"{source}: {exc.strerror or exc}") from None
+    if not data.startswith(_ZIP_MAGIC):
+        raise DocumentError(f"{source}: not a torch file (torch.save writes a zip archive)")
     try:
         doc = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many types for a bad file (zip, pickle, EOF ...)

@@ -26,6 +26,7 @@ far saved. `--reconnect` waits for a lost robot (up to SECONDS, default 600) ins
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import os
 import sys
@@ -61,6 +62,7 @@ from rlslam.apps.cli import (
     bounded_int,
     output_path,
     positive_float,
+    refuse_ignored,
     run_tool,
     seed_int,
 )
@@ -407,15 +409,37 @@ def _parser() -> Parser:
     return p  # fmt: skip
 
 
-def _body(argv: Sequence[str]) -> int:
-    args = _parser().parse_args(argv)
-    if args.start is not None and args.world is None:
-        raise UsageError("--start needs --world")
+_LIVE = ("sim", "zenoh")
+_FLAGS_OF = {
+    ("replay",): ("log",),
+    ("zenoh",): ("connect", "config", "robot_id", "reconnect", "wait"),
+    _LIVE: ("world", "area", "start", "slam", "max_steps", "ros_map", "seed", "record",
+            "rerun", "rerun_save"),
+}  # fmt: skip
+"""The flags that mean something only over some transports: given with another, they
+would be ignored without a word (a replay takes its world, SLAM and steps from the log)."""
+
+
+def _check_transport_flags(parser: Parser, args: argparse.Namespace) -> None:
+    """UsageError for a flag given (not at its default) that `args.transport` ignores."""
     if args.sim is not None and args.transport != "sim":
         raise UsageError(
             f"--sim picks the simulator of --transport sim; over {args.transport} the robot"
             " side has its own (rlslam-robot --sim, or the recorded log)"
         )
+    for transports, dests in _FLAGS_OF.items():
+        if args.transport not in transports:
+            applies = " or ".join(transports)
+            rule = f"not with --transport {args.transport} (it applies to --transport {applies})"
+            refuse_ignored(parser, args, dests, rule)
+
+
+def _body(argv: Sequence[str]) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.start is not None and args.world is None:
+        raise UsageError("--start needs --world")
+    _check_transport_flags(parser, args)
     sim: SimKind | None = args.sim or ("pybullet" if args.transport == "sim" else None)
     return run(AgentConfig(
         planner=args.planner, transport=args.transport, sim=sim, seed=args.seed,

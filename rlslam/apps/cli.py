@@ -24,7 +24,7 @@ import math
 import re
 import sys
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import NoReturn
 
@@ -57,6 +57,76 @@ class Parser(argparse.ArgumentParser):
         if match and any(match["rest"].startswith(n) for n in match["names"].split("/")):
             message = match["rest"]
         raise UsageError(" ".join(message.split()))
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        """argparse's parse, then `check_distinct_files` over this parser's flags (a
+        subparser checks its own when argparse hands it its part of the line)."""
+        parsed, rest = super().parse_known_args(args, namespace)
+        check_distinct_files(self, parsed)
+        return parsed, rest
+
+
+def _flag_name(action: argparse.Action) -> str:
+    return action.option_strings[0] if action.option_strings else action.dest.upper()
+
+
+def _chosen_actions(
+    parser: argparse.ArgumentParser, args: argparse.Namespace
+) -> Iterator[argparse.Action]:
+    """The parser's flags and those of the subcommand `args` chose (argparse has no
+    public list of either)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            chosen = action.choices.get(getattr(args, action.dest, None) or "")
+            if chosen is not None:
+                yield from _chosen_actions(chosen, args)
+        else:
+            yield action
+
+
+def check_distinct_files(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """UsageError if a file a flag writes (an `output_path` flag) is also one the tool
+    reads or another flag writes: outputs are written at the end, by a rename, so the
+    input or the other output would be lost without a word.
+
+    Inputs are the values of the parser's other flags (paths or strings, single or
+    lists) that name an existing file; paths compare resolved, so `./a` and `a` are one.
+    """
+    outputs: dict[Path, str] = {}
+    inputs: dict[Path, str] = {}
+    for action in _chosen_actions(parser, args):
+        value = getattr(args, action.dest, None)
+        for item in value if isinstance(value, list) else [value]:
+            if not isinstance(item, (str, Path)) or not str(item):
+                continue
+            path, flag = Path(item).resolve(), _flag_name(action)
+            if action.type in _OUTPUT_CONVERTERS:
+                if path in outputs:
+                    raise UsageError(
+                        f"{flag}: {str(item)!r} is also {outputs[path]}'s output; "
+                        "one would overwrite the other"
+                    )
+                outputs[path] = flag
+            elif path.is_file():
+                inputs.setdefault(path, flag)
+    for path, flag in outputs.items():
+        if path in inputs:
+            raise UsageError(
+                f"{flag}: {str(path)!r} is the file {inputs[path]} reads; "
+                "writing it would destroy it"
+            )
+
+
+def refuse_ignored(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, dests: Sequence[str], rule: str
+) -> None:
+    """UsageError naming the first flag of `dests` given (not at its default), which the
+    other flags make the tool ignore; `rule` says when the flag applies."""
+    for dest in dests:
+        if getattr(args, dest) != parser.get_default(dest):
+            raise UsageError(f"--{dest.replace('_', '-')}: {rule}")
 
 
 def bounded_int(low: int, flag: str) -> Callable[[str], int]:
@@ -158,9 +228,16 @@ def _converter(check: Callable[[Path, str], None], flag: str) -> Callable[[str],
     return parse
 
 
+_OUTPUT_CONVERTERS: set[Callable[[str], Path]] = set()
+"""The converters `output_path` made: their flags name files the tool writes."""
+
+
 def output_path(flag: str) -> Callable[[str], Path]:
-    """A converter for `flag`: a file path whose folder exists and is writable."""
-    return _converter(check_output, flag)
+    """A converter for `flag`: a file path whose folder exists and is writable (and,
+    once the line is parsed, no file another flag reads or writes)."""
+    convert = _converter(check_output, flag)
+    _OUTPUT_CONVERTERS.add(convert)
+    return convert
 
 
 def output_dir(flag: str) -> Callable[[str], Path]:

@@ -33,7 +33,15 @@ from rlslam.adapters.files import write_atomic
 from rlslam.adapters.plots import save_map_png
 from rlslam.adapters.sinks import PortTee, RunSink, generator_state
 from rlslam.adapters.worlds import StartPose, World, WorldError, load_world, parse_pose
-from rlslam.apps.cli import Parser, UsageError, bounded_int, output_path, run_tool, seed_int
+from rlslam.apps.cli import (
+    Parser,
+    UsageError,
+    bounded_int,
+    output_path,
+    refuse_ignored,
+    run_tool,
+    seed_int,
+)
 from rlslam.apps.episode import run_loop
 from rlslam.apps.monitoring import add_monitor_flags, begin_sinks, explore_settings, open_sinks
 from rlslam.domain.frontier import FrontierConfig, FrontierPlanner
@@ -150,8 +158,10 @@ def load_policy(path: Path) -> Planner:
 
 
 def _no_planner(spec: str) -> str:
+    path = Path(spec)
+    what = "it is a folder; " if path.is_dir() else "no such file; " if path.suffix else ""
     return (
-        f"no planner {spec!r}: expected {' or '.join(BUILTIN_PLANNERS)}"
+        f"no planner {spec!r}: {what}expected {' or '.join(BUILTIN_PLANNERS)}"
         " or the path of a policy checkpoint file"
     )
 
@@ -516,9 +526,16 @@ def _table(args: argparse.Namespace) -> int:
 
 
 def _body(argv: Sequence[str]) -> int:
-    if argv[:1] == ["table"]:
-        return _table(_table_parser().parse_args(argv[1:]))
-    return _run(_run_parser().parse_args(argv))
+    table = argv[:1] == ["table"]
+    parser = _table_parser() if table else _run_parser()
+    args = parser.parse_args(argv[1:] if table else argv)
+    planners = args.planners if table else [args.planner]
+    twice = sorted({p for p in planners if planners.count(p) > 1})
+    if twice:
+        raise UsageError(f"--planners: {twice[0]!r} is named twice")
+    if "frontier" not in planners:
+        refuse_ignored(parser, args, ("frontier_weights",), "only with the frontier planner")
+    return _table(args) if table else _run(args)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -46,6 +46,7 @@ from rlslam.apps.cli import (
     check_output,
     output_path,
     positive_float,
+    refuse_ignored,
     run_tool,
     seed_int,
 )
@@ -202,6 +203,12 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     )
     add_monitor_flags(p)
     a = p.parse_args(argv)
+    if a.log.suffix != ".mcap":
+        topics = ("scan_topic", "odom_topic", "reference_topic")
+        refuse_ignored(p, a, topics, "only with a ROS 2 bag (.mcap), not a CARMEN log")
+    if a.ground_truth:
+        filter_flags = ("particles", "motion_noise", "threads")
+        refuse_ignored(p, a, filter_flags, "not with --ground-truth (no filter runs)")
     if a.log_odometry:
         for given, flag in ((a.odom_noise, "--odom-noise"), (a.ground_truth, "--ground-truth")):
             if given:

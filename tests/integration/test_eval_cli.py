@@ -180,3 +180,30 @@ def test_frontier_weights_reach_the_planner_and_bad_ones_are_one_line() -> None:
     for bad in ("3", "a,b", "-1,1", "0,0"):
         done = run_eval("--planner", "frontier", "--world", "env1", "--frontier-weights", bad)
         assert_one_line_error(done, "rlslam-eval", "--frontier-weights")
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (("--planner", "random", "--world", "env1", "--frontier-weights", "1,2"),
+         "--frontier-weights: only with the frontier planner"),
+        (("table", "--planners", "random", "--frontier-weights", "1,2"),
+         "--frontier-weights: only with the frontier planner"),
+        (("table", "--planners", "frontier", "random", "frontier"),
+         "--planners: 'frontier' is named twice"),
+    ],
+)  # fmt: skip
+def test_flags_the_run_would_ignore_are_refused(args: tuple[str, ...], fragment: str) -> None:
+    assert_one_line_error(run_eval(*args), "rlslam-eval", fragment)
+
+
+def test_a_planner_that_is_a_picture_a_folder_or_missing_says_which(tmp_path: Path) -> None:
+    picture = tmp_path / "map.png"
+    picture.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
+    for planner, fragment in [
+        (picture, f"{picture}: not a torch file"),
+        (tmp_path, "it is a folder"),
+        (tmp_path / "gone.pt", "gone.pt': no such file"),
+    ]:
+        done = run_eval("--planner", str(planner), "--world", "env1", "--max-steps", "1")
+        assert_one_line_error(done, "rlslam-eval", fragment)

@@ -86,6 +86,9 @@ def test_malformed_line_names_file_and_line(tmp_path: Path) -> None:
         ("--no-return", "0"),
         ("--threads", "0"),
         ("--bogus",),
+        ("--scan-topic", "/foo"),
+        ("--particles", "5", "--ground-truth"),
+        ("--motion-noise", "0.1,0.1,0.1,0.1", "--ground-truth"),
     ],
 )
 def test_bad_flag_values(args: tuple[str, ...]) -> None:
@@ -288,3 +291,11 @@ def test_a_raw_log_runs_on_its_own_odometry(tmp_path: Path) -> None:
 def test_log_odometry_refuses_what_needs_a_reference(args: tuple[str, ...], fragment: str) -> None:
     result = slam(INTEL_200, "--no-progress", "--log-odometry", *args)
     assert_one_line_error(result, fragment, "--log-odometry")
+
+
+def test_an_output_over_the_input_log_is_refused_and_the_log_kept(tmp_path: Path) -> None:
+    log = tmp_path / "intel.log.gz"
+    log.write_bytes(INTEL_200.read_bytes())
+    result = slam(log, "--no-progress", "--record", log)
+    assert_one_line_error(result, "--record", "is the file LOG reads")
+    assert log.read_bytes() == INTEL_200.read_bytes()

@@ -15,6 +15,8 @@ from rlslam.apps.robot import main as robot_main
 from rlslam.domain.messages import decode
 
 STEPS = "12"
+OVER_ZENOH = ["--planner", "frontier", "--world", "env1", "--transport", "zenoh"]
+BINARY = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"  # no UTF-8 text
 SINGLE = ("scan", "odom", "status", "truth")
 
 
@@ -125,6 +127,23 @@ def test_no_robot_at_the_endpoint_is_one_line_and_exit_3(tmp_path: Path) -> None
         (
             ["--planner", "frontier", "--transport", "zenoh", "--sim", "raster"],
             "rlslam-robot --sim",
+        ),
+        (
+            ["--planner", "frontier", "--transport", "replay", "--log", "a.mcap", "--seed", "1"],
+            "--seed: not with --transport replay",
+        ),
+        (
+            ["--planner", "frontier", "--world", "env1", "--connect", "tcp/127.0.0.1:1"],
+            "--connect: not with --transport sim (it applies to --transport zenoh)",
+        ),
+        (["--planner", "frontier", "--world", "env1", "--log", "a.mcap"], "--log: not with"),
+        (
+            [*OVER_ZENOH, "--connect", "garbage"],
+            "--connect garbage: Endpoints must be of the form",
+        ),
+        (
+            [*OVER_ZENOH, "--config", str(BINARY)],
+            f"{BINARY}: not a zenoh JSON5 configuration",
         ),
     ],
 )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -195,3 +196,46 @@ def test_run_tool_passes_argv_and_the_status(monkeypatch) -> None:
     monkeypatch.setattr(sys, "argv", ["tool", "c"])
     assert run_tool("tool", body, None) == 3
     assert seen == [["a", "b"], ["c"]]
+
+
+def files_parser() -> Parser:
+    """A tool that reads LOG (and optionally --planner) and writes --json and --plot, and
+    whose subcommand `export` writes --out."""
+    p = Parser(prog="tool")
+    p.add_argument("log", type=Path)
+    p.add_argument("--planner", default="frontier")
+    p.add_argument("--json", type=output_path("--json"))
+    p.add_argument("--plot", type=output_path("--plot"))
+    export = p.add_subparsers(dest="command").add_parser("export")
+    export.add_argument("--out", type=output_path("--out"))
+    return p
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["{log}", "--json", "{log}"], "--json: '{log}' is the file LOG reads"),
+        (["{log}", "--planner", "{policy}", "--json", "{dir}/./p.pt"], "--planner reads"),
+        (["{log}", "--json", "{dir}/r.json", "--plot", "{dir}/r.json"], "also --json's output"),
+        (["{log}", "export", "--out", "{log}"], "--out: '{log}' is the file LOG reads"),
+    ],
+)
+def test_an_output_that_is_an_input_or_another_output_is_refused(
+    tmp_path: Path, argv: list[str], fragment: str
+) -> None:
+    names = {"log": tmp_path / "in.log", "policy": tmp_path / "p.pt", "dir": tmp_path}
+    names["log"].write_text("FLASER ...\n")
+    names["policy"].write_bytes(b"weights")
+    with pytest.raises(UsageError, match=re.escape(fragment.format(**names))):
+        files_parser().parse_args([a.format(**names) for a in argv])
+    assert names["log"].read_text() == "FLASER ...\n"
+
+
+def test_distinct_outputs_and_a_missing_input_pass(tmp_path: Path) -> None:
+    log = tmp_path / "in.log"
+    log.write_text("x\n")
+    args = files_parser().parse_args(
+        [str(log), "--planner", "frontier", "--json", str(tmp_path / "a.json"),
+         "--plot", str(tmp_path / "a.png"), "export", "--out", str(tmp_path / "b.mcap")]
+    )  # fmt: skip
+    assert args.out == tmp_path / "b.mcap" and args.plot == tmp_path / "a.png"

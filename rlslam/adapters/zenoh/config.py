@@ -16,6 +16,7 @@ endpoints given on the command line are then set on top of it.
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -47,7 +48,7 @@ def session_config(
     """
     try:
         if file is not None:
-            conf = zenoh.Config.from_json5(file.read_text())
+            conf = zenoh.Config.from_json5(_read_text(file))
         else:
             scouting = {"multicast": {"enabled": False}, "gossip": {"enabled": False}}
             link = {"tx": {"lease": lease_ms, "keep_alive": 4}}
@@ -55,14 +56,32 @@ def session_config(
             transport = {"link": link, "unicast": unicast}
             default = {"mode": "peer", "scouting": scouting, "transport": transport}
             conf = zenoh.Config.from_json5(json.dumps(default))
-        if listen:
-            conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-        if connect:
-            conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     except zenoh.ZError as exc:
         where = f"{file}: " if file is not None else ""
-        raise ConfigError(f"{where}bad zenoh configuration: {' '.join(str(exc).split())}") from exc
+        raise ConfigError(f"{where}bad zenoh configuration: {_message(exc)}") from exc
+    for flag, endpoints in (("--listen", listen), ("--connect", connect)):
+        try:
+            if endpoints:
+                conf.insert_json5(f"{flag[2:]}/endpoints", json.dumps(list(endpoints)))
+        except zenoh.ZError as exc:
+            raise ConfigError(f"{flag} {' '.join(endpoints)}: {_message(exc)}") from exc
     return conf
+
+
+def _read_text(file: Path) -> str:
+    try:
+        return file.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"{file}: not a zenoh JSON5 configuration (not UTF-8 text)") from None
+
+
+def _message(exc: Exception) -> str:
+    """Zenoh's error on one line: its message, without the Rust source locations and
+    the wrapping (`Json5Err(Message { msg: "..." ... })`) around it."""
+    text = " ".join(str(exc).split())
+    inner = re.search(r'msg: "(?P<msg>.*?)"', text)
+    text = inner["msg"] if inner else text
+    return re.sub(r" at /\S+\.rs:\d+\.?", "", text)
 
 
 def open_session(conf: zenoh.Config) -> zenoh.Session:
