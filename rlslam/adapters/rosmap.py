@@ -3,15 +3,20 @@
 The YAML holds `image`, `resolution` [m/pixel], `origin` [x, y, yaw] (the world
 pose of the image's lower-left pixel), `negate`, `occupied_thresh`,
 `free_thresh` and optionally `mode` (trinary or scale). It is parsed by a small
-strict reader (flat `key: value` lines, numbers, strings and one-level lists), so
-no YAML library is needed. Images are 8-bit PGM, binary (P5) or ASCII (P2).
+strict reader (flat `key: value` lines, numbers, plain or quoted strings and
+one-level lists), so no YAML library is needed; the writer quotes the image name,
+since a plain YAML scalar loses everything from a ` #` on and breaks at a `: `.
+Images are 8-bit PGM, binary (P5) or ASCII (P2).
 A pixel's occupancy is p = (255 − v)/255 (v/255 if `negate`); p > occupied_thresh
 is occupied, p < free_thresh free, anything else unknown, as in map_server.
 """
 
 from __future__ import annotations
 
+import math
 import os
+import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -74,14 +79,62 @@ class RosMap:
         return out[::-1].copy()
 
 
+# YAML's one-character escapes in double-quoted scalars, and the hex ones' digit counts
+_ESCAPES = {
+    "0": "\0", "a": "\a", "b": "\b", "t": "\t", "\t": "\t", "n": "\n", "v": "\v",
+    "f": "\f", "r": "\r", "e": "\x1b", " ": " ", '"': '"', "/": "/", "\\": "\\",
+    "N": "\x85", "_": "\xa0", "L": "\u2028", "P": "\u2029",
+}  # fmt: skip
+_HEX_DIGITS = {"x": 2, "u": 4, "U": 8}
+
+
+def _quoted(text: str, where: str) -> tuple[str, str]:
+    """Split `text`, which starts with a quote, into the YAML quoted scalar's value and
+    the text after its closing quote; RosMapError if it is not closed or escapes badly."""
+    quote, pos = text[0], 1
+    out: list[str] = []
+    while pos < len(text):
+        char = text[pos]
+        if char == quote and quote == "'" and text[pos + 1 : pos + 2] == "'":
+            out.append("'")  # '' is a single quote inside '...'
+            pos += 2
+        elif char == quote:
+            return "".join(out), text[pos + 1 :]
+        elif char == "\\" and quote == '"':
+            code = text[pos + 1 : pos + 2]
+            digits = _HEX_DIGITS.get(code, 0)
+            hex_text = text[pos + 2 : pos + 2 + digits]
+            number = int(hex_text, 16) if re.fullmatch("[0-9a-fA-F]+", hex_text) else -1
+            if digits and len(hex_text) == digits and 0 <= number <= sys.maxunicode:
+                out.append(chr(number))
+            elif code in _ESCAPES:
+                out.append(_ESCAPES[code])
+            else:
+                raise RosMapError(f"{where}: bad escape \\{code} in {text!r}")
+            pos += 2 + digits
+        else:
+            out.append(char)
+            pos += 1
+    raise RosMapError(f"{where}: unterminated string {text!r}")
+
+
+def _uncomment(text: str) -> str:
+    """`text` without a trailing YAML comment (a `#` after a space) and edge spaces."""
+    return re.split(r"\s#", " " + text, maxsplit=1)[0].strip()
+
+
 def _parse_value(text: str, where: str) -> object:
     text = text.strip()
+    if text[:1] in ("'", '"'):
+        value, rest = _quoted(text, where)
+        if _uncomment(rest):
+            raise RosMapError(f"{where}: text after the closing quote in {text!r}")
+        return value
+    text = _uncomment(text)
     if text.startswith("["):
         if not text.endswith("]"):
             raise RosMapError(f"{where}: unterminated list {text!r}")
         return [_parse_value(t, where) for t in text[1:-1].split(",") if t.strip()]
-    if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"":
-        return text[1:-1]
     for kind in (int, float):
         try:
             return kind(text)
@@ -90,16 +143,37 @@ def _parse_value(text: str, where: str) -> object:
     return text
 
 
+def yaml_string(text: str) -> str:
+    """`text` as a YAML double-quoted scalar that every YAML reader (and map_server)
+    reads back exactly: backslash, quote and unprintable characters escaped."""
+    out = []
+    for char in text:
+        code = ord(char)
+        if char in '"\\':
+            out.append("\\" + char)
+        elif char.isprintable():
+            out.append(char)
+        else:
+            out.append(
+                f"\\x{code:02x}"
+                if code < 0x100
+                else f"\\u{code:04x}"
+                if code < 0x10000
+                else f"\\U{code:08x}"
+            )
+    return '"' + "".join(out) + '"'
+
+
 def parse_map_yaml(text: str, source: str) -> dict[str, object]:
     """Parse map_server's flat YAML; raise RosMapError naming `source` and the line."""
     out: dict[str, object] = {}
     for n, raw in enumerate(text.splitlines(), start=1):
-        line = raw.split(" #")[0].strip() if not raw.lstrip().startswith("#") else ""
-        if not line:
+        line = raw.strip()
+        if not line or line.startswith("#"):
             continue
         key, sep, value = line.partition(":")
         key = key.strip()
-        if not sep or not value.strip():
+        if not sep or not _uncomment(value):
             raise RosMapError(f"{source}:{n}: expected 'key: value', got {raw.strip()!r}")
         if key not in _KEYS:
             raise RosMapError(f"{source}:{n}: unknown key {key!r}; valid keys: {', '.join(_KEYS)}")
@@ -173,12 +247,12 @@ def load_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
     if not (
         isinstance(origin, list)
         and len(origin) == 3
-        and all(isinstance(v, int | float) for v in origin)
+        and all(isinstance(v, int | float) and math.isfinite(v) for v in origin)
     ):
-        raise RosMapError(f"{path}: origin must be [x, y, yaw], got {origin!r}")
+        raise RosMapError(f"{path}: origin must be [x, y, yaw] of finite numbers, got {origin!r}")
     resolution = _number(meta, "resolution", 0.0, str(path))
-    if resolution <= 0:
-        raise RosMapError(f"{path}: resolution must be > 0, got {resolution}")
+    if not (math.isfinite(resolution) and resolution > 0):
+        raise RosMapError(f"{path}: resolution must be a finite number > 0, got {resolution}")
     occ = _number(meta, "occupied_thresh", 0.65, str(path))
     free = _number(meta, "free_thresh", 0.196, str(path))
     if not 0 <= free <= occ <= 1:
@@ -201,6 +275,19 @@ def load_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
     )
 
 
+def ros_map_paths(prefix: str | os.PathLike[str]) -> tuple[Path, Path]:
+    """The PGM and YAML paths of the map with output prefix `prefix`.
+
+    A prefix ending in `.yaml`, `.yml` or `.pgm` (any case) names one of the two files,
+    so that suffix is dropped: `--out e1.yaml` writes `e1.yaml` and `e1.pgm`, not
+    `e1.yaml.yaml`.
+    """
+    base = Path(prefix)
+    if base.suffix.lower() in (".yaml", ".yml", ".pgm") and base.stem:
+        base = base.with_suffix("")
+    return base.with_name(base.name + ".pgm"), base.with_name(base.name + ".yaml")
+
+
 def save_ros_map_array(
     prefix: str | os.PathLike[str],
     trinary: npt.ArrayLike,
@@ -210,7 +297,8 @@ def save_ros_map_array(
     """Write `prefix.pgm` (P5) and `prefix.yaml`, each atomically.
 
     Args:
-        prefix: output path without extension; its folder must exist.
+        prefix: output path without extension (see `ros_map_paths`); its folder
+            must exist.
         trinary: int (H, W), row = y (bottom row first): -1 unknown, 0 free, 100 occupied.
         resolution: cell size [m].
         origin: world position (x0, y0) [m] of the lower-left corner of cell [0, 0].
@@ -225,12 +313,11 @@ def save_ros_map_array(
     pixels[grid == 0] = _FREE_PIXEL
     pixels[grid == 100] = _OCCUPIED_PIXEL
     pixels = pixels[::-1]
-    base = Path(prefix)
-    pgm, yaml = base.with_name(base.name + ".pgm"), base.with_name(base.name + ".yaml")
+    pgm, yaml = ros_map_paths(prefix)
     h, w = grid.shape[0], grid.shape[1]
     write_atomic(pgm, f"P5\n{w} {h}\n255\n".encode() + pixels.tobytes())
     text = (
-        f"image: {pgm.name}\n"
+        f"image: {yaml_string(pgm.name)}\n"
         f"resolution: {float(resolution)!r}\n"
         f"origin: [{float(origin[0])!r}, {float(origin[1])!r}, 0.0]\n"
         "negate: 0\n"

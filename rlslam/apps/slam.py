@@ -35,6 +35,7 @@ from tqdm import tqdm
 
 from rlslam.adapters.carmen import CarmenFormatError, noisy_odometry, odometry_messages, read_carmen
 from rlslam.adapters.files import write_atomic
+from rlslam.adapters.memory import gigabytes, machine_memory
 from rlslam.adapters.plots import save_map_png
 from rlslam.adapters.ros2 import BagError, read_bag
 from rlslam.adapters.rosmap import RosMapError, save_ros_map
@@ -183,7 +184,10 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         help="the log's no-return reading (default: detected)",
     )
     p.add_argument("--map", type=output_path("--map"), dest="map_png", metavar="OUT.png")
-    p.add_argument("--ros-map", type=output_path("--ros-map"), metavar="OUT_PREFIX")
+    p.add_argument(
+        "--ros-map", type=output_path("--ros-map"), metavar="OUT_PREFIX",
+        help="ROS map_server OUT_PREFIX.pgm + .yaml (a .yaml or .pgm ending is dropped)",
+    )  # fmt: skip
     p.add_argument("--report", type=output_path("--report"), metavar="OUT.json")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
@@ -352,17 +356,13 @@ def _check_memory(config: SlamConfig, scans: list[LaserScan], poses: np.ndarray)
         lo, hi = np.minimum(lo, box[:2]), np.maximum(hi, box[2:])
     width, height = hi - lo
     needed = memory_bytes(config, float(width), float(height), len(scans))
-    total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    total = machine_memory()
     if needed > total:
         raise UsageError(
-            f"--particles {config.particles}: the filter would need at least {_gb(needed)} "
+            f"--particles {config.particles}: the filter would need at least {gigabytes(needed)} "
             f"(a map of {width:.0f} m x {height:.0f} m per particle), "
-            f"this machine has {_gb(total)} of memory"
+            f"this machine has {gigabytes(total)} of memory"
         )
-
-
-def _gb(size: int) -> str:
-    return f"{size / 1e9:,.1f} GB"
 
 
 def _warm_up(ground_truth: bool, scans: list[LaserScan], messages: list[Odometry]) -> None:

@@ -7,6 +7,10 @@
 WORLD is a shipped name (env1, env2, env3), a world TOML file or a ROS map YAML.
 `show` draws a ROS map without start poses as it is; `export` needs a start (the
 free floor is what a start reaches), from `--start` or the map's side file.
+`export` writes PREFIX.pgm, PREFIX.yaml and PREFIX.starts.toml (the start poses,
+name and episode limits, so `rlslam-eval --world PREFIX.yaml` runs as on WORLD); a
+PREFIX ending in .yaml or .pgm loses that suffix. A `--resolution` whose raster
+would not fit in this machine's memory is refused before any drawing.
 Errors print one line `rlslam-worlds: error: ...` on stderr and exit with status 2.
 """
 
@@ -21,9 +25,19 @@ from pathlib import Path
 
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.sim import RobotConfig
-from rlslam.adapters.worlds import World, WorldError, load_world, world_to_toml
+from rlslam.adapters.worlds import (
+    RasterTooLarge,
+    RasterWorld,
+    World,
+    WorldError,
+    load_world,
+    side_file,
+    side_file_toml,
+    world_to_toml,
+)
 from rlslam.apps.cli import (
     Parser,
+    UsageError,
     bounded_int,
     output_dir,
     output_path,
@@ -51,7 +65,11 @@ def _parser() -> argparse.ArgumentParser:
             "--out",
             type=output_path("--out"),
             required=True,
-            help="PNG file" if name == "show" else "output prefix (no extension)",
+            metavar="OUT.png" if name == "show" else "PREFIX",
+            help="PNG file"
+            if name == "show"
+            else "output prefix: writes PREFIX.pgm, PREFIX.yaml and PREFIX.starts.toml"
+            " (a .yaml or .pgm ending is dropped)",
         )
         cmd.add_argument("--start", default=None, help="start pose x,y,theta [m, m, rad]")
         cmd.add_argument(
@@ -78,6 +96,15 @@ def generate(seed: int, count: int, out: Path) -> list[Path]:
     return paths
 
 
+def _raster_at(world: World, resolution: float) -> RasterWorld:
+    """The world's raster at `--resolution`; UsageError naming the flag, before any
+    allocation, if it would not fit in memory (the raster's own check)."""
+    try:
+        return world.raster(resolution)
+    except RasterTooLarge as exc:
+        raise UsageError(f"--resolution {resolution:g}: {exc}") from exc
+
+
 def show(world: World, out: Path, resolution: float) -> None:
     """Draw the world's raster, walls and start poses (arrows for headings) to a PNG.
 
@@ -86,12 +113,12 @@ def show(world: World, out: Path, resolution: float) -> None:
     `World.known_free_area_m2`). A world without start poses (a ROS map) is drawn
     without them and without that area, which is counted from a start.
     """
+    raster = _raster_at(world, resolution)  # first: a refusal comes before matplotlib loads
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    raster = world.raster(resolution)
     h, w = raster.shape
     x0, y0 = raster.origin
     extent = (x0, x0 + w * resolution, y0, y0 + h * resolution)
@@ -131,13 +158,21 @@ def show(world: World, out: Path, resolution: float) -> None:
     write_atomic(out, png.getvalue())
 
 
-def export(world: World, prefix: Path, resolution: float) -> tuple[Path, Path]:
-    """Write the world as a ROS map: walls occupied, floor reachable from a start free."""
+def export(world: World, prefix: Path, resolution: float) -> tuple[Path, Path, Path]:
+    """Write the world as a ROS map: walls occupied, floor reachable from a start free,
+    and the map's side file with the world's starts (a map holds no start pose).
+
+    Returns:
+        The PGM, YAML and side file paths, each written atomically.
+    """
     from rlslam.adapters.rosmap import save_ros_map_array
 
-    raster = world.raster(resolution)
+    raster = _raster_at(world, resolution)
     trinary = raster.trinary([(p.x, p.y) for p in world.starts.values()])
-    return save_ros_map_array(prefix, trinary, resolution, raster.origin)
+    pgm, yaml = save_ros_map_array(prefix, trinary, resolution, raster.origin)
+    starts = side_file(yaml)
+    write_atomic(starts, side_file_toml(world).encode())
+    return pgm, yaml, starts
 
 
 def _body(argv: Sequence[str]) -> int:

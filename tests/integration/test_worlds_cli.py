@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 from pathlib import Path
 
@@ -48,11 +49,62 @@ def test_export_writes_a_ros_map_that_loads_back_as_a_world(tmp_path: Path) -> N
 
 def test_a_ros_map_without_starts_is_drawn_but_not_exported(tmp_path: Path) -> None:
     assert cli("export", "env1", "--out", str(tmp_path / "env1")).returncode == 0
+    (tmp_path / "env1.starts.toml").unlink()  # a map as other tools write it: no starts
     drawn = cli("show", str(tmp_path / "env1.yaml"), "--out", str(tmp_path / "map.png"))
     assert drawn.returncode == 0, drawn.stderr
     assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     again = cli("export", str(tmp_path / "env1.yaml"), "--out", str(tmp_path / "again"))
     assert_one_line_error(again, "rlslam-worlds", "the map has no start pose; pass --start")
+
+
+def test_an_exported_world_keeps_its_start_poses_and_evaluates_as_the_original(
+    tmp_path: Path,
+) -> None:
+    """Env-3 has two starts; the map's side file carries them, the name and the limits,
+    and an episode on the map runs step for step as on the world."""
+    assert cli("export", "env3", "--out", str(tmp_path / "e3")).returncode == 0
+    original, exported = load_world("env3"), load_world(tmp_path / "e3.yaml")
+    assert exported.starts == original.starts
+    assert (exported.name, exported.step_limit) == (original.name, original.step_limit)
+    reports = []
+    for world in ("env3", str(tmp_path / "e3.yaml")):
+        out = tmp_path / f"{Path(world).stem}.json"
+        result = run_cli(
+            "rlslam-eval", "--world", world, "--planner", "frontier", "--slam", "ground-truth",
+            "--max-steps", "20", "--json", out, timeout=300,
+        )  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        episodes = json.loads(out.read_text())["episodes"]
+        reports.append([{k: v for k, v in e.items() if k != "wall_s"} for e in episodes])
+    assert reports[0] == reports[1]
+
+
+def test_a_prefix_with_a_hash_or_yaml_suffix_exports_a_map_that_reads_back(
+    tmp_path: Path,
+) -> None:
+    """`--out "run #1"` once wrote `image: run #1.pgm`, which YAML reads as `run`;
+    `--out e1.yaml` wrote e1.yaml.yaml."""
+    assert cli("export", "env1", "--out", str(tmp_path / "run #1")).returncode == 0
+    drawn = cli("show", str(tmp_path / "run #1.yaml"), "--out", str(tmp_path / "m.png"))
+    assert drawn.returncode == 0, drawn.stderr
+    assert cli("export", "env1", "--out", str(tmp_path / "e1.yaml")).returncode == 0
+    names = sorted(p.name for p in tmp_path.glob("e1*"))
+    assert names == ["e1.pgm", "e1.starts.toml", "e1.yaml"]
+
+
+def test_a_raster_that_cannot_fit_in_memory_is_refused_naming_the_flag_or_file(
+    tmp_path: Path,
+) -> None:
+    fine = cli("show", "env1", "--out", str(tmp_path / "a.png"), "--resolution", "1e-6")
+    assert_one_line_error(fine, "rlslam-worlds", "--resolution 1e-06:", "GB", "this machine has")
+    huge = tmp_path / "huge.toml"
+    huge.write_text(
+        'name = "huge"\nstep_limit = 10\n[starts.s]\nx = 1.0\ny = 1.0\n[[walls]]\n'
+        "points = [[0, 0], [30000, 0], [30000, 30000], [0, 30000], [0, 0]]\n"
+    )
+    shown = cli("show", str(huge), "--out", str(tmp_path / "x.png"))
+    assert_one_line_error(shown, "rlslam-worlds", "huge.toml: walls:", "GB of memory")
+    assert not list(tmp_path.glob("*.png"))
 
 
 @pytest.mark.parametrize(

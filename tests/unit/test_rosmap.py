@@ -7,7 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlslam.adapters.rosmap import RosMapError, load_ros_map, save_ros_map, save_ros_map_array
+from rlslam.adapters.rosmap import (
+    RosMapError,
+    load_ros_map,
+    parse_map_yaml,
+    ros_map_paths,
+    save_ros_map,
+    save_ros_map_array,
+)
 
 
 class Grid:
@@ -61,6 +68,11 @@ def test_ascii_pgm_with_comments_and_negate_loads(tmp_path: Path) -> None:
         ("image: a.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nmode: raw\n", "mode"),
         ("just text\n", "key: value"),
         ("image: missing.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n", "cannot read image"),
+        ("image: a.pgm\nresolution: nan\norigin: [0, 0, 0]\n", "resolution"),
+        ("image: a.pgm\nresolution: 0.05\norigin: [inf, 0, 0]\n", "origin"),
+        ('image: "a.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n', "unterminated string"),
+        ('image: "a\\q.pgm"\nresolution: 0.05\norigin: [0, 0, 0]\n', "bad escape"),
+        ('image: "a.pgm" b\nresolution: 0.05\norigin: [0, 0, 0]\n', "after the closing quote"),
     ],
 )
 def test_bad_map_files_raise_one_line(tmp_path: Path, yaml: str, needle: str) -> None:
@@ -79,3 +91,45 @@ def test_truncated_and_non_pgm_images_are_rejected(tmp_path: Path) -> None:
     (tmp_path / "a.pgm").write_bytes(b"\x89PNG....")
     with pytest.raises(RosMapError, match="P5, P2"):
         load_ros_map(tmp_path / "a.yaml")
+
+
+@pytest.mark.parametrize(
+    ("prefix", "line"),
+    [
+        ("run #1", 'image: "run #1.pgm"'),  # plain, YAML would read "run"
+        ("a: b", 'image: "a: b.pgm"'),  # plain, invalid YAML
+        ('say "hi" \\o', 'image: "say \\"hi\\" \\\\o.pgm"'),
+        ("it's", 'image: "it\'s.pgm"'),
+        ("tab\tnew\nline", 'image: "tab\\x09new\\x0aline.pgm"'),
+        ("né\u2028😀", 'image: "né\\u2028😀.pgm"'),
+    ],
+)
+def test_the_image_name_is_quoted_so_yaml_reads_it_back_exactly(
+    tmp_path: Path, prefix: str, line: str
+) -> None:
+    pgm, yaml = save_ros_map_array(tmp_path / prefix, np.zeros((2, 3)), 0.05, (0.0, 0.0))
+    assert pgm.name == prefix + ".pgm"
+    assert yaml.read_text().splitlines()[0] == line
+    assert load_ros_map(yaml).image.shape == (2, 3)
+
+
+@pytest.mark.parametrize(
+    ("value", "text"),
+    [
+        ("'it''s a.pgm'  # single-quoted", "it's a.pgm"),
+        ('"\\x41\\u00e9\\U0001F600\\t\\\\"', "Aé😀\t\\"),
+        ('"run #1.pgm" # comment', "run #1.pgm"),
+        ("run #1.pgm", "run"),  # as YAML reads a plain scalar
+    ],
+)
+def test_quoted_and_commented_values_read_as_yaml_reads_them(value: str, text: str) -> None:
+    meta = parse_map_yaml(f"image: {value}\nresolution: 0.05\norigin: [0, 0, 0]\n", "m.yaml")
+    assert meta["image"] == text
+
+
+@pytest.mark.parametrize("name", ["m.yaml", "m.pgm", "m.YML", "m"])
+def test_a_prefix_naming_one_of_the_files_loses_that_suffix(tmp_path: Path, name: str) -> None:
+    pgm, yaml = save_ros_map_array(tmp_path / name, np.zeros((1, 1)), 0.05, (0.0, 0.0))
+    assert (pgm, yaml) == (tmp_path / "m.pgm", tmp_path / "m.yaml")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.pgm", "m.yaml"]
+    assert ros_map_paths(tmp_path / "m.v2") == (tmp_path / "m.v2.pgm", tmp_path / "m.v2.yaml")

@@ -10,7 +10,17 @@ import pytest
 
 from rlslam.adapters.rosmap import save_ros_map_array
 from rlslam.adapters.sim import RasterSim
-from rlslam.adapters.worlds import SHIPPED, World, WorldError, load_world, world_to_toml
+from rlslam.adapters.worlds import (
+    SHIPPED,
+    RasterTooLarge,
+    StartPose,
+    World,
+    WorldError,
+    load_world,
+    side_file,
+    side_file_toml,
+    world_to_toml,
+)
 from rlslam.domain.grid import GridConfig
 from rlslam.domain.messages import Odometry
 from rlslam.domain.slam import GroundTruthMapper, SlamConfig
@@ -114,6 +124,13 @@ def test_a_valid_world_file_loads_with_defaults(tmp_path: Path) -> None:
         ),
         (VALID + "[[boxes]]\nmin = [1, 1]\nmax = [0.5, 2]\n", "boxes[0]"),
         (VALID + "[[walls]]\npoints = [[1, 1]]\n", "walls[1].points"),
+        (VALID + "[[walls]]\npoints = [[0, 0], [1e300, 0]]\n", "walls[1].points"),
+        (VALID + "[[walls]]\npoints = [[0, 0], [1, 0]]\nthickness = 1e308\n", "thickness"),
+        (VALID + "[[boxes]]\nmin = [-1e308, 1]\nmax = [1e308, 2]\n", "boxes[0]"),
+        (  # fits the coordinate bound, not the memory of any machine at 0.05 m cells
+            VALID.replace("[4, 0], [4, 3], [0, 3]", "[30000, 0], [30000, 30000], [0, 30000]"),
+            "walls: a raster of world 't' at 0.05 m cells would be 600,006 x 600,006 cells",
+        ),
         ("name = \n", "w.toml"),
     ],
 )
@@ -233,3 +250,25 @@ def test_a_robot_sees_every_floor_cell_of_a_drawn_world() -> None:
 def test_ros_map_world_is_resampled_to_another_resolution(tmp_path: Path) -> None:
     world = load_world(ros_map(tmp_path), start="2.5,3,0")
     assert world.known_free_area_m2(resolution=0.1) == pytest.approx(28 * 18 * 0.1**2)
+
+
+def test_a_raster_too_large_for_memory_is_refused_before_it_is_made(tmp_path: Path) -> None:
+    """1 µm cells: 7.4 x 4.2 million cells for Env-1, 1.5 PB; the map world's resample
+    too. Refused at once, not after minutes with a MemoryError."""
+    for world in (load_world("env1"), load_world(ros_map(tmp_path), start="2.5,3,0")):
+        with pytest.raises(RasterTooLarge, match=r"at 1e-06 m cells .* GB of memory; this machine"):
+            world.raster(1e-6)
+
+
+def test_the_side_file_of_a_world_gives_its_map_the_worlds_starts_and_limits(
+    tmp_path: Path,
+) -> None:
+    yaml = ros_map(tmp_path)
+    assert side_file(yaml) == tmp_path / "room.starts.toml"
+    starts = {"a": StartPose(x=2.5, y=3.0, theta=0.5), "b b": StartPose(x=3.0, y=2.5)}
+    room = msgspec.structs.replace(load_world("env1"), starts=starts, step_limit=77)
+    side_file(yaml).write_text(side_file_toml(room))
+    world = load_world(yaml)
+    assert world.starts == starts
+    kept = ("name", "description", "step_limit", "completeness_threshold")
+    assert [getattr(world, k) for k in kept] == [getattr(room, k) for k in kept]

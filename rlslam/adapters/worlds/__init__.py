@@ -2,13 +2,28 @@
 
 from __future__ import annotations
 
-from rlslam.adapters.worlds.loader import SHIPPED, load_world, parse_pose
-from rlslam.adapters.worlds.model import Box, StartPose, Wall, World, WorldError, world_to_toml
+from rlslam.adapters.worlds.loader import (
+    SHIPPED,
+    load_world,
+    parse_pose,
+    side_file,
+    side_file_toml,
+)
+from rlslam.adapters.worlds.model import (
+    Box,
+    RasterTooLarge,
+    StartPose,
+    Wall,
+    World,
+    WorldError,
+    world_to_toml,
+)
 from rlslam.adapters.worlds.raster import RasterWorld
 
 __all__ = [
     "SHIPPED",
     "Box",
+    "RasterTooLarge",
     "RasterWorld",
     "StartPose",
     "Wall",
@@ -16,5 +31,7 @@ __all__ = [
     "WorldError",
     "load_world",
     "parse_pose",
+    "side_file",
+    "side_file_toml",
     "world_to_toml",
 ]

@@ -7,8 +7,17 @@ from __future__ import annotations
 
 import math
 
-from rlslam.adapters.worlds.model import World, WorldError
+from rlslam.adapters.worlds.model import RasterTooLarge, World, WorldError
 from rlslam.adapters.worlds.raster import RasterWorld
+
+MAX_COORDINATE_M = 100_000.0
+"""The largest |coordinate| and wall thickness [m]: far beyond any building, and small
+enough that the raster's arithmetic stays finite (a 1e308 m wall overflows it); worlds
+that fit under it but not in memory are refused by the raster's own size check."""
+
+
+def _in_range(*values: float) -> bool:
+    return all(abs(v) <= MAX_COORDINATE_M for v in values)  # NaN and inf fail too
 
 
 def check_name(world: World, source: str) -> None:
@@ -39,18 +48,27 @@ def check_walls(world: World, source: str) -> None:
                 f"{source}: {field}.points: needs at least 2 points [x, y] in m,"
                 f" got {len(wall.points)}"
             )
-        if not all(math.isfinite(v) for p in wall.points for v in p):
-            raise WorldError(f"{source}: {field}.points: coordinates must be finite")
-        if not (math.isfinite(wall.thickness) and wall.thickness > 0):
-            raise WorldError(f"{source}: {field}.thickness: must be > 0 m, got {wall.thickness}")
+        if not _in_range(*(v for p in wall.points for v in p)):
+            raise WorldError(
+                f"{source}: {field}.points: coordinates must be finite and within"
+                f" ±{MAX_COORDINATE_M:,.0f} m"
+            )
+        if not (_in_range(wall.thickness) and wall.thickness > 0):
+            raise WorldError(
+                f"{source}: {field}.thickness: must be > 0 and <= {MAX_COORDINATE_M:,.0f} m,"
+                f" got {wall.thickness}"
+            )
 
 
 def check_boxes(world: World, source: str) -> None:
     """Every box has finite corners with min < max on both axes."""
     for k, box in enumerate(world.boxes):
         corners = (*box.min, *box.max)
-        if not all(math.isfinite(v) for v in corners):
-            raise WorldError(f"{source}: boxes[{k}]: corners must be finite")
+        if not _in_range(*corners):
+            raise WorldError(
+                f"{source}: boxes[{k}]: corners must be finite and within"
+                f" ±{MAX_COORDINATE_M:,.0f} m"
+            )
         if not (box.min[0] < box.max[0] and box.min[1] < box.max[1]):
             raise WorldError(
                 f"{source}: boxes[{k}]: needs min < max on x and y, got min {list(box.min)}"
@@ -115,7 +133,11 @@ def check_world(
     check_walls(world, source)
     check_boxes(world, source)
     check_geometry(world, source)
-    raster = world.raster()
+    try:
+        raster = world.raster()
+    except RasterTooLarge as exc:
+        field = "occupancy_map" if world.occupancy_map is not None else "walls"
+        raise WorldError(f"{source}: {field}: {exc}") from exc
     if world.starts or need_start:
         check_starts(world, raster, source, clearance_m)
     return raster

@@ -23,7 +23,13 @@ import numpy as np
 
 from rlslam.adapters.worlds.checks import check_world
 from rlslam.adapters.worlds.generator import ApartmentConfig
-from rlslam.adapters.worlds.model import StartPose, World, WorldError
+from rlslam.adapters.worlds.model import (
+    RasterTooLarge,
+    StartPose,
+    World,
+    WorldError,
+    world_to_toml,
+)
 
 T = TypeVar("T")
 
@@ -77,8 +83,20 @@ def _from_toml(data: bytes, source: str, folder: Path) -> World:
     return world
 
 
+def side_file(yaml_path: str | os.PathLike[str]) -> Path:
+    """The `<map>.starts.toml` beside a ROS map's YAML (see the module docstring)."""
+    path = Path(yaml_path)
+    return path.with_name(path.stem + ".starts.toml")
+
+
+def side_file_toml(world: World) -> str:
+    """The side file text that gives a ROS map drawn from `world` the world's start
+    poses, name and episode limits, so the map evaluates as the world does."""
+    return world_to_toml(msgspec.structs.replace(world, walls=(), boxes=()))
+
+
 def _from_ros_map(path: Path) -> World:
-    side = path.with_name(path.stem + ".starts.toml")
+    side = side_file(path)
     meta = MapSideFile(starts={})
     if side.exists():
         meta = _decode(_read(side), MapSideFile, str(side))
@@ -90,7 +108,10 @@ def _from_ros_map(path: Path) -> World:
         starts=meta.starts,
         occupancy_map=str(path.resolve()),
     )
-    steps = _steps_for(world) if meta.step_limit is None else meta.step_limit
+    try:
+        steps = _steps_for(world) if meta.step_limit is None else meta.step_limit
+    except RasterTooLarge as exc:
+        raise WorldError(f"{path}: {exc}") from exc
     return msgspec.structs.replace(world, step_limit=steps)
 
 

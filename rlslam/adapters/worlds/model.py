@@ -32,13 +32,18 @@ import math
 import msgspec
 import numpy as np
 
-from rlslam.adapters.worlds.raster import RasterWorld, paint_segment
+from rlslam.adapters.worlds.raster import RasterWorld, paint_segment, raster_too_large
 
 Point = tuple[float, float]
 
 
 class WorldError(ValueError):
     """A world cannot be loaded; the one-line text names the file and field at fault."""
+
+
+class RasterTooLarge(WorldError):
+    """A world's raster at the asked resolution would not fit in memory (the text says
+    how much it needs and the machine has); callers add the file or flag at fault."""
 
 
 class Wall(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
@@ -136,9 +141,12 @@ class World(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tru
         Vector worlds get a margin of two free cells around their walls, so a flood
         fill that leaks out of the plan reaches the raster's edge. A map-based world
         keeps the map's extent (resampled to `resolution` by nearest cell centre).
+
+        Raises:
+            RasterTooLarge: before allocating, if the raster would not fit in memory.
         """
         if self.occupancy_map is not None:
-            base = _map_raster(self.occupancy_map, resolution)
+            base = _map_raster(self.occupancy_map, resolution, self.name)
             x0, y0 = base.origin
             occ = base.occupied
         else:
@@ -147,6 +155,7 @@ class World(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tru
             y0 = round((math.floor(ymin / resolution + 1e-9) - 2) * resolution, 9)
             w = math.ceil((xmax - x0) / resolution - 1e-9) + 2
             h = math.ceil((ymax - y0) / resolution - 1e-9) + 2
+            _refuse_too_large(self.name, (h, w), resolution)
             occ = np.zeros((h, w), dtype=np.bool_)
         for wall in self.walls:
             for a, b in wall.segments():
@@ -200,7 +209,14 @@ class World(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tru
         return float(seen.sum()) * resolution**2
 
 
-def _map_raster(yaml_path: str, resolution: float) -> RasterWorld:
+def _refuse_too_large(name: str, shape: tuple[int, int], resolution: float) -> None:
+    """RasterTooLarge before the (H, W) `shape` is allocated, not a MemoryError after."""
+    problem = raster_too_large(name, shape, resolution)
+    if problem is not None:
+        raise RasterTooLarge(problem)
+
+
+def _map_raster(yaml_path: str, resolution: float, name: str) -> RasterWorld:
     """Occupied cells of a ROS map (occupied or unknown pixels), framed by a wall ring."""
     from rlslam.adapters.rosmap import RosMapError, load_ros_map
 
@@ -208,11 +224,15 @@ def _map_raster(yaml_path: str, resolution: float) -> RasterWorld:
         ros = load_ros_map(yaml_path)
     except RosMapError as exc:
         raise WorldError(str(exc)) from exc
-    blocked = ros.trinary() != 0
-    h0, w0 = blocked.shape
-    if not math.isclose(resolution, ros.resolution):
+    h0, w0 = ros.image.shape
+    resample = not math.isclose(resolution, ros.resolution)
+    w, h = w0, h0
+    if resample:
         size_x, size_y = w0 * ros.resolution, h0 * ros.resolution
         w, h = max(1, round(size_x / resolution)), max(1, round(size_y / resolution))
+    _refuse_too_large(name, (h + 2, w + 2), resolution)
+    blocked = ros.trinary() != 0
+    if resample:
         cols = np.minimum(((np.arange(w) + 0.5) * resolution / ros.resolution).astype(int), w0 - 1)
         rows = np.minimum(((np.arange(h) + 0.5) * resolution / ros.resolution).astype(int), h0 - 1)
         blocked = blocked[np.ix_(rows, cols)]

@@ -18,7 +18,31 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from rlslam.adapters.memory import gigabytes, machine_memory
+
 BoolGrid = npt.NDArray[np.bool_]
+
+BYTES_PER_CELL = 48
+"""Peak memory per raster cell of drawing, exporting or evaluating a world: measured,
+`rlslam-worlds show env1` at 0.0025 m cells (5.0 M) takes 233 MB more than at 0.05 m,
+47 bytes a cell (the bool grids, the flood fill's int64 stack, matplotlib's image)."""
+
+
+def raster_too_large(name: str, shape: tuple[int, int], resolution: float) -> str | None:
+    """Why a raster of `shape` (H, W) cells for world `name` cannot be made here, or None.
+
+    Checked before allocating, so that a fine resolution or a kilometres-wide world
+    is refused in one line, not after minutes of swapping with a MemoryError. The
+    bound is this machine's physical memory, as `rlslam-slam --particles` uses.
+    """
+    h, w = shape
+    needed, total = h * w * BYTES_PER_CELL, machine_memory()
+    if needed <= total:
+        return None
+    return (
+        f"a raster of world {name!r} at {resolution:g} m cells would be {w:,} x {h:,} cells"
+        f" and need {gigabytes(needed)} of memory; this machine has {gigabytes(total)}"
+    )
 
 
 @nb.njit(cache=True)
