@@ -56,7 +56,7 @@ def run(config: DemoConfig) -> int:
     import msgspec
 
     from rlslam.apps.eval import EvalConfig, evaluate, plot_trace
-    from rlslam.apps.training import POLICY, Trainer
+    from rlslam.apps.training import POLICY, Trainer, training_cases
     from rlslam.domain.policy.config import EnvConfig, LearnConfig, RunConfig, TrainConfig
 
     defaults = TrainConfig()
@@ -67,6 +67,7 @@ def run(config: DemoConfig) -> int:
         reward=msgspec.structs.replace(defaults.reward, crashed=-1.0),
     )
     run_dir = config.out / "train"
+    training_cases(train)  # a world that refuses the run does so before a file is touched
     if (run_dir / "checkpoint.pt").exists():  # a demo starts afresh
         for name in ("checkpoint.pt", "metrics.csv", "policy.pt", "curve.png"):
             (run_dir / name).unlink(missing_ok=True)

@@ -33,7 +33,7 @@ import torch
 
 from rlslam.adapters.actors import episode_seed
 from rlslam.adapters.checkpoints import write_document
-from rlslam.adapters.files import remove_temporaries, write_atomic
+from rlslam.adapters.files import write_atomic
 from rlslam.adapters.worlds import World
 from rlslam.apps.eval import EpisodeReport, EvalConfig, run_episode
 from rlslam.apps.training import (
@@ -46,10 +46,9 @@ from rlslam.apps.training import (
     RunClock,
     common_checkpoint,
     fitting,
+    open_run,
     restore_common,
-    training_cases,
     truncate_metrics,
-    validation_cases,
 )
 from rlslam.domain import libm
 from rlslam.domain.frontier import FrontierPlanner
@@ -117,12 +116,8 @@ class MapTrainer:
         self.config, self.out, self.progress = config, out, progress
         learn, run, crop = config.learn, config.run, config.map.crop
         torch.set_num_threads(run.threads)
-        out.mkdir(parents=True, exist_ok=True)
-        for name in (CHECKPOINT, POLICY, METRICS, CURVE, RUN_RECORD):  # a killed run's leftovers
-            remove_temporaries(out / name)
+        self.cases, self.validation = open_run(config, out)
         actor_seq, replay_seq, net_seq, order_seq = np.random.SeedSequence(run.seed).spawn(4)
-        self.cases = training_cases(config)
-        self.validation = validation_cases(config)
         self.order = np.random.default_rng(order_seq).permutation(len(self.cases))
         self.learner = CandidateLearner(learn, config.map, int(net_seq.generate_state(1)[0]))
         self.actor_rng = np.random.default_rng(actor_seq)

@@ -41,6 +41,7 @@ import torch
 
 from rlslam.adapters.checkpoints import write_document
 from rlslam.adapters.files import write_atomic
+from rlslam.adapters.worlds import load_world
 from rlslam.apps.rollout_data import earlier_rounds, generate, join_rounds
 from rlslam.apps.training import METRICS, POLICY, RUN_RECORD
 from rlslam.domain.policy.config import TrainConfig
@@ -113,6 +114,8 @@ def train_rollout(config: TrainConfig, out: Path, progress: bool = True) -> dict
     """Label (or continue labelling), fit and write the run (see the module docstring);
     the run record."""
     torch.set_num_threads(config.run.threads)
+    for world in config.env.worlds:  # a world that refuses the run leaves no folder behind
+        load_world(world)
     out.mkdir(parents=True, exist_ok=True)
     extra = earlier_rounds(config)  # checked before any labelling
     arrays, label_s = generate(config, out / DATASET, progress, config.map.rollout.first)

@@ -71,9 +71,11 @@ METRICS = "metrics.csv"
 CURVE = "curve.png"
 RUN_RECORD = "run.json"
 _EVAL_STREAM = 1 << 30  # evaluation episode seeds: far from any training environment index
+Cases = tuple[tuple[World, str], ...]
+"""(world, start name) pairs."""
 
 
-def training_cases(config: TrainConfig) -> tuple[tuple[World, str], ...]:
+def training_cases(config: TrainConfig) -> Cases:
     """(world, start) pairs to train on: every start of every listed and generated world."""
     worlds = [load_world(w) for w in config.env.worlds]
     worlds += [
@@ -82,7 +84,7 @@ def training_cases(config: TrainConfig) -> tuple[tuple[World, str], ...]:
     return tuple((w, s) for w in worlds for s in w.starts)
 
 
-def validation_cases(config: TrainConfig) -> tuple[tuple[World, str], ...]:
+def validation_cases(config: TrainConfig) -> Cases:
     """Greedy-evaluation cases: the held-back apartments (first start each), else the
     first training world's starts."""
     env = config.env
@@ -92,6 +94,17 @@ def validation_cases(config: TrainConfig) -> tuple[tuple[World, str], ...]:
         return tuple((w, next(iter(w.starts))) for w in worlds)
     first = training_cases(config)[0][0]
     return tuple((first, s) for s in first.starts)
+
+
+def open_run(config: TrainConfig, out: Path) -> tuple[Cases, Cases]:
+    """The run's training and validation cases, then its folder `out` (made if missing, a
+    killed run's temporaries removed). The worlds load first: a world that refuses the run
+    (WorldError) must leave no folder behind."""
+    cases, validation = training_cases(config), validation_cases(config)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in (CHECKPOINT, POLICY, METRICS, CURVE, RUN_RECORD):
+        remove_temporaries(out / name)
+    return cases, validation
 
 
 def rng_state(rng: np.random.Generator) -> dict[str, Any]:
@@ -187,14 +200,11 @@ class Trainer:
         self.config, self.out, self.progress = config, out, progress
         learn, run = config.learn, config.run
         torch.set_num_threads(run.threads)
-        out.mkdir(parents=True, exist_ok=True)
-        for name in (CHECKPOINT, POLICY, METRICS, CURVE, RUN_RECORD):  # a killed run's leftovers
-            remove_temporaries(out / name)
+        cases, validation = open_run(config, out)
         actor_seq, replay_seq, net_seq = np.random.SeedSequence(run.seed).spawn(3)
-        self.spec = EnvSpec(training_cases(config), config.env, config.reward,
-                            state_config(config), config.env.envs)  # fmt: skip
-        self.eval_spec = EnvSpec(validation_cases(config), config.env, config.reward,
-                                 state_config(config), 1)  # fmt: skip
+        self.spec = EnvSpec(cases, config.env, config.reward, state_config(config),
+                            config.env.envs)  # fmt: skip
+        self.eval_spec = EnvSpec(validation, config.env, config.reward, state_config(config), 1)
         self.pool = EnvPool(self.spec, processes=config.env.envs > 1)
         n = config.env.envs
         self.episodes = [0] * n

@@ -61,6 +61,11 @@ def _train(*args: str | Path) -> int:
         ('[learn]\nbatch_size = "64"\n', "Expected `int`, got `str` - at `$.learn.batch_size`"),
         ("[reward]\ncrashed = 5.0\n", "crashed must be < 0"),
         ("[env\n", "(at line 1, column 5)"),
+        # refused when read, not at the first reset (a traceback, and an empty run folder)
+        ("[env]\nbeams = 7\n", "env.beams = 7: must divide the LiDAR's 360 beams"),
+        ("[env]\nbeams = 0\n", "env.beams = 0: must divide"),
+        ("[learn]\nweight_decay = nan\n", "learn.weight_decay must be >= 0, got nan"),
+        ("[map.rollout]\nmargins_m = [0.0, inf]\n", "map.rollout.margins_m must be finite"),
     ],
 )
 def test_a_bad_config_is_one_line_naming_the_key_and_exit_2(
@@ -68,11 +73,28 @@ def test_a_bad_config_is_one_line_naming_the_key_and_exit_2(
 ) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text(text)
-    assert _train("--config", bad, "--out", tmp_path / "run") == 2
+    flags = ("--steps", "20", "--slam", "ground-truth")
+    assert _train("--config", bad, *flags, "--out", tmp_path / "run") == 2
     err = capsys.readouterr().err
     assert err.startswith("rlslam-train: error: ") and err.count("\n") == 1
     assert message in err and str(bad) in err
     assert not (tmp_path / "run").exists()
+
+
+ROLLOUT = Path(__file__).parents[2] / "policies" / "configs" / "map-rollout.toml"
+
+
+@pytest.mark.parametrize(
+    "flags", [("--policy", "paper"), ("--policy", "map"), ("--config", str(ROLLOUT))]
+)
+def test_an_unknown_world_is_one_line_and_exit_2_and_makes_no_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flags: tuple[str, str]
+) -> None:
+    out = tmp_path / "sub" / "run"
+    assert _train("--world", "nosuch", *flags, "--out", out) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rlslam-train: error: unknown world 'nosuch'") and err.count("\n") == 1
+    assert not (tmp_path / "sub").exists()
 
 
 def test_a_short_seeded_run_learns_to_beat_random(config: Path, tmp_path: Path) -> None:

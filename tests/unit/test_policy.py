@@ -5,12 +5,14 @@ from __future__ import annotations
 import copy
 import math
 
+import msgspec
 import numpy as np
 import pytest
 import torch
 
+from rlslam.adapters.sim import RobotConfig
 from rlslam.domain.policy.actor import Actor, PolicyPlanner
-from rlslam.domain.policy.config import LearnConfig, TrainConfig
+from rlslam.domain.policy.config import LIDAR_BEAMS, LearnConfig, TrainConfig
 from rlslam.domain.policy.documents import (
     CHECKPOINT_FORMAT,
     POLICY_FORMAT,
@@ -271,3 +273,41 @@ def test_policy_documents_round_trip_and_foreign_ones_are_refused() -> None:
         check_document({**doc, "version": 99}, POLICY_FORMAT, "p.pt")
     with pytest.raises(DocumentError, match="weights do not fit"):
         policy_from_document({**doc, "observation_size": 21}, "p.pt")
+
+
+def test_the_configs_lidar_is_the_simulated_robots() -> None:
+    """env.beams is checked against LIDAR_BEAMS; the training worlds scan with RobotConfig."""
+    assert RobotConfig().beams == LIDAR_BEAMS
+
+
+def _float_keys(doc: dict[str, object], prefix: str = "") -> list[str]:
+    """Dotted keys of every float (or list of floats) in a config document."""
+    keys: list[str] = []
+    for name, value in doc.items():
+        if isinstance(value, dict):
+            keys += _float_keys(value, f"{prefix}{name}.")
+        elif isinstance(value, float) or (value and isinstance(value, tuple | list)
+                                          and isinstance(value[0], float)):  # fmt: skip
+            keys.append(prefix + name)
+    return keys
+
+
+_FLOAT_KEYS = _float_keys(msgspec.to_builtins(TrainConfig()))
+
+
+def test_the_float_keys_cover_every_section() -> None:
+    sections = {key.split(".")[0] for key in _FLOAT_KEYS}
+    assert {"learn", "reward", "map"} <= sections and "map.rollout.margins_m" in _FLOAT_KEYS
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("key", _FLOAT_KEYS)
+def test_every_float_of_a_train_config_must_be_finite(key: str, bad: float) -> None:
+    doc = msgspec.to_builtins(TrainConfig())
+    *path, name = key.split(".")
+    section = doc
+    for part in path:
+        section = section[part]
+    section[name] = bad if isinstance(section[name], float) else [bad]
+    with pytest.raises(msgspec.ValidationError, match=name):
+        msgspec.convert(doc, TrainConfig)

@@ -10,6 +10,7 @@ naming it, not a silently ignored setting.
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import msgspec
@@ -21,6 +22,24 @@ from rlslam.domain.rewards import RewardConfig
 Algo = Literal["dqn", "ddqn", "drqn", "rollout"]
 ALGOS: tuple[Algo, ...] = ("dqn", "ddqn", "drqn")
 Loss = Literal["mse", "huber"]
+LIDAR_BEAMS = 360
+"""Beams per scan of the simulated LiDAR every training run scans with (the simulators'
+robot, `rlslam.adapters.sim.RobotConfig().beams`). The domain may not import the
+adapters, so the count is repeated here (a unit test pins the two equal) and `env.beams`
+is checked against it when the config is read, not at the run's first reset."""
+
+
+def _finite(owner: str, struct: msgspec.Struct) -> None:
+    """ValueError naming the first NaN or ±inf float in `struct`, nested Structs and tuples
+    included: TOML spells both, and NaN passes every `<` check, so one reached torch
+    (`weight_decay = nan`); no field of a run's config has a use for either."""
+    for name in struct.__struct_fields__:
+        value, key = getattr(struct, name), f"{owner}.{name}" if owner else name
+        if isinstance(value, msgspec.Struct):
+            _finite(key, value)
+        for item in value if isinstance(value, tuple) else (value,):
+            if isinstance(item, float) and not math.isfinite(item):
+                raise ValueError(f"{key} must be finite, got {item}")
 
 
 def _positive(owner: str, **values: float) -> None:
@@ -97,7 +116,7 @@ class LearnConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
             raise ValueError(f"learn.window must be >= 1, got {self.window}")
         if not 0 <= self.gamma <= 1:
             raise ValueError(f"learn.gamma must be in [0, 1], got {self.gamma}")
-        if self.weight_decay < 0:
+        if not self.weight_decay >= 0:
             raise ValueError(f"learn.weight_decay must be >= 0, got {self.weight_decay}")
         if not 0 <= self.epsilon_min <= self.epsilon_start <= 1:
             raise ValueError("learn: need 0 <= epsilon_min <= epsilon_start <= 1")
@@ -160,7 +179,7 @@ class EnvConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
     sim: Literal["raster", "pybullet"] = "raster"
     """Simulator."""
     beams: int | None = None
-    """Beams in the state (a divisor of the LiDAR's 360); None: all."""
+    """Beams in the state (a divisor of the LiDAR's `LIDAR_BEAMS`, 360); None: all."""
     particles: int = 50
     """RBPF particles (slam = rbpf)."""
     slam_threads: int = 1
@@ -181,6 +200,11 @@ class EnvConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields
             raise ValueError("env.generated and env.validation must be >= 0")
         if self.step_limit is not None:
             _positive("env", step_limit=self.step_limit)
+        if self.beams is not None and (self.beams < 1 or LIDAR_BEAMS % self.beams):
+            # the state min-pools whole groups of beams (`rlslam.domain.state.normalise_beams`)
+            raise ValueError(
+                f"env.beams = {self.beams}: must divide the LiDAR's {LIDAR_BEAMS} beams"
+            )
 
 
 class RunConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
@@ -265,6 +289,7 @@ class TrainConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
     map: MapConfig = MapConfig()
 
     def __post_init__(self) -> None:
+        _finite("", self)  # here once, for every section and the Structs nested in them
         if self.learn.algo == "rollout" and self.policy != "map":
             raise ValueError('learn.algo = "rollout" needs policy = "map"')
         if self.policy == "paper" and (self.learn.n_step != 1 or self.learn.mc_mix):
