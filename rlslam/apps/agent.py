@@ -53,6 +53,7 @@ from rlslam.adapters.exploration import (
     world_and_start,
 )
 from rlslam.adapters.files import write_atomic
+from rlslam.adapters.rosmap import ros_map_paths
 from rlslam.adapters.sim import RobotConfig
 from rlslam.adapters.sinks import PortTee, RunSink, generator_state
 from rlslam.adapters.worlds import StartPose, World, WorldError
@@ -332,7 +333,8 @@ def run(config: AgentConfig) -> int:
         dropped = link.dropped()
         r = episode.report
         if episode.error is not None:  # the line first: saving a picture takes a while
-            saved = [str(p) for p in (config.map, config.ros_map, config.json) if p is not None]
+            ros = () if config.ros_map is None else ros_map_paths(config.ros_map)
+            saved = [str(p) for p in (config.map, *ros, config.json) if p is not None]
             where = f"; saving {', '.join(saved)}" if saved else ""
             _say(f"stopped after {r.steps} step(s): {episode.error}{where}")
     finally:
@@ -348,7 +350,9 @@ def run(config: AgentConfig) -> int:
 
 def _parser() -> Parser:
     p = Parser(prog=PROG, description="Drive a robot with SLAM and a planner.")
-    p.add_argument("--transport", choices=TRANSPORTS, default="sim", help="sim, zenoh or replay")
+    p.add_argument(
+        "--transport", choices=TRANSPORTS, default="sim", help="sim (default), zenoh or replay"
+    )
     p.add_argument("--log", type=Path, default=None, metavar="IN.mcap", help="log to replay")
     p.add_argument(
         "--sim", choices=SIMS, default=None, help="simulator of --transport sim (default pybullet)"
@@ -386,7 +390,7 @@ def _parser() -> Parser:
         type=output_path("--ros-map"),
         default=None,
         metavar="PREFIX",
-        help="ROS map_server PGM + YAML",
+        help="ROS map_server PREFIX.pgm + PREFIX.yaml (a .yaml or .pgm ending is dropped)",
     )
     p.add_argument("--json", type=output_path("--json"), default=None, help="JSON report")
     p.add_argument(

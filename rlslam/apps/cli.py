@@ -26,7 +26,7 @@ import sys
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 EXIT_USAGE = 2
 """Exit status of bad input (a flag, a file, a message)."""
@@ -46,6 +46,13 @@ class Parser(argparse.ArgumentParser):
     Its subparsers (`add_subparsers`) are `Parser`s too: argparse makes them of the
     parent's class.
     """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse takes "-1,2" for a flag ("expected one argument"), where a converter
+        # would say what is wrong with the value: every token that starts like a
+        # negative number is a value, as "-1" and "-.5" already are
+        self._negative_number_matcher = re.compile(r"^-\.?\d[\d.,eE+-]*$")
 
     def error(self, message: str) -> NoReturn:
         """Raise the message as a `UsageError`, without argparse's repeated flag name.

@@ -394,7 +394,11 @@ def _common(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_parser() -> argparse.ArgumentParser:
-    parser = Parser(prog=PROG, description="Evaluate an exploration planner on a world.")
+    parser = Parser(
+        prog=PROG,
+        description="Evaluate an exploration planner on a world. `rlslam-eval table "
+        "--planners ...` reproduces the paper's Table 1 (`rlslam-eval table --help`).",
+    )
     parser.add_argument(
         "--planner",
         type=planner_spec,

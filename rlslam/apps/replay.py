@@ -93,7 +93,9 @@ def _export(source: Path, target: Path) -> int:
     from rlslam.adapters.mcap.foxglove import export_foxglove
     from rlslam.adapters.mcap.reader import read_log
 
-    counts = export_foxglove(read_log(source), target)
+    log = read_log(source)
+    log.run_kind  # noqa: B018 (raises for a log that is no rlslam run's)
+    counts = export_foxglove(log, target)
     print(f"{target}: " + ", ".join(f"{topic} {n}" for topic, n in counts.items()))
     return 0
 

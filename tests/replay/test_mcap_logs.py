@@ -120,6 +120,15 @@ def test_garbled_logs_are_one_line_exit_2(
     data[middle : middle + 64] = bytes(64)
     flipped.write_bytes(bytes(data))
     assert_one_line_error(capsys, ["replay", flipped], "flipped.mcap")
+    # bytes inverted inside a chunk: the chunk's CRC tells, where the records alone
+    # parsed as fewer messages and `info` called the log complete
+    inverted = tmp_path / "inverted.mcap"
+    data = bytearray(ENV1.read_bytes())
+    data[middle : middle + 200] = bytes(b ^ 0xFF for b in data[middle : middle + 200])
+    inverted.write_bytes(bytes(data))
+    for command in ("info", "export", "replay"):
+        extra = ["--foxglove", str(tmp_path / "fg.mcap")] if command == "export" else []
+        assert_one_line_error(capsys, [command, inverted, *extra], "inverted.mcap", "crc")
     assert_one_line_error(capsys, ["info", tmp_path / "absent.mcap"], "absent.mcap", "no such")
 
 

@@ -239,3 +239,8 @@ def test_distinct_outputs_and_a_missing_input_pass(tmp_path: Path) -> None:
          "--plot", str(tmp_path / "a.png"), "export", "--out", str(tmp_path / "b.mcap")]
     )  # fmt: skip
     assert args.out == tmp_path / "b.mcap" and args.plot == tmp_path / "a.png"
+
+
+@pytest.mark.parametrize("value", ["-1,2", "-1e-3", "-.5,1"])
+def test_a_negative_value_reaches_its_converter_not_taken_for_a_flag(value: str) -> None:
+    assert usage_error("--rate", value) == f"--rate must be a positive number, got {value!r}"

@@ -28,6 +28,8 @@ from mcap.stream_reader import StreamReader
 from rlslam.adapters.mcap import channels as ch
 
 T = TypeVar("T", bound=msgspec.Struct)
+RUN_KINDS = ("explore", "slam")
+"""The kinds of run a log's config names: an exploration (eval, agent, train) or SLAM."""
 
 
 class LogError(ValueError):
@@ -92,6 +94,15 @@ class RecordedLog:
         except json.JSONDecodeError:
             raise LogError(f"{self.path}: config entry {key!r} is not JSON") from None
 
+    @property
+    def run_kind(self) -> str:
+        """The recorded run's kind ("explore" or "slam"); LogError for a log that is no
+        rlslam run's (another tool's MCAP, or a Foxglove export of ours)."""
+        kind = self.config.get("kind", "")
+        if kind not in RUN_KINDS:
+            raise LogError(f"{self.path}: not an rlslam run log (config kind {kind!r})")
+        return kind
+
     def counts(self) -> Counter[str]:
         """Messages per topic."""
         return Counter(m.topic for m in self.messages)
@@ -151,7 +162,7 @@ def read_log(path: str | os.PathLike[str], *, allow_torn: bool = False) -> Recor
     topics: dict[int, str] = {}
     try:
         with open(name, "rb") as f:
-            for record in StreamReader(f, skip_magic=False).records:
+            for record in StreamReader(f, skip_magic=False, validate_crcs=True).records:
                 _take(log, record, schemas, topics)
     except FileNotFoundError:
         raise LogError(f"{name}: no such file") from None

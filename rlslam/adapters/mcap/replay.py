@@ -282,9 +282,7 @@ def replay(log: RecordedLog, planner: PlannerFactory | None = None) -> ReplayRes
     Raises:
         LogError: the log lacks what a replay needs, or the log ends early.
     """
-    kind = log.config.get("kind", "")
-    if kind not in ("explore", "slam"):
-        raise LogError(f"{log.path}: not an rlslam run log (config kind {kind!r})")
+    kind = log.run_kind
     result = ReplayResult(kind=kind)
     the_planner = planner() if planner is not None and kind == "explore" else None
     for ep in split_episodes(log):
