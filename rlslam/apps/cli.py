@@ -20,6 +20,7 @@ A tool is written as::
 from __future__ import annotations
 
 import argparse
+import errno
 import math
 import re
 import sys
@@ -181,9 +182,9 @@ def _check_writable(folder: Path, flag: str, shown: str) -> None:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".rlslam-check-"):
             pass
     except OSError as exc:
-        raise UsageError(
-            f"{flag}: output folder {shown!r} is not writable ({exc.strerror or exc})"
-        ) from None
+        # a virtual file system (/proc) answers "no such file" for a file it cannot hold
+        reason = "it takes no new files" if exc.errno == errno.ENOENT else exc.strerror or exc
+        raise UsageError(f"{flag}: output folder {shown!r} is not writable ({reason})") from None
 
 
 def check_output(path: Path | None, flag: str) -> None:

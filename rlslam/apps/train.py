@@ -32,7 +32,15 @@ from typing import Any
 
 import msgspec
 
-from rlslam.apps.cli import Parser, UsageError, bounded_int, run_tool, seed_int
+from rlslam.apps.cli import (
+    Parser,
+    UsageError,
+    bounded_int,
+    output_dir,
+    refuse_ignored,
+    run_tool,
+    seed_int,
+)
 from rlslam.apps.monitoring import add_monitor_flags, open_sinks
 from rlslam.domain.policy.config import TrainConfig
 from rlslam.domain.policy.errors import DocumentError
@@ -73,7 +81,7 @@ def _parser() -> Parser:
     p.add_argument("--steps", type=bounded_int(1, "--steps"), default=None, help="env steps")
     p.add_argument("--envs", type=bounded_int(1, "--envs"), default=None, help="parallel envs")
     p.add_argument("--seed", type=seed_int, default=None)
-    p.add_argument("--out", type=Path, required=True, help="run folder")
+    p.add_argument("--out", type=output_dir("--out"), required=True, help="run folder")
     p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoint.pt")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_monitor_flags(p)
@@ -106,7 +114,12 @@ def _with_flags(config: TrainConfig, args: argparse.Namespace) -> TrainConfig:
 
 
 def _body(argv: Sequence[str]) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not (args.record or args.rerun or args.rerun_save):
+        refuse_ignored(
+            parser, args, ("record_every",), "only with --record, --rerun or --rerun-save"
+        )
     # idle OpenMP threads sleep instead of spinning: with env.slam_threads = 2 the
     # filter's second thread spun on the core of the learner process (and of other
     # jobs), and under load 7 two filter threads ran at 0.3x one; read when torch
@@ -123,6 +136,11 @@ def _body(argv: Sequence[str]) -> int:
         if not (args.out / CHECKPOINT).is_file():
             raise UsageError(f"--resume: no {CHECKPOINT} in {str(args.out)!r}")
         config, doc = load_checkpoint(args.out, args.steps)
+        if args.steps is not None and args.steps <= int(doc["env_steps"]):
+            raise UsageError(
+                f"--steps {args.steps}: the run in {str(args.out)!r} is at {doc['env_steps']}"
+                " steps already; give a larger total to continue it"
+            )
         if config.policy == "map":
             return _train_map(config, args, doc)
         trainer = Trainer(config, args.out, progress=not args.no_progress, checkpoint=doc,

@@ -232,3 +232,14 @@ def test_recorded_evaluations_read_back_and_replay(config: Path, tmp_path: Path)
             rows.setdefault(str(chunk.entity_path).lstrip("/"), []).extend(steps)
     assert sorted(rows[paths.EPSILON]) == list(range(1, 301))
     assert rows[paths.LOSS] and max(rows[paths.LOSS]) == 300
+
+
+def test_resume_to_no_more_steps_than_done_is_refused(
+    config: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "run"
+    assert _train("--config", config, "--steps", "100", "--out", run) == 0
+    capsys.readouterr()
+    assert _train("--resume", "--steps", "100", "--out", run) == 2
+    err = capsys.readouterr().err
+    assert "--steps 100: the run in" in err and "is at 100 steps already" in err

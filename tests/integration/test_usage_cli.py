@@ -42,7 +42,11 @@ EVAL = ("--planner", "frontier", "--world", "env1")
         ("rlslam-worlds", ("generate", "--seed", "1", "--out", f"{UNWRITABLE}/g"),
          f"--out: output folder '{UNWRITABLE}/g' is not writable"),
         ("rlslam-slam", (INTEL_200, "--report", f"{UNWRITABLE}/r.json"),
-         f"--report: output folder '{UNWRITABLE}' is not writable"),
+         f"--report: output folder '{UNWRITABLE}' is not writable (it takes no new files)"),
+        ("rlslam-train", ("--out", str(INTEL_200), "--steps", "5"),
+         f"--out: '{INTEL_200}' is a file, not a folder"),
+        ("rlslam-train", ("--out", "{tmp}/d", "--steps", "5", "--record-every", "3"),
+         "--record-every: only with --record, --rerun or --rerun-save"),
     ],
 )  # fmt: skip
 def test_a_bad_flag_is_one_line_and_exit_2_before_the_run(
