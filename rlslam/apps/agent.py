@@ -62,6 +62,7 @@ from rlslam.apps.cli import (
     UsageError,
     bounded_int,
     output_path,
+    png_path,
     positive_float,
     refuse_ignored,
     run_tool,
@@ -384,7 +385,7 @@ def _parser() -> Parser:
         default=None,
         help=f"step limit (default: the world's, else {DEFAULT_STEP_LIMIT})",
     )
-    p.add_argument("--map", type=output_path("--map"), default=None, help="PNG of the map")
+    p.add_argument("--map", type=png_path("--map"), default=None, help="PNG of the map")
     p.add_argument(
         "--ros-map",
         type=output_path("--ros-map"),

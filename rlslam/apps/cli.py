@@ -248,6 +248,20 @@ def output_path(flag: str) -> Callable[[str], Path]:
     return convert
 
 
+def png_path(flag: str) -> Callable[[str], Path]:
+    """`output_path` for a picture: the name must end in .png, as what is written is
+    a PNG (a `map.jpg` would hold PNG bytes under a JPEG name)."""
+
+    def check(path: Path, flag: str) -> None:
+        check_output(path, flag)
+        if path.suffix.lower() != ".png":
+            raise UsageError(f"{flag}: {str(path)!r} must end in .png (it is written as a PNG)")
+
+    convert = _converter(check, flag)
+    _OUTPUT_CONVERTERS.add(convert)
+    return convert
+
+
 def output_dir(flag: str) -> Callable[[str], Path]:
     """A converter for `flag`: a folder that exists or can be created, and is writable."""
     return _converter(check_output_dir, flag)

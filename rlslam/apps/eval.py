@@ -38,6 +38,7 @@ from rlslam.apps.cli import (
     UsageError,
     bounded_int,
     output_path,
+    png_path,
     refuse_ignored,
     run_tool,
     seed_int,
@@ -413,7 +414,7 @@ def _run_parser() -> argparse.ArgumentParser:
         "--episodes", type=bounded_int(1, "--episodes"), default=1, help="episodes (default 1)"
     )
     parser.add_argument(
-        "--plot", type=output_path("--plot"), default=None, help="PNG of the first episode"
+        "--plot", type=png_path("--plot"), default=None, help="PNG of the first episode"
     )
     _common(parser)
     add_monitor_flags(parser)

@@ -28,7 +28,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from rlslam.apps.cli import Parser, UsageError, output_path, run_tool
+from rlslam.apps.cli import Parser, UsageError, output_path, png_path, run_tool
 from rlslam.domain.planning import Planner
 
 PROG = "rlslam-replay"
@@ -66,7 +66,7 @@ def _parser() -> Parser:
     replay.add_argument("log", type=Path)
     replay.add_argument("--planner", default=None, help="frontier, random or a policy file")
     replay.add_argument("--json", type=output_path("--json"), default=None)
-    replay.add_argument("--map", type=output_path("--map"), default=None, metavar="OUT.png")
+    replay.add_argument("--map", type=png_path("--map"), default=None, metavar="OUT.png")
     fixtures = sub.add_parser("record-fixtures", help="re-record the regression fixtures")
     fixtures.add_argument("--out", type=Path, default=FIXTURE_DIR)
     return parser
@@ -127,6 +127,8 @@ def replay_log(
     from rlslam.adapters.mcap.replay import replay
 
     log = read_log(source)
+    if spec and log.run_kind == "slam":
+        raise UsageError(f"--planner: {source} is a SLAM log, with no actions to compare")
     result = replay(log, planner_factory(log.config, spec) if spec else None)
     for d in result.divergences:
         print(

@@ -46,6 +46,7 @@ from rlslam.apps.cli import (
     bounded_int,
     check_output,
     output_path,
+    png_path,
     positive_float,
     refuse_ignored,
     run_tool,
@@ -183,7 +184,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         metavar="METRES",
         help="the log's no-return reading (default: detected)",
     )
-    p.add_argument("--map", type=output_path("--map"), dest="map_png", metavar="OUT.png")
+    p.add_argument("--map", type=png_path("--map"), dest="map_png", metavar="OUT.png")
     p.add_argument(
         "--ros-map", type=output_path("--ros-map"), metavar="OUT_PREFIX",
         help="ROS map_server OUT_PREFIX.pgm + .yaml (a .yaml or .pgm ending is dropped)",

@@ -41,6 +41,7 @@ from rlslam.apps.cli import (
     bounded_int,
     output_dir,
     output_path,
+    png_path,
     positive_float,
     run_tool,
     seed_int,
@@ -63,7 +64,7 @@ def _parser() -> argparse.ArgumentParser:
         cmd.add_argument("world", help="env1, env2, env3, a world .toml or a ROS map .yaml")
         cmd.add_argument(
             "--out",
-            type=output_path("--out"),
+            type=png_path("--out") if name == "show" else output_path("--out"),
             required=True,
             metavar="OUT.png" if name == "show" else "PREFIX",
             help="PNG file"

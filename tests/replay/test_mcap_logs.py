@@ -159,3 +159,10 @@ def test_schema_incompatible_log_is_one_line_exit_2(
 def test_garbled_message_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = one_scan_log(tmp_path / "bad-message.mcap", "1", b"\xc1not msgpack")
     assert_one_line_error(capsys, ["replay", path], "bad-message.mcap", "message 0 on /robot/scan")
+
+
+def test_a_planner_for_a_slam_log_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    slam_log = HERE / "intel-first200.mcap"
+    assert_one_line_error(
+        capsys, ["replay", slam_log, "--planner", "frontier"], "--planner", "is a SLAM log"
+    )

@@ -19,6 +19,7 @@ from rlslam.apps.cli import (
     one_line,
     output_dir,
     output_path,
+    png_path,
     positive_float,
     run_tool,
     seed_int,
@@ -244,3 +245,11 @@ def test_distinct_outputs_and_a_missing_input_pass(tmp_path: Path) -> None:
 @pytest.mark.parametrize("value", ["-1,2", "-1e-3", "-.5,1"])
 def test_a_negative_value_reaches_its_converter_not_taken_for_a_flag(value: str) -> None:
     assert usage_error("--rate", value) == f"--rate must be a positive number, got {value!r}"
+
+
+def test_a_picture_must_be_named_png(tmp_path: Path) -> None:
+    p = Parser(prog="tool")
+    p.add_argument("--map", type=png_path("--map"))
+    with pytest.raises(UsageError, match=r"--map: '.*m\.jpg' must end in \.png"):
+        p.parse_args(["--map", str(tmp_path / "m.jpg")])
+    assert p.parse_args(["--map", str(tmp_path / "m.PNG")]).map == tmp_path / "m.PNG"
