@@ -74,6 +74,7 @@ def test_bag_without_reference_reports_map_and_trajectory_only(
 def test_bad_topics_are_one_line_errors(
     bag: Path, flags: list[str], fragment: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert slam.main([str(bag), *ARGS, *flags]) == 2
+    filter_args = [] if "--ground-truth" in flags else ARGS  # no particles without a filter
+    assert slam.main([str(bag), *filter_args, "--no-progress", *flags]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and fragment in err[0], err
