@@ -377,7 +377,11 @@ def _parser() -> Parser:
         default=None,
         help="free floor area [m²] when there is no floor plan",
     )
-    p.add_argument("--start", default=None, help="start name or x,y,theta (with --world)")
+    p.add_argument(
+        "--start",
+        default=None,
+        help="start name or x,y[,theta] (with --world; theta 0 if left out)",
+    )
     p.add_argument("--slam", choices=SLAM_MODES, default="rbpf", help="SLAM back end")
     p.add_argument(
         "--max-steps",

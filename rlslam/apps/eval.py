@@ -409,7 +409,9 @@ def _run_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--world", required=True, help="env1, env2, env3, a world .toml or a ROS map .yaml"
     )
-    parser.add_argument("--start", default=None, help="start name or x,y,theta [m, m, rad]")
+    parser.add_argument(
+        "--start", default=None, help="start name or x,y[,theta] [m, m, rad; theta 0 if left out]"
+    )
     parser.add_argument(
         "--episodes", type=bounded_int(1, "--episodes"), default=1, help="episodes (default 1)"
     )

@@ -36,7 +36,9 @@ def _parser() -> Parser:
 
     p = Parser(prog=PROG, description="Serve a simulated robot over Zenoh.")
     p.add_argument("--world", required=True, help="env1, env2, env3, a world .toml or ROS .yaml")
-    p.add_argument("--start", default=None, help="start name or x,y,theta [m, m, rad]")
+    p.add_argument(
+        "--start", default=None, help="start name or x,y[,theta] [m, m, rad; theta 0 if left out]"
+    )
     p.add_argument("--sim", choices=SIMS, default="pybullet", help="simulator (default pybullet)")
     p.add_argument("--seed", type=seed_int, default=0, help="noise seed (as the agent's --seed)")
     p.add_argument("--robot-id", default="r1", help="id in the key names (default r1)")

@@ -72,7 +72,9 @@ def _parser() -> argparse.ArgumentParser:
             else "output prefix: writes PREFIX.pgm, PREFIX.yaml and PREFIX.starts.toml"
             " (a .yaml or .pgm ending is dropped)",
         )
-        cmd.add_argument("--start", default=None, help="start pose x,y,theta [m, m, rad]")
+        cmd.add_argument(
+            "--start", default=None, help="start pose x,y[,theta] [m, m, rad; theta 0 if left out]"
+        )
         cmd.add_argument(
             "--resolution",
             type=positive_float("--resolution"),

@@ -94,3 +94,12 @@ def test_both_simulators_follow_the_same_path_for_the_same_commands() -> None:
             assert fast.collided == slow.collided
         np.testing.assert_allclose(fast.true_pose, slow.true_pose, atol=1e-9)
         assert fast.read_odometry() == slow.read_odometry()
+
+
+def test_importing_the_simulator_writes_nothing_to_stderr() -> None:
+    """pybullet's import prints its build time on stderr, where a tool's one-line errors go."""
+    done = subprocess.run(
+        [sys.executable, "-c", "import rlslam.adapters.sim.pybullet_sim"],
+        capture_output=True, text=True, timeout=120, check=True,
+    )  # fmt: skip
+    assert done.stderr == ""

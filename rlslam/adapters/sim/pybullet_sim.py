@@ -13,13 +13,33 @@ AABB overlap) plus the body radius. Only this module imports pybullet.
 from __future__ import annotations
 
 import math
+import os
+import sys
+from types import ModuleType
 
 import numpy as np
 import numpy.typing as npt
-import pybullet
 
 from rlslam.adapters.sim.robot import FloatArray, RobotConfig, SimRobot
 from rlslam.adapters.worlds import World
+
+
+def _import_quietly() -> ModuleType:
+    """pybullet, imported with the C library's stderr closed: its import prints its
+    build time there, and a tool's stderr holds its one-line errors and nothing else."""
+    sys.stderr.flush()
+    saved, quiet = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(quiet, 2)
+        import pybullet as module
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(quiet)
+    return module
+
+
+pybullet = _import_quietly()
 
 _WALL_HEIGHT = 1.0  # [m]
 _SENSOR_HEIGHT = 0.2  # [m] height of the LiDAR plane and of the robot's centre
