@@ -137,6 +137,9 @@ class Report(msgspec.Struct, frozen=True, kw_only=True):
     rpe_rot_deg: float | None
     dead_reckoning_ate_rmse_m: float | None
     ms_per_scan: float
+    mean_log_likelihood: float | None = None
+    """The filter's `RBPF.mean_log_likelihood`: higher is a better fit. Of runs of one
+    log with different seeds, keep the highest: it picks a run that closed its loops."""
     trajectory: tuple[tuple[float, float, float], ...] = ()
     """The estimate (x [m], y [m], theta [rad]) at each processed scan."""
 
@@ -318,6 +321,7 @@ def run(config: RunConfig) -> Report:
         rpe_rot_deg=rpe_rot,
         dead_reckoning_ate_rmse_m=None if reference is None else ate_rmse(odometry, reference),
         ms_per_scan=1000.0 * elapsed / len(log_scans),
+        mean_log_likelihood=mapper.mean_log_likelihood if isinstance(mapper, RBPF) else None,
         trajectory=tuple(map(tuple, estimate.tolist())),
     )
     truth = None if reference is None else reference[indices]

@@ -25,6 +25,7 @@ REPORT_KEYS = {
     "ms_per_scan",
     "seed",
     "odom_noise",
+    "mean_log_likelihood",
 }
 
 
@@ -198,6 +199,7 @@ def test_filter_beats_dead_reckoning_on_the_intel_log(tmp_path: Path) -> None:
     assert report["mode"] == "rbpf" and report["particles"] == 50
     assert report["scans"] == 200
     assert report["ate_rmse_m"] < 0.5 * report["dead_reckoning_ate_rmse_m"], report
+    assert report["mean_log_likelihood"] < 0
     assert "ATE" in result.stdout
 
 

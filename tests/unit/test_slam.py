@@ -417,3 +417,29 @@ def test_refinement_window_widens_with_the_steps_uncertainty_up_to_its_maximum()
     assert wide._refine_window((0.0, 2.9, 0.0)) == 9
     with pytest.raises(ValueError, match="refine_window_max"):
         SlamConfig(refine_window=3, refine_window_max=2)
+
+
+def test_mean_log_likelihood_is_the_best_fit_of_each_weighed_scan_averaged(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """It is what `RBPF` reports for comparing runs: the greatest particle log-likelihood
+    of every weighed scan (untempered), averaged over the run."""
+    from rlslam.domain.slam import rbpf as rbpf_module
+
+    log = read_carmen(INTEL_200)
+    odometry = noisy_odometry(log.reference_poses[:40], rng=np.random.default_rng(0))
+    best: list[float] = []
+    real = rbpf_module.match_particles
+
+    def spy(*args, **kwargs):  # type: ignore[no-untyped-def]
+        loglik = real(*args, **kwargs)
+        best.append(float(loglik.max()))
+        return loglik
+
+    monkeypatch.setattr(rbpf_module, "match_particles", spy)
+    slam = RBPF(SlamConfig(particles=5), rng=np.random.default_rng(0))
+    assert slam.mean_log_likelihood is None
+    for scan, odom in zip(log.scans[:40], odometry_messages(odometry, log.scans[:40]), strict=True):
+        slam.update(scan, odom)
+    assert len(best) > 20 and slam.mean_log_likelihood == pytest.approx(np.mean(best), rel=1e-12)
+    assert slam.mean_log_likelihood < 0

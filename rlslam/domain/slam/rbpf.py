@@ -147,6 +147,7 @@ class RBPF:
         self.origin = (0.0, 0.0)
         self._written = (0, 0, 0, 0)  # rows r0:r1, columns c0:c1 of the maps scans changed
         self.resamples = 0
+        self._fit = [0.0, 0]  # sum and count of the best fits, see `mean_log_likelihood`
         self._hit, self._miss, self._clamp, self._threshold = self.config.grid.units()
         cfg = self.config
         self._noise = MotionNoise(*cfg.motion_noise), MotionNoise(*cfg.proposal_noise)
@@ -235,6 +236,15 @@ class RBPF:
         k = len(self._indices)
         return np.asarray(self._indices, np.int64), self._history[self._best, :k].copy()
 
+    @property
+    def mean_log_likelihood(self) -> float | None:
+        """How well the filter's best hypothesis fitted its scans: the greatest particle
+        log-likelihood of each weighed scan (before tempering), averaged over the run;
+        None before the first. A run that lost a loop fits worse than one on the same
+        log that closed it (docs/slam.md, session 17): compare runs, not logs."""
+        total, count = self._fit
+        return total / count if count else None
+
     def weights(self) -> npt.NDArray[np.float64]:
         """Normalised particle weights, shape (N,)."""
         w = libm.exp(self.log_weights - self.log_weights.max())
@@ -319,6 +329,8 @@ class RBPF:
             (cfg.likelihood_window, cfg.likelihood_sigma,
              cfg.no_hit_likelihood / cfg.likelihood_sigma),
         )  # fmt: skip
+        self._fit[0] += float(loglik.max())
+        self._fit[1] += 1
         gain = 1.0 / (cfg.likelihood_temperature * cfg.particles)
         self._add_log_weights(gain * loglik)
 
