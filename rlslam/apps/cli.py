@@ -66,14 +66,15 @@ class Parser(argparse.ArgumentParser):
             message = match["rest"]
         raise UsageError(" ".join(message.split()))
 
-    def parse_known_args(  # type: ignore[override]
+    def parse_args(  # type: ignore[override]
         self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
-    ) -> tuple[argparse.Namespace, list[str]]:
-        """argparse's parse, then `check_distinct_files` over this parser's flags (a
-        subparser checks its own when argparse hands it its part of the line)."""
-        parsed, rest = super().parse_known_args(args, namespace)
+    ) -> argparse.Namespace:
+        """argparse's parse, then `check_distinct_files` over the whole line: this
+        parser's flags and those of the subcommand chosen (argparse parses a
+        subcommand's part with `parse_known_args`, so this runs once)."""
+        parsed = super().parse_args(args, namespace)
         check_distinct_files(self, parsed)
-        return parsed, rest
+        return parsed
 
 
 def _flag_name(action: argparse.Action) -> str:
@@ -237,15 +238,21 @@ def _converter(check: Callable[[Path, str], None], flag: str) -> Callable[[str],
 
 
 _OUTPUT_CONVERTERS: set[Callable[[str], Path]] = set()
-"""The converters `output_path` made: their flags name files the tool writes."""
+"""The converters `output_path` and `png_path` made: their flags name files the tool
+writes (see `check_distinct_files`)."""
+
+
+def _output_converter(check: Callable[[Path, str], None], flag: str) -> Callable[[str], Path]:
+    """`_converter(check, flag)`, known to `check_distinct_files` as a file it writes."""
+    convert = _converter(check, flag)
+    _OUTPUT_CONVERTERS.add(convert)
+    return convert
 
 
 def output_path(flag: str) -> Callable[[str], Path]:
     """A converter for `flag`: a file path whose folder exists and is writable (and,
     once the line is parsed, no file another flag reads or writes)."""
-    convert = _converter(check_output, flag)
-    _OUTPUT_CONVERTERS.add(convert)
-    return convert
+    return _output_converter(check_output, flag)
 
 
 def png_path(flag: str) -> Callable[[str], Path]:
@@ -257,9 +264,7 @@ def png_path(flag: str) -> Callable[[str], Path]:
         if path.suffix.lower() != ".png":
             raise UsageError(f"{flag}: {str(path)!r} must end in .png (it is written as a PNG)")
 
-    convert = _converter(check, flag)
-    _OUTPUT_CONVERTERS.add(convert)
-    return convert
+    return _output_converter(check, flag)
 
 
 def output_dir(flag: str) -> Callable[[str], Path]:

@@ -537,7 +537,7 @@ def _body(argv: Sequence[str]) -> int:
     parser = _table_parser() if table else _run_parser()
     args = parser.parse_args(argv[1:] if table else argv)
     planners = args.planners if table else [args.planner]
-    twice = sorted({p for p in planners if planners.count(p) > 1})
+    twice = sorted({p for p in planners if planners.count(p) > 1})  # only a table's can be
     if twice:
         raise UsageError(f"--planners: {twice[0]!r} is named twice")
     if "frontier" not in planners:

@@ -94,7 +94,7 @@ def _export(source: Path, target: Path) -> int:
     from rlslam.adapters.mcap.reader import read_log
 
     log = read_log(source)
-    log.run_kind  # noqa: B018 (raises for a log that is no rlslam run's)
+    log.run_kind()  # refuses a log that is no rlslam run's
     counts = export_foxglove(log, target)
     print(f"{target}: " + ", ".join(f"{topic} {n}" for topic, n in counts.items()))
     return 0
@@ -127,7 +127,7 @@ def replay_log(
     from rlslam.adapters.mcap.replay import replay
 
     log = read_log(source)
-    if spec and log.run_kind == "slam":
+    if spec and log.run_kind() == "slam":
         raise UsageError(f"--planner: {source} is a SLAM log, with no actions to compare")
     result = replay(log, planner_factory(log.config, spec) if spec else None)
     for d in result.divergences:

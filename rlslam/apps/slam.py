@@ -218,9 +218,8 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         filter_flags = ("particles", "motion_noise", "threads")
         refuse_ignored(p, a, filter_flags, "not with --ground-truth (no filter runs)")
     if a.log_odometry:
-        for given, flag in ((a.odom_noise, "--odom-noise"), (a.ground_truth, "--ground-truth")):
-            if given:
-                raise UsageError(f"{flag}: not with --log-odometry (the log holds no reference)")
+        no_reference = "not with --log-odometry (the log holds no reference)"
+        refuse_ignored(p, a, ("odom_noise", "ground_truth"), no_reference)
         if a.log.suffix == ".mcap":
             raise UsageError("--log-odometry: a bag's odometry is always its own (--odom-topic)")
     return RunConfig(

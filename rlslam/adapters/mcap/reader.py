@@ -94,7 +94,6 @@ class RecordedLog:
         except json.JSONDecodeError:
             raise LogError(f"{self.path}: config entry {key!r} is not JSON") from None
 
-    @property
     def run_kind(self) -> str:
         """The recorded run's kind ("explore" or "slam"); LogError for a log that is no
         rlslam run's (another tool's MCAP, or a Foxglove export of ours)."""

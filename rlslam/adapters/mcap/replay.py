@@ -282,7 +282,7 @@ def replay(log: RecordedLog, planner: PlannerFactory | None = None) -> ReplayRes
     Raises:
         LogError: the log lacks what a replay needs, or the log ends early.
     """
-    kind = log.run_kind
+    kind = log.run_kind()
     result = ReplayResult(kind=kind)
     the_planner = planner() if planner is not None and kind == "explore" else None
     for ep in split_episodes(log):

@@ -147,7 +147,7 @@ class RBPF:
         self.origin = (0.0, 0.0)
         self._written = (0, 0, 0, 0)  # rows r0:r1, columns c0:c1 of the maps scans changed
         self.resamples = 0
-        self._fit = [0.0, 0]  # sum and count of the best fits, see `mean_log_likelihood`
+        self._fit_sum, self._fits = 0.0, 0  # see `mean_log_likelihood`
         self._hit, self._miss, self._clamp, self._threshold = self.config.grid.units()
         cfg = self.config
         self._noise = MotionNoise(*cfg.motion_noise), MotionNoise(*cfg.proposal_noise)
@@ -242,8 +242,7 @@ class RBPF:
         log-likelihood of each weighed scan (before tempering), averaged over the run;
         None before the first. A run that lost a loop fits worse than one on the same
         log that closed it (docs/slam.md, session 17): compare runs, not logs."""
-        total, count = self._fit
-        return total / count if count else None
+        return self._fit_sum / self._fits if self._fits else None
 
     def weights(self) -> npt.NDArray[np.float64]:
         """Normalised particle weights, shape (N,)."""
@@ -329,8 +328,8 @@ class RBPF:
             (cfg.likelihood_window, cfg.likelihood_sigma,
              cfg.no_hit_likelihood / cfg.likelihood_sigma),
         )  # fmt: skip
-        self._fit[0] += float(loglik.max())
-        self._fit[1] += 1
+        self._fit_sum += float(loglik.max())
+        self._fits += 1
         gain = 1.0 / (cfg.likelihood_temperature * cfg.particles)
         self._add_log_weights(gain * loglik)
 
