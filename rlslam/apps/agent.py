@@ -14,14 +14,24 @@ Zenoh gives the same actions, trajectory and map as `sim`, bit for bit.
 `--world` gives the completeness denominator (its free area), the step limit and the
 threshold; `--area M2` gives only the denominator; with neither, the episode ends
 when no reachable frontier is left or at `--max-steps` (default 500), and the reward
-is the sparse one (the others need the area). The JSON has `rlslam-eval`'s episode
-keys, plus the actions, the estimated trajectory, a hash of the map and the link's
-dropped payloads. `path_length_m` is the simulator's true path when the robot
-publishes it (`path_source: truth`), else the estimated trajectory's length.
+is the sparse one (the others need the area). Over Zenoh the world is checked
+before the first command: a robot that says on its status which world it serves
+(`rlslam-robot` does, `RobotStatus.world`) and serves another floor plan than
+`--world` (another sha256 of its raster, see `rlslam.adapters.worlds.identity`) is
+refused in one line, exit 2; a robot that does not say (a real one) is taken on
+trust, with a note. Without `--world` nothing is checked and nothing is taken from
+the robot (the agent may not have its world's files): with no `--area` either, a
+note names the robot's world.
 
-Exit status: 0 when the episode ran (complete or not), 2 on bad input, 3 when the
-robot is lost, stops answering or reports a fault: one line on stderr, the map so
-far saved. `--reconnect` waits for a lost robot (up to SECONDS, default 600) instead.
+The JSON has `rlslam-eval`'s episode keys, plus the actions, the estimated
+trajectory, a hash of the map and the link's dropped payloads. `path_length_m` is
+the simulator's true path when the robot publishes it (`path_source: truth`), else
+the estimated trajectory's length.
+
+Exit status: 0 when the episode ran (complete or not), 2 on bad input (a robot
+serving another world included), 3 when the robot is lost, stops answering or
+reports a fault: one line on stderr, the map so far saved. `--reconnect` waits for a
+lost robot (up to SECONDS, default 600) instead.
 """
 
 from __future__ import annotations
@@ -56,7 +66,14 @@ from rlslam.adapters.files import write_atomic
 from rlslam.adapters.rosmap import ros_map_paths
 from rlslam.adapters.sim import RobotConfig
 from rlslam.adapters.sinks import PortTee, RunSink, generator_state
-from rlslam.adapters.worlds import StartPose, World, WorldError
+from rlslam.adapters.worlds import (
+    StartPose,
+    World,
+    WorldError,
+    WorldId,
+    check_served_world,
+    world_id,
+)
 from rlslam.apps.cli import (
     Parser,
     UsageError,
@@ -72,7 +89,14 @@ from rlslam.apps.episode import run_loop
 from rlslam.apps.eval import EpisodeReport, make_planner, summarise
 from rlslam.apps.monitoring import add_monitor_flags, begin_sinks, explore_settings, open_sinks
 from rlslam.domain import libm
-from rlslam.domain.explorer import EpisodeConfig, Explorer, RobotFault, RobotUnresponsive
+from rlslam.domain.explorer import (
+    ActionConfig,
+    EpisodeConfig,
+    Explorer,
+    LinkConfig,
+    RobotFault,
+    RobotUnresponsive,
+)
 from rlslam.domain.frontier import FrontierPlanner
 from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.planning import Planner
@@ -85,6 +109,11 @@ EXIT_ROBOT_LOST = 3
 DEFAULT_STEP_LIMIT = 500
 FRONTIER_CHECK_EVERY = 10
 """Steps between checks for a reachable frontier (non-frontier planners, no area)."""
+FIRST_STATUS_S = (
+    LinkConfig().wait_periods * ActionConfig().control_period * (1 + LinkConfig().retries)
+)
+"""How long [s] the world check waits for the robot's first status: the explorer's own
+budget for it (a robot that sends none is reported by the explorer, in its words)."""
 
 
 @dataclass(frozen=True)
@@ -154,10 +183,35 @@ def _zenoh_link(config: AgentConfig, world: World | None, start: StartPose | Non
 
     try:
         robot.wait_for_robot(config.wait_s)
-    except RobotLost:
+        _check_world(config, robot, world, connect)
+    except (RobotLost, WorldError):
         close()
         raise
     return Link(robot, robot, close, robot.rejects.summary)
+
+
+def _check_world(
+    config: AgentConfig, robot: Robot, world: World | None, connect: Sequence[str]
+) -> None:
+    """WorldMismatch if the robot's first status says it serves another world than
+    `world` (see the module docstring); a note on stderr where nothing can be checked."""
+    try:
+        served = robot.read_status(FIRST_STATUS_S).world
+    except PortTimeout:
+        return  # the explorer's first read waits for it again, then says so
+    where = ", ".join(connect) if connect else f"the endpoints of {config.config}"
+    who = f"robot {config.robot_id!r} at {where}"
+    if world is not None:
+        note = check_served_world(served, world_id(world), who)
+    elif served and config.area is None:
+        note = (
+            f"note: {who} serves world {WorldId.parse(served).shown()}; without --world"
+            " (or --area) the map's completeness is not measured"
+        )
+    else:
+        note = None
+    if note is not None:
+        _say(note)
 
 
 LINKS: dict[str, Callable[[AgentConfig, World | None, StartPose | None], Link]] = {
@@ -370,7 +424,13 @@ def _parser() -> Parser:
     p.add_argument("--robot-id", default="r1", help="the robot's id in the key names")
     p.add_argument("--planner", required=True, help="frontier, random or a policy checkpoint")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--world", default=None, help="env1, env2, env3, a world .toml or .yaml")
+    where.add_argument(
+        "--world",
+        default=None,
+        help="env1, env2, env3, a world .toml or .yaml; over zenoh it must be the robot's"
+        " (a robot serving another floor plan is refused, exit 2); left out, nothing is"
+        " checked",
+    )
     where.add_argument(
         "--area",
         type=positive_float("--area"),

@@ -6,7 +6,9 @@
 
 The robot publishes its scan, odometry, status (and, being a simulator, its true
 pose) on `rlslam/<robot-id>/...` and takes commands on `rlslam/<robot-id>/cmd_vel`
-(see `rlslam.adapters.zenoh.keys`); `rlslam-agent --transport zenoh` drives it. By
+(see `rlslam.adapters.zenoh.keys`); `rlslam-agent --transport zenoh` drives it.
+Every status names the world it serves with the sha256 of its floor plan
+(`RobotStatus.world`), which an agent given `--world` checks against its own. By
 default it listens peer to peer on an explicit endpoint, no router, no multicast.
 With the same `--seed` as the agent, a lockstep robot draws the same noise as the
 agent's in-process simulator (`--transport sim`), bit for bit.
@@ -24,7 +26,7 @@ from pathlib import Path
 
 from rlslam.adapters.exploration import SIMS, make_sim, sim_seeds, world_and_start
 from rlslam.adapters.sim import RobotConfig
-from rlslam.adapters.worlds import WorldError
+from rlslam.adapters.worlds import WorldError, world_id
 from rlslam.apps.cli import Parser, positive_float, run_tool, seed_int
 
 PROG = "rlslam-robot"
@@ -62,6 +64,7 @@ def _body(argv: Sequence[str]) -> int:
     args = _parser().parse_args(argv)
     check_robot_id(args.robot_id)
     world, start = world_and_start(args.world, args.start)
+    served = world_id(world)
     listen = args.listen or ([] if args.config else [DEFAULT_ENDPOINT])
     conf = session_config(listen=listen, file=args.config)
     sim = make_sim(args.sim, world, start, RobotConfig())
@@ -69,11 +72,12 @@ def _body(argv: Sequence[str]) -> int:
     sim.reset(start.as_tuple())
     session = open_session(conf)
     server = RobotServer(session, sim, args.robot_id, args.mode, args.scan_hz,
-                         frames=not args.no_frame)  # fmt: skip
+                         frames=not args.no_frame, world=str(served))  # fmt: skip
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: server.stop())
     keys_served = "single keys only" if args.no_frame else "frame and single keys"
-    print(f"{PROG}: robot {args.robot_id} ({args.sim}, {args.mode}, {keys_served}) on {world.name}"
+    print(f"{PROG}: robot {args.robot_id} ({args.sim}, {args.mode}, {keys_served}) on"
+          f" {served.shown()}"
           f" listening on {', '.join(listen) or 'the configured endpoints'}",
           file=sys.stderr, flush=True)  # fmt: skip
     try:

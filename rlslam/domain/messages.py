@@ -169,6 +169,10 @@ class RobotStatus(msgspec.Struct, frozen=True, kw_only=True):
         state: "running" (accepting commands), "stopped-by-watchdog" (no fresh command
             within the commands' time-to-live: the robot stands still) or "fault".
         detail: why, for "fault" (one line); else empty.
+        world: the world a simulated robot serves, `NAME sha256:HEX` (its name and
+            the sha256 of its raster, see `rlslam.adapters.worlds.identity`), so an
+            agent given another floor plan can refuse; empty from a robot that does
+            not say (a real robot's driver), and in logs recorded before it existed.
     """
 
     stamp_ns: int
@@ -177,6 +181,7 @@ class RobotStatus(msgspec.Struct, frozen=True, kw_only=True):
     collided: bool = False
     state: RobotState = "running"
     detail: str = ""
+    world: str = ""
 
 
 class GroundTruth(msgspec.Struct, frozen=True, kw_only=True):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.resources
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -9,7 +11,11 @@ from typing import Any
 import pytest
 from link_procs import agent, endpoint, free_port, report, robot_process, session, stop_robot
 
+from rlslam.adapters.exploration import make_sim, world_and_start
+from rlslam.adapters.sim import RobotConfig
+from rlslam.adapters.worlds import load_world, world_digest
 from rlslam.adapters.zenoh.keys import MESSAGE_TYPES, keys
+from rlslam.adapters.zenoh.server import RobotServer
 from rlslam.apps.agent import main as agent_main
 from rlslam.apps.robot import main as robot_main
 from rlslam.domain.messages import decode
@@ -103,6 +109,71 @@ def test_the_agent_drives_a_realtime_robot(tmp_path: Path, serve: list[str]) -> 
     assert doc["episodes"][0]["steps"] == 3 and doc["episodes"][0]["wall_s"] > 3.0  # 1 s each
     assert doc["trajectory"][-1] != doc["trajectory"][0]  # it moved: the commands were held
     assert "executed 3 command(s)" in summary
+
+
+def test_an_agent_given_another_world_than_the_robots_is_refused_in_one_line_and_exit_2(
+    tmp_path: Path,
+) -> None:
+    """The robot serves env2: `--world env1` is refused before any command, in one line
+    naming both worlds; env2 from another file runs; no `--world` runs with a note."""
+    port = free_port()
+    copy = tmp_path / "plan.toml"  # env2 from another file: the same floor plan
+    copy.write_bytes((importlib.resources.files("rlslam.adapters.worlds") / "env2.toml")
+                     .read_bytes())  # fmt: skip
+    over = ["--transport", "zenoh", "--connect", endpoint(port), "--planner", "frontier"]
+    with robot_process("--world", "env2", "--sim", "raster", "--listen", endpoint(port)) as robot:
+        began = time.monotonic()
+        wrong = agent(*over, "--world", "env1", "--max-steps", "3",
+                      "--json", str(tmp_path / "wrong.json"))  # fmt: skip
+        took = time.monotonic() - began
+        right = agent(*over, "--world", str(copy), "--max-steps", "3",
+                      "--json", str(tmp_path / "right.json"))  # fmt: skip
+        bare = agent(*over, "--max-steps", "1")
+        summary = stop_robot(robot)
+    assert wrong.returncode == 2, wrong.stderr
+    lines = wrong.stderr.strip().splitlines()
+    assert len(lines) == 1, wrong.stderr
+    env1, env2 = (world_digest(load_world(name))[:12] for name in ("env1", "env2"))
+    assert lines[0] == (
+        f"rlslam-agent: error: robot 'r1' at {endpoint(port)} serves world 'env2'"
+        f" (sha256 {env2}), this agent was given 'env1' (sha256 {env1});"
+        " pass the robot's world with --world"
+    )
+    assert wrong.stdout == "" and not (tmp_path / "wrong.json").exists()
+    assert took < 30  # no hang
+    assert right.returncode == 0, right.stderr
+    assert "note" not in right.stderr and "error" not in right.stderr
+    assert report(tmp_path / "right.json")["episodes"][0]["steps"] == 3
+    assert bare.returncode == 0, bare.stderr
+    assert f"serves world 'env2' (sha256 {env2}); without --world" in bare.stderr
+    assert "executed 4 command(s)" in summary  # the refused agent sent none
+
+
+def test_a_robot_that_does_not_say_its_world_is_driven_with_a_note(tmp_path: Path) -> None:
+    """A robot whose statuses carry no world (a real robot's driver; here the server
+    in this process, single keys only) cannot be checked: the agent says so and runs."""
+    port = free_port()
+    world, start = world_and_start("env1", None)
+    sim = make_sim("raster", world, start, RobotConfig())
+    with session(listen=[endpoint(port)]) as s:
+        server = RobotServer(s, sim, "r1", frames=False)  # world="": it says nothing
+        serving = threading.Thread(target=server.serve, daemon=True)
+        serving.start()
+        try:
+            run = agent("--transport", "zenoh", "--connect", endpoint(port), "--planner",
+                        "frontier", "--world", "env2", "--max-steps", "2")  # fmt: skip
+        finally:
+            server.stop()
+            serving.join(timeout=5)
+            server.close()
+    assert run.returncode == 0, run.stderr
+    notes = [line for line in run.stderr.splitlines() if "note:" in line]
+    assert notes == [
+        f"rlslam-agent: note: robot 'r1' at {endpoint(port)} does not say which world it"
+        f" serves; --world 'env2' (sha256 {world_digest(load_world('env2'))[:12]}) is taken"
+        " unchecked"
+    ], run.stderr
+    assert server.executed == 2
 
 
 def test_no_robot_at_the_endpoint_is_one_line_and_exit_3(tmp_path: Path) -> None:

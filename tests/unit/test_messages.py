@@ -14,6 +14,7 @@ from rlslam.domain.messages import (
     LaserScan,
     MessageError,
     Odometry,
+    RobotStatus,
     VelocityCommand,
     _ranges_valid,
     decode,
@@ -110,6 +111,30 @@ def test_command_round_trip(linear: float, angular: float, duration: int, seq: i
     c = VelocityCommand(stamp_ns=5, frame_id="robot", linear=linear, angular=angular,
                         duration_ns=duration, seq=seq)  # fmt: skip
     assert decode(encode(c), VelocityCommand) == c
+
+
+class RobotStatusV1(msgspec.Struct, frozen=True, kw_only=True):
+    """`RobotStatus` as recorded in the logs of tests/replay/, before its `world` field."""
+
+    stamp_ns: int
+    frame_id: str
+    last_seq: int
+    collided: bool = False
+    state: str = "running"
+    detail: str = ""
+
+
+def test_status_world_is_optional_both_ways_so_schema_v1_stands() -> None:
+    """Old logs decode (world empty) and an older reader skips the world: both read both,
+    so the MCAP schema version stays 1 (rlslam/adapters/mcap/channels.py)."""
+    old = msgspec.msgpack.encode(RobotStatusV1(stamp_ns=3, frame_id="r", last_seq=2))
+    assert decode(old, RobotStatus) == RobotStatus(stamp_ns=3, frame_id="r", last_seq=2)
+    assert decode(old, RobotStatus).world == ""
+    new = RobotStatus(stamp_ns=3, frame_id="r", last_seq=2, collided=True, world="env1 sha256:ab")
+    assert decode(encode(new), RobotStatus) == new
+    assert msgspec.msgpack.decode(encode(new), type=RobotStatusV1) == RobotStatusV1(
+        stamp_ns=3, frame_id="r", last_seq=2, collided=True
+    )
 
 
 @settings(max_examples=300, deadline=None)

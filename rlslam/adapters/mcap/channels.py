@@ -125,7 +125,10 @@ SCHEMA_VERSIONS: dict[str, int] = {
     "MapSnapshot": 1,
 }
 """Type name → the schema version this code writes and reads. Bump on any change of
-fields or meaning, so old logs are refused with a clear message."""
+fields or meaning that a reader of the other version would misread, so such logs are
+refused with a clear message. A field added with a default is no such change: msgspec
+fills the default where an older log lacks it and an older reader skips the field it
+does not know, so both read both (`RobotStatus.world`, v1 still; tests/unit/test_messages.py)."""
 
 
 def schema_name(kind: type[msgspec.Struct]) -> str:

@@ -2,6 +2,13 @@
 
 from __future__ import annotations
 
+from rlslam.adapters.worlds.identity import (
+    WorldId,
+    WorldMismatch,
+    check_served_world,
+    world_digest,
+    world_id,
+)
 from rlslam.adapters.worlds.loader import (
     SHIPPED,
     load_world,
@@ -29,9 +36,14 @@ __all__ = [
     "Wall",
     "World",
     "WorldError",
+    "WorldId",
+    "WorldMismatch",
+    "check_served_world",
     "load_world",
     "parse_pose",
     "side_file",
     "side_file_toml",
+    "world_digest",
+    "world_id",
     "world_to_toml",
 ]

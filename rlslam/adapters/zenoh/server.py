@@ -56,6 +56,8 @@ class RobotServer:
         mode: "lockstep" or "realtime".
         scan_hz: scans per second in realtime mode [Hz].
         frames: also publish each step as one frame (the agent's fast path).
+        world: the world it serves, said on every status (`RobotStatus.world`: `NAME
+            sha256:HEX`, see `rlslam.adapters.worlds.identity`); "" says nothing.
     """
 
     def __init__(
@@ -66,12 +68,14 @@ class RobotServer:
         mode: Mode = "lockstep",
         scan_hz: float = 10.0,
         frames: bool = True,
+        world: str = "",
     ) -> None:
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(MODES)}")
         if not scan_hz > 0:
             raise ValueError(f"scan_hz must be > 0, got {scan_hz}")
         self.sim = sim
+        self.world = world
         self.mode: Mode = mode
         self.scan_hz = scan_hz
         self.keys = keys(robot_id)
@@ -215,7 +219,7 @@ class RobotServer:
             odom = replace(odom, linear=moving.linear, angular=moving.angular)
         status = RobotStatus(
             stamp_ns=stamp_ns, frame_id=self.sim.config.frame_id, last_seq=self._last_seq,
-            collided=self._collided, state=self._state,
+            collided=self._collided, state=self._state, world=self.world,
         )  # fmt: skip
         parts = {
             "scan": encode(replace(self.sim.read_scan(), stamp_ns=stamp_ns)),
