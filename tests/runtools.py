@@ -1,7 +1,10 @@
-"""Comparing two `rlslam-train` runs: shared by the resume tests of both families."""
+"""Comparing two `rlslam-train` runs, waiting for one to step: shared by the resume tests
+of both families."""
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -30,3 +33,16 @@ def assert_same_learning(a: Path, b: Path) -> tuple[dict[str, Any], dict[str, An
     assert x["actor_rng"] == y["actor_rng"] and x["replay_rng"] == y["replay_rng"]
     assert (a / "policy.pt").read_bytes() == (b / "policy.pt").read_bytes()
     return x, y
+
+
+def wait_for_training(run: Path, running: Callable[[], bool], timeout_s: float = 120) -> None:
+    """Return once RUN/metrics.csv holds a training episode's row: the run is stepping.
+
+    `running` says whether the run is still going (a child process's poll); the wait
+    fails when it is not, or after `timeout_s` [s].
+    """
+    deadline = time.monotonic() + timeout_s
+    metrics = run / "metrics.csv"
+    while not (metrics.is_file() and "\ntrain," in metrics.read_text()):
+        assert running() and time.monotonic() < deadline, "the run never stepped"
+        time.sleep(0.02)

@@ -9,12 +9,13 @@ episode's seed and replay its actions (`EnvPool.replay`).
 
 `EnvPool` sends actions to all environments (`step_async`) and collects the outcomes
 (`step_wait`); with workers, the environments step while the caller does other work
-(the learner's update), on the other cores.
+(the learner's update), on the other cores. The workers leave SIGINT and SIGTERM to
+the caller (`rlslam.adapters.workers`): a step under way is finished, so a run
+stopped by Ctrl-C checkpoints at a step boundary.
 """
 
 from __future__ import annotations
 
-import contextlib
 import multiprocessing as mp
 from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
@@ -24,6 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rlslam.adapters.exploration import SimExploration
+from rlslam.adapters.workers import start_worker, stopper
 from rlslam.adapters.worlds import World
 from rlslam.domain.policy.config import EnvConfig
 from rlslam.domain.ports import Robot
@@ -177,12 +179,13 @@ class EnvPool:
             for spec in specs:
                 parent, child = ctx.Pipe()
                 proc = ctx.Process(target=_worker, args=(spec, child), daemon=True)
-                proc.start()
+                start_worker(proc)
                 child.close()
                 self._conns.append(parent)
                 self._procs.append(proc)
         else:
             self._local = [TrainingEnv(spec) for spec in specs]
+        self._stop_workers = stopper(self, self._conns, self._procs, ("close", ()))
 
     def _call(self, k: int, command: str, *args: Any) -> Any:
         if self._local:
@@ -218,10 +221,4 @@ class EnvPool:
         """Stop the workers and release the simulators."""
         for env in self._local:
             env.close()
-        for conn in self._conns:
-            with contextlib.suppress(OSError):  # a worker that died has no pipe left
-                conn.send(("close", ()))
-        for proc in self._procs:
-            proc.join(timeout=5)
-            if proc.is_alive():
-                proc.kill()
+        self._stop_workers()

@@ -17,12 +17,13 @@ a run is as deterministic as without the process, and resumes bit for bit, but i
 is a different run (`LearnConfig.overlap`).
 
 Subnormal floats are flushed inside `Learner.update` itself (`subnormals_flushed`),
-so this process and the in-process learner flush alike.
+so this process and the in-process learner flush alike. The worker leaves SIGINT
+and SIGTERM to the trainer (`rlslam.adapters.workers`), which collects the update
+under way before it checkpoints and stops.
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -32,6 +33,7 @@ import torch
 import torch.multiprocessing as tmp
 from torch import nn
 
+from rlslam.adapters.workers import start_worker, stopper
 from rlslam.domain.policy.config import LearnConfig
 from rlslam.domain.policy.learner import Learner
 from rlslam.domain.policy.networks import build_network
@@ -135,8 +137,9 @@ class LearnerProcess:
             target=_worker, daemon=True,
             args=(config, observation_size, seed, threads, cores, flats, shared_batch, child),
         )  # fmt: skip
-        self._proc.start()
+        start_worker(self._proc)
         child.close()
+        self._stop_worker = stopper(self, [self._conn], [self._proc], ("close", None))
         self._pending = False
         if self._conn.recv() != "ready":
             raise RuntimeError("the learner process did not start")
@@ -191,8 +194,4 @@ class LearnerProcess:
 
     def close(self) -> None:
         """Stop the worker."""
-        with contextlib.suppress(OSError):  # a worker that died has no pipe left
-            self._conn.send(("close", None))
-        self._proc.join(timeout=5)
-        if self._proc.is_alive():
-            self._proc.kill()
+        self._stop_worker()

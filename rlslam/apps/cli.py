@@ -6,6 +6,11 @@ message into a `UsageError`; the `*_int` / `*_float` / `output_*` converters che
 values while the command line is parsed, so a run never starts with a flag that
 would fail at its end; `run_tool` prints the one line and picks the exit status.
 
+Ctrl-C gives exit status 130 and one line `PROG: interrupted`. Long work that can
+stop cleanly polls `stop_requests` instead: SIGINT or SIGTERM then ends it at its
+next consistent point, after it has saved what it had, with one line saying where
+it stopped and how to go on (`Interrupted`) and the same exit status.
+
 A tool is written as::
 
     def _body(argv: Sequence[str]) -> int:
@@ -23,10 +28,14 @@ import argparse
 import errno
 import math
 import re
+import signal
 import sys
 import tempfile
+import threading
 from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from types import FrameType
 from typing import Any, NoReturn
 
 EXIT_USAGE = 2
@@ -39,6 +48,64 @@ _ARGUMENT_PREFIX = re.compile(r"argument (?P<names>[^:]+): (?P<rest>.*)", re.DOT
 
 class UsageError(Exception):
     """Bad input given to a tool; the message is one line naming the flag or file."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Work stopped by SIGINT or SIGTERM at a consistent point, after it saved what it
+    had; the message (one line) says where it stopped and how to go on."""
+
+
+class StopRequest:
+    """Whether SIGINT or SIGTERM came while `stop_requests` watched for them.
+
+    Attributes:
+        signal: the first of them that came (`signal.Signals`), or None.
+    """
+
+    def __init__(self) -> None:
+        self.signal: signal.Signals | None = None
+
+    @property
+    def requested(self) -> bool:
+        """A stop was asked for: the work should end at its next consistent point."""
+        return self.signal is not None
+
+
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextmanager
+def stop_requests() -> Iterator[StopRequest]:
+    """Within the block, SIGINT (Ctrl-C) and SIGTERM ask the work to stop at its next
+    consistent point instead of breaking it off wherever it is.
+
+    The first of them sets `StopRequest.requested`, which the work polls at its
+    consistent points (then saves and raises `Interrupted`); a second raises
+    KeyboardInterrupt at once, wherever the work is (in the middle of saving, the
+    atomic writes leave the old file or the new one). A signal this process was
+    started ignoring (`nohup`, a background job of a script) stays ignored, and
+    outside the main thread nothing is installed. On leaving the block the previous
+    handlers come back, and a request the work did not act on goes to them.
+    """
+    stop = StopRequest()
+
+    def handle(number: int, frame: FrameType | None) -> None:
+        if stop.requested:
+            raise KeyboardInterrupt
+        stop.signal = signal.Signals(number)
+
+    previous: dict[signal.Signals, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in _STOP_SIGNALS:
+            if signal.getsignal(sig) is not signal.SIG_IGN:
+                previous[sig] = signal.signal(sig, handle)
+    try:
+        yield stop
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if stop.signal is not None:  # came after the work's last look
+        signal.raise_signal(stop.signal)
 
 
 class Parser(argparse.ArgumentParser):
@@ -303,6 +370,7 @@ def run_tool(
     except bad_input as exc:
         print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        said = str(exc) if isinstance(exc, Interrupted) else ""
+        print(f"{prog}: {said or 'interrupted'}", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -17,7 +17,9 @@ and checkpoint.pt, at episode ends every `run.checkpoint_every` steps and at the
 the config, the counters, both generators, the decision replay and the learner
 (online and target networks, Adam). Episodes are whole between checkpoints and
 seeded by their index, so `--resume` continues as the uninterrupted run would, bit
-for bit.
+for bit. Ctrl-C and SIGTERM end the run at the end of the episode under way (and of
+the evaluation due there), with the checkpoint of that episode end
+(`rlslam.apps.training.stop_at_boundary`): it resumes as a periodic one does.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from rlslam.adapters.actors import episode_seed
 from rlslam.adapters.checkpoints import write_document
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.worlds import World
+from rlslam.apps.cli import stop_requests
 from rlslam.apps.eval import EpisodeReport, EvalConfig, run_episode
 from rlslam.apps.training import (
     CHECKPOINT,
@@ -48,6 +51,7 @@ from rlslam.apps.training import (
     fitting,
     open_run,
     restore_common,
+    stop_at_boundary,
     truncate_metrics,
 )
 from rlslam.domain import libm
@@ -130,7 +134,7 @@ class MapTrainer:
         self.best: tuple[float, float] | None = None
         self.rows: list[dict[str, Any]] = []
         self.clock = RunClock()
-        self._saved_at = -1
+        self.saved_at = -1  # env steps of the last checkpoint written
         if checkpoint is not None:
             self._restore(checkpoint)
         else:
@@ -170,20 +174,22 @@ class MapTrainer:
         try:
             if run.eval_every and not self.env_steps:  # the untrained network (= the frontier
                 self.evaluate()  # planner) is a contender
-            while self.env_steps < learn.steps:
-                before = self.env_steps
-                self.train_episode()
-                bar.update(self.env_steps - before)
-                bar.set_postfix(eps=f"{epsilon(self.env_steps, learn):.3f}",
-                                loss=f"{self.loss:.4g}", refresh=False)  # fmt: skip
-                every = max(run.eval_every, 1)
-                evaluated = bool(run.eval_every) and self.env_steps // every > before // every
-                if evaluated:
-                    self.evaluate()
-                if self.env_steps // run.checkpoint_every > before // run.checkpoint_every:
-                    self.save_checkpoint()
+            with stop_requests() as stop:
+                while self.env_steps < learn.steps:
+                    before = self.env_steps
+                    self.train_episode()
+                    bar.update(self.env_steps - before)
+                    bar.set_postfix(eps=f"{epsilon(self.env_steps, learn):.3f}",
+                                    loss=f"{self.loss:.4g}", refresh=False)  # fmt: skip
+                    every = max(run.eval_every, 1)
+                    evaluated = bool(run.eval_every) and self.env_steps // every > before // every
+                    if evaluated:
+                        self.evaluate()
+                    if self.env_steps // run.checkpoint_every > before // run.checkpoint_every:
+                        self.save_checkpoint()
+                    stop_at_boundary(self, stop)  # an episode's end
             # the checkpoint first: a resumed, longer run must not see this final evaluation
-            if self._saved_at != self.env_steps:
+            if self.saved_at != self.env_steps:
                 self.save_checkpoint()
             if not evaluated:  # the last network, unless it was just evaluated
                 self.evaluate()
@@ -205,7 +211,7 @@ class MapTrainer:
             "replay": {k: torch.from_numpy(v[:n].copy()) for k, v in self.replay.arrays().items()},
         }  # fmt: skip
         write_document(self.out / CHECKPOINT, doc)
-        self._saved_at = self.env_steps
+        self.saved_at = self.env_steps
 
     def _restore(self, doc: dict[str, Any]) -> None:
         with fitting(str(self.out / CHECKPOINT)):
@@ -215,7 +221,7 @@ class MapTrainer:
             for k, v in doc["replay"].items():
                 arrays[k][: len(v)] = v.numpy()
             self.episodes, self.decisions = int(doc["episodes"]), int(doc["decisions"])
-        self._saved_at = self.env_steps
+        self.saved_at = self.env_steps
         self.rows = truncate_metrics(self.out / METRICS, rows)
 
     def train_episode(self) -> None:

@@ -18,7 +18,10 @@ the same command continues its dataset). `--record`, `--rerun` and `--rerun-save
 evaluation episodes of every N-th evaluation round (`--record-every`), which run in
 this process, and Rerun also the loss and epsilon of every step. Bad input (an
 unknown key or a wrong type in the config, a bad flag, an unreadable checkpoint)
-prints one line `rlslam-train: error: ...` and exits with status 2.
+prints one line `rlslam-train: error: ...` and exits with status 2. Ctrl-C or SIGTERM
+ends a run at the end of the step (map: the episode) under way with that step's
+checkpoint, one line `rlslam-train: interrupted ... continue with rlslam-train --resume
+--out RUN_DIR` and exit status 130 (`rlslam.apps.training`).
 """
 
 from __future__ import annotations

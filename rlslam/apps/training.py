@@ -22,6 +22,16 @@ weights, and for each environment its episode number and the actions of the epis
 under way. A resumed run rebuilds each episode by replaying those actions from the
 episode's seed (episodes are deterministic), truncates `metrics.csv` to the rows the
 checkpoint had seen, and continues: the same steps as an uninterrupted run, bit for bit.
+
+Ctrl-C and SIGTERM: the step under way is finished (worker environments and the
+learner process leave both signals to this process), and so are the evaluation and
+checkpoint due at it; then the checkpoint of that step is written, as a periodic one
+would be, and the run ends with exit status 130 and one line naming the step and the
+checkpoint (`stop_at_boundary`). That checkpoint resumes as a periodic one does, the
+same steps as an uninterrupted run, with `--envs N` and `overlap` too. A second signal
+ends the run at once, and so does one while the run starts (before its first step:
+nothing to keep yet) or finishes (after its last: the final checkpoint, then the final
+evaluation); a checkpoint it cuts off leaves the one before (atomic writes).
 """
 
 from __future__ import annotations
@@ -30,6 +40,7 @@ import csv
 import io
 import math
 import os
+import shlex
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -48,6 +59,7 @@ from rlslam.adapters.learners import LearnerProcess
 from rlslam.adapters.sinks import PortTee, RunSink, generator_state
 from rlslam.adapters.worlds import World, load_world
 from rlslam.adapters.worlds.generator import generate_apartment
+from rlslam.apps.cli import Interrupted, StopRequest, stop_requests
 from rlslam.apps.episode import run_loop
 from rlslam.apps.monitoring import begin_sinks, explore_settings
 from rlslam.domain.policy.actor import Actor, PolicyPlanner
@@ -168,6 +180,24 @@ def restore_common(trainer: Any, actor_rng: np.random.Generator, doc: dict[str, 
     return int(doc["rows"])
 
 
+def stop_at_boundary(trainer: Any, stop: StopRequest) -> None:
+    """At a step boundary of `trainer`'s run (after the evaluation and checkpoint due
+    there): when SIGINT or SIGTERM asked it to stop, write the checkpoint of this step
+    (unless it is written) and raise `Interrupted`, whose line names the step and the
+    checkpoint; else nothing."""
+    if stop.signal is None:
+        return
+    if trainer.saved_at != trainer.env_steps:
+        trainer.save_checkpoint()
+    total = trainer.config.learn.steps
+    more = "" if trainer.env_steps < total else f" --steps N (N > {total})"  # the last step
+    raise Interrupted(
+        f"interrupted ({stop.signal.name}) at step {trainer.env_steps} of {total}; checkpoint "
+        f"{trainer.out / CHECKPOINT}; continue with rlslam-train --resume --out "
+        f"{shlex.quote(str(trainer.out))}{more}"
+    )
+
+
 @contextmanager
 def fitting(source: str) -> Iterator[None]:
     """A checkpoint that does not fit this run (missing keys, wrong shapes) → DocumentError."""
@@ -233,7 +263,8 @@ class Trainer:
         self.loss = math.nan
         self.best: tuple[float, float] | None = None  # (completeness, -path) of policy.pt
         self.rows: list[dict[str, Any]] = []
-        self._evaluated_at = self._saved_at = -1
+        self._evaluated_at = -1
+        self.saved_at = -1  # env steps of the last checkpoint written
         self.sinks, self.record_every = tuple(sinks), record_every
         self._rounds = self._recorded = 0  # evaluation rounds run; episodes recorded
         self.clock = RunClock()
@@ -259,23 +290,28 @@ class Trainer:
                    unit="step", desc="rlslam-train", dynamic_ncols=True)  # fmt: skip
         last_c = math.nan
         try:
-            while self.env_steps < learn.steps:
-                eps = epsilon(self.env_steps, learn)
-                before = self.env_steps
-                finished = self.step(eps)
-                if finished:
-                    last_c = finished[-1]["completeness"]
-                bar.update(self.env_steps - before)
-                for sink in self.sinks:
-                    sink.metrics(self.env_steps, {"loss": self.loss, "epsilon": eps})
-                bar.set_postfix(eps=f"{eps:.3f}", c=f"{last_c:.3f}", loss=f"{self.loss:.4g}",
-                                refresh=False)  # fmt: skip
-                if run.eval_every and self.env_steps // run.eval_every > before // run.eval_every:
-                    self.evaluate()
-                if self.env_steps // run.checkpoint_every > before // run.checkpoint_every:
-                    self.save_checkpoint()
+            with stop_requests() as stop:
+                while self.env_steps < learn.steps:
+                    eps = epsilon(self.env_steps, learn)
+                    before = self.env_steps
+                    finished = self.step(eps)
+                    if finished:
+                        last_c = finished[-1]["completeness"]
+                    bar.update(self.env_steps - before)
+                    for sink in self.sinks:
+                        sink.metrics(self.env_steps, {"loss": self.loss, "epsilon": eps})
+                    bar.set_postfix(eps=f"{eps:.3f}", c=f"{last_c:.3f}",
+                                    loss=f"{self.loss:.4g}", refresh=False)  # fmt: skip
+                    if (
+                        run.eval_every
+                        and self.env_steps // run.eval_every > before // run.eval_every
+                    ):
+                        self.evaluate()
+                    if self.env_steps // run.checkpoint_every > before // run.checkpoint_every:
+                        self.save_checkpoint()
+                    stop_at_boundary(self, stop)
             # the checkpoint first: a resumed, longer run must not see this final evaluation
-            if self._saved_at != self.env_steps:
+            if self.saved_at != self.env_steps:
                 self.save_checkpoint()
             if self._evaluated_at != self.env_steps:
                 self.evaluate()
@@ -484,7 +520,7 @@ class Trainer:
             "returns": list(self.returns), "observation_size": self.observation_size,
         }  # fmt: skip
         write_document(self.out / CHECKPOINT, doc)
-        self._saved_at = self.env_steps
+        self.saved_at = self.env_steps
 
     def _restore(self, doc: dict[str, Any]) -> None:
         source = str(self.out / CHECKPOINT)

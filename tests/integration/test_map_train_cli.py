@@ -1,11 +1,15 @@
-"""`rlslam-train --policy map` end to end, and its policy file through `rlslam-eval`."""
+"""`rlslam-train --policy map` end to end, Ctrl-C, and its policy file through `rlslam-eval`."""
 
 from __future__ import annotations
 
 import json
+import os
+import signal
+import threading
 from pathlib import Path
 
-from runtools import assert_same_learning, metrics_rows
+import pytest
+from runtools import assert_same_learning, metrics_rows, wait_for_training
 
 from rlslam.adapters.checkpoints import load_policy_file, read_document
 from rlslam.adapters.worlds import load_world
@@ -97,3 +101,50 @@ def test_a_resumed_map_run_equals_an_uninterrupted_one(tmp_path: Path) -> None:
     walls = [float(r.rsplit(",", 1)[1]) for r in lines]  # the run's time, not a session's
     resumed = walls[first["rows"] :]
     assert resumed and min(resumed) >= first["wall_s"] - 0.05 and walls[-1] <= record["wall_s"]
+
+
+def test_ctrl_c_ends_a_map_run_at_an_episode_end_that_resumes_as_the_uninterrupted_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """SIGINT to this process once the run steps, before its first periodic checkpoint:
+    the checkpoint of the episode's end, one line, exit 130; resumed, the run equals one
+    that ran through."""
+    config = tmp_path / "map.toml"
+    config.write_text(TINY.replace("steps = 100", "steps = 2000").replace(
+        "eval_every = 0", "eval_every = 0\ncheckpoint_every = 100000"))  # fmt: skip
+    split, whole = tmp_path / "split", tmp_path / "whole"
+
+    def train_run(*args: str | Path) -> int:
+        return train.main([*map(str, args), "--no-progress"])
+
+    done = threading.Event()
+
+    def ctrl_c() -> None:
+        wait_for_training(split, lambda: not done.is_set())
+        assert not (split / "checkpoint.pt").exists()
+        os.kill(os.getpid(), signal.SIGINT)
+
+    late: list[int] = []  # a signal that came after the run (the test fails) ends here
+    before = signal.signal(signal.SIGINT, lambda n, _: late.append(n))
+    thread = threading.Thread(target=ctrl_c, daemon=True)
+    try:
+        thread.start()
+        status = train_run("--config", config, "--out", split)
+        done.set()
+        thread.join()
+    finally:
+        signal.signal(signal.SIGINT, before)
+    err = capsys.readouterr().err
+    assert status == 130 and late == [], err
+    doc = read_document(split / "checkpoint.pt", CHECKPOINT_FORMAT)
+    k = doc["env_steps"]
+    assert err == (f"rlslam-train: interrupted (SIGINT) at step {k} of 2000; checkpoint "
+                   f"{split / 'checkpoint.pt'}; continue with rlslam-train --resume --out "
+                   f"{split}\n")  # fmt: skip
+    rows = (split / "metrics.csv").read_text().splitlines()
+    assert len(rows) == doc["rows"] + 1 and rows[-1].startswith(f"train,{k},")  # an episode's end
+    assert train_run("--resume", "--steps", str(k + 80), "--out", split) == 0
+    assert train_run("--config", config, "--steps", str(k + 80), "--out", whole) == 0
+    assert metrics_rows(whole) == metrics_rows(split)
+    a, _ = assert_same_learning(whole, split)
+    assert a["env_steps"] >= k + 80 and a["learner"]["updates"] > 0

@@ -1,8 +1,10 @@
-"""`rlslam-train` end to end: config errors, learning, exact resume, kill -9, eval of the result."""
+"""`rlslam-train` end to end: config errors, learning, exact resume, kill -9, Ctrl-C and
+SIGTERM, eval of the result."""
 
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -13,7 +15,7 @@ import msgspec
 import numpy as np
 import pytest
 import torch
-from runtools import assert_same_learning, metrics_rows
+from runtools import assert_same_learning, metrics_rows, wait_for_training
 
 from rlslam.adapters.checkpoints import read_document
 from rlslam.apps import agent as agent_app
@@ -198,6 +200,134 @@ def test_kill_9_at_any_moment_leaves_a_loadable_checkpoint(config: Path, tmp_pat
         torn.write_bytes(path.read_bytes()[:1000])
         cmd = [sys.executable, "-m", "rlslam.apps.train", "--resume", "--steps", "100000",
                "--out", str(run), "--no-progress"]  # fmt: skip
+
+
+def _interrupted(config: Path, run: Path, sig: signal.Signals) -> tuple[int, str]:
+    """`rlslam-train` in a child process group, `sig` sent to the whole group (as a
+    terminal's Ctrl-C, a systemd stop or a scheduler's does) once it steps, before the
+    first periodic checkpoint; its exit status and stderr."""
+    tool = Path(sys.executable).with_name("rlslam-train")
+    child = subprocess.Popen([tool, "--config", config, "--steps", "100000", "--out", run,
+                              "--no-progress"], stderr=subprocess.PIPE, text=True,
+                             start_new_session=True)  # fmt: skip
+    try:
+        wait_for_training(run, lambda: child.poll() is None)
+        assert not (run / "checkpoint.pt").exists()
+        os.killpg(child.pid, sig)
+        _, err = child.communicate(timeout=60)
+    finally:
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGKILL)
+            child.wait()
+    return child.returncode, err
+
+
+@pytest.mark.parametrize(
+    ("sig", "edits"),
+    [
+        (signal.SIGINT, ()),
+        # the environments in 2 worker processes, the learner in its own: signalled too
+        (signal.SIGTERM, (("[env]\n", "[env]\nenvs = 2\n"),
+                          ("[learn]\n", "[learn]\noverlap = true\n"))),
+    ],
+    ids=["ctrl-c", "sigterm-workers"],
+)  # fmt: skip
+def test_an_interrupted_run_checkpoints_its_step_and_resumes_as_the_uninterrupted_run(
+    config: Path, tmp_path: Path, sig: signal.Signals, edits: tuple[tuple[str, str], ...]
+) -> None:
+    text = TINY.replace("checkpoint_every = 100", "checkpoint_every = 100000")
+    for old, new in edits:
+        text = text.replace(old, new)
+    config.write_text(text)
+    split, whole = tmp_path / "split", tmp_path / "whole"
+    status, err = _interrupted(config, split, sig)
+
+    path = split / "checkpoint.pt"
+    assert status == 130, err
+    line = (f"rlslam-train: interrupted ({sig.name}) at step STEP of 100000; checkpoint {path}; "
+            f"continue with rlslam-train --resume --out {split}\n")  # fmt: skip
+    match = re.fullmatch(re.escape(line).replace("STEP", r"(\d+)"), err)
+    assert match, err
+    doc = read_document(path, CHECKPOINT_FORMAT)
+    k = doc["env_steps"]
+    assert k == int(match[1]) > 0
+    assert (split / "metrics.csv").read_text().count("\n") == doc["rows"] + 1  # at a step's end
+    assert _train("--resume", "--steps", str(k + 150), "--out", split) == 0
+    assert _train("--config", config, "--steps", str(k + 150), "--out", whole) == 0
+    assert metrics_rows(whole) == metrics_rows(split)
+    a, _ = assert_same_learning(whole, split)
+    assert a["env_steps"] == k + 150
+
+
+class CtrlC:
+    """A sink that presses Ctrl-C (SIGINT to this process) after step `at`."""
+
+    def __init__(self, at: int) -> None:
+        self.at, self.pressed = at, False
+
+    def metrics(self, env_steps: int, values: object) -> None:
+        if env_steps == self.at:
+            self.pressed = True
+            signal.raise_signal(signal.SIGINT)
+
+    def configure(self, *args: object) -> None: ...
+    def begin(self, *args: object) -> None: ...
+    def port(self, *args: object) -> None: ...
+    def step(self, *args: object) -> None: ...
+    def end(self, *args: object) -> None: ...
+    def close(self) -> None: ...
+
+
+def test_a_second_ctrl_c_while_the_checkpoint_is_written_keeps_the_one_before(
+    config: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Ctrl-C at step 150 (a checkpoint at 100), Ctrl-C again just before the new
+    checkpoint's rename: the run ends at once, the checkpoint of step 100 is whole and
+    resumes, and no temporary file is left."""
+    from rlslam.apps.training import Trainer
+
+    run = tmp_path / "run"
+    settings = train.load_config(config)
+    settings = msgspec.structs.replace(
+        settings, learn=msgspec.structs.replace(settings.learn, steps=1000)
+    )
+    ctrl_c = CtrlC(at=150)
+    renames: list[int] = []
+    rename = os.replace
+
+    def interrupted_rename(src: str, dst: str) -> None:
+        if ctrl_c.pressed and Path(dst).name == "checkpoint.pt":
+            renames.append(trainer.env_steps)
+            signal.raise_signal(signal.SIGINT)  # the second: breaks off here
+        rename(src, dst)
+
+    trainer = Trainer(settings, run, progress=False, sinks=(ctrl_c,))
+    monkeypatch.setattr(os, "replace", interrupted_rename)
+    with pytest.raises(KeyboardInterrupt) as caught:
+        trainer.run()
+    monkeypatch.undo()
+    assert type(caught.value) is KeyboardInterrupt  # not the stop after a written checkpoint
+    assert renames == [150]  # the first Ctrl-C waited for the step's end and its checkpoint
+    assert read_document(run / "checkpoint.pt", CHECKPOINT_FORMAT)["env_steps"] == 100
+    assert sorted(p.name for p in run.iterdir()) == ["checkpoint.pt", "metrics.csv"]
+    assert _train("--resume", "--steps", "200", "--out", run) == 0
+
+
+def test_ctrl_c_in_the_last_step_says_to_resume_with_more_steps(
+    config: Path, tmp_path: Path
+) -> None:
+    from rlslam.apps.cli import Interrupted
+    from rlslam.apps.training import Trainer
+
+    settings = train.load_config(config)
+    settings = msgspec.structs.replace(
+        settings, learn=msgspec.structs.replace(settings.learn, steps=120)
+    )
+    with pytest.raises(Interrupted) as caught:
+        Trainer(settings, tmp_path / "run", progress=False, sinks=(CtrlC(at=120),)).run()
+    assert str(caught.value).endswith(f"--resume --out {tmp_path / 'run'} --steps N (N > 120)")
+    assert not (tmp_path / "run" / "policy.pt").exists()  # the final evaluation did not run
+    assert _train("--resume", "--steps", "130", "--out", tmp_path / "run") == 0
 
 
 def test_recorded_evaluations_read_back_and_replay(config: Path, tmp_path: Path) -> None:

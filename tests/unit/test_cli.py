@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import re
+import signal
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -11,6 +13,7 @@ import pytest
 from rlslam.apps.cli import (
     EXIT_INTERRUPTED,
     EXIT_USAGE,
+    Interrupted,
     Parser,
     UsageError,
     bounded_int,
@@ -23,6 +26,7 @@ from rlslam.apps.cli import (
     positive_float,
     run_tool,
     seed_int,
+    stop_requests,
 )
 
 UNWRITABLE = Path("/proc")  # no file can be created there, not even by root
@@ -179,6 +183,69 @@ def test_run_tool_turns_bad_input_into_one_line_and_status_2(exc, line, capsys) 
 def test_run_tool_reports_an_interrupt_with_status_130(capsys) -> None:
     assert run_tool("tool", _raise(KeyboardInterrupt()), []) == EXIT_INTERRUPTED == 130
     assert capsys.readouterr().err == "tool: interrupted\n"
+
+
+def test_run_tool_says_where_interrupted_work_stopped_with_status_130(capsys) -> None:
+    stopped = Interrupted("interrupted at step 7; continue with --resume")
+    assert run_tool("tool", _raise(stopped), []) == EXIT_INTERRUPTED
+    assert capsys.readouterr().err == "tool: interrupted at step 7; continue with --resume\n"
+
+
+STOPS = (signal.SIGINT, signal.SIGTERM)
+
+
+@pytest.fixture
+def handlers() -> Iterator[list[int]]:
+    """SIGINT and SIGTERM handled by a recorder of the signals that reach it (as the
+    handlers a tool had before `stop_requests`), restored afterwards."""
+    seen: list[int] = []
+    before = {s: signal.signal(s, lambda n, _: seen.append(n)) for s in STOPS}
+    yield seen
+    for s, handler in before.items():
+        signal.signal(s, handler)
+
+
+@pytest.mark.parametrize(("first", "second"), [STOPS, STOPS[::-1], (STOPS[0], STOPS[0])])
+def test_a_stop_signal_waits_for_the_work_and_a_second_breaks_it_off(
+    handlers: list[int], first: signal.Signals, second: signal.Signals
+) -> None:
+    with pytest.raises(KeyboardInterrupt) as caught, stop_requests() as stop:
+        assert not stop.requested
+        signal.raise_signal(first)  # the work goes on
+        assert stop.requested and stop.signal == first
+        signal.raise_signal(second)
+        pytest.fail("the second signal did not break the work off")
+    assert type(caught.value) is KeyboardInterrupt
+    assert handlers == []  # neither signal reached the previous handlers
+    for s in STOPS:  # which are back
+        signal.raise_signal(s)
+    assert handlers == list(STOPS)
+
+
+def test_work_that_stops_on_the_request_leaves_it_handled(handlers: list[int]) -> None:
+    with pytest.raises(Interrupted), stop_requests() as stop:
+        signal.raise_signal(signal.SIGTERM)
+        if stop.requested:
+            raise Interrupted("stopped")
+    assert handlers == []
+
+
+def test_a_request_the_work_did_not_act_on_reaches_the_previous_handler(
+    handlers: list[int],
+) -> None:
+    with stop_requests() as stop:
+        signal.raise_signal(signal.SIGTERM)
+        assert handlers == []
+    assert stop.requested and handlers == [signal.SIGTERM]
+
+
+def test_a_signal_the_process_ignores_stays_ignored(handlers: list[int]) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a background job of a script, nohup
+    with stop_requests() as stop:
+        signal.raise_signal(signal.SIGINT)
+        signal.raise_signal(signal.SIGINT)
+        assert not stop.requested
+    assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN and handlers == []
 
 
 def test_run_tool_lets_a_bug_through() -> None:
