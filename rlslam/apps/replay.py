@@ -8,14 +8,17 @@
     rlslam-replay record-fixtures [--out tests/replay]
 
 `info` lists channels, message counts and payload hashes, the log-time span, schema
-versions and the run's config. `repair` rewrites every complete chunk of a torn log
-(a killed recorder) as a valid, indexed file. `export` writes the scans, poses,
-trajectories and maps in Foxglove's schemas. `replay` feeds the recorded scans and
-odometry through the same ports to a fresh mapper (and asks the planner, if given,
-at every step), and reports the first divergence of each output from the recording;
-exit status 1 when something diverged. `record-fixtures` re-records the regression
-fixtures of `tests/replay/` and their `.info.txt` descriptions (`git diff` shows
-what changed). A bad log gives one line naming the file and what is wrong, exit 2.
+versions and the run's config. `repair` rewrites every intact chunk of a torn log (a
+killed recorder) or a damaged one (a garbled chunk in the middle; the chunks after
+it are kept) as a valid, indexed file, and prints one line per byte range it dropped
+with the chunks and messages lost, then what the new file holds. `export` writes the
+scans, poses, trajectories and maps in Foxglove's schemas. `replay` feeds the recorded
+scans and odometry through the same ports to a fresh mapper (and asks the planner, if
+given, at every step), and reports the first divergence of each output from the
+recording; exit status 1 when something diverged. `record-fixtures` re-records the
+regression fixtures of `tests/replay/` and their `.info.txt` descriptions (`git diff`
+shows what changed). A bad log gives one line naming the file and what is wrong, exit
+2: also a log with missing steps (a repaired one with a hole), which `replay` refuses.
 """
 
 from __future__ import annotations
@@ -56,7 +59,9 @@ def _parser() -> Parser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     info = sub.add_parser("info", help="channels, counts, duration, schema versions, config")
     info.add_argument("log", type=Path)
-    repair = sub.add_parser("repair", help="rewrite a torn log as a valid indexed MCAP")
+    repair = sub.add_parser(
+        "repair", help="rewrite the intact chunks of a torn or damaged log as a valid MCAP"
+    )
     repair.add_argument("log", type=Path)
     repair.add_argument("out", type=output_path("OUT"))
     export = sub.add_parser("export", help="write the run in Foxglove's schemas")
@@ -81,12 +86,22 @@ def _info(log_path: Path) -> int:
 
 
 def _repair(source: Path, target: Path) -> int:
-    from rlslam.adapters.mcap.summary import repair
+    from rlslam.adapters.mcap.summary import repair, repair_report
 
     log = repair(source, target)
+    for line in repair_report(log):
+        print(line)
     state = "was complete" if log.complete else "was torn"
-    print(f"{target}: {len(log.messages)} messages on {len(log.channels)} channels ({state})")
+    if log.damages:
+        state += f", {_count(len(log.damages), 'damaged range')} dropped"
+    print(f"{target}: {_count(len(log.messages), 'message')} from "
+          f"{_count(log.chunks, 'intact chunk')} on {_count(len(log.channels), 'channel')} "
+          f"({state})")  # fmt: skip
     return 0
+
+
+def _count(n: int, what: str) -> str:
+    return f"{n} {what}{'' if n == 1 else 's'}"
 
 
 def _export(source: Path, target: Path) -> int:

@@ -10,16 +10,24 @@ import sys
 import time
 from pathlib import Path
 
+import msgspec
+import numpy as np
 import pytest
+from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
+from mcap.records import Chunk, Message
+from mcap.stream_reader import breakup_chunk
 from mcap.writer import Writer
 
 from rlslam.adapters.mcap import channels as ch
 from rlslam.adapters.mcap.reader import LogError, read_log
+from rlslam.adapters.mcap.writer import LogWriter
 from rlslam.apps.replay import main
 
 HERE = Path(__file__).parent
 ENV1 = HERE / "env1-frontier.mcap"
+INTEL = HERE / "intel-first200.mcap"  # 7 chunks
+Messages = list[tuple[str, int, bytes]]
 
 RECORDER = """
 import sys
@@ -80,6 +88,188 @@ def test_every_flushed_chunk_survives_kill_9_and_repair_makes_a_valid_file(
     assert read_log(fixed).complete
 
 
+def chunk_messages(path: Path) -> list[tuple[int, int, Messages]]:
+    """Each chunk of the complete log `path`: its byte range and its messages (topic, log
+    time, payload), found through the summary's chunk index by the mcap library."""
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+        assert summary is not None
+        topics = {i: c.topic for i, c in summary.channels.items()}
+        chunks = []
+        for index in summary.chunk_indexes:
+            f.seek(index.chunk_start_offset + 9)  # past the opcode and the length
+            records = breakup_chunk(Chunk.read(ReadDataStream(f)), validate_crc=True)
+            messages = [(topics[r.channel_id], r.log_time, r.data) for r in records
+                        if isinstance(r, Message)]  # fmt: skip
+            chunks.append((index.chunk_start_offset,
+                           index.chunk_start_offset + index.chunk_length, messages))  # fmt: skip
+    return chunks
+
+
+def indexed_messages(path: Path) -> Messages:
+    """The messages of the complete log `path` in log-time order, by the mcap library's
+    indexed reader (which needs a valid summary)."""
+    with open(path, "rb") as f:
+        return [(c.topic, m.log_time, m.data) for _, c, m in make_reader(f).iter_messages()]
+
+
+def inverted(data: bytes, *spans: tuple[int, int]) -> bytes:
+    """`data` with the bytes of each [start, end) span inverted."""
+    out = bytearray(data)
+    for start, end in spans:
+        out[start:end] = bytes(b ^ 0xFF for b in out[start:end])
+    return bytes(out)
+
+
+def repaired(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], data: bytes
+) -> tuple[Path, Path, str]:
+    """Write `data` to a log, repair it; (the log, the repaired log, repair's output).
+    Also checks that repair left the log as it was."""
+    damaged, fixed = tmp_path / "damaged.mcap", tmp_path / "fixed.mcap"
+    damaged.write_bytes(data)
+    assert main(["repair", str(damaged), str(fixed)]) == 0
+    assert damaged.read_bytes() == data
+    return damaged, fixed, capsys.readouterr().out
+
+
+def test_repair_keeps_every_chunk_after_a_garbled_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    chunks = chunk_messages(INTEL)
+    assert len(chunks) == 7
+    start, end, lost = chunks[3]
+    damaged, fixed, out = repaired(
+        tmp_path, capsys, inverted(INTEL.read_bytes(), (start + 500, start + 600))
+    )
+    lines = out.splitlines()
+    assert lines[0] == (
+        f"{damaged}: dropped bytes {start}-{end} ({end - start} bytes): a chunk whose CRC "
+        f"does not match; lost 1 chunk, {len(lost)} messages"
+    )
+    kept = [m for i, (_, _, messages) in enumerate(chunks) if i != 3 for m in messages]
+    assert lines[1] == (
+        f"{fixed}: {len(kept)} messages from 6 intact chunks on 7 channels "
+        "(was complete, 1 damaged range dropped)"
+    )
+    assert indexed_messages(fixed) == kept
+    assert read_log(fixed).config == read_log(INTEL).config
+    assert main(["info", str(fixed)]) == 0
+    assert_one_line_error(capsys, ["info", damaged], "damaged.mcap", f"garbled at byte {start}:")
+
+
+def test_repair_drops_two_damaged_regions_and_reports_each(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    chunks = chunk_messages(INTEL)
+    gone = (0, 4)  # the first chunk holds the channel definitions; the summary repeats them
+    spans = [(chunks[i][0] + 100, chunks[i][0] + 140) for i in gone]
+    damaged, fixed, out = repaired(tmp_path, capsys, inverted(INTEL.read_bytes(), *spans))
+    lines = out.splitlines()
+    assert len(lines) == 3, lines
+    for line, i in zip(lines, gone, strict=False):
+        start, end, lost = chunks[i]
+        assert line.startswith(f"{damaged}: dropped bytes {start}-{end} "), line
+        assert line.endswith(f"; lost 1 chunk, {len(lost)} messages"), line
+    assert "5 intact chunks on 7 channels (was complete, 2 damaged ranges dropped)" in lines[2]
+    kept = [m for i, (_, _, messages) in enumerate(chunks) if i not in gone for m in messages]
+    assert indexed_messages(fixed) == kept
+
+
+@pytest.mark.parametrize("length", [2**63, 20_000], ids=["past-the-end", "inside-the-file"])
+def test_repair_resynchronises_after_a_garbage_chunk_length(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], length: int
+) -> None:
+    chunks = chunk_messages(INTEL)
+    start, end, lost = chunks[3]
+    data = bytearray(INTEL.read_bytes())
+    assert data[start] == 0x06  # a chunk record: opcode, then its uint64 length
+    data[start + 1 : start + 9] = length.to_bytes(8, "little")
+    damaged, fixed, out = repaired(tmp_path, capsys, bytes(data))
+    assert out.splitlines()[0].startswith(f"{damaged}: dropped bytes {start}-{end} ")
+    assert out.splitlines()[0].endswith(f"; lost 1 chunk, {len(lost)} messages")
+    kept = [m for i, (_, _, messages) in enumerate(chunks) if i != 3 for m in messages]
+    assert indexed_messages(fixed) == kept
+    what = "truncated or garbled" if length == 2**63 else "garbled"
+    assert_one_line_error(capsys, ["replay", damaged], f"{what} at byte {start}:", "repair")
+
+
+def test_replay_refuses_a_repaired_log_with_a_hole_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    start, _, lost = chunk_messages(ENV1)[1]  # the middle chunk of three
+    steps = [msgspec.msgpack.decode(data, type=ch.StepPose).step
+             for topic, _, data in lost if topic == ch.POSE]  # fmt: skip
+    _, fixed, _ = repaired(
+        tmp_path, capsys, inverted(ENV1.read_bytes(), (start + 300, start + 340))
+    )
+    assert_one_line_error(
+        capsys, ["replay", fixed], "fixed.mcap", f"episode 0 has no records of steps "
+        f"{min(steps)}-{max(steps)}", "a replay needs every step",
+    )  # fmt: skip
+
+
+def recorded(path: Path) -> tuple[bytes, list[tuple[int, int]]]:
+    """Record 60 steps with the project's `LogWriter` in chunks of 10 messages, the reward
+    channel first used at step 25; (the bytes a kill -9 before `close` leaves, the byte
+    ranges of the chunks of the closed log)."""
+    log = LogWriter(path, {"kind": "slam"}, flush_messages=10, flush_seconds=60.0)
+    for step in range(60):
+        log.record(ch.ACTION, ch.StepAction(step=step, action=step % 4))
+        if step >= 25:
+            log.record(ch.REWARD, ch.StepScalar(step=step, value=float(step)))
+    log.flush()
+    torn = path.read_bytes()
+    log.close()
+    return torn, [(s, e) for s, e, _ in chunk_messages(path)]
+
+
+def test_repair_drops_messages_whose_channel_definition_was_lost_and_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    torn, chunks = recorded(tmp_path / "run.mcap")
+    assert len(chunks) == 10  # 95 messages: actions 0-24, then (action, reward) of 25-59
+    start, _ = chunks[2]  # actions 20-27, rewards 25-26, and the reward channel's definition
+    _, fixed, out = repaired(tmp_path, capsys, inverted(torn, (start + 60, start + 61)))
+    lines = out.splitlines()
+    assert lines[0].endswith("; lost 1 chunk, 10 messages"), lines
+    assert lines[1].endswith(  # the rewards of steps 27-59: the torn log has no summary
+        ": dropped 33 messages on channel 2: the definition of its channel or schema lay in "
+        "a dropped range"
+    ), lines
+    assert "(was torn, 1 damaged range dropped)" in lines[2]
+    steps = [a.step for a in read_log(fixed).decoded(ch.ACTION, ch.StepAction)]
+    assert steps == [*range(20), *range(28, 60)]
+    assert read_log(fixed).counts()[ch.REWARD] == 0
+    # the closed log repeats every definition in its summary: the rewards survive
+    _, fixed, out = repaired(
+        tmp_path, capsys, inverted((tmp_path / "run.mcap").read_bytes(), (start + 60, start + 61))
+    )
+    rewards = [r.step for r in read_log(fixed).decoded(ch.REWARD, ch.StepScalar)]
+    assert rewards == list(range(27, 60)), out
+
+
+def test_repair_of_randomly_garbled_logs_keeps_every_untouched_chunk(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    chunks = chunk_messages(ENV1)
+    everything = {m for _, _, messages in chunks for m in messages}
+    data = ENV1.read_bytes()
+    rng = np.random.default_rng(0)
+    for trial in range(40):
+        start = int(rng.integers(8, len(data)))
+        stop = min(len(data), start + int(rng.integers(1, 3000)))
+        noisy = bytearray(data)
+        noisy[start:stop] = rng.integers(0, 256, stop - start, dtype=np.uint8).tobytes()
+        _, fixed, out = repaired(tmp_path, capsys, bytes(noisy))
+        kept = {(m.topic, m.log_time_ns, m.data) for m in read_log(fixed).messages}
+        untouched = {m for s, e, messages in chunks if e <= start or s >= stop for m in messages}
+        assert untouched <= kept <= everything, (trial, start, stop, out)
+        # the compressed records of a zstd chunk start 57 bytes into it
+        if any(s + 57 <= start < e or s + 57 < stop <= e for s, e, _ in chunks):
+            assert ": dropped bytes " in out, (trial, start, stop, out)
+
+
 def test_info_lists_channels_counts_versions_and_config(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["info", str(ENV1)]) == 0
     out = capsys.readouterr().out
@@ -126,9 +316,17 @@ def test_garbled_logs_are_one_line_exit_2(
     data = bytearray(ENV1.read_bytes())
     data[middle : middle + 200] = bytes(b ^ 0xFF for b in data[middle : middle + 200])
     inverted.write_bytes(bytes(data))
+    start = next(s for s, e, _ in chunk_messages(ENV1) if s <= middle < e)
     for command in ("info", "export", "replay"):
         extra = ["--foxglove", str(tmp_path / "fg.mcap")] if command == "export" else []
-        assert_one_line_error(capsys, [command, inverted, *extra], "inverted.mcap", "crc")
+        assert_one_line_error(
+            capsys,
+            [command, inverted, *extra],
+            "inverted.mcap",
+            f"garbled at byte {start}:",
+            "CRC",
+            "rlslam-replay repair",
+        )
     assert_one_line_error(capsys, ["info", tmp_path / "absent.mcap"], "absent.mcap", "no such")
 
 

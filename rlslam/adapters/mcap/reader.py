@@ -1,31 +1,33 @@
-"""Reading rlslam MCAP logs, whole or torn, with one-line errors.
+"""Reading rlslam MCAP logs, whole, torn or damaged, with one-line errors.
 
-Logs are read as a stream of records in file order (`StreamReader`), not through the
+Logs are read record by record in file order (`framing.walk`), not through the
 summary index: a log whose recorder was killed has no index or footer, yet every
 chunk it flushed is complete and comes back. `read_log(..., allow_torn=False)`
-refuses such a log (the caller should repair it first); `allow_torn=True` returns
-what it holds, which is how `rlslam-replay repair` works.
+refuses a torn or damaged log (the caller should repair it first); `allow_torn=True`
+returns every intact chunk it holds, also those after a garbled one, and says what
+was lost (`RecordedLog.damages`, `RecordedLog.orphans`): that is how `rlslam-replay
+repair` works.
 
 Every problem is a `LogError` whose message is one line naming the file and what is
-wrong: not MCAP, truncated, garbled (bad CRC, bad record), a channel without its
-schema, a schema version this code does not know, or a message that does not decode.
+wrong: not MCAP, truncated or garbled (bad CRC, bad record; with the byte offset), a
+channel without its schema, a schema version this code does not know, or a message
+that does not decode.
 """
 
 from __future__ import annotations
 
 import json
+import mmap
 import os
 from collections import Counter
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TypeVar
 
 import msgspec
-from mcap.exceptions import McapError
-from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Header, McapRecord, Message, Metadata, Schema
 
 from rlslam.adapters.mcap import channels as ch
+from rlslam.adapters.mcap.framing import Damage, NotMcap, Walk, walk
 
 T = TypeVar("T", bound=msgspec.Struct)
 RUN_KINDS = ("explore", "slam")
@@ -70,6 +72,13 @@ class RecordedLog:
         metadata: metadata records by name (the run's config is `channels.CONFIG_METADATA`).
         complete: the file ends with its footer (False: torn, e.g. a killed recorder).
         profile: the header's profile ("rlslam" for our logs).
+        chunks: chunks read.
+        damages: the byte ranges skipped as torn or garbled (only with `allow_torn`).
+        orphans: messages dropped because the definition of their channel (or of its
+            schema) lay in a damaged range, by topic ("channel N" if the topic is lost
+            too); only with `allow_torn`.
+        data_crc_ok: False when the data section's CRC does not match although every
+            chunk's does (a record outside the chunks, e.g. the config, changed).
     """
 
     path: str
@@ -78,6 +87,10 @@ class RecordedLog:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     complete: bool = False
     profile: str = ""
+    chunks: int = 0
+    damages: list[Damage] = field(default_factory=list)
+    orphans: Counter[str] = field(default_factory=Counter)
+    data_crc_ok: bool = True
 
     @property
     def config(self) -> dict[str, str]:
@@ -149,57 +162,103 @@ def read_log(path: str | os.PathLike[str], *, allow_torn: bool = False) -> Recor
 
     Args:
         path: the log.
-        allow_torn: return what a log without its footer holds (every complete chunk)
-            instead of raising.
+        allow_torn: return what a torn or damaged log holds (every intact chunk, also
+            those after a garbled one) instead of raising; `damages` and `orphans`
+            say what was dropped.
 
     Raises:
         LogError: see the module docstring.
     """
     name = os.fspath(path)
-    log = RecordedLog(path=name)
-    schemas: dict[int, Schema] = {}
-    topics: dict[int, str] = {}
-    try:
-        with open(name, "rb") as f:
-            for record in StreamReader(f, skip_magic=False, validate_crcs=True).records:
-                _take(log, record, schemas, topics)
-    except FileNotFoundError:
-        raise LogError(f"{name}: no such file") from None
-    except IsADirectoryError:
-        raise LogError(f"{name}: is a folder, not an MCAP log") from None
-    except OSError as exc:
-        raise LogError(f"{name}: cannot read: {exc.strerror or exc}") from None
-    except LogError:
-        raise
-    except Exception as exc:  # McapError, EndOfFile, struct and zstd errors on a torn file
-        if not log.profile and not log.messages and not log.channels:
-            if not Path(name).stat().st_size:
-                raise LogError(f"{name}: empty file, not an MCAP log") from None
-            if isinstance(exc, McapError) and "magic" in str(exc).lower():
-                raise LogError(f"{name}: not an MCAP file (bad magic bytes)") from None
-        if not allow_torn:
-            what = " ".join(str(exc).split()) or type(exc).__name__
-            raise LogError(
-                f"{name}: truncated or garbled after {len(log.messages)} messages ({what}); "
-                f"`rlslam-replay repair {name} FIXED.mcap` keeps every complete chunk"
-            ) from None
-    if not log.complete and not allow_torn:
+    repair = f"`rlslam-replay repair {name} FIXED.mcap` keeps every intact chunk"
+    found = _walk_file(name, stop_at_damage=not allow_torn)
+    log = RecordedLog(path=name, chunks=found.chunks, complete=found.complete,
+                      data_crc_ok=found.data_crc_ok)  # fmt: skip
+    _take_all(log, found.records, strict=not allow_torn)
+    if allow_torn:
+        log.damages = found.damages
+        return log
+    if found.damages:
+        first = found.damages[0]
+        what = "truncated or garbled" if first.cut else "garbled"
+        raise LogError(
+            f"{name}: {what} at byte {first.start}: {first.reason} (after "
+            f"{len(log.messages)} messages); {repair}"
+        )
+    if not found.data_crc_ok:
+        raise LogError(
+            f"{name}: garbled before byte {found.data_end}: the data section's CRC does not "
+            "match though every chunk's does (a record outside the chunks, such as the "
+            f"config, changed); {repair}"
+        )
+    if not log.complete:
         raise LogError(
             f"{name}: truncated after {len(log.messages)} messages (no footer: a killed "
-            f"recorder?); `rlslam-replay repair {name} FIXED.mcap` keeps every complete chunk"
+            f"recorder?); {repair}"
         )
     return log
 
 
+def _walk_file(name: str, *, stop_at_damage: bool) -> Walk:
+    """`framing.walk` of the file `name`, memory-mapped read-only; LogError if unreadable."""
+    try:
+        with open(name, "rb") as f:
+            if not os.fstat(f.fileno()).st_size:
+                raise LogError(f"{name}: empty file, not an MCAP log")
+            with (
+                mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mapped,
+                memoryview(mapped) as view,
+            ):
+                return walk(view, stop_at_damage=stop_at_damage)
+    except FileNotFoundError:
+        raise LogError(f"{name}: no such file") from None
+    except IsADirectoryError:
+        raise LogError(f"{name}: is a folder, not an MCAP log") from None
+    except NotMcap:
+        raise LogError(f"{name}: not an MCAP file (bad magic bytes)") from None
+    except OSError as exc:
+        raise LogError(f"{name}: cannot read: {exc.strerror or exc}") from None
+
+
+def _take_all(log: RecordedLog, records: list[McapRecord], *, strict: bool) -> None:
+    """Add `records` to `log`.
+
+    `strict`: every channel and schema must be declared before its first use. Else
+    (a salvaged log) every declaration kept anywhere counts, e.g. one repeated in the
+    summary, and a message whose channel has none is dropped into `log.orphans`.
+    """
+    schemas: dict[int, Schema] = {}
+    topics: dict[int, str] = {}
+    if not strict:
+        for record in records:
+            if isinstance(record, Schema):
+                schemas.setdefault(record.id, record)
+        for record in records:
+            if isinstance(record, Channel):
+                _take(log, record, schemas, topics, strict=False)
+    for record in records:
+        _take(log, record, schemas, topics, strict=strict)
+
+
 def _take(
-    log: RecordedLog, record: object, schemas: dict[int, Schema], topics: dict[int, str]
-) -> None:
+    log: RecordedLog, record: object, schemas: dict[int, Schema], topics: dict[int, str],
+    *, strict: bool = True,
+) -> None:  # fmt: skip
     """Add one record to `log`."""
     if isinstance(record, Message):
         topic = topics.get(record.channel_id)
         if topic is None:
-            raise LogError(f"{log.path}: message on channel {record.channel_id}, never declared")
-        log.messages.append(LogMessage(topic, record.log_time, record.publish_time, record.data))
+            if strict:
+                raise LogError(
+                    f"{log.path}: message on channel {record.channel_id}, never declared"
+                )
+            log.orphans[f"channel {record.channel_id}"] += 1
+        elif topic not in log.channels:  # declared, but its schema was lost
+            log.orphans[topic] += 1
+        else:
+            log.messages.append(
+                LogMessage(topic, record.log_time, record.publish_time, record.data)
+            )
     elif isinstance(record, Schema):
         schemas[record.id] = record
     elif isinstance(record, Channel):
@@ -207,9 +266,12 @@ def _take(
             return  # a repeated declaration (e.g. in a chunk and in the summary)
         schema = schemas.get(record.schema_id)
         if record.schema_id and schema is None:
-            raise LogError(
-                f"{log.path}: channel {record.topic} names undeclared schema {record.schema_id}"
-            )
+            if strict:
+                raise LogError(
+                    f"{log.path}: channel {record.topic} names undeclared schema {record.schema_id}"
+                )
+            topics[record.id] = record.topic  # its messages become orphans
+            return
         version_text = record.metadata.get(ch.VERSION_KEY)
         version = int(version_text) if version_text and version_text.isdigit() else None
         topics[record.id] = record.topic
@@ -221,9 +283,5 @@ def _take(
         )  # fmt: skip
     elif isinstance(record, Metadata):
         log.metadata.setdefault(record.name, {}).update(record.metadata)
-    elif isinstance(record, DataEnd):
-        pass
-    elif isinstance(record, Footer):
-        log.complete = True
-    elif type(record).__name__ == "Header":
-        log.profile = getattr(record, "profile", "")
+    elif isinstance(record, Header) and not log.profile:
+        log.profile = record.profile

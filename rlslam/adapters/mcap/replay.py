@@ -280,12 +280,17 @@ def replay(log: RecordedLog, planner: PlannerFactory | None = None) -> ReplayRes
             replay; reset at each episode), or None to replay SLAM only.
 
     Raises:
-        LogError: the log lacks what a replay needs, or the log ends early.
+        LogError: the log lacks what a replay needs, or the log ends early, or an
+            episode has a hole (steps whose records a repair dropped with a damaged
+            chunk: the steps after it would be fed the wrong scans).
     """
     kind = log.run_kind()
     result = ReplayResult(kind=kind)
     the_planner = planner() if planner is not None and kind == "explore" else None
-    for ep in split_episodes(log):
+    episodes = split_episodes(log)
+    for ep in episodes:
+        _check_steps(log, ep)
+    for ep in episodes:
         mapper = build_mapper(log, ep.rng_state)
         try:
             if kind == "slam":
@@ -296,6 +301,26 @@ def replay(log: RecordedLog, planner: PlannerFactory | None = None) -> ReplayRes
             raise LogError(f"{log.path}: episode {ep.index} ends early: {exc}") from None
         result.episodes += 1
     return result
+
+
+def _check_steps(log: RecordedLog, ep: RecordedEpisode) -> None:
+    """LogError unless the episode's pose records (one per step) number 0, 1, 2, ..."""
+    steps = sorted(ep.poses)
+    if steps == list(range(len(steps))):
+        return
+    missing = sorted(set(range(steps[-1])) - set(steps))
+    runs: list[list[int]] = []  # [first, last] of each run of missing steps
+    for step in missing:
+        if runs and runs[-1][1] == step - 1:
+            runs[-1][1] = step
+        else:
+            runs.append([step, step])
+    which = ", ".join(f"{a}-{b}" if b > a else str(a) for a, b in runs[:3])
+    which += ", ..." if len(runs) > 3 else ""
+    raise LogError(
+        f"{log.path}: episode {ep.index} has no records of steps {which} (dropped by "
+        "`rlslam-replay repair` with a damaged chunk?); a replay needs every step"
+    )
 
 
 def _replay_slam(result: ReplayResult, ep: RecordedEpisode, mapper: Mapper) -> None:

@@ -3,8 +3,11 @@
 `describe` lists the channels (schema, version, message count and a hash of the
 payloads), the log-time span and the run's config, one fact per line and nothing
 that depends on when the run was made: the diff of two recordings' descriptions
-shows exactly which outputs changed. `repair` rewrites every complete chunk of a
-torn log (a killed recorder) as a valid, indexed MCAP file.
+shows exactly which outputs changed. `repair` rewrites every intact chunk of a torn
+log (a killed recorder) or a damaged one (a garbled chunk: bad CRC, unparsable
+records, a garbage length) as a valid, indexed MCAP file, messages in log-time order,
+and `repair_report` says what was dropped: each damaged byte range with the chunks
+and messages it cost, and the messages whose channel's definition was lost with it.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from mcap.writer import CompressionType, Writer
 
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.mcap import channels as ch
+from rlslam.adapters.mcap.framing import Damage
 from rlslam.adapters.mcap.reader import RecordedLog, read_log
 
 
@@ -50,15 +54,18 @@ def describe(log: RecordedLog) -> list[str]:
 
 
 def repair(source: str | os.PathLike[str], target: Path) -> RecordedLog:
-    """Write every complete chunk of `source` (torn or whole) to `target` as a valid MCAP.
+    """Write every intact chunk of `source` (whole, torn or damaged) to `target` as a
+    valid MCAP, messages in log-time order (stable: ties keep file order).
 
-    Returns the log as read (what the new file holds). The target appears whole or
-    not at all.
+    Returns the log as read, its messages as written: what the new file holds, with
+    `damages` and `orphans` saying what was dropped (see `repair_report`). `source`
+    is only read; the target appears whole or not at all.
 
     Raises:
         LogError: `source` is not an MCAP file at all.
     """
     log = read_log(source, allow_torn=True)
+    log.messages.sort(key=lambda m: m.log_time_ns)
     buffer = io.BytesIO()
     writer = Writer(buffer, compression=CompressionType.ZSTD)
     writer.start(profile=log.profile or ch.PROFILE, library="rlslam repair")
@@ -85,3 +92,37 @@ def repair(source: str | os.PathLike[str], target: Path) -> RecordedLog:
     writer.finish()
     write_atomic(target, buffer.getvalue())
     return log
+
+
+def repair_report(log: RecordedLog) -> list[str]:
+    """What `repair` dropped from `log`, one line per damaged range or lost channel."""
+    lines = []
+    for d in log.damages:
+        lines.append(
+            f"{log.path}: dropped bytes {d.start}-{d.end} ({d.end - d.start} bytes): "
+            f"{d.reason}; lost {_losses(d)}"
+        )
+    for topic, count in sorted(log.orphans.items()):
+        lines.append(
+            f"{log.path}: dropped {count} messages on {topic}: the definition of its "
+            "channel or schema lay in a dropped range"
+        )
+    if not log.data_crc_ok:
+        lines.append(
+            f"{log.path}: the data section's CRC does not match though every chunk's does: "
+            "a record outside the chunks (e.g. the config metadata) may be garbled; kept as read"
+        )
+    return lines
+
+
+def _losses(damage: Damage) -> str:
+    """'1 chunk, 200 messages', 'at least 1 chunk, an unknown number of messages', ..."""
+    n, m = damage.chunks, damage.messages
+    if not n and damage.chunks_exact:
+        return "no chunk (only index records, which the new file rebuilds)"
+    if not n:
+        return "no chunk start seen in it"
+    chunks = f"{'' if damage.chunks_exact else 'at least '}{n} chunk{'s' if n > 1 else ''}"
+    if damage.messages_exact:
+        return f"{chunks}, {m} message{'s' if m != 1 else ''}"
+    return f"{chunks}, " + (f"at least {m} messages" if m else "an unknown number of messages")
