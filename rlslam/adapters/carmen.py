@@ -107,7 +107,8 @@ def read_carmen(
 
     Raises:
         CarmenFormatError: the file is missing, unreadable, not gzip when it says
-            so, has a malformed laser line, or has no FLASER or ROBOTLASER1 line.
+            so, has a malformed laser line, or has no FLASER or ROBOTLASER1 line; the
+            message names the file as `path` gives it (`runs/a.log:12: ...`).
     """
     name = os.fspath(path)
     lines = _parse(name)
@@ -276,7 +277,6 @@ def _parse(name: str) -> list[_Line]:
     """The FLASER lines of a log, else its ROBOTLASER1 lines, parsed and checked;
     CarmenFormatError on the first bad one (of either kind: a log may write both for
     the same scans)."""
-    base = Path(name).name
     lines: dict[str, list[_Line]] = {"FLASER": [], "ROBOTLASER1": []}
     for number, text in enumerate(_text_lines(name), start=1):
         fields = text.split()
@@ -284,7 +284,7 @@ def _parse(name: str) -> list[_Line]:
             try:
                 lines[fields[0]].append(_PARSERS[fields[0]](number, fields))
             except ValueError as exc:
-                raise CarmenFormatError(f"{base}:{number}: {exc}") from None
+                raise CarmenFormatError(f"{name}:{number}: {exc}") from None
     return lines["FLASER"] or lines["ROBOTLASER1"]
 
 
@@ -405,4 +405,4 @@ def _scan(name: str, line: _Line, no_return: float, range_max: float, frame_id: 
             frame_id=frame_id,
         )
     except MessageError as exc:
-        raise CarmenFormatError(f"{Path(name).name}:{line.number}: {exc}") from None
+        raise CarmenFormatError(f"{name}:{line.number}: {exc}") from None

@@ -236,12 +236,15 @@ def _number(meta: dict[str, object], key: str, default: float, source: str) -> f
 
 
 def load_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
-    """Load a map_server map (YAML + PGM); raise RosMapError with one clear line."""
+    """Load a map_server map (YAML + PGM); raise RosMapError with one clear line, which
+    names the YAML as `yaml_path` gives it and the image as its folder joined with the
+    YAML's `image`."""
     path = Path(yaml_path)
     try:
         text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RosMapError(f"{path}: cannot read map YAML: {exc}") from exc
+    except (OSError, UnicodeDecodeError) as exc:  # an OSError's text names the file again
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        raise RosMapError(f"{path}: cannot read map YAML: {reason}") from exc
     meta = parse_map_yaml(text, str(path))
     origin = meta["origin"]
     if not (

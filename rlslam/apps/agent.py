@@ -82,6 +82,7 @@ from rlslam.apps.cli import (
     png_path,
     positive_float,
     refuse_ignored,
+    ros_map_prefix,
     run_tool,
     seed_int,
 )
@@ -452,7 +453,7 @@ def _parser() -> Parser:
     p.add_argument("--map", type=png_path("--map"), default=None, help="PNG of the map")
     p.add_argument(
         "--ros-map",
-        type=output_path("--ros-map"),
+        type=ros_map_prefix("--ros-map"),
         default=None,
         metavar="PREFIX",
         help="ROS map_server PREFIX.pgm + PREFIX.yaml (a .yaml or .pgm ending is dropped)",

@@ -6,6 +6,18 @@ message into a `UsageError`; the `*_int` / `*_float` / `output_*` converters che
 values while the command line is parsed, so a run never starts with a flag that
 would fail at its end; `run_tool` prints the one line and picks the exit status.
 
+A line about a file names it as the user gave it on the command line, relative or
+absolute (`runs/2026/a.mcap: truncated ...`), never by its basename (two files of one
+name in two folders would read alike) nor resolved to an absolute path; a file that
+another file names (a world's `occupancy_map`, a map YAML's `image`) is named as the
+folder of that file, as given, joined with the name written there
+(`worlds/../maps/room.pgm`). A file a flag makes of its value (`--ros-map PREFIX`
+writes `PREFIX.pgm`) is named as made from the value as given. Errors, notes and the
+lines a tool prints about a file it read (`IN.mcap: dropped bytes ...`) follow it; the
+adapters that read files take the path as given and keep it for their messages. (A
+picture's title and `rlslam-replay info`'s `file:` field, which the fixtures'
+`.info.txt` hold, are no such lines: they keep the basename.)
+
 Ctrl-C gives exit status 130 and one line `PROG: interrupted`. Long work that can
 stop cleanly polls `stop_requests` instead: SIGINT or SIGTERM then ends it at its
 next consistent point, after it has saved what it had, with one line saying where
@@ -37,6 +49,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
 from typing import Any, NoReturn
+
+from rlslam.adapters.rosmap import ros_map_paths
 
 EXIT_USAGE = 2
 """Exit status of bad input (a flag, a file, a message)."""
@@ -163,36 +177,49 @@ def _chosen_actions(
 
 
 def check_distinct_files(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """UsageError if a file a flag writes (an `output_path` flag) is also one the tool
-    reads or another flag writes: outputs are written at the end, by a rename, so the
-    input or the other output would be lost without a word.
+    """UsageError if a file a flag writes (an `output_path` flag, or each file of a
+    `ros_map_prefix` flag) is also one the tool reads or another flag writes: outputs
+    are written at the end, by a rename, so the input or the other output would be lost
+    without a word.
 
     Inputs are the values of the parser's other flags (paths or strings, single or
-    lists) that name an existing file; paths compare resolved, so `./a` and `a` are one.
+    lists) that name an existing file; paths compare resolved, so `./a` and `a` are one,
+    and the line names them as given.
     """
-    outputs: dict[Path, str] = {}
+    outputs: dict[Path, tuple[str, str]] = {}  # resolved -> (flag, start of the line)
     inputs: dict[Path, str] = {}
     for action in _chosen_actions(parser, args):
         value = getattr(args, action.dest, None)
+        written = _OUTPUT_CONVERTERS.get(action.type)  # type: ignore[arg-type]
         for item in value if isinstance(value, list) else [value]:
             if not isinstance(item, (str, Path)) or not str(item):
                 continue
-            path, flag = Path(item).resolve(), _flag_name(action)
-            if action.type in _OUTPUT_CONVERTERS:
-                if path in outputs:
+            flag = _flag_name(action)
+            if written is None:
+                if Path(item).is_file():
+                    inputs.setdefault(Path(item).resolve(), flag)
+                continue
+            for path in written(Path(item)):
+                key, shown = path.resolve(), _written_as(flag, item, path)
+                if key in outputs:
                     raise UsageError(
-                        f"{flag}: {str(item)!r} is also {outputs[path]}'s output; "
-                        "one would overwrite the other"
+                        f"{shown} is also {outputs[key][0]}'s output; one would overwrite the other"
                     )
-                outputs[path] = flag
-            elif path.is_file():
-                inputs.setdefault(path, flag)
-    for path, flag in outputs.items():
+                outputs[key] = flag, shown
+    for path, (_, shown) in outputs.items():
         if path in inputs:
             raise UsageError(
-                f"{flag}: {str(path)!r} is the file {inputs[path]} reads; "
-                "writing it would destroy it"
+                f"{shown} is the file {inputs[path]} reads; writing it would destroy it"
             )
+
+
+def _written_as(flag: str, item: str | Path, path: Path) -> str:
+    """The start of a collision line about the file `path` that `flag` (given `item`)
+    writes: `--json: 'r.json'`, or `--ros-map: 'out' writes 'out.pgm', which` where the
+    flag makes the file's name of its value."""
+    if path == Path(item):
+        return f"{flag}: {str(item)!r}"
+    return f"{flag}: {str(item)!r} writes {str(path)!r}, which"
 
 
 def refuse_ignored(
@@ -304,15 +331,20 @@ def _converter(check: Callable[[Path, str], None], flag: str) -> Callable[[str],
     return parse
 
 
-_OUTPUT_CONVERTERS: set[Callable[[str], Path]] = set()
-"""The converters `output_path` and `png_path` made: their flags name files the tool
-writes (see `check_distinct_files`)."""
+_OUTPUT_CONVERTERS: dict[Callable[[str], Path], Callable[[Path], tuple[Path, ...]]] = {}
+"""The converters `output_path`, `png_path` and `ros_map_prefix` made, each with the
+files its flag's value makes the tool write (see `check_distinct_files`)."""
 
 
-def _output_converter(check: Callable[[Path, str], None], flag: str) -> Callable[[str], Path]:
-    """`_converter(check, flag)`, known to `check_distinct_files` as a file it writes."""
+def _output_converter(
+    check: Callable[[Path, str], None],
+    flag: str,
+    written: Callable[[Path], tuple[Path, ...]] = lambda path: (path,),
+) -> Callable[[str], Path]:
+    """`_converter(check, flag)`, known to `check_distinct_files` as one whose value
+    makes the tool write the files `written(value)`."""
     convert = _converter(check, flag)
-    _OUTPUT_CONVERTERS.add(convert)
+    _OUTPUT_CONVERTERS[convert] = written
     return convert
 
 
@@ -320,6 +352,23 @@ def output_path(flag: str) -> Callable[[str], Path]:
     """A converter for `flag`: a file path whose folder exists and is writable (and,
     once the line is parsed, no file another flag reads or writes)."""
     return _output_converter(check_output, flag)
+
+
+def output_files(flag: str, written: Callable[[Path], tuple[Path, ...]]) -> Callable[[str], Path]:
+    """`output_path` for a flag whose value names the files `written(value)`, not
+    itself (a prefix): each of them is checked, and compared with the other flags'."""
+
+    def check(path: Path, flag: str) -> None:
+        for target in written(path):
+            check_output(target, flag)
+
+    return _output_converter(check, flag, written)
+
+
+def ros_map_prefix(flag: str) -> Callable[[str], Path]:
+    """`output_files` for a ROS map prefix: the tool writes `PREFIX.pgm` and
+    `PREFIX.yaml` (`ros_map_paths`)."""
+    return output_files(flag, ros_map_paths)
 
 
 def png_path(flag: str) -> Callable[[str], Path]:

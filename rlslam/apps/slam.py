@@ -49,6 +49,7 @@ from rlslam.apps.cli import (
     png_path,
     positive_float,
     refuse_ignored,
+    ros_map_prefix,
     run_tool,
     seed_int,
 )
@@ -189,7 +190,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     )
     p.add_argument("--map", type=png_path("--map"), dest="map_png", metavar="OUT.png")
     p.add_argument(
-        "--ros-map", type=output_path("--ros-map"), metavar="OUT_PREFIX",
+        "--ros-map", type=ros_map_prefix("--ros-map"), metavar="OUT_PREFIX",
         help="ROS map_server OUT_PREFIX.pgm + .yaml (a .yaml or .pgm ending is dropped)",
     )  # fmt: skip
     p.add_argument("--report", type=output_path("--report"), metavar="OUT.json")

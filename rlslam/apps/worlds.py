@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from rlslam.adapters.files import write_atomic
+from rlslam.adapters.rosmap import ros_map_paths
 from rlslam.adapters.sim import RobotConfig
 from rlslam.adapters.worlds import (
     RasterTooLarge,
@@ -40,7 +41,7 @@ from rlslam.apps.cli import (
     UsageError,
     bounded_int,
     output_dir,
-    output_path,
+    output_files,
     png_path,
     positive_float,
     run_tool,
@@ -64,7 +65,7 @@ def _parser() -> argparse.ArgumentParser:
         cmd.add_argument("world", help="env1, env2, env3, a world .toml or a ROS map .yaml")
         cmd.add_argument(
             "--out",
-            type=png_path("--out") if name == "show" else output_path("--out"),
+            type=png_path("--out") if name == "show" else output_files("--out", export_paths),
             required=True,
             metavar="OUT.png" if name == "show" else "PREFIX",
             help="PNG file"
@@ -159,6 +160,12 @@ def show(world: World, out: Path, resolution: float) -> None:
     finally:
         plt.close(fig)
     write_atomic(out, png.getvalue())
+
+
+def export_paths(prefix: Path) -> tuple[Path, Path, Path]:
+    """The PGM, YAML and side file `export` writes for `prefix` (see `ros_map_paths`)."""
+    pgm, yaml = ros_map_paths(prefix)
+    return pgm, yaml, side_file(yaml)
 
 
 def export(world: World, prefix: Path, resolution: float) -> tuple[Path, Path, Path]:

@@ -73,6 +73,21 @@ def test_malformed_line_names_file_and_line(tmp_path: Path) -> None:
     )
 
 
+def test_a_bad_line_names_the_log_as_typed_not_by_its_basename(tmp_path: Path) -> None:
+    """Two logs called intel.log in two folders: the line says which one is bad."""
+    lines = gzip.decompress(INTEL_200.read_bytes()).decode().splitlines(keepends=True)
+    flaser = [i for i, line in enumerate(lines) if line.startswith("FLASER")]
+    for folder in ("runs/2026", "other"):
+        (tmp_path / folder).mkdir(parents=True)
+    (tmp_path / "other" / "intel.log").write_text("".join(lines[: flaser[3]]))
+    lines[flaser[2]] = lines[flaser[2]].replace("FLASER 180 ", "FLASER 181 ", 1)
+    (tmp_path / "runs" / "2026" / "intel.log").write_text("".join(lines[: flaser[3]]))
+    done = clitools.run_cli("rlslam-slam", "runs/2026/intel.log", "--no-progress", cwd=tmp_path)
+    line = clitools.assert_one_line_error(done, "rlslam-slam")
+    at = f"runs/2026/intel.log:{flaser[2] + 1}: FLASER line has 180 ranges, header says 181"
+    assert line == f"rlslam-slam: error: {at}"
+
+
 @pytest.mark.parametrize(
     "args",
     [

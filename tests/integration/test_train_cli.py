@@ -153,6 +153,27 @@ def test_resume_refuses_new_settings_and_a_missing_checkpoint(
     assert "no checkpoint.pt" in capsys.readouterr().err
 
 
+def test_a_bad_config_or_checkpoint_is_named_as_typed_not_by_its_basename(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A config and a checkpoint of the same names in two folders: the line names the
+    one given, by the relative path given."""
+    monkeypatch.chdir(tmp_path)
+    for folder in ("runs/2026", "other"):
+        (tmp_path / folder / "run").mkdir(parents=True)
+        (tmp_path / folder / "tiny.toml").write_text("[learn]\nbatch_sise = 64\n")
+        (tmp_path / folder / "run" / "checkpoint.pt").write_bytes(b"not a checkpoint at all")
+    assert _train("--config", "runs/2026/tiny.toml", "--steps", "20", "--out", "new") == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rlslam-train: error: runs/2026/tiny.toml: Object contains unknown")
+    assert err.count("\n") == 1
+    assert _train("--resume", "--steps", "200", "--out", "runs/2026/run") == 2
+    assert capsys.readouterr().err == (
+        "rlslam-train: error: runs/2026/run/checkpoint.pt: not a torch file "
+        "(torch.save writes a zip archive)\n"
+    )
+
+
 @pytest.mark.parametrize("damage", ["truncated", "garbage", "foreign"])
 def test_a_damaged_checkpoint_is_one_line_and_exit_2(
     config: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], damage: str

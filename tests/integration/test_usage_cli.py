@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from clitools import assert_one_line_error, run_cli
 
-from rlslam.apps import demo, slam, worlds
+from rlslam.apps import agent, demo, slam, worlds
 from rlslam.apps import eval as eval_app
 
 INTEL_200 = str(Path(__file__).parent.parent / "data" / "intel-first200.log.gz")
@@ -86,3 +86,64 @@ def test_every_output_flag_is_checked_before_the_run(
     assert out == ""
     assert err.startswith(f"{tool}: error: {flag}: output folder '{UNWRITABLE}' is not writable")
     assert len(err.splitlines()) == 1
+
+
+ROS_MAP_COLLISIONS = [
+    ("rlslam-agent", ("--ros-map", "{tmp}/out", "--map", "{tmp}/out.pgm"),
+     "--map: '{tmp}/out.pgm' must end in .png"),  # the picture check comes first
+    ("rlslam-agent", ("--ros-map", "{tmp}/out", "--json", "{tmp}/out.pgm"),
+     "--json: '{tmp}/out.pgm' is also --ros-map's output; one would overwrite the other"),
+    ("rlslam-agent", ("--ros-map", "{tmp}/run", "--json", "{tmp}/run.yaml"),
+     "--json: '{tmp}/run.yaml' is also --ros-map's output; one would overwrite the other"),
+    ("rlslam-agent", ("--ros-map", "{tmp}/x", "--world", "{tmp}/x.yaml"),
+     "--ros-map: '{tmp}/x' writes '{tmp}/x.yaml', which is the file --world reads; "
+     "writing it would destroy it"),
+    ("rlslam-slam", (INTEL_200, "--report", "{tmp}/r.yaml", "--ros-map", "{tmp}/r.pgm"),
+     "--report: '{tmp}/r.yaml' is also --ros-map's output; one would overwrite the other"),
+    ("rlslam-worlds", ("export", "{tmp}/x.yaml", "--out", "{tmp}/x"),
+     "--out: '{tmp}/x' writes '{tmp}/x.yaml', which is the file WORLD reads"),
+]  # fmt: skip
+"""A ROS map prefix against the files it writes (PREFIX.pgm, PREFIX.yaml), not itself."""
+
+
+@pytest.mark.parametrize(
+    ("tool", "args", "message"),
+    ROS_MAP_COLLISIONS,
+    ids=["map-pgm", "json-pgm", "json-yaml", "world-yaml", "slam-report-yaml", "export-world"],
+)
+def test_a_ros_map_whose_files_are_another_output_or_an_input_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], tool: str, args: Sequence[str],
+    message: str,
+) -> None:  # fmt: skip
+    world = tmp_path / "x.yaml"
+    world.write_text("a world file\n")
+    given = [a.format(tmp=tmp_path) for a in args]
+    if tool == "rlslam-agent":
+        given = ["--transport", "sim", "--planner", "frontier", *given]
+    assert {**TOOLS, "rlslam-agent": agent.main}[tool](given) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.splitlines()) == 1
+    assert err.startswith(f"{tool}: error: {message.format(tmp=tmp_path)}"), err
+    assert world.read_text() == "a world file\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.yaml"]
+
+
+def test_a_ros_map_beside_outputs_and_a_world_of_the_same_stem_still_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`--ros-map out` writes out.pgm and out.yaml: beside out.png, out.json and a world
+    x.yaml (with --ros-map x.v2, x.v2.pgm and x.v2.yaml) nothing collides."""
+    assert worlds.main(["export", "env1", "--out", str(tmp_path / "x")]) == 0
+    capsys.readouterr()
+    for prefix in ("out", "x.v2"):
+        given = ["--transport", "sim", "--sim", "raster", "--world", "x.yaml",
+                 "--planner", "frontier", "--max-steps", "2", "--ros-map", prefix,
+                 "--map", "out.png", "--json", "out.json"]  # fmt: skip
+        assert agent.main([str(tmp_path / a) if "." in a or a == prefix else a
+                           for a in given]) == 0  # fmt: skip
+        assert capsys.readouterr().err == ""
+        assert (tmp_path / f"{prefix}.pgm").is_file() and (tmp_path / f"{prefix}.yaml").is_file()
+    assert {p.name for p in tmp_path.iterdir()} == {
+        "x.pgm", "x.yaml", "x.starts.toml", "out.pgm", "out.yaml", "out.png", "out.json",
+        "x.v2.pgm", "x.v2.yaml",
+    }  # fmt: skip

@@ -131,3 +131,32 @@ def test_a_malformed_world_file_is_reported_with_its_name(tmp_path: Path) -> Non
     bad.write_text("name = 'b'\nstep_limit = [1, 2]\n")
     result = cli("show", str(bad), "--out", str(tmp_path / "b.png"))
     assert_one_line_error(result, "rlslam-worlds", "bad.toml", "step_limit")
+
+
+def test_a_bad_map_is_named_as_typed_by_eval_and_worlds(tmp_path: Path) -> None:
+    """Two maps called room.yaml in two folders, one with a cut image: the line names
+    it by the relative path given (or, from a world file, by that file's folder joined
+    with the path it gives), not resolved to an absolute path."""
+    for folder in ("maps", "other"):
+        (tmp_path / folder).mkdir()
+        assert cli("export", "env1", "--out", f"{folder}/room", cwd=tmp_path).returncode == 0
+    (tmp_path / "maps" / "room.pgm").write_bytes(b"P5\n")
+    (tmp_path / "worlds").mkdir()
+    (tmp_path / "worlds" / "w.toml").write_text(
+        "name = 'w'\nstep_limit = 10\noccupancy_map = '../maps/room.yaml'\n"
+        "[starts.a]\nx = 1.5\ny = 1.5\ntheta = 0.0\n"
+    )
+    evaluated = run_cli("rlslam-eval", "--planner", "frontier", "--world", "maps/room.yaml",
+                        cwd=tmp_path, timeout=120)  # fmt: skip
+    line = assert_one_line_error(evaluated, "rlslam-eval")
+    assert line == "rlslam-eval: error: maps/room.pgm: truncated PGM header"
+    shown = cli("show", "worlds/w.toml", "--out", "w.png", cwd=tmp_path)
+    line = assert_one_line_error(shown, "rlslam-worlds")
+    assert line == "rlslam-worlds: error: worlds/../maps/room.pgm: truncated PGM header"
+    (tmp_path / "maps" / "room.yaml").unlink()
+    shown = cli("show", "worlds/w.toml", "--out", "w.png", cwd=tmp_path)
+    line = assert_one_line_error(shown, "rlslam-worlds")
+    assert line == (
+        "rlslam-worlds: error: worlds/../maps/room.yaml: cannot read map YAML: "
+        "No such file or directory"
+    )

@@ -330,6 +330,28 @@ def test_garbled_logs_are_one_line_exit_2(
     assert_one_line_error(capsys, ["info", tmp_path / "absent.mcap"], "absent.mcap", "no such")
 
 
+def test_lines_name_the_log_as_typed_not_by_its_basename(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two logs called a.mcap in two folders: the error, the repair command it suggests
+    and repair's lines name the damaged one by the relative path given."""
+    monkeypatch.chdir(tmp_path)
+    start, _, _ = chunk_messages(INTEL)[3]
+    for folder in ("runs/2026", "other"):
+        (tmp_path / folder).mkdir(parents=True)
+    (tmp_path / "other" / "a.mcap").write_bytes(INTEL.read_bytes())
+    bad = tmp_path / "runs" / "2026" / "a.mcap"
+    bad.write_bytes(inverted(INTEL.read_bytes(), (start + 500, start + 600)))
+    for command in ("info", "replay"):
+        assert main([command, "runs/2026/a.mcap"]) == 2
+        line = capsys.readouterr().err.strip()
+        assert line.startswith(f"rlslam-replay: error: runs/2026/a.mcap: garbled at byte {start}:")
+        assert "`rlslam-replay repair runs/2026/a.mcap FIXED.mcap`" in line
+        assert "\n" not in line and str(tmp_path) not in line
+    assert main(["repair", "runs/2026/a.mcap", "fixed.mcap"]) == 0
+    assert capsys.readouterr().out.startswith(f"runs/2026/a.mcap: dropped bytes {start}-")
+
+
 def one_scan_log(path: Path, version: str, data: bytes) -> Path:
     """A log with one message on the scan channel, of schema version `version`."""
     with open(path, "wb") as f:

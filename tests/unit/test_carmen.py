@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gzip
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -154,7 +155,8 @@ def test_malformed_robotlaser_lines_give_one_line_errors(
     with pytest.raises(CarmenFormatError) as info:
         read_carmen(write_log(tmp_path / "bad.log", lines))
     message = str(info.value)
-    assert message.startswith("bad.log:6: ROBOTLASER1 ") and expected in message, message
+    assert message.startswith(f"{tmp_path / 'bad.log'}:6: ROBOTLASER1 "), message
+    assert expected in message
     assert "\n" not in message
 
 
@@ -259,7 +261,7 @@ def test_a_missing_range_names_file_and_line(tmp_path: Path) -> None:
     with pytest.raises(CarmenFormatError) as info:
         read_carmen(path)
     # header (2 lines), then ODOM/FLASER pairs: the second FLASER is line 6
-    assert str(info.value) == "intel.log:6: FLASER line has 179 ranges, header says 180"
+    assert str(info.value) == f"{path}:6: FLASER line has 179 ranges, header says 180"
 
 
 @pytest.mark.parametrize(
@@ -286,14 +288,14 @@ def test_malformed_lines_give_one_line_errors(
     with pytest.raises(CarmenFormatError) as info:
         read_carmen(path)
     message = str(info.value)
-    assert message.startswith("bad.log.gz:8: FLASER "), message
+    assert message.startswith(f"{path}:8: FLASER "), message
     assert expected in message
     assert "\n" not in message
 
 
 def test_truncated_line(tmp_path: Path) -> None:
     path = write_log(tmp_path / "cut.log", ["FLASER 180 1.0 2.0\n"])
-    with pytest.raises(CarmenFormatError, match=r"cut.log:4: FLASER line is truncated"):
+    with pytest.raises(CarmenFormatError, match=re.escape(f"{path}:4: FLASER line is truncated")):
         read_carmen(path)
 
 

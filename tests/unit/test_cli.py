@@ -24,6 +24,7 @@ from rlslam.apps.cli import (
     output_path,
     png_path,
     positive_float,
+    ros_map_prefix,
     run_tool,
     seed_int,
     stop_requests,
@@ -307,6 +308,73 @@ def test_distinct_outputs_and_a_missing_input_pass(tmp_path: Path) -> None:
          "--plot", str(tmp_path / "a.png"), "export", "--out", str(tmp_path / "b.mcap")]
     )  # fmt: skip
     assert args.out == tmp_path / "b.mcap" and args.plot == tmp_path / "a.png"
+
+
+def test_an_input_an_output_would_destroy_is_named_as_typed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "in.log").write_text("FLASER ...\n")
+    with pytest.raises(UsageError) as info:
+        files_parser().parse_args(["in.log", "--json", "sub/../in.log"])
+    assert str(info.value) == (
+        "--json: 'sub/../in.log' is the file LOG reads; writing it would destroy it"
+    )
+
+
+def ros_map_parser() -> Parser:
+    """A tool that reads --world and writes --map, --json and the ROS map --ros-map."""
+    p = Parser(prog="tool")
+    p.add_argument("--world")
+    p.add_argument("--map", type=png_path("--map"))
+    p.add_argument("--ros-map", type=ros_map_prefix("--ros-map"))
+    p.add_argument("--json", type=output_path("--json"))
+    return p
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["--ros-map", "out", "--json", "out.pgm"], "--json: 'out.pgm' is also --ros-map's"),
+        (["--ros-map", "run", "--json", "run.yaml"], "--json: 'run.yaml' is also --ros-map's"),
+        (["--ros-map", "run.yaml", "--json", "run.yaml"], "--json: 'run.yaml' is also"),
+        (["--json", "x.pgm", "--ros-map", "x.yaml"], "--json: 'x.pgm' is also --ros-map's"),
+        (["--ros-map", "x", "--map", "x.png", "--json", "x.png"], "--json: 'x.png' is also --map"),
+        (["--world", "w.yaml", "--ros-map", "w"],
+         "--ros-map: 'w' writes 'w.yaml', which is the file --world reads"),
+        (["--world", "w.yaml", "--ros-map", "./w.pgm"],
+         "--ros-map: 'w.pgm' writes 'w.yaml', which is the file --world reads"),
+    ],
+)  # fmt: skip
+def test_a_ros_map_prefix_is_checked_by_the_files_it_writes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, argv: list[str], fragment: str
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "w.yaml").write_text("image: w.pgm\n")
+    with pytest.raises(UsageError) as info:
+        ros_map_parser().parse_args(argv)
+    assert str(info.value).startswith(fragment), info.value
+    assert "\n" not in str(info.value)
+
+
+def test_a_ros_map_prefix_passes_beside_files_of_its_stem(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "w.yaml").write_text("image: w.pgm\n")
+    args = ros_map_parser().parse_args(
+        ["--world", "w.yaml", "--ros-map", "w.slam", "--map", "w.png", "--json", "w.json"]
+    )
+    assert args.ros_map == Path("w.slam")
+    args = ros_map_parser().parse_args(["--ros-map", "out", "--map", "out.png", "--json", "o"])
+    assert args.ros_map == Path("out")
+
+
+def test_a_ros_map_prefix_whose_file_is_a_folder_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "m.yaml").mkdir()
+    with pytest.raises(UsageError, match=r"--ros-map: '.*m\.yaml' is a folder, not a file"):
+        ros_map_parser().parse_args(["--ros-map", str(tmp_path / "m")])
 
 
 @pytest.mark.parametrize("value", ["-1,2", "-1e-3", "-.5,1"])

@@ -76,10 +76,11 @@ def _read(path: Path) -> bytes:
 
 
 def _from_toml(data: bytes, source: str, folder: Path) -> World:
+    """The world of a TOML file in `folder` (as given); its `occupancy_map` becomes
+    that folder joined with the path the file gives (the map's errors name it so)."""
     world = _decode(data, World, source)
     if world.occupancy_map is not None:
-        resolved = (folder / world.occupancy_map).resolve()
-        world = msgspec.structs.replace(world, occupancy_map=str(resolved))
+        world = msgspec.structs.replace(world, occupancy_map=str(folder / world.occupancy_map))
     return world
 
 
@@ -106,7 +107,7 @@ def _from_ros_map(path: Path) -> World:
         step_limit=1,  # replaced below
         completeness_threshold=meta.completeness_threshold,
         starts=meta.starts,
-        occupancy_map=str(path.resolve()),
+        occupancy_map=str(path),
     )
     try:
         steps = _steps_for(world) if meta.step_limit is None else meta.step_limit
@@ -143,7 +144,9 @@ def load_world(
             with no starts (to draw it: nothing to explore from).
 
     Returns:
-        The validated world; a map's path is absolute.
+        The validated world; a map's path (`occupancy_map`) is as given: the
+        argument, or the world file's folder as given joined with the path it names,
+        so the map's errors name it as the user can find it (see `rlslam.apps.cli`).
 
     Raises:
         WorldError: one line naming the file and the problem, and what is valid.
@@ -176,7 +179,7 @@ def load_world(
     elif need_start and not world.starts and world.occupancy_map is not None:
         raise WorldError(
             f"{source}: starts: the map has no start pose; pass --start x,y,theta"
-            f" or write {path.stem}.starts.toml next to it"
+            f" or write {side_file(path)}"
         )
     check_world(world, source, clearance_m, need_start)
     return world

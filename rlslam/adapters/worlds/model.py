@@ -97,7 +97,8 @@ class World(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tru
         completeness_threshold: c̄, the map completeness that ends an episode, in (0, 1].
         description: free text.
         occupancy_map: path to a ROS map YAML whose occupied and unknown pixels are
-            walls (absolute once loaded), or None.
+            walls, or None; once loaded, relative to the working directory (or
+            absolute) as the user gave it.
     """
 
     name: str
