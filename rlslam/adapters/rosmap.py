@@ -235,6 +235,26 @@ def _number(meta: dict[str, object], key: str, default: float, source: str) -> f
     return float(value)
 
 
+def map_yaml_image(yaml_path: str | os.PathLike[str]) -> Path | None:
+    """The image a map YAML names (its folder joined with its `image`), or None when
+    the file cannot be read or names none: a lenient look, for the tools' check that
+    no output overwrites an input (`load_ros_map` says what is wrong with the file)."""
+    path = Path(yaml_path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError):
+        return None
+    for raw in text.splitlines():
+        key, sep, value = raw.strip().partition(":")
+        if sep and key.strip() == "image":
+            try:
+                image = _parse_value(value, str(path))
+            except RosMapError:
+                return None
+            return path.parent / str(image) if isinstance(image, str) and image else None
+    return None
+
+
 def load_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
     """Load a map_server map (YAML + PGM); raise RosMapError with one clear line, which
     names the YAML as `yaml_path` gives it and the image as its folder joined with the

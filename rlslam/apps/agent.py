@@ -398,8 +398,11 @@ def run(config: AgentConfig) -> int:
     _save(config, episode, dropped)
     if episode.error is not None:
         return EXIT_ROBOT_LOST
+    # with neither a floor plan nor an area there is nothing to measure the map against
+    measured = world is not None or config.area is not None
+    completeness = f"{r.completeness:.3f}" if measured else "not measured"
     print(f"{r.end}: {r.steps} steps, path {r.path_length_m:.2f} m ({episode.path_source}),"
-          f" completeness {r.completeness:.3f}, collisions {r.collisions},"
+          f" completeness {completeness}, collisions {r.collisions},"
           f" dropped payloads {sum(dropped.values())}", flush=True)  # fmt: skip
     return 0
 

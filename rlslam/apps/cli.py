@@ -21,7 +21,9 @@ picture's title and `rlslam-replay info`'s `file:` field, which the fixtures'
 Ctrl-C gives exit status 130 and one line `PROG: interrupted`. Long work that can
 stop cleanly polls `stop_requests` instead: SIGINT or SIGTERM then ends it at its
 next consistent point, after it has saved what it had, with one line saying where
-it stopped and how to go on (`Interrupted`) and the same exit status.
+it stopped and how to go on (`Interrupted`) and the same exit status. Once that line
+is out, a tool run as a command ignores both signals while it exits (a second Ctrl-C
+would put a traceback after the line).
 
 A tool is written as::
 
@@ -50,7 +52,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, NoReturn
 
-from rlslam.adapters.rosmap import ros_map_paths
+from rlslam.adapters.rosmap import map_yaml_image, ros_map_paths
 
 EXIT_USAGE = 2
 """Exit status of bad input (a flag, a file, a message)."""
@@ -183,11 +185,12 @@ def check_distinct_files(parser: argparse.ArgumentParser, args: argparse.Namespa
     without a word.
 
     Inputs are the values of the parser's other flags (paths or strings, single or
-    lists) that name an existing file; paths compare resolved, so `./a` and `a` are one,
-    and the line names them as given.
+    lists) that name an existing file, and the files those name (`_read_through`: a
+    map YAML's image, a world TOML's map); paths compare resolved, so `./a` and `a`
+    are one, and the line names them as given.
     """
     outputs: dict[Path, tuple[str, str]] = {}  # resolved -> (flag, start of the line)
-    inputs: dict[Path, str] = {}
+    inputs: dict[Path, str] = {}  # resolved -> "--world reads [through 'w.yaml']"
     for action in _chosen_actions(parser, args):
         value = getattr(args, action.dest, None)
         written = _OUTPUT_CONVERTERS.get(action.type)  # type: ignore[arg-type]
@@ -197,7 +200,12 @@ def check_distinct_files(parser: argparse.ArgumentParser, args: argparse.Namespa
             flag = _flag_name(action)
             if written is None:
                 if Path(item).is_file():
-                    inputs.setdefault(Path(item).resolve(), flag)
+                    inputs.setdefault(Path(item).resolve(), f"{flag} reads")
+                    for other in _read_through(Path(item)):
+                        if other.is_file():
+                            inputs.setdefault(
+                                other.resolve(), f"{flag} reads through {str(item)!r}"
+                            )
                 continue
             for path in written(Path(item)):
                 key, shown = path.resolve(), _written_as(flag, item, path)
@@ -208,9 +216,28 @@ def check_distinct_files(parser: argparse.ArgumentParser, args: argparse.Namespa
                 outputs[key] = flag, shown
     for path, (_, shown) in outputs.items():
         if path in inputs:
-            raise UsageError(
-                f"{shown} is the file {inputs[path]} reads; writing it would destroy it"
-            )
+            raise UsageError(f"{shown} is the file {inputs[path]}; writing it would destroy it")
+
+
+def _read_through(path: Path) -> list[Path]:
+    """The files a tool reads because the input `path` names them: a map YAML's image,
+    a world TOML's `occupancy_map` and that map's image (none where `path` is no such
+    file, or cannot be read: the tool's own reading says why)."""
+    suffix = path.suffix.lower()
+    if suffix in (".yaml", ".yml"):
+        image = map_yaml_image(path)
+        return [] if image is None else [image]
+    if suffix == ".toml":
+        import tomllib
+
+        try:
+            value = tomllib.loads(path.read_text()).get("occupancy_map")
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            return []
+        if isinstance(value, str) and value:
+            yaml = path.parent / value
+            return [yaml, *(_read_through(yaml) if yaml.suffix.lower() != ".toml" else [])]
+    return []
 
 
 def _written_as(flag: str, item: str | Path, path: Path) -> str:
@@ -420,6 +447,17 @@ def run_tool(
         print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as exc:
+        if argv is None:  # the process's own tool, on its way out
+            _ignore_stop_signals()
         said = str(exc) if isinstance(exc, Interrupted) else ""
         print(f"{prog}: {said or 'interrupted'}", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def _ignore_stop_signals() -> None:
+    """Ignore SIGINT and SIGTERM from here on: the tool was interrupted and is exiting,
+    and a further Ctrl-C (a double tap) would otherwise raise KeyboardInterrupt in the
+    interpreter's exit handlers, a traceback after the tool's one line."""
+    if threading.current_thread() is threading.main_thread():
+        for sig in _STOP_SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)

@@ -146,6 +146,7 @@ def test_an_agent_given_another_world_than_the_robots_is_refused_in_one_line_and
     assert report(tmp_path / "right.json")["episodes"][0]["steps"] == 3
     assert bare.returncode == 0, bare.stderr
     assert f"serves world 'env2' (sha256 {env2}); without --world" in bare.stderr
+    assert ", completeness not measured, " in bare.stdout  # not "completeness 0.000"
     assert "executed 4 command(s)" in summary  # the refused agent sent none
 
 

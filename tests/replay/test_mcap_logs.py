@@ -209,6 +209,73 @@ def test_replay_refuses_a_repaired_log_with_a_hole_in_one_line(
     )  # fmt: skip
 
 
+def test_repair_says_when_it_dropped_the_run_config_and_replay_names_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A garbled metadata record is not an index the new file rebuilds: it is (part of)
+    the run's config, without which the repaired log does not replay."""
+    with open(ENV1, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    second = summary.metadata_indexes[1]  # the config proper: kind, episode, slam, ...
+    assert second.name == ch.CONFIG_METADATA
+    damaged, fixed, out = repaired(
+        tmp_path, capsys,
+        inverted(ENV1.read_bytes(), (second.offset + 100, second.offset + 140)),
+    )  # fmt: skip
+    lines = out.splitlines()
+    assert lines[0].startswith(f"{damaged}: dropped bytes {second.offset}-"), lines
+    assert lines[0].endswith(
+        "an unparsable metadata record; lost no chunk, but the metadata record 'rlslam.config'"
+    ), lines
+    assert lines[1] == (
+        f"{damaged}: the run's config (metadata 'rlslam.config') lay in a dropped range: the "
+        "new file has none, so `rlslam-replay replay` cannot replay it"
+    )
+    assert len(read_log(fixed).messages) == len(read_log(ENV1).messages)
+    assert_one_line_error(
+        capsys, ["replay", fixed], "fixed.mcap: an rlslam log without its run's config",
+        "rlslam-replay repair",
+    )  # fmt: skip
+
+
+def episodes_log(path: Path) -> list[tuple[int, int]]:
+    """Record 3 explore episodes of 10 steps (start, 10 poses, end: 12 messages each) in
+    chunks of 4 messages: episode 0 in chunks 0-2, 1 in 3-5, 2 in 6-8; the chunks' byte
+    ranges."""
+    log = LogWriter(path, {"kind": "explore"}, flush_messages=4, flush_seconds=60.0)
+    for episode in range(3):
+        log.record(ch.EPISODE, ch.EpisodeStart(episode=episode, seed=episode))
+        for step in range(10):
+            log.record(ch.POSE, ch.StepPose(step=step, x=0.1 * step, y=0.0, theta=0.0))
+        log.record(ch.EPISODE_END, ch.EpisodeEnd(episode=episode, steps=9, end="step-limit"))
+    log.close()
+    return [(s, e) for s, e, _ in chunk_messages(path)]
+
+
+@pytest.mark.parametrize(
+    ("lost", "fragment"),
+    [
+        # episode 1's start and steps 0-2: its later steps must not join episode 0
+        ((3,), "after episode 0 the records restart at step 3 with no episode start record"),
+        # episode 0's last steps and end: not a short episode 0
+        ((2,), "episode 0 has no records after step 6 and no end record, though another "
+               "episode follows"),
+        ((2, 3), "episode 0 has no records after step 6 and no end record"),
+        (tuple(range(9)), "nothing to replay: the log holds no recorded step"),
+    ],
+)  # fmt: skip
+def test_replay_refuses_a_repaired_log_that_lost_an_episode_boundary(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], lost: tuple[int, ...], fragment: str
+) -> None:
+    chunks = episodes_log(tmp_path / "run.mcap")
+    assert len(chunks) == 9
+    spans = [(chunks[i][0] + 60, chunks[i][0] + 61) for i in lost]
+    data = inverted((tmp_path / "run.mcap").read_bytes(), *spans)
+    _, fixed, _ = repaired(tmp_path, capsys, data)
+    assert_one_line_error(capsys, ["replay", fixed], "fixed.mcap: ", fragment)
+
+
 def recorded(path: Path) -> tuple[bytes, list[tuple[int, int]]]:
     """Record 60 steps with the project's `LogWriter` in chunks of 10 messages, the reward
     channel first used at step 25; (the bytes a kill -9 before `close` leaves, the byte

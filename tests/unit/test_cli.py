@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 import signal
+import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -192,6 +193,27 @@ def test_run_tool_says_where_interrupted_work_stopped_with_status_130(capsys) ->
     assert capsys.readouterr().err == "tool: interrupted at step 7; continue with --resume\n"
 
 
+EXITING_TOOL = """
+import atexit, signal, sys
+from rlslam.apps.cli import Interrupted, run_tool
+atexit.register(signal.raise_signal, signal.SIGINT)  # Ctrl-C again, while Python exits
+
+def body(argv):
+    raise Interrupted("interrupted (SIGINT) at step 7; continue with --resume")
+
+sys.exit(run_tool("tool", body, None))
+"""
+
+
+def test_a_second_ctrl_c_while_an_interrupted_tool_exits_adds_no_traceback() -> None:
+    """A double tap: the first Ctrl-C stopped the work and its line is out; the second,
+    in the interpreter's exit handlers, must not print a traceback after it."""
+    done = subprocess.run([sys.executable, "-c", EXITING_TOOL], capture_output=True,
+                          text=True, timeout=60)  # fmt: skip
+    assert done.stderr == "tool: interrupted (SIGINT) at step 7; continue with --resume\n"
+    assert done.returncode == EXIT_INTERRUPTED
+
+
 STOPS = (signal.SIGINT, signal.SIGTERM)
 
 
@@ -356,6 +378,39 @@ def test_a_ros_map_prefix_is_checked_by_the_files_it_writes(
         ros_map_parser().parse_args(argv)
     assert str(info.value).startswith(fragment), info.value
     assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("argv", "line"),
+    [
+        (["--world", "maps/w.yaml", "--ros-map", "maps/img"],
+         "--ros-map: 'maps/img' writes 'maps/img.pgm', which is the file --world reads through "
+         "'maps/w.yaml'; writing it would destroy it"),
+        (["--world", "w.toml", "--json", "maps/img.pgm"],
+         "--json: 'maps/img.pgm' is the file --world reads through 'w.toml'; writing it would "
+         "destroy it"),
+        (["--world", "w.toml", "--ros-map", "maps/w"],
+         "--ros-map: 'maps/w' writes 'maps/w.yaml', which is the file --world reads through "
+         "'w.toml'; writing it would destroy it"),
+    ],
+)  # fmt: skip
+def test_an_output_over_a_file_the_world_names_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, argv: list[str], line: str
+) -> None:
+    """A map YAML reads the image it names (not only PREFIX.pgm beside PREFIX.yaml), and a
+    world TOML its occupancy map: `--ros-map img` beside `w.yaml` naming `img.pgm` would
+    overwrite the world's image with the run's map."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "maps").mkdir()
+    (tmp_path / "maps" / "w.yaml").write_text(
+        'image: "img.pgm"  # not w.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n'
+    )
+    (tmp_path / "maps" / "img.pgm").write_bytes(b"P5 1 1 255\n\xfe")
+    (tmp_path / "w.toml").write_text('name = "w"\noccupancy_map = "maps/w.yaml"\n')
+    with pytest.raises(UsageError) as info:
+        ros_map_parser().parse_args(argv)
+    assert str(info.value) == line
+    assert (tmp_path / "maps" / "img.pgm").read_bytes() == b"P5 1 1 255\n\xfe"
 
 
 def test_a_ros_map_prefix_passes_beside_files_of_its_stem(

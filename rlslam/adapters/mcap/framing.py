@@ -97,6 +97,9 @@ class Damage:
             lower bound).
         messages: messages those chunks held, by their message indexes
             (`messages_exact`: exact, else a lower bound).
+        metadata: the names of the metadata records lost in the range (the run's
+            config among them), by the summary's metadata indexes (a torn log has
+            none: empty).
     """
 
     start: int
@@ -107,6 +110,7 @@ class Damage:
     messages: int = 0
     chunks_exact: bool = False
     messages_exact: bool = False
+    metadata: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -331,7 +335,8 @@ def walk(data: memoryview, *, stop_at_damage: bool = False) -> Walk:
     if bytes(data[: len(MAGIC)]) != MAGIC:
         raise NotMcap("bad magic bytes")
     out = Walk()
-    kept: set[int] = set()  # offsets of the chunks kept
+    kept: set[int] = set()  # offsets of the chunks and metadata records kept
+    metadata_indexes: list[MetadataIndex] = []
     index_counts: dict[int, int] = {}  # offset of a message index -> messages it lists
     chunk_indexes: list[ChunkIndex] = []
     statistics: Statistics | None = None
@@ -371,6 +376,9 @@ def walk(data: memoryview, *, stop_at_damage: bool = False) -> Walk:
                 lost.messages += len(record.records)
         elif isinstance(record, ChunkIndex):
             chunk_indexes.append(record)
+        elif isinstance(record, MetadataIndex):
+            metadata_indexes.append(record)
+            out.records.append(record)
         elif isinstance(record, DataEnd):
             out.data_end, crc = p, record.data_section_crc
             if crc and not out.damages and zlib.crc32(data[:p]) != crc:
@@ -384,10 +392,16 @@ def walk(data: memoryview, *, stop_at_damage: bool = False) -> Walk:
         else:
             if isinstance(record, Statistics):
                 statistics = record
+            elif isinstance(record, Metadata):
+                kept.add(p)
             out.records.append(record)
         p = end
     if chunk_indexes and (statistics is None or statistics.chunk_count == len(chunk_indexes)):
         _count_from_summary(out.damages, chunk_indexes, kept, index_counts)
+    for meta in metadata_indexes:
+        where = next((d for d in out.damages if d.start <= meta.offset < d.end), None)
+        if where is not None and meta.offset not in kept:
+            where.metadata.append(meta.name)
     return out
 
 

@@ -111,6 +111,12 @@ class RecordedLog:
         """The recorded run's kind ("explore" or "slam"); LogError for a log that is no
         rlslam run's (another tool's MCAP, or a Foxglove export of ours)."""
         kind = self.config.get("kind", "")
+        if not kind and self.profile == ch.PROFILE:
+            raise LogError(
+                f"{self.path}: an rlslam log without its run's config (metadata "
+                f"{ch.CONFIG_METADATA!r} has no kind; dropped by `rlslam-replay repair` with "
+                "a damaged range?)"
+            )
         if kind not in RUN_KINDS:
             raise LogError(f"{self.path}: not an rlslam run log (config kind {kind!r})")
         return kind

@@ -59,6 +59,9 @@ class RecordedEpisode:
     rewards: dict[int, float] = field(default_factory=dict)
     maps: dict[int, ch.MapSnapshot] = field(default_factory=dict)
     end: ch.EpisodeEnd | None = None
+    start_lost: bool = False
+    """Its records follow an earlier episode's with no episode start record between
+    (a repair dropped the chunk that held it); `index` is then the earlier one's + 1."""
 
 
 _PORT_KINDS: dict[str, type[msgspec.Struct]] = {
@@ -101,6 +104,14 @@ def split_episodes(log: RecordedLog) -> list[RecordedEpisode]:
             continue
         if current is None:
             current = RecordedEpisode()
+            episodes.append(current)
+        elif (
+            isinstance(value, ch.StepPose)
+            and message.topic == ch.POSE
+            and (current.end is not None or value.step in current.poses)
+        ):
+            # a step again, or one after the episode's end: the next episode, its start lost
+            current = RecordedEpisode(index=current.index + 1, start_lost=True)
             episodes.append(current)
         _file(current, message.topic, value)
         if message.topic == ch.SCAN:
@@ -280,16 +291,23 @@ def replay(log: RecordedLog, planner: PlannerFactory | None = None) -> ReplayRes
             replay; reset at each episode), or None to replay SLAM only.
 
     Raises:
-        LogError: the log lacks what a replay needs, or the log ends early, or an
-            episode has a hole (steps whose records a repair dropped with a damaged
-            chunk: the steps after it would be fed the wrong scans).
+        LogError: the log lacks what a replay needs, or the log ends early, or holds
+            no step, or an episode has a hole (steps whose records a repair dropped
+            with a damaged chunk: the steps after it would be fed the wrong scans; also
+            a lost start record, whose episode's records would join the one before, or
+            a lost end record before another episode).
     """
     kind = log.run_kind()
     result = ReplayResult(kind=kind)
     the_planner = planner() if planner is not None and kind == "explore" else None
     episodes = split_episodes(log)
-    for ep in episodes:
-        _check_steps(log, ep)
+    if not any(ep.poses for ep in episodes):
+        raise LogError(
+            f"{log.path}: nothing to replay: the log holds no recorded step (a repair that "
+            "dropped every chunk?)"
+        )
+    for k, ep in enumerate(episodes):
+        _check_steps(log, ep, last=k == len(episodes) - 1)
     for ep in episodes:
         mapper = build_mapper(log, ep.rng_state)
         try:
@@ -303,10 +321,25 @@ def replay(log: RecordedLog, planner: PlannerFactory | None = None) -> ReplayRes
     return result
 
 
-def _check_steps(log: RecordedLog, ep: RecordedEpisode) -> None:
-    """LogError unless the episode's pose records (one per step) number 0, 1, 2, ..."""
+def _check_steps(log: RecordedLog, ep: RecordedEpisode, *, last: bool = True) -> None:
+    """LogError unless the episode's pose records (one per step) number 0, 1, 2, ...,
+    it has its start record and, unless it is the `last`, its end record (a torn log
+    may end in the middle of its last episode: that replays as far as it goes)."""
+    dropped = "dropped by `rlslam-replay repair` with a damaged chunk?"
+    if ep.start_lost:
+        raise LogError(
+            f"{log.path}: after episode {ep.index - 1} the records restart at step "
+            f"{min(ep.poses)} with no episode start record ({dropped}); a replay needs every "
+            "step"
+        )
     steps = sorted(ep.poses)
     if steps == list(range(len(steps))):
+        if not last and ep.end is None:
+            raise LogError(
+                f"{log.path}: episode {ep.index} has no records after step "
+                f"{steps[-1] if steps else 0} and no end record, though another episode "
+                f"follows ({dropped}); a replay needs every step"
+            )
         return
     missing = sorted(set(range(steps[-1])) - set(steps))
     runs: list[list[int]] = []  # [first, last] of each run of missing steps

@@ -107,6 +107,11 @@ def repair_report(log: RecordedLog) -> list[str]:
             f"{log.path}: dropped {count} messages on {topic}: the definition of its "
             "channel or schema lay in a dropped range"
         )
+    if log.damages and log.profile == ch.PROFILE and "kind" not in log.config:
+        lines.append(
+            f"{log.path}: the run's config (metadata {ch.CONFIG_METADATA!r}) lay in a dropped "
+            "range: the new file has none, so `rlslam-replay replay` cannot replay it"
+        )
     if not log.data_crc_ok:
         lines.append(
             f"{log.path}: the data section's CRC does not match though every chunk's does: "
@@ -117,9 +122,21 @@ def repair_report(log: RecordedLog) -> list[str]:
 
 def _losses(damage: Damage) -> str:
     """'1 chunk, 200 messages', 'at least 1 chunk, an unknown number of messages', ..."""
-    n, m = damage.chunks, damage.messages
+    n = damage.chunks
+    if damage.metadata:
+        names = ", ".join(repr(name) for name in damage.metadata)
+        records = f"metadata record{'s' if len(damage.metadata) > 1 else ''} {names}"
+        if not n and damage.chunks_exact:
+            return f"no chunk, but the {records}"
+        return f"{_chunk_losses(damage)}, and the {records}"
     if not n and damage.chunks_exact:
         return "no chunk (only index records, which the new file rebuilds)"
+    return _chunk_losses(damage)
+
+
+def _chunk_losses(damage: Damage) -> str:
+    """What `damage` cost in chunks and messages."""
+    n, m = damage.chunks, damage.messages
     if not n:
         return "no chunk start seen in it"
     chunks = f"{'' if damage.chunks_exact else 'at least '}{n} chunk{'s' if n > 1 else ''}"
