@@ -40,8 +40,11 @@ from __future__ import annotations
 
 import argparse
 import errno
+import io
 import math
+import os
 import re
+import select
 import signal
 import sys
 import tempfile
@@ -58,6 +61,9 @@ EXIT_USAGE = 2
 """Exit status of bad input (a flag, a file, a message)."""
 EXIT_INTERRUPTED = 130
 """Exit status after Ctrl-C (128 + SIGINT), as shells report it."""
+EXIT_BROKEN_PIPE = 141
+"""Exit status when the reader of stdout went away (128 + SIGPIPE), as a shell reports
+a tool that SIGPIPE ended: `rlslam-replay info LOG | head -3` is no error."""
 
 _ARGUMENT_PREFIX = re.compile(r"argument (?P<names>[^:]+): (?P<rest>.*)", re.DOTALL)
 
@@ -443,6 +449,11 @@ def run_tool(
     bad_input: tuple[type[BaseException], ...] = (UsageError, OSError, *errors)
     try:
         return body(args)
+    except BrokenPipeError as exc:
+        if not _stdout_gone():
+            print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
+            return EXIT_USAGE
+        return EXIT_BROKEN_PIPE
     except bad_input as exc:
         print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
@@ -452,6 +463,24 @@ def run_tool(
         said = str(exc) if isinstance(exc, Interrupted) else ""
         print(f"{prog}: {said or 'interrupted'}", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def _stdout_gone() -> bool:
+    """Whether stdout is a pipe whose reader went away (poll says POLLERR on its write
+    end). Stdout then points at the null device, so that the interpreter's own flush
+    at exit finds nothing to complain about."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, ValueError, io.UnsupportedOperation):
+        return False  # no file descriptor: not the process's stdout
+    poll = select.poll()
+    poll.register(fd, select.POLLOUT)
+    if not any(events & select.POLLERR for _, events in poll.poll(0)):
+        return False
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    os.close(devnull)
+    return True
 
 
 def _ignore_stop_signals() -> None:

@@ -18,10 +18,13 @@ steps/s, the record of how long a run took.
 
 Resume: the checkpoint holds the config, the step counters, both generators' states,
 the replay buffer, the learner (online and target networks, Adam), the actor's
-weights, and for each environment its episode number and the actions of the episode
-under way. A resumed run rebuilds each episode by replaying those actions from the
-episode's seed (episodes are deterministic), truncates `metrics.csv` to the rows the
-checkpoint had seen, and continues: the same steps as an uninterrupted run, bit for bit.
+weights, for each environment its episode number and the actions of the episode
+under way, and the evaluation rounds run and episodes recorded. A resumed run
+rebuilds each episode by replaying those actions from the episode's seed (episodes
+are deterministic), truncates `metrics.csv` to the rows the checkpoint had seen, and
+continues: the same steps as an uninterrupted run, bit for bit, and with `--record` /
+`--rerun` the evaluation rounds that `--record-every` picks in it, the episodes
+numbered on (each session's log starts with the run's settings).
 
 Ctrl-C and SIGTERM: the step under way is finished (worker environments and the
 learner process leave both signals to this process), and so are the evaluation and
@@ -267,6 +270,7 @@ class Trainer:
         self.saved_at = -1  # env steps of the last checkpoint written
         self.sinks, self.record_every = tuple(sinks), record_every
         self._rounds = self._recorded = 0  # evaluation rounds run; episodes recorded
+        self._configured = False  # the sinks of this session have the run's settings
         self.clock = RunClock()
         if checkpoint is not None:
             self._restore(checkpoint)
@@ -478,7 +482,7 @@ class Trainer:
         """One greedy episode, shown to `sinks`: its last outcome and its return."""
         explorer, sim = exploration.explorer, exploration.sim
         if sinks:
-            settings = None if self._recorded else explore_settings(
+            settings = None if self._configured else explore_settings(
                 explorer, exploration.slam_config, slam_mode=exploration.slam,
                 reward=self.config.env.reward, planner="rlslam-train greedy evaluation",
                 world=exploration.world.name, seed=seed,
@@ -486,6 +490,7 @@ class Trainer:
             state = generator_state(exploration.slam_rng) if exploration.slam == "rbpf" else None
             begin_sinks(sinks, settings, self._recorded, seed, state)
             self._recorded += 1
+            self._configured = True  # a resumed run's log has them too, numbered on
         trace = run_loop(explorer, exploration.reset, planner, sinks, episode=self._recorded - 1,
                          true_pose=lambda: sim.true_pose)  # fmt: skip
         o = Outcome(
@@ -518,6 +523,7 @@ class Trainer:
             "episodes": list(self.episodes),
             "episode_actions": [list(a) for a in self.episode_actions],
             "returns": list(self.returns), "observation_size": self.observation_size,
+            "learning": self._learning, "eval_rounds": self._rounds, "recorded": self._recorded,
         }  # fmt: skip
         write_document(self.out / CHECKPOINT, doc)
         self.saved_at = self.env_steps
@@ -536,10 +542,31 @@ class Trainer:
             self.episodes = [int(e) for e in doc["episodes"]]
             self.episode_actions = [[int(a) for a in acts] for acts in doc["episode_actions"]]
             self.returns = [float(r) for r in doc["returns"]]
+            self._restore_counters(doc)
         for k in range(self.pool.size):
             self.obs[k] = self.pool.replay(k, self._seed(k, self.episodes[k]), self.episodes[k],
                                            self.episode_actions[k])  # fmt: skip
         self.rows = truncate_metrics(self.out / METRICS, rows)
+
+    def _restore_counters(self, doc: dict[str, Any]) -> None:
+        """`_learning`, `_rounds` and `_recorded` of the checkpoint; one written before
+        they were saved gets the values below."""
+        # _learning: False, as an old resumed run had. Exact: its condition (past
+        # learning_starts, replay sampleable) never turns false again once true, so the
+        # next step's `or` gives the uninterrupted run's value either way
+        self._learning = bool(doc.get("learning", False))
+        # _rounds: derived from the step count, exact. The rounds run inside the loop are
+        # the steps that crossed a multiple of eval_every (a session's final evaluation
+        # comes after its checkpoint); with steps of `envs` env steps, each step crosses
+        # at most one when envs <= eval_every, and at least one when envs >= eval_every
+        every, envs = self.config.run.eval_every, self.config.env.envs
+        steps = self.env_steps
+        rounds = min(steps // envs, steps // every) if every else 0
+        self._rounds = int(doc.get("eval_rounds", rounds))
+        # _recorded: 0, as an old resumed run had (its log numbered from 0): the count
+        # depends on the earlier sessions' --record / --record-every flags, which no
+        # checkpoint holds, so the step count does not give it
+        self._recorded = int(doc.get("recorded", 0))
 
     def close(self) -> None:
         """Stop the environments (and the learner process) and close metrics.csv."""

@@ -385,6 +385,71 @@ def test_recorded_evaluations_read_back_and_replay(config: Path, tmp_path: Path)
     assert rows[paths.LOSS] and max(rows[paths.LOSS]) == 300
 
 
+def test_an_interrupted_recording_run_resumes_recording_the_uninterrupted_runs_rounds(
+    config: Path, tmp_path: Path
+) -> None:
+    """Evaluations at 50, 100, 150, 200, --record-every 2: the uninterrupted run records
+    the rounds at 50 and 150 (episodes 0, 1). Ctrl-C at step 75 (after round 0), then
+    --resume: its two logs hold those messages, the resumed one numbered on and
+    replayable; resumed from a checkpoint without the counters (written before they
+    were saved), the same rounds, numbered from 0 as such a run did."""
+    import shutil
+
+    from rlslam.adapters.checkpoints import write_document
+    from rlslam.adapters.mcap import channels as ch
+    from rlslam.adapters.mcap.reader import read_log
+    from rlslam.adapters.mcap.replay import replay
+    from rlslam.apps.cli import Interrupted
+    from rlslam.apps.monitoring import open_sinks
+    from rlslam.apps.training import Trainer
+
+    config.write_text(TINY.replace("eval_every = 0", "eval_every = 50"))
+    whole, split, old = tmp_path / "whole", tmp_path / "split", tmp_path / "old"
+    record = ("--record-every", "2", "--record")
+    assert _train("--config", config, "--steps", "200", "--out", whole, *record,
+                  tmp_path / "whole.mcap") == 0  # fmt: skip
+    settings = train.load_config(config)
+    settings = msgspec.structs.replace(
+        settings, learn=msgspec.structs.replace(settings.learn, steps=200)
+    )
+    with open_sinks(train.PROG, settings, record=tmp_path / "first.mcap") as sinks:
+        trainer = Trainer(settings, split, progress=False, sinks=(*sinks, CtrlC(at=75)),
+                          record_every=2)  # fmt: skip
+        with pytest.raises(Interrupted):
+            trainer.run()
+    shutil.copytree(split, old)
+    doc = read_document(old / "checkpoint.pt", CHECKPOINT_FORMAT)
+    assert (doc["eval_rounds"], doc["recorded"]) == (1, 1)
+    for key in ("eval_rounds", "recorded", "learning"):
+        del doc[key]
+    write_document(old / "checkpoint.pt", doc)
+    assert _train("--resume", "--out", split, *record, tmp_path / "second.mcap") == 0
+    assert _train("--resume", "--out", old, *record, tmp_path / "old.mcap") == 0
+
+    def messages(*names: str) -> list[tuple[str, bytes]]:  # log times restart in a new log
+        return [(m.topic, m.data) for n in names for m in read_log(tmp_path / n).messages]
+
+    def episodes(name: str) -> list[tuple[int, int]]:
+        return [(e.episode, e.steps) for e in read_log(tmp_path / name).decoded(
+            ch.EPISODE_END, ch.EpisodeEnd)]  # fmt: skip
+
+    evals = [int(r.split(",")[7]) for r in (whole / "metrics.csv").read_text().splitlines()
+             if r.startswith("eval,")]  # fmt: skip
+    assert metrics_rows(split) == metrics_rows(old) == metrics_rows(whole) and len(evals) == 4
+    x, y = assert_same_learning(whole, split)
+    assert_same_learning(whole, old)  # `learning` recomputed at the first step: the same
+    assert [x[k] for k in ("eval_rounds", "recorded", "learning")] == [4, 2, True]
+    assert [y[k] for k in ("eval_rounds", "recorded", "learning")] == [4, 2, True]
+    assert episodes("whole.mcap") == [(0, evals[0]), (1, evals[2])]
+    assert episodes("first.mcap") == [(0, evals[0])] and episodes("second.mcap") == [(1, evals[2])]
+    assert messages("first.mcap", "second.mcap") == messages("whole.mcap")
+    # the resumed log has the run's settings too: it replays as the uninterrupted log's
+    # episode 1 does (both rebuild the reward of a crash with the default [reward] table)
+    whole_replay = [d for d in replay(read_log(tmp_path / "whole.mcap")).divergences if d.episode]
+    assert replay(read_log(tmp_path / "second.mcap")).divergences == whole_replay
+    assert episodes("old.mcap") == [(0, evals[2])]
+
+
 def test_resume_to_no_more_steps_than_done_is_refused(
     config: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

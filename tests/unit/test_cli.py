@@ -6,12 +6,13 @@ import re
 import signal
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import pytest
 
 from rlslam.apps.cli import (
+    EXIT_BROKEN_PIPE,
     EXIT_INTERRUPTED,
     EXIT_USAGE,
     Interrupted,
@@ -212,6 +213,41 @@ def test_a_second_ctrl_c_while_an_interrupted_tool_exits_adds_no_traceback() -> 
                           text=True, timeout=60)  # fmt: skip
     assert done.stderr == "tool: interrupted (SIGINT) at step 7; continue with --resume\n"
     assert done.returncode == EXIT_INTERRUPTED
+
+
+PRINTING_TOOL = """
+import sys
+from rlslam.apps.cli import run_tool
+
+def body(argv):
+    for i in range(200_000):
+        print(f"line {i}")
+    return 0
+
+sys.exit(run_tool("tool", body, None))
+"""
+
+
+def test_a_reader_that_goes_away_ends_a_tool_quietly_with_sigpipes_status() -> None:
+    """`rlslam-replay info LOG | head -3`: the tool's stdout breaks, which is no bad
+    input: no 'error: Broken pipe' line, and 128 + SIGPIPE as a shell would report."""
+    tool = subprocess.Popen([sys.executable, "-c", PRINTING_TOOL], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    assert tool.stdout is not None and tool.stderr is not None
+    assert tool.stdout.readline() == "line 0\n"
+    tool.stdout.close()
+    assert tool.wait(timeout=60) == EXIT_BROKEN_PIPE
+    assert tool.stderr.read() == ""
+
+
+def test_a_broken_pipe_elsewhere_is_still_one_line_of_bad_input(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    def body(argv: Sequence[str]) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    assert run_tool("tool", body, []) == EXIT_USAGE
+    assert capsys.readouterr().err == "tool: error: Broken pipe\n"
 
 
 STOPS = (signal.SIGINT, signal.SIGTERM)
