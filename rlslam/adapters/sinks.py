@@ -59,8 +59,16 @@ class RunSink(Protocol):
         """The run's settings (values JSON or plain text), once they are known."""
         ...
 
-    def begin(self, episode: int, seed: int, rng_state: dict[str, Any] | None) -> None:
-        """An episode starts; `rng_state` is the SLAM filter's generator state, if any."""
+    def begin(
+        self,
+        episode: int,
+        seed: int,
+        rng_state: dict[str, Any] | None,
+        settings: Mapping[str, str] | None = None,
+    ) -> None:
+        """An episode starts; `rng_state` is the SLAM filter's generator state, if any;
+        `settings`: the run's settings that are this episode's own (entries as
+        `configure` takes them, which replace those for this episode), if any."""
         ...
 
     def port(self, message: msgspec.Struct) -> None:

@@ -81,14 +81,16 @@ def begin_sinks(
     episode: int,
     seed: int,
     rng_state: dict[str, Any] | None,
+    own: Mapping[str, str] | None = None,
 ) -> None:
     """Tell the sinks the run's settings (if given: before its first episode) and that
     episode `episode`, seeded `seed`, begins; `rng_state`: the SLAM filter's generator
-    state (what a replay rebuilds the filter from), or None."""
+    state (what a replay rebuilds the filter from), or None; `own`: the settings that are
+    this episode's own (entries that replace the run's for it), or None."""
     for sink in sinks:
         if settings is not None:
             sink.configure(settings)
-        sink.begin(episode, seed, rng_state)
+        sink.begin(episode, seed, rng_state, own)
 
 
 def explore_settings(
@@ -102,12 +104,25 @@ def explore_settings(
     seed: int,
     frontier_weights: tuple[float, float] = (3.0, 1.0),
 ) -> dict[str, str]:
-    """The settings of an exploration run, as a log's config (what a replay rebuilds)."""
-    return settings_entries(
+    """The settings of an exploration run, as a log's config (what a replay rebuilds):
+    the explorer's episode, action, state and reward settings (`reward_config`, the
+    reward's values: a training run's `[reward]` table), the SLAM settings."""
+    entries = settings_entries(
         kind="explore", slam_mode=slam_mode, slam=slam, episode=explorer.episode,
         actions=explorer.actions, state=explorer.state, reward=reward, planner=planner,
         world=world, seed=str(seed), frontier_weights=frontier_weights,
     )  # fmt: skip
+    values = getattr(explorer.reward, "config", None)  # every reward of `make_reward` has it
+    if values is not None:
+        entries["reward_config"] = to_json(values)
+    return entries
+
+
+def episode_settings(explorer: Explorer, *, world: str) -> dict[str, str]:
+    """The settings of an exploration that are its episode's own where a run's episodes
+    explore several worlds or starts (see `begin_sinks`): the episode settings (free
+    area, step limit, threshold) and the world's name."""
+    return settings_entries(episode=explorer.episode, world=world)
 
 
 def feed_mapper(

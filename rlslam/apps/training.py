@@ -64,7 +64,7 @@ from rlslam.adapters.worlds import World, load_world
 from rlslam.adapters.worlds.generator import generate_apartment
 from rlslam.apps.cli import Interrupted, StopRequest, stop_requests
 from rlslam.apps.episode import run_loop
-from rlslam.apps.monitoring import begin_sinks, explore_settings
+from rlslam.apps.monitoring import begin_sinks, episode_settings, explore_settings
 from rlslam.domain.policy.actor import Actor, PolicyPlanner
 from rlslam.domain.policy.config import TrainConfig
 from rlslam.domain.policy.documents import (
@@ -488,7 +488,10 @@ class Trainer:
                 world=exploration.world.name, seed=seed,
             )  # fmt: skip
             state = generator_state(exploration.slam_rng) if exploration.slam == "rbpf" else None
-            begin_sinks(sinks, settings, self._recorded, seed, state)
+            # the validation cases differ in world, start, area and step limit: each
+            # episode carries its own (the config record has the session's first one's)
+            own = episode_settings(explorer, world=exploration.world.name)
+            begin_sinks(sinks, settings, self._recorded, seed, state, own)
             self._recorded += 1
             self._configured = True  # a resumed run's log has them too, numbered on
         trace = run_loop(explorer, exploration.reset, planner, sinks, episode=self._recorded - 1,

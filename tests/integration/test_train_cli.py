@@ -385,6 +385,30 @@ def test_recorded_evaluations_read_back_and_replay(config: Path, tmp_path: Path)
     assert rows[paths.LOSS] and max(rows[paths.LOSS]) == 300
 
 
+def test_a_recorded_evaluation_that_crashes_on_two_worlds_replays_identical(
+    config: Path, tmp_path: Path
+) -> None:
+    """20 steps, then the greedy evaluation on two held-back apartments (other areas and
+    step limits than each other): the untrained policy collides, for the config's crash
+    penalty (-1.0, not the default -10.0). The log holds the [reward] table and each
+    episode's own settings, and `rlslam-replay replay` rebuilds both: identical (it was
+    "reward diverged: recorded -1.0, now -10.0" and episode 1's completeness)."""
+    from rlslam.adapters.mcap import channels as ch
+    from rlslam.adapters.mcap.reader import read_log
+    from rlslam.apps import replay as replay_app
+
+    config.write_text(TINY.replace("beams = 36", "beams = 36\nvalidation = 2"))
+    mcap = tmp_path / "eval.mcap"
+    assert _train("--config", config, "--steps", "20", "--out", tmp_path / "run",
+                  "--record", mcap) == 0  # fmt: skip
+    log = read_log(mcap)
+    ends = log.decoded(ch.EPISODE_END, ch.EpisodeEnd)
+    assert [e.steps for e in ends] == [1000, 1200]  # each apartment's own step limit
+    rewards = [r.value for r in log.decoded(ch.REWARD, ch.StepScalar)]
+    assert -1.0 in rewards  # it crashed, for the config's penalty
+    assert replay_app.main(["replay", str(mcap)]) == 0
+
+
 def test_an_interrupted_recording_run_resumes_recording_the_uninterrupted_runs_rounds(
     config: Path, tmp_path: Path
 ) -> None:
@@ -443,10 +467,10 @@ def test_an_interrupted_recording_run_resumes_recording_the_uninterrupted_runs_r
     assert episodes("whole.mcap") == [(0, evals[0]), (1, evals[2])]
     assert episodes("first.mcap") == [(0, evals[0])] and episodes("second.mcap") == [(1, evals[2])]
     assert messages("first.mcap", "second.mcap") == messages("whole.mcap")
-    # the resumed log has the run's settings too: it replays as the uninterrupted log's
-    # episode 1 does (both rebuild the reward of a crash with the default [reward] table)
+    # the resumed log has the run's settings too ([reward] table included): it replays
+    # as the uninterrupted log's episode 1 does, identical
     whole_replay = [d for d in replay(read_log(tmp_path / "whole.mcap")).divergences if d.episode]
-    assert replay(read_log(tmp_path / "second.mcap")).divergences == whole_replay
+    assert replay(read_log(tmp_path / "second.mcap")).divergences == whole_replay == []
     assert episodes("old.mcap") == [(0, evals[2])]
 
 

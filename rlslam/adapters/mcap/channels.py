@@ -35,11 +35,19 @@ SCHEMA_PREFIX = "rlslam."
 
 
 class EpisodeStart(msgspec.Struct, frozen=True, kw_only=True):
-    """An episode begins. `rng_state`: the SLAM filter's generator state (JSON), or ""."""
+    """An episode begins. `rng_state`: the SLAM filter's generator state (JSON), or "".
+
+    `settings`: the run's settings that are this episode's own, as a JSON object of
+    config entries in the form of the `rlslam.config` record (strings, most of them
+    JSON), which replace the record's for this episode (a training run's evaluation
+    on several worlds or starts: each has its own `episode` settings, the area and
+    step limit); "": the record's entries hold (every log before the field).
+    """
 
     episode: int
     seed: int
     rng_state: str = ""
+    settings: str = ""
 
 
 class EpisodeEnd(msgspec.Struct, frozen=True, kw_only=True):
@@ -128,7 +136,8 @@ SCHEMA_VERSIONS: dict[str, int] = {
 fields or meaning that a reader of the other version would misread, so such logs are
 refused with a clear message. A field added with a default is no such change: msgspec
 fills the default where an older log lacks it and an older reader skips the field it
-does not know, so both read both (`RobotStatus.world`, v1 still; tests/unit/test_messages.py)."""
+does not know, so both read both (`RobotStatus.world`, `EpisodeStart.settings`, v1
+still; tests/unit/test_messages.py)."""
 
 
 def schema_name(kind: type[msgspec.Struct]) -> str:

@@ -16,6 +16,7 @@ is reported at its first divergence and the later steps still compare like with 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,7 +34,7 @@ from rlslam.domain.grid import OccupancyGrid
 from rlslam.domain.messages import LaserScan, Odometry, RobotStatus, VelocityCommand
 from rlslam.domain.planning import Planner
 from rlslam.domain.ports import PortTimeout
-from rlslam.domain.rewards import make_reward
+from rlslam.domain.rewards import RewardConfig, make_reward
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 from rlslam.domain.state import StateConfig
 
@@ -47,6 +48,8 @@ class RecordedEpisode:
     index: int = 0
     seed: int = 0
     rng_state: dict[str, Any] | None = None
+    settings: dict[str, str] = field(default_factory=dict)
+    """The run's settings that are this episode's own (`EpisodeStart.settings`)."""
     scans: list[LaserScan] = field(default_factory=list)
     scan_times_ns: list[int] = field(default_factory=list)
     odometry: list[Odometry] = field(default_factory=list)
@@ -99,7 +102,8 @@ def split_episodes(log: RecordedLog) -> list[RecordedEpisode]:
             ) from None
         if isinstance(value, ch.EpisodeStart):
             state = json.loads(value.rng_state) if value.rng_state else None
-            current = RecordedEpisode(index=value.episode, seed=value.seed, rng_state=state)
+            current = RecordedEpisode(index=value.episode, seed=value.seed, rng_state=state,
+                                      settings=_episode_settings(log, value))  # fmt: skip
             episodes.append(current)
             continue
         if current is None:
@@ -117,6 +121,30 @@ def split_episodes(log: RecordedLog) -> list[RecordedEpisode]:
         if message.topic == ch.SCAN:
             current.scan_times_ns.append(message.log_time_ns)
     return episodes
+
+
+def _episode_settings(log: RecordedLog, start: ch.EpisodeStart) -> dict[str, str]:
+    """The settings of an episode start record; LogError unless a JSON object of strings."""
+    if not start.settings:
+        return {}
+    try:
+        settings = json.loads(start.settings)
+    except json.JSONDecodeError:
+        settings = None
+    if not (isinstance(settings, dict) and all(isinstance(v, str) for v in settings.values())):
+        raise LogError(
+            f"{log.path}: the start record of episode {start.episode} has settings that are "
+            "no JSON object of strings"
+        )
+    return settings
+
+
+def with_settings(log: RecordedLog, ep: RecordedEpisode) -> RecordedLog:
+    """`log` as `ep` sees it: its config record with the episode's own settings in."""
+    if not ep.settings:
+        return log
+    config = {**log.config, **ep.settings}
+    return dataclasses.replace(log, metadata={**log.metadata, ch.CONFIG_METADATA: config})
 
 
 def _file(episode: RecordedEpisode, topic: str, value: Any) -> None:
@@ -309,12 +337,13 @@ def replay(log: RecordedLog, planner: PlannerFactory | None = None) -> ReplayRes
     for k, ep in enumerate(episodes):
         _check_steps(log, ep, last=k == len(episodes) - 1)
     for ep in episodes:
-        mapper = build_mapper(log, ep.rng_state)
+        settings = with_settings(log, ep)
+        mapper = build_mapper(settings, ep.rng_state)
         try:
             if kind == "slam":
                 _replay_slam(result, ep, mapper)
             else:
-                _replay_explore(result, log, ep, mapper, the_planner)
+                _replay_explore(result, settings, ep, mapper, the_planner)
         except PortTimeout as exc:
             raise LogError(f"{log.path}: episode {ep.index} ends early: {exc}") from None
         result.episodes += 1
@@ -371,7 +400,10 @@ def _explorer(log: RecordedLog, ep: RecordedEpisode, robot: ReplayRobot) -> Expl
         episode = msgspec.convert(log.config_json("episode"), EpisodeConfig)
         actions = msgspec.convert(log.config_json("actions"), ActionConfig)
         state = msgspec.convert(log.config_json("state"), StateConfig)
-        reward = make_reward(log.config.get("reward", "completeness"))
+        values = None  # a log before `reward_config`: the defaults, as it was replayed then
+        if "reward_config" in log.config:
+            values = msgspec.convert(log.config_json("reward_config"), RewardConfig)
+        reward = make_reward(log.config.get("reward", "completeness"), values)
     except (msgspec.ValidationError, ValueError) as exc:
         raise LogError(f"{log.path}: bad config record: {' '.join(str(exc).split())}") from None
     return Explorer(robot, reward, episode, actions, state)

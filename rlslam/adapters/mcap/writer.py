@@ -188,11 +188,20 @@ class Recorder:
     def configure(self, config: Mapping[str, str]) -> None:
         self.log.add_config(config)
 
-    def begin(self, episode: int, seed: int, rng_state: dict[str, Any] | None) -> None:
+    def begin(
+        self,
+        episode: int,
+        seed: int,
+        rng_state: dict[str, Any] | None,
+        settings: Mapping[str, str] | None = None,
+    ) -> None:
         state = "" if rng_state is None else json.dumps(rng_state)
+        own = json.dumps(dict(settings)) if settings else ""
         if episode:
             self.log.rebase()
-        self.log.record(ch.EPISODE, ch.EpisodeStart(episode=episode, seed=seed, rng_state=state))
+        self.log.record(
+            ch.EPISODE, ch.EpisodeStart(episode=episode, seed=seed, rng_state=state, settings=own)
+        )
         self._last, self._mapped_step = None, -1
 
     def port(self, message: msgspec.Struct) -> None:

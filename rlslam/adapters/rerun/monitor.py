@@ -172,7 +172,13 @@ class RerunMonitor:
         text = json.dumps(dict(config), indent=2, sort_keys=True)
         self.rec.log(paths.CONFIG, rr.TextDocument(text, media_type="text/markdown"), static=True)
 
-    def begin(self, episode: int, seed: int, rng_state: dict[str, Any] | None) -> None:
+    def begin(
+        self,
+        episode: int,
+        seed: int,
+        rng_state: dict[str, Any] | None,
+        settings: Mapping[str, str] | None = None,
+    ) -> None:
         self._episode = episode
         self._estimated, self._true, self._last = _Strip(), _Strip(), None
         self._map_due, self._mapped = 0, -1
