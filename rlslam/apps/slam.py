@@ -98,6 +98,8 @@ class RunConfig:
             any count; at most numba's NUMBA_NUM_THREADS).
         log_odometry: a CARMEN log's poses are the robot's own odometry (a raw log):
             the filter runs on them as they are, and there is no reference.
+        match_unknown_as_free: the filter's `SlamConfig.match_unknown_as_free`
+            (gmapping's matching rule; opt-in, docs/slam.md, session 18).
     """
 
     log: Path
@@ -119,6 +121,7 @@ class RunConfig:
     reference_topic: str | None = None
     threads: int = DEFAULT_THREADS
     log_odometry: bool = False
+    match_unknown_as_free: bool = False
 
 
 class Report(msgspec.Struct, frozen=True, kw_only=True):
@@ -132,6 +135,7 @@ class Report(msgspec.Struct, frozen=True, kw_only=True):
     seed: int
     odom_noise: tuple[float, float, float, float]
     motion_noise: tuple[float, float, float, float]
+    match_unknown_as_free: bool
     no_return_m: float | None
     ate_rmse_m: float | None
     rpe_trans_m: float | None
@@ -205,6 +209,13 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         help=f"threads of the filter (default {DEFAULT_THREADS}; the same results for any)",
     )
     p.add_argument(
+        "--match-unknown-as-free",
+        action="store_true",
+        help="a beam matches a wall cell whose neighbour back along the beam is merely"
+        " not occupied, as in gmapping (opt-in; ACES median ATE 0.165 against 0.203 m"
+        " over 200 seeds)",
+    )
+    p.add_argument(
         "--log-odometry",
         action="store_true",
         help="a raw CARMEN log: its poses are the robot's odometry, used as they are "
@@ -216,7 +227,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         topics = ("scan_topic", "odom_topic", "reference_topic")
         refuse_ignored(p, a, topics, "only with a ROS 2 bag (.mcap), not a CARMEN log")
     if a.ground_truth:
-        filter_flags = ("particles", "motion_noise", "threads")
+        filter_flags = ("particles", "motion_noise", "threads", "match_unknown_as_free")
         refuse_ignored(p, a, filter_flags, "not with --ground-truth (no filter runs)")
     if a.log_odometry:
         no_reference = "not with --log-odometry (the log holds no reference)"
@@ -243,6 +254,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         reference_topic=a.reference_topic,
         threads=a.threads,
         log_odometry=a.log_odometry,
+        match_unknown_as_free=a.match_unknown_as_free,
     )
 
 
@@ -267,8 +279,9 @@ def run(config: RunConfig) -> Report:
     log_scans, reference, odometry, no_return = _inputs(config, odom_rng)
     motion_noise = config.motion_noise or config.odom_noise
     slam_config = SlamConfig(
-        particles=config.particles, motion_noise=motion_noise, threads=config.threads
-    )
+        particles=config.particles, motion_noise=motion_noise, threads=config.threads,
+        match_unknown_as_free=config.match_unknown_as_free,
+    )  # fmt: skip
     if not config.ground_truth:
         _check_memory(slam_config, log_scans, odometry if reference is None else reference)
     mapper: Mapper
@@ -315,6 +328,7 @@ def run(config: RunConfig) -> Report:
         seed=config.seed,
         odom_noise=config.odom_noise,
         motion_noise=motion_noise,
+        match_unknown_as_free=config.match_unknown_as_free,
         no_return_m=no_return,
         ate_rmse_m=None if reference is None else ate_rmse(estimate, reference[indices]),
         rpe_trans_m=rpe_trans,

@@ -105,6 +105,7 @@ def test_a_bad_line_names_the_log_as_typed_not_by_its_basename(tmp_path: Path) -
         ("--scan-topic", "/foo"),
         ("--particles", "5", "--ground-truth"),
         ("--motion-noise", "0.1,0.1,0.1,0.1", "--ground-truth"),
+        ("--match-unknown-as-free", "--ground-truth"),
     ],
 )
 def test_bad_flag_values(args: tuple[str, ...]) -> None:
@@ -131,6 +132,19 @@ def test_motion_model_defaults_to_the_odometry_noise_and_is_its_own_setting(
     assert wide["motion_noise"] == [0.2] * 4 and wide["odom_noise"] == [0.05] * 4
     assert wide["dead_reckoning_ate_rmse_m"] == same["dead_reckoning_ate_rmse_m"]
     assert wide["ate_rmse_m"] != same["ate_rmse_m"]
+
+
+def test_gmappings_matching_rule_is_opt_in_and_said_in_the_report(tmp_path: Path) -> None:
+    reports = []
+    for name, extra in [("default", ()), ("gmapping", ("--match-unknown-as-free",))]:
+        out = tmp_path / f"{name}.json"
+        result = slam(INTEL_200, "--no-progress", "--particles", "5", "--report", out, *extra)
+        assert result.returncode == 0, result.stderr
+        reports.append(json.loads(out.read_text()))
+    default, gmapping = reports
+    assert not default["match_unknown_as_free"] and gmapping["match_unknown_as_free"]
+    assert gmapping["dead_reckoning_ate_rmse_m"] == default["dead_reckoning_ate_rmse_m"]
+    assert gmapping["trajectory"] != default["trajectory"]
 
 
 def test_missing_output_folder(tmp_path: Path) -> None:

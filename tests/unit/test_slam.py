@@ -23,6 +23,7 @@ from rlslam.domain.slam.resampling import (
 from rlslam.domain.slam.scan_matcher import (
     _nearest_match,
     log_likelihood,
+    match_levels,
     match_particles,
     matching_beams,
     refine_pose,
@@ -223,7 +224,7 @@ def test_refinement_does_not_jump_along_a_lone_wall() -> None:
         poses = truth + rng.normal(0, [0.05, 0.03, 0.01])
         before = poses.copy()
         refine_pose(grid.cells.copy(), *grid.origin, grid.resolution, poses, *beams,
-                    grid.config.units()[3], 2, 2)  # fmt: skip
+                    match_levels(grid.config.units()[3], False), 2, 2)  # fmt: skip
         moves.append(np.hypot(*(poses[:2] - before[:2])))
     # at most 2 steps of at most 10 windows of 2 cells (an unbounded one jumped 20 m)
     assert max(moves) < 2 * 10 * 2 * grid.resolution
@@ -237,15 +238,15 @@ def test_refinement_pulls_each_particle_onto_its_own_map() -> None:
     offsets = np.array([[0.06, -0.05, 0.02], [-0.04, 0.07, -0.015], [0.0, 0.0, 0.0]])
     poses = truth + offsets
     maps = np.stack([grid.cells] * 3)
-    threshold = grid.config.units()[3]
+    levels = match_levels(grid.config.units()[3], False)
     for cells, pose in zip(maps, poses, strict=True):
-        refine_pose(cells, *grid.origin, grid.resolution, pose, *beams, threshold, 2, 10)
+        refine_pose(cells, *grid.origin, grid.resolution, pose, *beams, levels, 2, 10)
     assert np.all(np.hypot(*(poses[:, :2] - truth[:2]).T) < 0.015)
     assert np.all(np.abs(poses[:, 2] - truth[2]) < 0.01)
     stuck = truth + offsets
     for pose in stuck:
         refine_pose(np.zeros_like(grid.cells), *grid.origin, grid.resolution, pose, *beams,
-                    threshold, 2, 10)  # fmt: skip
+                    levels, 2, 10)  # fmt: skip
     np.testing.assert_array_equal(stuck, truth + offsets)  # an empty map pulls nowhere
 
 
@@ -256,13 +257,13 @@ def test_match_particles_refines_and_weighs_each_particle_on_its_own_map(iterati
     beams = matching_beams(*_room_scan(truth), 15.0, 60, 0.5, 1)
     maps = np.stack([grid.cells, np.zeros_like(grid.cells), grid.cells])  # particle 1: empty
     poses = truth + np.array([[0.06, -0.05, 0.02], [0.03, 0.0, 0.0], [0.0, 0.0, 0.0]])
-    threshold = grid.config.units()[3]
+    levels = match_levels(grid.config.units()[3], False)
     origin = (*grid.origin, grid.resolution)
     start, expected, one_by_one = poses.copy(), poses.copy(), []
     for cells, pose in zip(maps, expected, strict=True):
-        refine_pose(cells, *origin, pose, *beams, threshold, 2, iterations)
-        one_by_one.append(log_likelihood(cells, *origin, pose, *beams[:4], threshold, 2, 0.1, -7))
-    got = match_particles(maps, origin, poses, beams, threshold, (2, iterations), (2, 0.1, -7))
+        refine_pose(cells, *origin, pose, *beams, levels, 2, iterations)
+        one_by_one.append(log_likelihood(cells, *origin, pose, *beams[:4], levels, 2, 0.1, -7))
+    got = match_particles(maps, origin, poses, beams, levels, (2, iterations), (2, 0.1, -7))
     np.testing.assert_array_equal(got, one_by_one)
     np.testing.assert_array_equal(poses, expected)
     assert got[1] == pytest.approx(-7 * beams[0].size)  # nothing matches on an empty map
@@ -271,7 +272,7 @@ def test_match_particles_refines_and_weighs_each_particle_on_its_own_map(iterati
     assert moved if iterations else np.array_equal(poses, start)
 
 
-def _nearest_by_scan(cells, ex, ey, fx, fy, threshold, window):  # type: ignore[no-untyped-def]
+def _nearest_by_scan(cells, ex, ey, fx, fy, levels, window):  # type: ignore[no-untyped-def]
     """What `_nearest_match` must return: every cell of the window in row order."""
     ix, iy = int(np.floor(ex)), int(np.floor(ey))
     ox, oy = int(np.floor(ex - fx)) - ix, int(np.floor(ey - fy)) - iy
@@ -280,15 +281,17 @@ def _nearest_by_scan(cells, ex, ey, fx, fy, threshold, window):  # type: ignore[
         for cx in range(ix - window, ix + window + 1):
             inside = all(0 <= y < cells.shape[0] and 0 <= x < cells.shape[1]
                          for y, x in ((cy, cx), (cy + oy, cx + ox)))  # fmt: skip
-            if inside and cells[cy, cx] >= threshold and cells[cy + oy, cx + ox] <= -threshold:
+            if inside and cells[cy, cx] >= levels[0] and cells[cy + oy, cx + ox] <= levels[1]:
                 d2 = (ex - (cx + 0.5)) ** 2 + (ey - (cy + 0.5)) ** 2
                 if best[0] < 0 or d2 < best[0]:
                     best = (d2, cx + 0.5, cy + 0.5)
     return best
 
 
-def test_ring_search_finds_the_cell_a_scan_of_the_window_finds() -> None:
-    """Same cell, same bits, ties to the first in row order, at the map's edges too."""
+@pytest.mark.parametrize("unknown_as_free", [False, True])
+def test_ring_search_finds_the_cell_a_scan_of_the_window_finds(unknown_as_free: bool) -> None:
+    """Same cell, ties to the first in row order, at the map's edges too."""
+    levels = match_levels(7, unknown_as_free)
     rng = np.random.default_rng(0)
     checked = 0
     for _ in range(4000):
@@ -298,10 +301,33 @@ def test_ring_search_finds_the_cell_a_scan_of_the_window_finds() -> None:
             ex, ey = np.round(2 * ex) / 2, np.round(2 * ey) / 2
         a = rng.uniform(0, 2 * np.pi)
         window = int(rng.integers(1, 5))  # 3 and 4: the inner window first
-        got = _nearest_match(cells, ex, ey, np.cos(a), np.sin(a), 7, window)
-        assert got == _nearest_by_scan(cells, ex, ey, np.cos(a), np.sin(a), 7, window)
+        got = _nearest_match(cells, ex, ey, np.cos(a), np.sin(a), levels, window)
+        want = _nearest_by_scan(cells, ex, ey, np.cos(a), np.sin(a), levels, window)
+        # the same cell; its distance to the last bit or so (the compiled kernel may
+        # fuse a multiply and an add where Python rounds twice)
+        assert got[1:] == want[1:] and got[0] == pytest.approx(want[0], rel=1e-15, abs=0)
         checked += got[0] >= 0
     assert checked > 1000
+
+
+def test_a_wall_cell_with_an_unseen_cell_behind_matches_only_with_unknown_as_free() -> None:
+    """One occupied cell, the cell behind it (towards the robot) never seen: gmapping's
+    rule (`match_unknown_as_free`) matches it, the default needs a known free cell."""
+    cells = np.zeros((5, 5), np.int8)
+    cells[2, 2] = 9  # one hit: occupied at threshold 7
+    beam_end, along_beam = (2.5, 2.5), (1.0, 0.0)  # the beam runs +x: the cell back is [2, 1]
+    assert _nearest_match(cells, *beam_end, *along_beam, match_levels(7, False), 1)[0] < 0
+    assert _nearest_match(cells, *beam_end, *along_beam, match_levels(7, True), 1) == (
+        0.0,
+        2.5,
+        2.5,
+    )
+    cells[2, 1] = 7  # occupied behind: not [2, 2] but [2, 1], with nothing seen behind it
+    assert _nearest_match(cells, *beam_end, *along_beam, match_levels(7, True), 1) == (
+        1.0,
+        1.5,
+        2.5,
+    )
 
 
 def _run(seed: int, scans: int = 40, threads: int = 1) -> RBPF:

@@ -92,6 +92,13 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     Two, not gmapping's one: a particle that closes a loop sees walls its own map drew
     a few cm off on the first pass, and with one cell those beams took the no-hit
     penalty, so particles that had not closed the loop outweighed it (ACES)."""
+    match_unknown_as_free: bool = False
+    """A beam's end point matches an occupied cell whose neighbour one step back along
+    the beam is free, or with this, merely not occupied (unknown too), as gmapping's
+    matcher takes it. Opt-in: over 200 ACES seeds it lowered the median ATE from
+    0.203 to 0.165 m (better on 134 of 200) and lost as many runs (16 against 15);
+    docs/slam.md, session 18. Not the default until the simulator's RBPF results
+    (sweeps, tables, the replay fixtures) are rerun with it."""
     resample_fraction: float = 0.5
     """Resample when N_eff < this fraction of N."""
     likelihood_temperature: float = 3.0

@@ -57,7 +57,7 @@ from rlslam.domain.slam.resampling import (
     effective_sample_size,
     systematic_resample,
 )
-from rlslam.domain.slam.scan_matcher import Beams, match_particles, matching_beams
+from rlslam.domain.slam.scan_matcher import Beams, match_levels, match_particles, matching_beams
 
 _NORMAL_REACH = 0.5  # [m] see `matching_beams`
 Step3 = tuple[float, float, float]
@@ -149,6 +149,7 @@ class RBPF:
         self.resamples = 0
         self._fit_sum, self._fits = 0.0, 0  # see `mean_log_likelihood`
         self._hit, self._miss, self._clamp, self._threshold = self.config.grid.units()
+        self._levels = match_levels(self._threshold, self.config.match_unknown_as_free)
         cfg = self.config
         self._noise = MotionNoise(*cfg.motion_noise), MotionNoise(*cfg.proposal_noise)
         self._prior_scale = 1.0 / math.sqrt(cfg.odometry_weight)
@@ -324,7 +325,7 @@ class RBPF:
             return
         loglik = match_particles(
             self.maps, (self.origin[0], self.origin[1], cfg.grid.resolution), self.poses,
-            beams, self._threshold, (window, cfg.refine_iterations if refine else 0),
+            beams, self._levels, (window, cfg.refine_iterations if refine else 0),
             (cfg.likelihood_window, cfg.likelihood_sigma,
              cfg.no_hit_likelihood / cfg.likelihood_sigma),
         )  # fmt: skip
@@ -358,7 +359,7 @@ class RBPF:
         # the refinement of `match_particles`; its likelihood (in a window of one
         # cell, the cheapest) is not used
         match_particles(self.maps, (self.origin[0], self.origin[1], cfg.grid.resolution),
-                        self.poses, beams, self._threshold,
+                        self.poses, beams, self._levels,
                         (window, cfg.refine_iterations), (0, 1.0, 0.0))  # fmt: skip
 
     def resample(self) -> None:

@@ -2,8 +2,9 @@
 take part, the refinement of every particle's pose and its observation likelihood.
 
 A beam counts as explained when its end point has an occupied cell within
-`window` cells while the cell one step back along the beam is free (so a scan
-does not lock onto the far side of a wall); its log-likelihood is a Gaussian of
+`window` cells while the cell one step back along the beam is free, or with
+`SlamConfig.match_unknown_as_free` not occupied (so a scan does not lock onto the
+far side of a wall); its log-likelihood is a Gaussian of
 the distance to that cell, and a beam that finds nothing gets a fixed penalty.
 `refine_pose` pulls a particle's end points onto those cells along the
 walls' normals; `match_particles` refines and weighs every particle.
@@ -32,6 +33,14 @@ Beams = tuple[_Floats, _Floats, _Floats, _Floats, _Floats, _Floats]
 """(bx, by, ux, uy, nx, ny) of the beams that match: see `matching_beams`."""
 
 
+def match_levels(threshold: int, unknown_as_free: bool) -> tuple[int, int]:
+    """(least value of a matching cell, greatest value of the cell one step back along
+    the beam) [int8 log-odds units] for the occupancy `threshold`: the cell behind
+    must be free (at most -threshold) or, `unknown_as_free`, merely not occupied, as in
+    gmapping, which takes a cell it never saw for free there."""
+    return threshold, (threshold - 1 if unknown_as_free else -threshold)
+
+
 @nb.njit(cache=True, nogil=True, inline="always")
 def _nearest_match(
     cells: npt.NDArray[np.int8],
@@ -39,13 +48,14 @@ def _nearest_match(
     ey: float,
     fx: float,
     fy: float,
-    threshold: int,
+    levels: tuple[int, int],
     window: int,
 ) -> tuple[float, float, float]:
     """(squared distance [cells²], centre x, centre y) of the nearest matching cell.
 
     Distances from end point (ex, ey) [cells]. A cell matches when it is occupied
-    and the cell offset by (fx, fy) from it (one step back along the beam) is free.
+    (at least levels[0]) and the cell offset by (fx, fy) from it (one step back
+    along the beam) is not: at most levels[1] (see `match_levels`).
     The distance is -1 when no cell within `window` cells (a (2 window + 1)²
     square) matches; of equally near cells, the first in row order.
 
@@ -63,10 +73,10 @@ def _nearest_match(
     end = (ex, ey)
     near = (ix, iy, ox, oy)
     if window > _INNER_WINDOW:
-        inner = _window_search(cells, end, near, threshold, _INNER_WINDOW)
+        inner = _window_search(cells, end, near, levels, _INNER_WINDOW)
         if 0 <= inner[0] < (_INNER_WINDOW + 0.5) ** 2:
             return inner
-    return _window_search(cells, end, near, threshold, window)
+    return _window_search(cells, end, near, levels, window)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -74,7 +84,7 @@ def _window_search(
     cells: npt.NDArray[np.int8],
     end: tuple[float, float],
     near: tuple[int, int, int, int],
-    threshold: int,
+    levels: tuple[int, int],
     window: int,
 ) -> tuple[float, float, float]:
     """`_nearest_match` over the whole window around end point `end` = (ex, ey)
@@ -92,8 +102,8 @@ def _window_search(
     if x_hi - x_lo == 4 and y_hi - y_lo == 4:
         # the default window, whole: constant trip counts, which the compiler
         # unrolls (refinement and weighing 0.89-0.92x as long, same results)
-        return _scan_window(cells, ex, ey, corner, 5, 5, threshold)
-    return _scan_window(cells, ex, ey, corner, x_hi - x_lo + 1, y_hi - y_lo + 1, threshold)
+        return _scan_window(cells, ex, ey, corner, 5, 5, levels)
+    return _scan_window(cells, ex, ey, corner, x_hi - x_lo + 1, y_hi - y_lo + 1, levels)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -104,7 +114,7 @@ def _scan_window(
     corner: tuple[int, int, int, int],
     columns: int,
     rows: int,
-    threshold: int,
+    levels: tuple[int, int],
 ) -> tuple[float, float, float]:
     """`_nearest_match` over the cells [y_lo, y_lo + rows) x [x_lo, x_lo + columns),
     their free neighbours offset by (ox, oy): corner = (x_lo, y_lo, ox, oy).
@@ -113,6 +123,7 @@ def _scan_window(
     negative (from the end) indices, and no row views are made (refinement and
     weighing 0.75-0.9x as long, same results)."""
     x_lo, y_lo, ox, oy = corner
+    occupied, free = levels
     best = -1.0
     best_x = best_y = 0.0
     for dy in range(rows):
@@ -120,10 +131,7 @@ def _scan_window(
         y, free_y = np.uint64(cy), np.uint64(cy + oy)
         for dx in range(columns):
             cx = x_lo + dx
-            if (
-                cells[y, np.uint64(cx)] >= threshold
-                and cells[free_y, np.uint64(cx + ox)] <= -threshold
-            ):
+            if cells[y, np.uint64(cx)] >= occupied and cells[free_y, np.uint64(cx + ox)] <= free:
                 mx = ex - (cx + 0.5)
                 my = ey - (cy + 0.5)
                 d2 = mx * mx + my * my
@@ -145,7 +153,7 @@ def log_likelihood(
     by: npt.NDArray[np.float64],
     ux: npt.NDArray[np.float64],
     uy: npt.NDArray[np.float64],
-    threshold: int,
+    levels: tuple[int, int],
     window: int,
     likelihood_sigma2: float,
     no_hit: float,
@@ -162,7 +170,7 @@ def log_likelihood(
     for i in range(bx.shape[0]):
         rx, ry = turn(c, s, bx[i], by[i])
         fx, fy = turn(c, s, ux[i], uy[i])
-        d2, _, _ = _nearest_match(cells, px + rx * inv, py + ry * inv, fx, fy, threshold, window)
+        d2, _, _ = _nearest_match(cells, px + rx * inv, py + ry * inv, fx, fy, levels, window)
         if d2 >= 0:
             loglik -= d2 * r2 / likelihood_sigma2
         else:
@@ -183,7 +191,7 @@ def refine_pose(
     uy: npt.NDArray[np.float64],
     nx: npt.NDArray[np.float64],
     ny: npt.NDArray[np.float64],
-    threshold: int,
+    levels: tuple[int, int],
     window: int,
     iterations: int,
 ) -> None:
@@ -215,7 +223,7 @@ def refine_pose(
             rx, ry = turn(c, s, bx[i], by[i])
             rx, ry = rx * inv, ry * inv
             fx, fy = turn(c, s, ux[i], uy[i])
-            d2, qx, qy = _nearest_match(cells, px + rx, py + ry, fx, fy, threshold, window)
+            d2, qx, qy = _nearest_match(cells, px + rx, py + ry, fx, fy, levels, window)
             if d2 < 0:
                 continue
             matched += 1
@@ -253,17 +261,18 @@ def match_particles(
     origin: tuple[float, float, float],
     poses: _Floats,
     beams: Beams,
-    threshold: int,
+    levels: tuple[int, int],
     refinement: tuple[int, int],
     likelihood: tuple[int, float, float],
 ) -> _Floats:
     """Log-likelihood of the beams for each particle k (N,), after its refinement.
 
     `origin` is (x [m], y [m], resolution [m]) of the maps (N, H, W), `beams` the
-    matching beams (see `matching_beams`), `threshold` the occupancy threshold
-    [int8 units]. `refinement` (window, iterations) refines poses[k] on maps[k] in
-    place (`refine_pose`; 0 iterations: none); `likelihood` (window, sigma² [m²],
-    no-hit penalty) weighs the beams from the refined pose (`log_likelihood`).
+    matching beams (see `matching_beams`), `levels` what a matching cell and the cell
+    behind it hold (see `match_levels`). `refinement` (window, iterations) refines
+    poses[k] on maps[k] in place (`refine_pose`; 0 iterations: none); `likelihood`
+    (window, sigma² [m²], no-hit penalty) weighs the beams from the refined pose
+    (`log_likelihood`).
     Both in one loop: the likelihood reads the cells that refinement just read.
 
     Particles spread over numba's threads (`numba.set_num_threads`); each changes
@@ -278,9 +287,9 @@ def match_particles(
     out = np.empty(n)
     for k in nb.prange(n):
         cells, pose = maps[k], poses[k]
-        refine_pose(cells, ox, oy, res, pose, bx, by, ux, uy, nx, ny, threshold, window, iterations)
+        refine_pose(cells, ox, oy, res, pose, bx, by, ux, uy, nx, ny, levels, window, iterations)
         out[k] = log_likelihood(
-            cells, ox, oy, res, pose, bx, by, ux, uy, threshold, like_window, sigma2, no_hit
+            cells, ox, oy, res, pose, bx, by, ux, uy, levels, like_window, sigma2, no_hit
         )
     return out
 
