@@ -17,6 +17,7 @@ import math
 import os
 import re
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -164,15 +165,20 @@ def yaml_string(text: str) -> str:
     return '"' + "".join(out) + '"'
 
 
+def _entries(text: str) -> Iterator[tuple[int, str, str, str, str]]:
+    """(line number, line, key, ":" or "", the text after it) of each line of a map
+    YAML that is not blank or a comment."""
+    for n, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if line and not line.startswith("#"):
+            key, sep, value = line.partition(":")
+            yield n, raw, key.strip(), sep, value
+
+
 def parse_map_yaml(text: str, source: str) -> dict[str, object]:
     """Parse map_server's flat YAML; raise RosMapError naming `source` and the line."""
     out: dict[str, object] = {}
-    for n, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line or line.startswith("#"):
-            continue
-        key, sep, value = line.partition(":")
-        key = key.strip()
+    for n, raw, key, sep, value in _entries(text):
         if not sep or not _uncomment(value):
             raise RosMapError(f"{source}:{n}: expected 'key: value', got {raw.strip()!r}")
         if key not in _KEYS:
@@ -244,9 +250,8 @@ def map_yaml_image(yaml_path: str | os.PathLike[str]) -> Path | None:
         text = path.read_text()
     except (OSError, UnicodeDecodeError):
         return None
-    for raw in text.splitlines():
-        key, sep, value = raw.strip().partition(":")
-        if sep and key.strip() == "image":
+    for _, _, key, sep, value in _entries(text):
+        if sep and key == "image":
             try:
                 image = _parse_value(value, str(path))
             except RosMapError:

@@ -449,12 +449,9 @@ def run_tool(
     bad_input: tuple[type[BaseException], ...] = (UsageError, OSError, *errors)
     try:
         return body(args)
-    except BrokenPipeError as exc:
-        if not _stdout_gone():
-            print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
-            return EXIT_USAGE
-        return EXIT_BROKEN_PIPE
     except bad_input as exc:
+        if isinstance(exc, BrokenPipeError) and _stdout_gone():
+            return EXIT_BROKEN_PIPE
         print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as exc:

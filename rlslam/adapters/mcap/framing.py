@@ -399,10 +399,15 @@ def walk(data: memoryview, *, stop_at_damage: bool = False) -> Walk:
     if chunk_indexes and (statistics is None or statistics.chunk_count == len(chunk_indexes)):
         _count_from_summary(out.damages, chunk_indexes, kept, index_counts)
     for meta in metadata_indexes:
-        where = next((d for d in out.damages if d.start <= meta.offset < d.end), None)
+        where = _damage_at(out.damages, meta.offset)
         if where is not None and meta.offset not in kept:
             where.metadata.append(meta.name)
     return out
+
+
+def _damage_at(damages: list[Damage], offset: int) -> Damage | None:
+    """The damaged range that holds byte `offset`, if any."""
+    return next((d for d in damages if d.start <= offset < d.end), None)
 
 
 def _count_from_summary(
@@ -416,7 +421,7 @@ def _count_from_summary(
     for index in chunk_indexes:
         if index.chunk_start_offset in kept:
             continue
-        where = next((d for d in damages if d.start <= index.chunk_start_offset < d.end), None)
+        where = _damage_at(damages, index.chunk_start_offset)
         if where is None:
             continue
         where.chunks += 1

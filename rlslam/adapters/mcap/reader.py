@@ -107,11 +107,17 @@ class RecordedLog:
         except json.JSONDecodeError:
             raise LogError(f"{self.path}: config entry {key!r} is not JSON") from None
 
+    @property
+    def lost_config(self) -> bool:
+        """An rlslam log (by its header's profile) without its run's config, e.g. one
+        whose config record a repair dropped with a damaged range."""
+        return self.profile == ch.PROFILE and not self.config.get("kind")
+
     def run_kind(self) -> str:
         """The recorded run's kind ("explore" or "slam"); LogError for a log that is no
         rlslam run's (another tool's MCAP, or a Foxglove export of ours)."""
         kind = self.config.get("kind", "")
-        if not kind and self.profile == ch.PROFILE:
+        if self.lost_config:
             raise LogError(
                 f"{self.path}: an rlslam log without its run's config (metadata "
                 f"{ch.CONFIG_METADATA!r} has no kind; dropped by `rlslam-replay repair` with "

@@ -107,7 +107,7 @@ def repair_report(log: RecordedLog) -> list[str]:
             f"{log.path}: dropped {count} messages on {topic}: the definition of its "
             "channel or schema lay in a dropped range"
         )
-    if log.damages and log.profile == ch.PROFILE and "kind" not in log.config:
+    if log.damages and log.lost_config:
         lines.append(
             f"{log.path}: the run's config (metadata {ch.CONFIG_METADATA!r}) lay in a dropped "
             "range: the new file has none, so `rlslam-replay replay` cannot replay it"
