@@ -13,8 +13,9 @@ from pathlib import Path
 import pytest
 from link_procs import agent_process, endpoint, free_port, report, robot_process, session
 
+from rlslam.adapters.zenoh.keys import keys
 from rlslam.adapters.zenoh.link import ZenohRobot
-from rlslam.domain.messages import VelocityCommand, encode
+from rlslam.domain.messages import VelocityCommand, decode, encode
 from rlslam.domain.ports import PortTimeout
 
 
@@ -155,3 +156,34 @@ def test_with_reconnect_the_agent_waits_for_a_frozen_robot_and_goes_on(tmp_path:
     doc = report(tmp_path / "run.json")
     assert doc["episodes"][0]["end"] in ("step-limit", "completed")
     assert doc["episodes"][0]["steps"] == len(doc["actions"]) > 3
+
+
+def test_a_robot_back_before_its_subscriber_is_routed_still_gets_the_last_command() -> None:
+    """Its token can come back before its cmd_vel subscriber: one copy would go nowhere."""
+    port = free_port()
+    robot_keys = keys("r1")
+    with session(listen=[endpoint(port)]) as robot, session(connect=[endpoint(port)]) as agent:
+        token = robot.liveliness().declare_token(robot_keys.alive)
+        link = ZenohRobot(agent, "r1", reconnect_s=5.0)
+        link.wait_for_robot(30)
+        link.send(turn(seq=7, duration_s=0.5))  # nobody subscribes: it goes nowhere
+        time.sleep(0.7)  # its duration is up: the link no longer repeats it
+        token.undeclare()
+        deadline = time.monotonic() + 10
+        while link.alive and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not link.alive
+        token = robot.liveliness().declare_token(robot_keys.alive)
+        while not link.alive and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.2)  # back, and the link's first copy has gone nowhere
+        came: list[int] = []
+        sub = robot.declare_subscriber(
+            robot_keys.cmd_vel,
+            lambda s: came.append(decode(s.payload.to_bytes(), VelocityCommand).seq),
+        )
+        time.sleep(0.5)
+        sub.undeclare()
+        token.undeclare()
+        link.close()
+    assert came and set(came) == {7}

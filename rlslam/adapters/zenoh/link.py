@@ -24,7 +24,10 @@ serialised); while nobody reads, the repeater thread drains it every `REPEAT_S`.
 Liveliness: the robot's session holds the token `rlslam/<id>/alive`. When it goes
 (process killed, or frozen past the link lease) every read raises `RobotLost` at
 once, unless `reconnect_s` > 0: reads then wait up to that long for the token to
-come back, and the last command is sent again (a robot drops it if it already ran it).
+come back, and the last command is sent again and repeated for its duration, as a
+new one (a robot drops it if it already ran it): the token can come back before the
+robot's cmd_vel subscriber is routed to the agent again, and a single copy then
+goes nowhere.
 
 Commands are repeated every `REPEAT_S` until their duration is up or the robot's
 status acknowledges them: a real-time robot holds a command only while fresh copies
@@ -170,6 +173,10 @@ class ZenohRobot:
                 self._generation += 1
                 for inbox in self._inboxes():
                     inbox.clear()
+            elif self.lost_count:
+                # its token can come before its cmd_vel subscriber is routed to us again,
+                # so one copy may go nowhere: repeat it for its duration, as a new one
+                self._first_sent = time.monotonic()
             self._cond.notify_all()
         self._arrivals.put(_WAKE)
         if alive and self.lost_count:
