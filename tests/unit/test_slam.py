@@ -263,7 +263,7 @@ def test_match_particles_refines_and_weighs_each_particle_on_its_own_map(iterati
     for cells, pose in zip(maps, expected, strict=True):
         refine_pose(cells, *origin, pose, *beams, levels, 2, iterations)
         one_by_one.append(log_likelihood(cells, *origin, pose, *beams[:4], levels, 2, 0.1, -7))
-    got = match_particles(maps, origin, poses, beams, levels, (2, iterations, 0.0, 0.0), (2, 0.1, -7))
+    got = match_particles(maps, origin, poses, beams, levels, (2, iterations), (2, 0.1, -7))
     np.testing.assert_array_equal(got, one_by_one)
     np.testing.assert_array_equal(poses, expected)
     assert got[1] == pytest.approx(-7 * beams[0].size)  # nothing matches on an empty map

@@ -68,8 +68,6 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     penalty and drifts. Over 200 ACES seeds this lost 15 runs against 29 with two
     cells everywhere, and on the dense Freiburg 079 log (10 cm steps, where four
     cells everywhere did harm) it keeps two cells (docs/slam.md, session 15)."""
-    refine_prior: float = 0.0
-    """Trial: weight of the refinement's pull back to the sampled pose."""
     odometry_weight: float = 1.0
     """The odometry prior's deviations in the match are the motion model's / sqrt(weight)."""
     min_motion_sd: tuple[float, float] = (0.02, 0.02)

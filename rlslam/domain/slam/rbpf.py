@@ -198,7 +198,7 @@ class RBPF:
             window = self._refine_window(step)
             previous = self.poses.copy() if self.config.weigh_odometry else None
             self.sample_motion(step if matched is None else matched, matched is not None)
-            self.refine_and_weigh(beams, matched is not None, window, self._refine_prior(step))
+            self.refine_and_weigh(beams, matched is not None, window)
             if previous is not None and matched is not None:
                 self._weigh_odometry(previous, step)
             self.resample()
@@ -312,9 +312,7 @@ class RBPF:
         heading = self.poses[:, 2] + rot1
         _drive(self.poses, heading, trans, rot2)
 
-    def refine_and_weigh(
-        self, beams: Beams | None, refine: bool, window: int, prior: tuple[float, float] = (0.0, 0.0)
-    ) -> None:
+    def refine_and_weigh(self, beams: Beams | None, refine: bool, window: int) -> None:
         """Refine each particle on its own map (if `refine`, pairing within `window`
         cells) and weigh it there.
 
@@ -327,7 +325,7 @@ class RBPF:
             return
         loglik = match_particles(
             self.maps, (self.origin[0], self.origin[1], cfg.grid.resolution), self.poses,
-            beams, self._levels, (window, cfg.refine_iterations if refine else 0, *prior),
+            beams, self._levels, (window, cfg.refine_iterations if refine else 0),
             (cfg.likelihood_window, cfg.likelihood_sigma,
              cfg.no_hit_likelihood / cfg.likelihood_sigma),
         )  # fmt: skip
@@ -362,7 +360,7 @@ class RBPF:
         # cell, the cheapest) is not used
         match_particles(self.maps, (self.origin[0], self.origin[1], cfg.grid.resolution),
                         self.poses, beams, self._levels,
-                        (window, cfg.refine_iterations, 0.0, 0.0), (0, 1.0, 0.0))  # fmt: skip
+                        (window, cfg.refine_iterations), (0, 1.0, 0.0))  # fmt: skip
 
     def resample(self) -> None:
         """Systematic resampling when N_eff < N/2; copies state into the slots of the dead."""
@@ -420,17 +418,6 @@ class RBPF:
         cfg = self.config
         reach = cfg.recovery_sd * float(self._prior_sd(step)[0]) / cfg.grid.resolution
         return min(cfg.refine_window_max, max(cfg.refine_window, math.ceil(reach)))
-
-    def _refine_prior(self, step: Step3) -> tuple[float, float]:
-        """Weights (translation [1/cells²], rotation [1/rad²]) of the refinement's pull
-        back to each particle's sampled pose: `refine_prior` over the odometry
-        prior's variances, a beam's residual counted in cells."""
-        k = self.config.refine_prior
-        if k <= 0:
-            return (0.0, 0.0)
-        sd = self._prior_sd(step)
-        cells = float(sd[0]) / self.config.grid.resolution
-        return (k / cells**2, k / float(sd[2]) ** 2)
 
     def _prior_sd(self, step: Step3) -> npt.NDArray[np.float64]:
         """Deviations (x [m], y [m], theta [rad]) of the odometry prior of `step`

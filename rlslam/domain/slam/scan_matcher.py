@@ -194,7 +194,6 @@ def refine_pose(
     levels: tuple[int, int],
     window: int,
     iterations: int,
-    prior: tuple[float, float] = (0.0, 0.0),
 ) -> None:
     """Register the scan seen from `pose` to the map `cells`, in place.
 
@@ -215,8 +214,6 @@ def refine_pose(
     n = bx.shape[0]
     reach = math.sqrt(np.max(bx * bx + by * by)) * inv if n else 0.0  # farthest end point [cells]
     rows_unused = (0.0, 0.0, 0.0, 0.0)
-    x0, y0, t0 = pose[0], pose[1], pose[2]
-    w_xy, w_th = prior
     for _ in range(iterations):
         px, py, c, s = robot_in_cells(origin_x, origin_y, resolution, pose)
         hess = np.zeros((3, 3))
@@ -246,12 +243,6 @@ def refine_pose(
                         hess[a, b] += rows[j][a] * rows[j][b]
         if matched < 3:
             break
-        grad[0] += w_xy * (pose[0] - x0) * inv
-        grad[1] += w_xy * (pose[1] - y0) * inv
-        grad[2] += w_th * (pose[2] - t0)
-        hess[0, 0] += w_xy
-        hess[1, 1] += w_xy
-        hess[2, 2] += w_th
         for a in range(3):
             hess[a, a] += 1e-6
         delta = solve3(hess, grad)
@@ -271,7 +262,7 @@ def match_particles(
     poses: _Floats,
     beams: Beams,
     levels: tuple[int, int],
-    refinement: tuple[int, int, float, float],
+    refinement: tuple[int, int],
     likelihood: tuple[int, float, float],
 ) -> _Floats:
     """Log-likelihood of the beams for each particle k (N,), after its refinement.
@@ -290,14 +281,13 @@ def match_particles(
     """
     ox, oy, res = origin
     bx, by, ux, uy, nx, ny = beams
-    window, iterations, w_xy, w_th = refinement
+    window, iterations = refinement
     like_window, sigma2, no_hit = likelihood
     n = poses.shape[0]
     out = np.empty(n)
     for k in nb.prange(n):
         cells, pose = maps[k], poses[k]
-        refine_pose(cells, ox, oy, res, pose, bx, by, ux, uy, nx, ny, levels, window, iterations,
-                    (w_xy, w_th))
+        refine_pose(cells, ox, oy, res, pose, bx, by, ux, uy, nx, ny, levels, window, iterations)
         out[k] = log_likelihood(
             cells, ox, oy, res, pose, bx, by, ux, uy, levels, like_window, sigma2, no_hit
         )
