@@ -1,4 +1,4 @@
-"""ROS map_server maps: a PGM image plus a flat YAML file of metadata.
+"""ROS map_server maps: an image plus a flat YAML file of metadata.
 
 The YAML holds `image`, `resolution` [m/pixel], `origin` [x, y, yaw] (the world
 pose of the image's lower-left pixel), `negate`, `occupied_thresh`,
@@ -6,9 +6,12 @@ pose of the image's lower-left pixel), `negate`, `occupied_thresh`,
 strict reader (flat `key: value` lines, numbers, plain or quoted strings and
 one-level lists), so no YAML library is needed; the writer quotes the image name,
 since a plain YAML scalar loses everything from a ` #` on and breaks at a `: `.
-Images are 8-bit PGM, binary (P5) or ASCII (P2).
-A pixel's occupancy is p = (255 − v)/255 (v/255 if `negate`); p > occupied_thresh
-is occupied, p < free_thresh free, anything else unknown, as in map_server.
+Images are 8-bit PGM, binary (P5) or ASCII (P2), read here, or any picture Pillow
+reads (PNG, JPEG, BMP, TIFF ...), as map_server takes them: a pixel's value is the
+mean of its colour channels, alpha left out (in trinary mode map_server ignores it),
+16-bit ones scaled to 8 bits. What is written is PGM. A pixel's occupancy is
+p = (255 − v)/255 (v/255 if `negate`); p > occupied_thresh is occupied, p <
+free_thresh free, anything else unknown, as in map_server.
 """
 
 from __future__ import annotations
@@ -53,7 +56,8 @@ class RosMap:
     """A loaded map_server map.
 
     Attributes:
-        image: the PGM pixels as stored, uint8 (H, W), first row at the top.
+        image: the pixels (grey values, see the module docstring), uint8 (H, W), first
+            row at the top.
         resolution: pixel size [m].
         origin: (x0, y0), world position [m] of the lower-left corner of the image.
         yaw: origin yaw [rad] (map_server ignores it for rendering).
@@ -190,13 +194,42 @@ def parse_map_yaml(text: str, source: str) -> dict[str, object]:
     return out
 
 
-def _read_pgm(path: Path) -> npt.NDArray[np.uint8]:
+def _read_image(path: Path) -> npt.NDArray[np.uint8]:
+    """A map's image as grey values (see the module docstring); RosMapError if unreadable."""
     try:
         data = path.read_bytes()
     except OSError as exc:
         raise RosMapError(f"{path}: cannot read image: {exc.strerror}") from exc
-    if data[:2] not in (b"P5", b"P2"):
-        raise RosMapError(f"{path}: not a PGM image (magic {data[:2]!r}); valid: P5, P2")
+    return _read_pgm(path, data) if data[:2] in (b"P5", b"P2") else _read_picture(path)
+
+
+def _read_picture(path: Path) -> npt.NDArray[np.uint8]:
+    """A PNG, JPEG, ... through Pillow: the mean of the colour channels, alpha left out."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as opened:
+            opened.load()
+            picture: Image.Image = opened
+    except UnidentifiedImageError:
+        raise RosMapError(
+            f"{path}: not an image; valid: PGM (P5, P2) or a picture format (PNG, JPEG ...)"
+        ) from None
+    except (OSError, ValueError) as exc:
+        raise RosMapError(f"{path}: cannot read image: {exc}") from exc
+    if picture.mode.startswith("I;16") or picture.mode == "I":  # 16-bit grey
+        pixels = np.asarray(picture, dtype=np.float64) * (255.0 / 65535.0)
+    else:
+        colour = [b for b in picture.getbands() if b != "A"]
+        if picture.mode not in ("L", "LA", "RGB", "RGBA"):  # palette, bilevel, CMYK ...
+            picture = picture.convert("RGBA")
+            colour = ["R", "G", "B"]
+        pixels = np.mean([np.asarray(picture.getchannel(b), np.float64) for b in colour], axis=0)
+    return np.round(np.clip(pixels, 0.0, 255.0)).astype(np.uint8)
+
+
+def _read_pgm(path: Path, data: bytes) -> npt.NDArray[np.uint8]:
+    """An 8-bit PGM's pixels, scaled to 0-255 from its maxval."""
     tokens: list[bytes] = []
     pos = 0
     while len(tokens) < 4:
@@ -261,7 +294,7 @@ def map_yaml_image(yaml_path: str | os.PathLike[str]) -> Path | None:
 
 
 def load_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
-    """Load a map_server map (YAML + PGM); raise RosMapError with one clear line, which
+    """Load a map_server map (YAML + image); raise RosMapError with one clear line, which
     names the YAML as `yaml_path` gives it and the image as its folder joined with the
     YAML's `image`."""
     path = Path(yaml_path)
@@ -293,7 +326,7 @@ def load_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
         raise RosMapError(f"{path}: negate must be 0 or 1, got {negate!r}")
     image = path.parent / str(meta["image"])
     return RosMap(
-        image=_read_pgm(image),
+        image=_read_image(image),
         resolution=resolution,
         origin=(float(origin[0]), float(origin[1])),
         yaw=float(origin[2]),

@@ -1,4 +1,4 @@
-"""ROS map_server maps: round trip, PGM flavours, strict YAML."""
+"""ROS map_server maps: round trip, PGM flavours, PNG and other pictures, strict YAML."""
 
 from __future__ import annotations
 
@@ -88,9 +88,44 @@ def test_truncated_and_non_pgm_images_are_rejected(tmp_path: Path) -> None:
     (tmp_path / "a.pgm").write_bytes(b"P5\n4 4\n255\n\x00\x00")
     with pytest.raises(RosMapError, match="pixels"):
         load_ros_map(tmp_path / "a.yaml")
-    (tmp_path / "a.pgm").write_bytes(b"\x89PNG....")
-    with pytest.raises(RosMapError, match="P5, P2"):
-        load_ros_map(tmp_path / "a.yaml")
+    for junk in (b"\x89PNG....", b"GIF89a", b"plain text, no picture"):
+        (tmp_path / "a.pgm").write_bytes(junk)
+        with pytest.raises(RosMapError, match=r"a\.pgm: ") as info:
+            load_ros_map(tmp_path / "a.yaml")
+        assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("mode", ["L", "LA", "RGB", "RGBA", "P", "I;16"])
+def test_a_picture_image_reads_as_map_server_reads_it(tmp_path: Path, mode: str) -> None:
+    """A PNG of the map that a PGM holds: the mean of its colours, alpha left out."""
+    from PIL import Image
+
+    rng = np.random.default_rng(1)
+    cells = rng.choice(np.array([-1, 0, 100], dtype=np.int8), size=(5, 9))
+    save_ros_map(tmp_path / "m", Grid(cells))
+    grey = load_ros_map(tmp_path / "m.yaml").image
+    if mode == "I;16":
+        picture = Image.fromarray(grey.astype(np.uint16) * 257)  # 16 bits, the same greys
+    elif mode in ("RGB", "RGBA"):
+        # colours whose mean is the grey: map_server averages the channels
+        red = np.clip(grey.astype(int) + 30, 0, 255)
+        blue = 3 * grey.astype(int) - red - grey.astype(int)
+        ok = (blue >= 0) & (blue <= 255)
+        red, blue = np.where(ok, red, grey), np.where(ok, blue, grey)
+        planes = [red, grey, blue] + ([rng.integers(0, 256, grey.shape)] if mode == "RGBA" else [])
+        picture = Image.fromarray(np.stack(planes, axis=-1).astype(np.uint8), mode)
+    elif mode == "LA":
+        alpha = rng.integers(0, 256, grey.shape)
+        picture = Image.fromarray(np.stack([grey, alpha], axis=-1).astype(np.uint8), "LA")
+    else:
+        picture = Image.fromarray(grey).convert(mode)
+    picture.save(tmp_path / "m.png")
+    yaml = (tmp_path / "m.yaml").read_text().replace('"m.pgm"', '"m.png"')
+    assert "m.png" in yaml
+    (tmp_path / "p.yaml").write_text(yaml)
+    loaded = load_ros_map(tmp_path / "p.yaml")
+    np.testing.assert_array_equal(loaded.image, grey)
+    np.testing.assert_array_equal(loaded.trinary(), cells)
 
 
 @pytest.mark.parametrize(
