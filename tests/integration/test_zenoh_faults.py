@@ -166,8 +166,8 @@ def test_a_robot_back_before_its_subscriber_is_routed_still_gets_the_last_comman
         token = robot.liveliness().declare_token(robot_keys.alive)
         link = ZenohRobot(agent, "r1", reconnect_s=5.0)
         link.wait_for_robot(30)
-        link.send(turn(seq=7, duration_s=0.5))  # nobody subscribes: it goes nowhere
-        time.sleep(0.7)  # its duration is up: the link no longer repeats it
+        link.send(turn(seq=7, duration_s=1.5))  # nobody subscribes: it goes nowhere
+        time.sleep(1.7)  # its duration is up: the link no longer repeats it
         token.undeclare()
         deadline = time.monotonic() + 10
         while link.alive and time.monotonic() < deadline:
@@ -182,7 +182,8 @@ def test_a_robot_back_before_its_subscriber_is_routed_still_gets_the_last_comman
             robot_keys.cmd_vel,
             lambda s: came.append(decode(s.payload.to_bytes(), VelocityCommand).seq),
         )
-        time.sleep(0.5)
+        while not came and time.monotonic() < deadline:  # copies for 1.5 s from its return
+            time.sleep(0.01)
         sub.undeclare()
         token.undeclare()
         link.close()
