@@ -21,9 +21,10 @@ picture's title and `rlslam-replay info`'s `file:` field, which the fixtures'
 Ctrl-C gives exit status 130 and one line `PROG: interrupted`. Long work that can
 stop cleanly polls `stop_requests` instead: SIGINT or SIGTERM then ends it at its
 next consistent point, after it has saved what it had, with one line saying where
-it stopped and how to go on (`Interrupted`) and the same exit status. Once that line
-is out, a tool run as a command ignores both signals while it exits (a second Ctrl-C
-would put a traceback after the line).
+it stopped and how to go on (`Interrupted`) and the same exit status; where the
+work under way keeps it waiting, a line says so after a few seconds. Once the line
+saying where it stopped is out, a tool run as a command ignores both signals while
+it exits (a second Ctrl-C would put a traceback after the line).
 
 A tool is written as::
 
@@ -86,18 +87,26 @@ class StopRequest:
 
     def __init__(self) -> None:
         self.signal: signal.Signals | None = None
+        self.notice: threading.Timer | None = None
 
     @property
     def requested(self) -> bool:
         """A stop was asked for: the work should end at its next consistent point."""
         return self.signal is not None
 
+    def reached(self) -> None:
+        """The work is at its consistent point and stops now: no notice of a wait."""
+        if self.notice is not None:
+            self.notice.cancel()
+
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+NOTICE_AFTER_S = 2.0
+"""A stop the work has not reached this long [s] after the signal is announced."""
 
 
 @contextmanager
-def stop_requests() -> Iterator[StopRequest]:
+def stop_requests(notice: str | None = None) -> Iterator[StopRequest]:
     """Within the block, SIGINT (Ctrl-C) and SIGTERM ask the work to stop at its next
     consistent point instead of breaking it off wherever it is.
 
@@ -108,13 +117,25 @@ def stop_requests() -> Iterator[StopRequest]:
     started ignoring (`nohup`, a background job of a script) stays ignored, and
     outside the main thread nothing is installed. On leaving the block the previous
     handlers come back, and a request the work did not act on goes to them.
+
+    `notice`, when given, is printed on stderr if the block is still running
+    `NOTICE_AFTER_S` after the first signal (an evaluation under way can take
+    minutes), so that a user does not take the wait for a hang; work that reaches
+    its consistent point sooner (`StopRequest.reached`) prints only its own line.
     """
     stop = StopRequest()
+
+    def announce() -> None:
+        print(notice, file=sys.stderr, flush=True)
 
     def handle(number: int, frame: FrameType | None) -> None:
         if stop.requested:
             raise KeyboardInterrupt
         stop.signal = signal.Signals(number)
+        if notice is not None:
+            stop.notice = threading.Timer(NOTICE_AFTER_S, announce)
+            stop.notice.daemon = True
+            stop.notice.start()
 
     previous: dict[signal.Signals, Any] = {}
     if threading.current_thread() is threading.main_thread():
@@ -124,6 +145,7 @@ def stop_requests() -> Iterator[StopRequest]:
     try:
         yield stop
     finally:
+        stop.reached()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     if stop.signal is not None:  # came after the work's last look

@@ -46,6 +46,7 @@ from rlslam.apps.training import (
     METRICS,
     POLICY,
     RUN_RECORD,
+    STOPPING,
     RunClock,
     common_checkpoint,
     fitting,
@@ -174,7 +175,7 @@ class MapTrainer:
         try:
             if run.eval_every and not self.env_steps:  # the untrained network (= the frontier
                 self.evaluate()  # planner) is a contender
-            with stop_requests() as stop:
+            with stop_requests(STOPPING) as stop:
                 while self.env_steps < learn.steps:
                     before = self.env_steps
                     self.train_episode()

@@ -183,6 +183,13 @@ def restore_common(trainer: Any, actor_rng: np.random.Generator, doc: dict[str, 
     return int(doc["rows"])
 
 
+STOPPING = (
+    "rlslam-train: stopping at the end of the step under way (an evaluation can take a"
+    " while); a second Ctrl-C or SIGTERM stops at once, without this step's checkpoint"
+)
+"""What `stop_requests` says when the step under way keeps a stop waiting."""
+
+
 def stop_at_boundary(trainer: Any, stop: StopRequest) -> None:
     """At a step boundary of `trainer`'s run (after the evaluation and checkpoint due
     there): when SIGINT or SIGTERM asked it to stop, write the checkpoint of this step
@@ -190,6 +197,7 @@ def stop_at_boundary(trainer: Any, stop: StopRequest) -> None:
     checkpoint; else nothing."""
     if stop.signal is None:
         return
+    stop.reached()
     if trainer.saved_at != trainer.env_steps:
         trainer.save_checkpoint()
     total = trainer.config.learn.steps
@@ -294,7 +302,7 @@ class Trainer:
                    unit="step", desc="rlslam-train", dynamic_ncols=True)  # fmt: skip
         last_c = math.nan
         try:
-            with stop_requests() as stop:
+            with stop_requests(STOPPING) as stop:
                 while self.env_steps < learn.steps:
                     eps = epsilon(self.env_steps, learn)
                     before = self.env_steps

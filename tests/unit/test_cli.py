@@ -6,11 +6,13 @@ import re
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import pytest
 
+from rlslam.apps import cli
 from rlslam.apps.cli import (
     EXIT_BROKEN_PIPE,
     EXIT_INTERRUPTED,
@@ -296,6 +298,29 @@ def test_a_request_the_work_did_not_act_on_reaches_the_previous_handler(
         signal.raise_signal(signal.SIGTERM)
         assert handlers == []
     assert stop.requested and handlers == [signal.SIGTERM]
+
+
+@pytest.mark.parametrize("waits", [True, False])
+def test_a_stop_the_work_keeps_waiting_is_announced_once(
+    handlers: list[int],
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    waits: bool,
+) -> None:
+    """An evaluation under way can keep a Ctrl-C waiting for minutes: the notice says so;
+    a stop that comes sooner says nothing more than the work's own line."""
+    monkeypatch.setattr(cli, "NOTICE_AFTER_S", 0.2)
+    with pytest.raises(Interrupted), stop_requests("tool: stopping soon") as stop:
+        signal.raise_signal(signal.SIGINT)
+        if waits:
+            time.sleep(0.6)  # the step under way takes its time
+        if stop.requested:
+            stop.reached()
+            time.sleep(0.4)  # saving what it has: the notice is not for this
+            raise Interrupted("stopped")
+    time.sleep(0.4)  # a notice not cancelled would come by now
+    assert capsys.readouterr().err == ("tool: stopping soon\n" if waits else "")
+    assert handlers == []
 
 
 def test_a_signal_the_process_ignores_stays_ignored(handlers: list[int]) -> None:
