@@ -313,7 +313,7 @@ def test_a_stop_the_work_keeps_waiting_is_announced_once(
     with pytest.raises(Interrupted), stop_requests("tool: stopping soon") as stop:
         signal.raise_signal(signal.SIGINT)
         if waits:
-            time.sleep(0.6)  # the step under way takes its time
+            time.sleep(1.5)  # the step under way takes its time (the notice is due at 0.2 s)
         if stop.requested:
             stop.reached()
             time.sleep(0.4)  # saving what it has: the notice is not for this
