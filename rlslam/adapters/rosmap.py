@@ -20,6 +20,7 @@ import math
 import os
 import re
 import sys
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -204,24 +205,34 @@ def _read_image(path: Path) -> npt.NDArray[np.uint8]:
 
 
 def _read_picture(path: Path) -> npt.NDArray[np.uint8]:
-    """A PNG, JPEG, ... through Pillow: the mean of the colour channels, alpha left out."""
+    """A PNG, JPEG, ... through Pillow: the mean of the colour channels, alpha left out.
+
+    A map of a big building is no decompression bomb: Pillow's warning above 89 M
+    pixels is silenced; its refusal above twice that is one line, as every error here.
+    """
     from PIL import Image, UnidentifiedImageError
 
     try:
-        with Image.open(path) as opened:
-            opened.load()
-            picture: Image.Image = opened
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as opened:
+                opened.load()
+                picture: Image.Image = opened
     except UnidentifiedImageError:
         raise RosMapError(
             f"{path}: not an image; valid: PGM (P5, P2) or a picture format (PNG, JPEG ...)"
         ) from None
+    except Image.DecompressionBombError as exc:
+        raise RosMapError(f"{path}: image too large: {exc}") from None
     except (OSError, ValueError) as exc:
         raise RosMapError(f"{path}: cannot read image: {exc}") from exc
+    if picture.mode == "L":  # grey already: no copy in floats
+        return np.array(picture, dtype=np.uint8)
     if picture.mode.startswith("I;16") or picture.mode == "I":  # 16-bit grey
         pixels = np.asarray(picture, dtype=np.float64) * (255.0 / 65535.0)
     else:
         colour = [b for b in picture.getbands() if b != "A"]
-        if picture.mode not in ("L", "LA", "RGB", "RGBA"):  # palette, bilevel, CMYK ...
+        if picture.mode not in ("LA", "RGB", "RGBA"):  # palette, bilevel, CMYK ...
             picture = picture.convert("RGBA")
             colour = ["R", "G", "B"]
         pixels = np.mean([np.asarray(picture.getchannel(b), np.float64) for b in colour], axis=0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -93,6 +94,23 @@ def test_truncated_and_non_pgm_images_are_rejected(tmp_path: Path) -> None:
         with pytest.raises(RosMapError, match=r"a\.pgm: ") as info:
             load_ros_map(tmp_path / "a.yaml")
         assert "\n" not in str(info.value)
+
+
+def test_a_picture_over_pillows_size_limit_is_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from PIL import Image
+
+    Image.fromarray(np.zeros((40, 60), np.uint8)).save(tmp_path / "big.png")
+    (tmp_path / "a.yaml").write_text("image: big.png\nresolution: 0.05\norigin: [0, 0, 0]\n")
+    monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 1000)  # 2,400 pixels: twice over is refused
+    with pytest.raises(RosMapError, match=r"big\.png: image too large") as info:
+        load_ros_map(tmp_path / "a.yaml")
+    assert "\n" not in str(info.value)
+    monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 2000)  # over, not twice: loads, no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert load_ros_map(tmp_path / "a.yaml").image.shape == (40, 60)
 
 
 @pytest.mark.parametrize("mode", ["L", "LA", "RGB", "RGBA", "P", "I;16"])
