@@ -83,6 +83,7 @@ class StopRequest:
 
     Attributes:
         signal: the first of them that came (`signal.Signals`), or None.
+        notice: the timer of the line announcing a wait (see `stop_requests`), or None.
     """
 
     def __init__(self) -> None:
