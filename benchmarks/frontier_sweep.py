@@ -57,6 +57,7 @@ from machine import describe as describe_machine  # benchmarks/, the script's fo
 
 from rlslam.adapters.files import write_atomic
 from rlslam.adapters.worlds.generator import ApartmentConfig, generate_apartment
+from rlslam.apps.cli import bounded_int
 from rlslam.apps.eval import EvalConfig, run_episode
 from rlslam.domain.frontier import FrontierPlanner
 
@@ -281,7 +282,9 @@ def _case_of(row: dict[str, Any]) -> Case:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--worlds", type=int, default=100, help="apartments (default 100)")
+    parser.add_argument(
+        "--worlds", type=bounded_int(1, "--worlds"), default=100, help="apartments (default 100)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="generator seed (default 0)")
     parser.add_argument(
         "--slam", nargs="+", default=["ground-truth", "rbpf"], choices=["ground-truth", "rbpf"]

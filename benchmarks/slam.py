@@ -62,6 +62,7 @@ import numpy as np
 from machine import describe as describe_machine  # benchmarks/, the script's folder
 
 from rlslam.adapters.carmen import (
+    CarmenFormatError,
     CarmenLog,
     beam_angles,
     noisy_odometry,
@@ -443,6 +444,10 @@ def main() -> None:
     parser.add_argument("--output", type=Path, default=RESULTS)
     args = parser.parse_args()
     args.slam = _settings(args.slam, parser)
+    try:  # a log that cannot be read is one line before any work, as in the tools
+        args.loaded = {name: _log(name, args.scans) for name in args.logs}
+    except CarmenFormatError as exc:
+        parser.error(str(exc))
     if args.omp_wait:  # read when numba starts its threads: at the first parallel kernel
         os.environ["OMP_WAIT_POLICY"] = args.omp_wait.upper()
     with tempfile.TemporaryDirectory() as tmp:
@@ -451,7 +456,7 @@ def main() -> None:
 
 
 def _bench(args: argparse.Namespace) -> None:
-    logs = {name: _log(name, args.scans) for name in args.logs}
+    logs = args.loaded
     first = next(iter(logs.values()))
     short = CarmenLog(first.path, first.scans[:5], first.reference_poses[:5], first.no_return)
     run_mapper(short, 2, 0, threads=tuple(args.threads), settings=args.slam)  # numba compiles here
