@@ -143,7 +143,7 @@ def _trace(
             # unsigned: numba then skips its check for negative (from the end) indices
             ux, uy = np.uint64(x), np.uint64(y)
             old = cells[uy, ux]
-            new = max(old + (-1 if old >= 7 else miss), -clamp)  # TRIAL: walls outlast misses
+            new = max(old + miss, -clamp)
             if counts is not None and new != old:  # clamped cells stay, most often
                 counts[old + 128] -= 1
                 counts[new + 128] += 1
