@@ -38,7 +38,7 @@ def match_levels(threshold: int, unknown_as_free: bool) -> tuple[int, int]:
     the beam) [int8 log-odds units] for the occupancy `threshold`: the cell behind
     must be free (at most -threshold) or, `unknown_as_free`, merely not occupied, as in
     gmapping, which takes a cell it never saw for free there."""
-    return 1, 0  # TRIAL: gmapping's permissive fullness (any positive evidence is a wall)
+    return threshold, (threshold - 1 if unknown_as_free else -threshold)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
