@@ -272,9 +272,11 @@ def _read_pgm(path: Path, data: bytes) -> npt.NDArray[np.uint8]:
             raise RosMapError(f"{path}: bad P2 pixel data") from exc
     if body.size < w * h:
         raise RosMapError(f"{path}: {body.size} pixels, header says {w}x{h}")
-    pixels = body[: w * h].reshape(h, w).astype(np.float64)
+    pixels = body[: w * h].reshape(h, w)
     if pixels.max() > maxval:
         raise RosMapError(f"{path}: pixel value above maxval {maxval}")
+    if maxval == 255:  # map_saver's: the values as they are, no copy in floats
+        return pixels.astype(np.uint8)
     return np.round(pixels * (255.0 / maxval)).astype(np.uint8)
 
 
