@@ -97,8 +97,10 @@ class SlamConfig(msgspec.Struct, frozen=True, kw_only=True):
     the beam is free, or with this, merely not occupied (unknown too), as gmapping's
     matcher takes it. Opt-in: over 200 ACES seeds it lowered the median ATE from
     0.203 to 0.165 m (better on 134 of 200) and lost as many runs (16 against 15);
-    docs/slam.md, session 18. Not the default until the simulator's RBPF results
-    (sweeps, tables, the replay fixtures) are rerun with it."""
+    docs/slam.md, session 18. In the frontier sweep it changed nothing (200 of 200
+    completed, mean path 18.60 against 18.72 m; session 19). Not the default until the
+    simulator's other RBPF results (tables, validation and rollout runs, the replay
+    fixtures) are rerun with it."""
     resample_fraction: float = 0.5
     """Resample when N_eff < this fraction of N."""
     likelihood_temperature: float = 3.0
