@@ -73,7 +73,7 @@ from rlslam.adapters.carmen import (
 from rlslam.adapters.files import write_atomic
 from rlslam.domain.grid import GridConfig
 from rlslam.domain.messages import LaserScan
-from rlslam.domain.metrics import ate_rmse, rpe
+from rlslam.domain.metrics import ate_rmse, rpe, trajectory_scale
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 from rlslam.domain.slam import rbpf as rbpf_module
 
@@ -131,6 +131,7 @@ class Run:
     ate_rmse_m: float
     rpe_trans_m: float
     rpe_rot_deg: float
+    trajectory_scale: float  # the estimate's size over the reference's (metrics)
     dead_reckoning_ate_rmse_m: float
     lost: bool
     trajectory_sha256: str
@@ -215,6 +216,7 @@ def run_mapper(
         ate_rmse_m=ate,
         rpe_trans_m=rpe_trans,
         rpe_rot_deg=rpe_rot,
+        trajectory_scale=trajectory_scale(estimate, reference),
         dead_reckoning_ate_rmse_m=dead_reckoning,
         lost=ate > LOST * dead_reckoning,
         trajectory_sha256=digest,
@@ -362,8 +364,8 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
     if args.baseline:
         threads += "".join(f" {f'base {t}T':>8} {'x base':>7}" for t in args.threads)
         threads += f" {'CPU x':>7} same"
-    print(f"{'N':>4} {'seed':>4} {'ATE m':>7} {'RPE m':>7} {'RPE deg':>7} {'DR ATE m':>8}"
-          f"{threads} lost")  # fmt: skip
+    print(f"{'N':>4} {'seed':>4} {'ATE m':>7} {'RPE m':>7} {'RPE deg':>7} {'scale':>7} "
+          f"{'DR ATE m':>8}{threads} lost")  # fmt: skip
     for row in rows:
         row.speed_ratio_to_ground_truth = {t: v / gt_ms for t, v in row.ms_per_scan.items()}
         ratio = row.speed_ratio_to_ground_truth
@@ -375,7 +377,8 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
             timing += f" {row.cpu_ratio_to_baseline['1']:7.2f}" if "1" in vs else " " * 8
             timing += f" {row.same_trajectory_as_baseline!s:>4}"
         print(f"{row.particles:>4} {row.seed:>4} {row.ate_rmse_m:7.3f} {row.rpe_trans_m:7.3f} "
-              f"{row.rpe_rot_deg:7.2f} {row.dead_reckoning_ate_rmse_m:8.3f}{timing} "
+              f"{row.rpe_rot_deg:7.2f} {row.trajectory_scale:7.4f} "
+              f"{row.dead_reckoning_ate_rmse_m:8.3f}{timing} "
               f"{'LOST' if row.lost else ''}")  # fmt: skip
     for n in args.particles:
         ates = [r.ate_rmse_m for r in rows if r.particles == n]

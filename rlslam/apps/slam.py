@@ -63,7 +63,7 @@ from rlslam.apps.monitoring import (
 from rlslam.domain import libm
 from rlslam.domain.grid import scan_bounds
 from rlslam.domain.messages import LaserScan, MessageError, Odometry
-from rlslam.domain.metrics import ate_rmse, rpe
+from rlslam.domain.metrics import ate_rmse, rpe, trajectory_scale
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig, memory_bytes
 
 PROG = "rlslam-slam"
@@ -140,6 +140,9 @@ class Report(msgspec.Struct, frozen=True, kw_only=True):
     ate_rmse_m: float | None
     rpe_trans_m: float | None
     rpe_rot_deg: float | None
+    trajectory_scale: float | None
+    """The estimate's size over the reference's (`metrics.trajectory_scale`): 0.995 is
+    a map drawn 0.5 % small, an error the rigid ATE spreads along the whole run."""
     dead_reckoning_ate_rmse_m: float | None
     ms_per_scan: float
     mean_log_likelihood: float | None = None
@@ -333,6 +336,11 @@ def run(config: RunConfig) -> Report:
         ate_rmse_m=None if reference is None else ate_rmse(estimate, reference[indices]),
         rpe_trans_m=rpe_trans,
         rpe_rot_deg=rpe_rot,
+        trajectory_scale=(
+            trajectory_scale(estimate, reference[indices])
+            if reference is not None and len(indices) > 1
+            else None
+        ),
         dead_reckoning_ate_rmse_m=None if reference is None else ate_rmse(odometry, reference),
         ms_per_scan=1000.0 * elapsed / len(log_scans),
         mean_log_likelihood=mapper.mean_log_likelihood if isinstance(mapper, RBPF) else None,

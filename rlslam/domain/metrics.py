@@ -1,4 +1,4 @@
-"""Trajectory accuracy: absolute trajectory error and relative pose error.
+"""Trajectory accuracy: absolute trajectory error, relative pose error and scale.
 
 Both compare an estimated trajectory with a reference one, pose by pose: arrays of
 shape (K, 3) holding (x [m], y [m], theta [rad]), row i of each taken at the same
@@ -71,6 +71,36 @@ def ate_rmse(estimate: npt.ArrayLike, reference: npt.ArrayLike) -> float:
     rotation, translation = align_rigid(est[:, :2], ref[:, :2])
     residual = est[:, :2] @ rotation.T + translation - ref[:, :2]
     return float(np.sqrt(np.mean(np.sum(residual**2, axis=1))))
+
+
+def trajectory_scale(estimate: npt.ArrayLike, reference: npt.ArrayLike) -> float:
+    """How large the estimated trajectory is against the reference: the scale of the
+    least-squares similarity transform taking the reference positions onto the
+    estimated ones (Umeyama 1991).
+
+    A rigid ATE counts a trajectory drawn a fraction too small or too large as error
+    all along it; the scale says how much of that error is one: a filter whose
+    weights favour particles that lag the truth draws a shrunken building
+    (docs/slam.md, session 20).
+
+    Args:
+        estimate: estimated poses (x [m], y [m], theta [rad]), shape (K, 3), K >= 2.
+        reference: reference poses at the same instants, shape (K, 3).
+
+    Returns:
+        s > 0 minimising Σ ||s·R·r_i + t − e_i||² over rotations R and translations t:
+        below 1 for an estimate smaller than the reference. NaN if the reference
+        positions all coincide.
+    """
+    est, ref = _check_pair(estimate, reference)
+    a = ref[:, :2] - ref[:, :2].mean(axis=0)
+    b = est[:, :2] - est[:, :2].mean(axis=0)
+    spread = float(np.sum(a * a))
+    if spread == 0.0:
+        return float("nan")
+    u, singular, vt = np.linalg.svd(b.T @ a)
+    sign = np.sign(np.linalg.det(u @ vt)) or 1.0
+    return float((singular[0] + sign * singular[1]) / spread)
 
 
 def _relative(poses: FloatArray) -> FloatArray:

@@ -21,6 +21,7 @@ REPORT_KEYS = {
     "ate_rmse_m",
     "rpe_trans_m",
     "rpe_rot_deg",
+    "trajectory_scale",
     "dead_reckoning_ate_rmse_m",
     "ms_per_scan",
     "seed",
@@ -170,6 +171,7 @@ def test_ground_truth_mapping_writes_every_output(tmp_path: Path) -> None:
     assert report["scans"] == report["processed_scans"] == 200
     assert report["mode"] == "ground-truth"
     assert report["ate_rmse_m"] < 1e-6  # mapping with the reference poses
+    assert report["trajectory_scale"] == pytest.approx(1.0)
     assert report["no_return_m"] == 81.83
     assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (tmp_path / "map.pgm").read_bytes()[:2] == b"P5"
@@ -229,6 +231,7 @@ def test_filter_beats_dead_reckoning_on_the_intel_log(tmp_path: Path) -> None:
     assert report["scans"] == 200
     assert report["ate_rmse_m"] < 0.5 * report["dead_reckoning_ate_rmse_m"], report
     assert report["mean_log_likelihood"] < 0
+    assert 0.95 < report["trajectory_scale"] < 1.05, report
     assert "ATE" in result.stdout
 
 
@@ -304,6 +307,7 @@ def test_a_raw_log_runs_on_its_own_odometry(tmp_path: Path) -> None:
     assert "no reference poses" in result.stdout
     report = json.loads(out.read_text())
     assert report["ate_rmse_m"] is None and report["dead_reckoning_ate_rmse_m"] is None
+    assert report["trajectory_scale"] is None
     assert report["odom_noise"] == [0.0] * 4 and report["motion_noise"] == [0.05] * 4
     estimate = np.asarray(report["trajectory"])
     assert len(estimate) == 200

@@ -1,4 +1,4 @@
-"""Trajectory metrics: ATE after rigid alignment and relative pose error."""
+"""Trajectory metrics: ATE after rigid alignment, relative pose error and scale."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rlslam.domain.metrics import align_rigid, ate_rmse, rpe
+from rlslam.domain.metrics import align_rigid, ate_rmse, rpe, trajectory_scale
 
 
 def _transform(poses: np.ndarray, angle: float, shift: tuple[float, float]) -> np.ndarray:
@@ -63,6 +63,36 @@ def test_ate_does_not_scale_the_estimate() -> None:
     est = np.array([[0, 0, 0], [4, 0, 0]], dtype=float)
     # best rigid fit centres both: residuals of 1 m at each end
     assert ate_rmse(est, ref) == pytest.approx(1.0)
+
+
+@given(st.integers(0, 1000), st.floats(-math.pi, math.pi), st.floats(0.5, 2.0))
+def test_trajectory_scale_recovers_a_known_scale(seed: int, angle: float, scale: float) -> None:
+    ref = _trajectory(seed)
+    est = _transform(ref, angle, (4.0, -1.0))
+    est[:, :2] *= scale
+    assert trajectory_scale(est, ref) == pytest.approx(scale)
+
+
+def test_trajectory_scale_of_a_shrunken_corridor() -> None:
+    # a 10 m corridor walked there and back, drawn 1 % short and with sideways noise
+    # that no scale explains: the scale says 0.99 whatever the noise
+    x = np.concatenate([np.linspace(0, 10, 51), np.linspace(10, 0, 51)])
+    ref = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+    est = ref.copy()
+    est[:, 0] *= 0.99
+    est[:, 1] = np.random.default_rng(3).normal(0, 0.05, len(x))
+    assert trajectory_scale(est, ref) == pytest.approx(0.99, abs=2e-3)
+    assert trajectory_scale(ref, ref) == pytest.approx(1.0)
+
+
+def test_trajectory_scale_never_reflects() -> None:
+    # a mirrored copy is no copy at the same scale: a proper rotation cannot undo it
+    ref = _trajectory(4)
+    assert trajectory_scale(ref * np.array([1.0, -1.0, 1.0]), ref) < 0.99
+
+
+def test_trajectory_scale_of_a_trajectory_that_never_moves_is_nan() -> None:
+    assert math.isnan(trajectory_scale(np.zeros((3, 3)), np.zeros((3, 3))))
 
 
 def test_align_rigid_recovers_a_known_transform() -> None:
