@@ -17,7 +17,6 @@ normals (nx, ny), computed once per scan by `matching_beams`.
 from __future__ import annotations
 
 import math
-import os
 
 import numba as nb
 import numpy as np
@@ -29,7 +28,6 @@ from rlslam.domain.slam.likelihood_field import solve3
 _Floats = npt.NDArray[np.float64]
 _MAX_STEP_WINDOWS = 10  # see `refine_pose`
 _INNER_WINDOW = 2  # [cells] see `_nearest_match`
-_UNKNOWN = float(os.environ.get("RLSLAM_UNKNOWN_PENALTY", "nan"))  # tried, session 20
 
 Beams = tuple[_Floats, _Floats, _Floats, _Floats, _Floats, _Floats]
 """(bx, by, ux, uy, nx, ny) of the beams that match: see `matching_beams`."""
@@ -144,7 +142,7 @@ def _scan_window(
     return best, best_x, best_y
 
 
-@nb.njit(cache=False, nogil=True)
+@nb.njit(cache=True, nogil=True)
 def log_likelihood(
     cells: npt.NDArray[np.int8],
     origin_x: float,
@@ -176,13 +174,7 @@ def log_likelihood(
         if d2 >= 0:
             loglik -= d2 * r2 / likelihood_sigma2
         else:
-            ex, ey = px + rx * inv, py + ry * inv
-            ix, iy = int(math.floor(ex)), int(math.floor(ey))
-            h, w = cells.shape
-            if _UNKNOWN == _UNKNOWN and 0 <= ix < w and 0 <= iy < h and cells[iy, ix] == 0:
-                loglik += _UNKNOWN  # an end point in a cell never seen: not a miss
-            else:
-                loglik += no_hit
+            loglik += no_hit
     return loglik
 
 
@@ -263,7 +255,7 @@ def refine_pose(
             break  # converged: under a millimetre and a hundredth of a degree
 
 
-@nb.njit(cache=False, nogil=True, parallel=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def match_particles(
     maps: npt.NDArray[np.int8],
     origin: tuple[float, float, float],
