@@ -25,15 +25,6 @@ from rlslam.domain.grid import robot_in_cells, turn
 _ROW_BLOCK = 64  # cells of a map row that `distance_field` tests for walls at once
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
-def _faces_free(cells: npt.NDArray[np.int8], x: int, y: int, threshold: int) -> bool:
-    """Whether cell (x, y) has a known-free 4-neighbour: a wall's face, not its inside."""
-    h, w = cells.shape
-    free = -threshold
-    return ((x > 0 and cells[y, x - 1] <= free) or (x + 1 < w and cells[y, x + 1] <= free)
-            or (y > 0 and cells[y - 1, x] <= free) or (y + 1 < h and cells[y + 1, x] <= free))
-
-
 @nb.njit(cache=True, nogil=True, parallel=True)
 def distance_field(
     cells: npt.NDArray[np.int8],
@@ -89,7 +80,7 @@ def distance_field(
             if top < threshold:
                 continue
             for x in range(block, block_end):
-                if line[x] >= threshold and _faces_free(cells, x, y, threshold):
+                if line[x] >= threshold:
                     c = x - x0
                     lo, hi = max(c - cap, 0), min(c + cap, width - 1)
                     for t in range(lo, hi + 1):
