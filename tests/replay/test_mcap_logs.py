@@ -397,6 +397,36 @@ def test_garbled_logs_are_one_line_exit_2(
     assert_one_line_error(capsys, ["info", tmp_path / "absent.mcap"], "absent.mcap", "no such")
 
 
+def test_a_garbled_config_record_is_found_by_the_data_section_crc(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The config metadata lies outside every chunk, so no chunk CRC covers it: the
+    recorder's data-section CRC does, and a replay must not take settings from a
+    garbled one."""
+    path = tmp_path / "run.mcap"
+    log = LogWriter(path, {"kind": "slam", "particles": "50"})
+    for step in range(20):
+        log.record(ch.ACTION, ch.StepAction(step=step, action=step % 4))
+    log.close()
+    assert read_log(path).config["particles"] == "50"
+    data = path.read_bytes()
+    garbled = tmp_path / "garbled.mcap"
+    at = data.index(b"50", data.index(b"particles"))  # the value, after its key
+    garbled.write_bytes(data[:at] + b"90" + data[at + 2 :])
+    with pytest.raises(LogError, match="data section's CRC does not match"):
+        read_log(garbled)
+    assert_one_line_error(capsys, ["info", garbled], "garbled.mcap", "CRC", "repair")
+    fixed = tmp_path / "fixed.mcap"
+    assert main(["repair", str(garbled), str(fixed)]) == 0
+    assert "data section's CRC does not match" in capsys.readouterr().out
+    assert read_log(fixed).config["particles"] == "90"  # kept as read, and said so above
+    data = fixed.read_bytes()  # the repaired file carries a data-section CRC too
+    at = data.index(b"90", data.index(b"particles"))
+    fixed.write_bytes(data[:at] + b"70" + data[at + 2 :])
+    with pytest.raises(LogError, match="data section's CRC does not match"):
+        read_log(fixed)
+
+
 def test_lines_name_the_log_as_typed_not_by_its_basename(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -67,7 +67,7 @@ def repair(source: str | os.PathLike[str], target: Path) -> RecordedLog:
     log = read_log(source, allow_torn=True)
     log.messages.sort(key=lambda m: m.log_time_ns)
     buffer = io.BytesIO()
-    writer = Writer(buffer, compression=CompressionType.ZSTD)
+    writer = Writer(buffer, compression=CompressionType.ZSTD, enable_data_crcs=True)  # as recorded
     writer.start(profile=log.profile or ch.PROFILE, library="rlslam repair")
     schema_ids: dict[tuple[str, str, bytes], int] = {}
     channel_ids: dict[str, int] = {}

@@ -3,9 +3,11 @@
 `LogWriter` registers each channel with its schema (msgspec's JSON schema) and
 version on first use and closes a chunk every `flush_messages` messages or
 `flush_seconds` seconds (`Writer.flush`), so a kill -9 loses at most the open
-chunk; `rlslam-replay repair` recovers the rest. Log times are the robot's own
-stamps (simulated or sensor time), never decreasing, so recording the same run
-twice gives the same file and `rlslam-replay info` of two recordings diffs cleanly.
+chunk; `rlslam-replay repair` recovers the rest. A closed log carries the CRC of
+its whole data section as well, so a garbled config record is found too. Log times
+are the robot's own stamps (simulated or sensor time), never decreasing, so
+recording the same run twice gives the same file and `rlslam-replay info` of two
+recordings diffs cleanly.
 
 `Recorder` is the `RunSink` that apps hand their runs to (see `rlslam.adapters.sinks`).
 """
@@ -60,7 +62,9 @@ class LogWriter:
         self.path = path
         self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
         kind = CompressionType.ZSTD if compression == "zstd" else CompressionType.NONE
-        self._writer = Writer(self._file, compression=kind)
+        # the data section's CRC also covers what lies outside the chunks, whose own CRCs
+        # cover only their messages: the config metadata a replay takes its settings from
+        self._writer = Writer(self._file, compression=kind, enable_data_crcs=True)
         self._writer.start(profile=ch.PROFILE, library="rlslam")
         self._writer.add_metadata(ch.CONFIG_METADATA, dict(config))
         self._schemas: dict[type[msgspec.Struct], int] = {}
