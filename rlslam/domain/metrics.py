@@ -1,11 +1,12 @@
 """Trajectory accuracy: absolute trajectory error, relative pose error and scale.
 
-Both compare an estimated trajectory with a reference one, pose by pose: arrays of
+Each compares an estimated trajectory with a reference one, pose by pose: arrays of
 shape (K, 3) holding (x [m], y [m], theta [rad]), row i of each taken at the same
 instant. The absolute trajectory error (ATE) aligns the estimate to the reference
 by a rigid 2-D transform first, since SLAM fixes its map frame arbitrarily; the
 relative pose error (RPE) compares the motion between consecutive poses, which is
-frame-free (Kümmerle et al. 2009, "On measuring the accuracy of SLAM algorithms").
+frame-free (Kümmerle et al. 2009, "On measuring the accuracy of SLAM algorithms");
+the scale is that of the best similarity transform between the two.
 """
 
 from __future__ import annotations
@@ -79,16 +80,15 @@ def trajectory_scale(estimate: npt.ArrayLike, reference: npt.ArrayLike) -> float
     estimated ones (Umeyama 1991).
 
     A rigid ATE counts a trajectory drawn a fraction too small or too large as error
-    all along it; the scale says how much of that error is one: a filter whose
-    weights favour particles that lag the truth draws a shrunken building
-    (docs/slam.md, session 20).
+    all along it; the scale tells that part apart. A filter whose weights favour
+    particles that lag the truth draws the building small (docs/slam.md, session 20).
 
     Args:
         estimate: estimated poses (x [m], y [m], theta [rad]), shape (K, 3), K >= 2.
         reference: reference poses at the same instants, shape (K, 3).
 
     Returns:
-        s > 0 minimising Σ ||s·R·r_i + t − e_i||² over rotations R and translations t:
+        s >= 0 minimising Σ ||s·R·r_i + t − e_i||² over rotations R and translations t:
         below 1 for an estimate smaller than the reference. NaN if the reference
         positions all coincide.
     """
