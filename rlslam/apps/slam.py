@@ -436,12 +436,13 @@ def _summary(report: Report) -> str:
         if report.rpe_trans_m is not None and report.rpe_rot_deg is not None
         else ""
     )
+    scale = "" if report.trajectory_scale is None else f" (scale {report.trajectory_scale:.4f})"
     head = f"{report.scans} scans ({report.processed_scans} processed), {report.mode}: "
     speed = f"{report.ms_per_scan:.2f} ms/scan"
     if report.ate_rmse_m is None or report.dead_reckoning_ate_rmse_m is None:
         return head + f"no reference poses (map and trajectory only), {speed}"
     return (
-        head + f"ATE {report.ate_rmse_m:.3f} m{rpe_text}, dead reckoning ATE "
+        head + f"ATE {report.ate_rmse_m:.3f} m{scale}{rpe_text}, dead reckoning ATE "
         f"{report.dead_reckoning_ate_rmse_m:.3f} m, {speed}"
     )
 

@@ -232,7 +232,8 @@ def test_filter_beats_dead_reckoning_on_the_intel_log(tmp_path: Path) -> None:
     assert report["ate_rmse_m"] < 0.5 * report["dead_reckoning_ate_rmse_m"], report
     assert report["mean_log_likelihood"] < 0
     assert 0.95 < report["trajectory_scale"] < 1.05, report
-    assert "ATE" in result.stdout
+    summary = f"ATE {report['ate_rmse_m']:.3f} m (scale {report['trajectory_scale']:.4f})"
+    assert summary in result.stdout
 
 
 def _other_layout(source: Path, target: Path, beams: int, no_return: float) -> None:
