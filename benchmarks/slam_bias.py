@@ -40,7 +40,7 @@ from rlslam.domain import libm
 from rlslam.domain.grid import beam_stride, free_marking
 from rlslam.domain.motion import compose_one, decompose_one, wrap_one
 from rlslam.domain.slam import RBPF, SlamConfig
-from rlslam.domain.slam.rbpf import BeamLayout
+from rlslam.domain.slam.rbpf import _NORMAL_REACH, BeamLayout  # the filter's own reach
 from rlslam.domain.slam.scan_matcher import (
     Beams,
     log_likelihood,
@@ -108,8 +108,9 @@ def lean(name: str, config: SlamConfig, shift: float) -> dict[str, Any]:
     for k, scan in enumerate(log.scans):
         pose = log.reference_poses[k]
         angles, ranges = scan.angles(), scan.ranges_array()
-        beams = matching_beams(angles, ranges, config.match_range, config.match_beams, 0.5,
-                               beam_stride(angles, config.normal_beam_spacing))  # fmt: skip
+        stride = beam_stride(angles, config.normal_beam_spacing)
+        beams = matching_beams(angles, ranges, config.match_range, config.match_beams,
+                               _NORMAL_REACH, stride)  # fmt: skip
         if k > 0 and beams[0].size:
             off = np.degrees(np.abs(np.arctan2(beams[1], beams[0])))
             reach = np.hypot(beams[0], beams[1])
