@@ -54,14 +54,18 @@ RANGES = ((0.0, 4.0), (4.0, 12.0), (12.0, np.inf))  # [m]
 SHIFTS = ("back", "forward", "right", "left")
 
 
+def _levels(cfg: SlamConfig) -> tuple[int, int]:
+    """What a matching cell and the cell in front of it hold, as the filter takes them."""
+    return match_levels(cfg.grid.units()[3], cfg.match_unknown_as_free)
+
+
 def _weigh(mapper: RBPF, pose: np.ndarray, beams: Beams, sel: np.ndarray) -> float:
     """The filter's log-likelihood of the beams `sel` seen from `pose` on the map."""
     cfg = mapper.config
     bx, by, ux, uy = (b[sel] for b in beams[:4])
-    levels = match_levels(cfg.grid.units()[3], cfg.match_unknown_as_free)
     no_hit = cfg.no_hit_likelihood / cfg.likelihood_sigma
     return log_likelihood(mapper.maps[0], mapper.origin[0], mapper.origin[1], cfg.grid.resolution,
-                          pose, bx, by, ux, uy, levels, cfg.likelihood_window,
+                          pose, bx, by, ux, uy, _levels(cfg), cfg.likelihood_window,
                           cfg.likelihood_sigma, no_hit)  # fmt: skip
 
 
@@ -69,9 +73,8 @@ def _refined(mapper: RBPF, pose: np.ndarray, beams: Beams) -> np.ndarray:
     """`pose` after a particle's refinement on the map."""
     cfg = mapper.config
     out = np.array(pose, dtype=np.float64)
-    levels = match_levels(cfg.grid.units()[3], cfg.match_unknown_as_free)
     refine_pose(mapper.maps[0], mapper.origin[0], mapper.origin[1], cfg.grid.resolution, out,
-                *beams, levels, cfg.refine_window, cfg.refine_iterations)  # fmt: skip
+                *beams, _levels(cfg), cfg.refine_window, cfg.refine_iterations)  # fmt: skip
     return out
 
 

@@ -317,11 +317,9 @@ def run(config: RunConfig) -> Report:
     elapsed = time.perf_counter() - start
 
     indices, estimate = mapper.trajectory()
-    rpe_trans, rpe_rot = (
-        rpe(estimate, reference[indices])
-        if reference is not None and len(indices) > 1
-        else (None, None)
-    )
+    truth = None if reference is None else reference[indices]
+    paired = truth if truth is not None and len(indices) > 1 else None  # motion, scale: 2 poses
+    rpe_trans, rpe_rot = (None, None) if paired is None else rpe(estimate, paired)
     report = Report(
         log=str(config.log),
         mode="ground-truth" if config.ground_truth else "rbpf",
@@ -333,20 +331,15 @@ def run(config: RunConfig) -> Report:
         motion_noise=motion_noise,
         match_unknown_as_free=config.match_unknown_as_free,
         no_return_m=no_return,
-        ate_rmse_m=None if reference is None else ate_rmse(estimate, reference[indices]),
+        ate_rmse_m=None if truth is None else ate_rmse(estimate, truth),
         rpe_trans_m=rpe_trans,
         rpe_rot_deg=rpe_rot,
-        trajectory_scale=(
-            trajectory_scale(estimate, reference[indices])
-            if reference is not None and len(indices) > 1
-            else None
-        ),
+        trajectory_scale=None if paired is None else trajectory_scale(estimate, paired),
         dead_reckoning_ate_rmse_m=None if reference is None else ate_rmse(odometry, reference),
         ms_per_scan=1000.0 * elapsed / len(log_scans),
         mean_log_likelihood=mapper.mean_log_likelihood if isinstance(mapper, RBPF) else None,
         trajectory=tuple(map(tuple, estimate.tolist())),
     )
-    truth = None if reference is None else reference[indices]
     _write_outputs(config, mapper, report, truth, estimate, odometry)
     return report
 
