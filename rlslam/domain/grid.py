@@ -211,7 +211,6 @@ def integrate_scan(
     clamp: int,
     counts: npt.NDArray[np.int64] | None,
     free: tuple[int, float],
-    sub: tuple[npt.NDArray[np.int8], npt.NDArray[np.int8], npt.NDArray[np.int8]] | None = None,
 ) -> None:
     """Ray-cast one scan from `pose` (x [m], y [m], theta [rad]) into `cells` in place.
 
@@ -237,8 +236,6 @@ def integrate_scan(
     hit_x = np.empty(n, np.int64)
     hit_y = np.empty(n, np.int64)
     before = np.empty(n, np.int64)
-    hit_fx = np.empty(n)
-    hit_fy = np.empty(n)
     hits = 0
     stride, fan = free
     j = -1  # free-marking beams so far, counted as they come: no integer division per beam
@@ -258,7 +255,6 @@ def integrate_scan(
             ix, iy = int(math.floor(ex)), int(math.floor(ey))
             if 0 <= ix < w and 0 <= iy < h:
                 hit_x[hits], hit_y[hits], before[hits] = ix, iy, cells[iy, ix]
-                hit_fx[hits], hit_fy[hits] = ex - ix - 0.5, ey - iy - 0.5
                 hits += 1
         if marks_free:
             # a line takes one step per cell along its major axis
@@ -270,20 +266,6 @@ def integrate_scan(
             counts[cells[hit_y[k], hit_x[k]] + 128] -= 1
             counts[new + 128] += 1
         cells[hit_y[k], hit_x[k]] = new
-        if sub is not None:
-            sx, sy, sn = sub
-            yy, xx = hit_y[k], hit_x[k]
-            cnt = min(int(sn[yy, xx]) + 1, _SUB_CAP)
-            sn[yy, xx] = cnt
-            mx = sx[yy, xx] / 254.0
-            my = sy[yy, xx] / 254.0
-            mx += (hit_fx[k] - mx) / cnt
-            my += (hit_fy[k] - my) / cnt
-            sx[yy, xx] = max(-127, min(127, round(mx * 254.0)))
-            sy[yy, xx] = max(-127, min(127, round(my * 254.0)))
-
-
-_SUB_CAP: Final = 32
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -301,7 +283,6 @@ def integrate_scans(
     hit_units: int,
     clamp: int,
     free: tuple[int, float],
-    subs: tuple[npt.NDArray[np.int8], npt.NDArray[np.int8], npt.NDArray[np.int8]],
 ) -> None:
     """`integrate_scan` of one scan into each map maps[k] (N, H, W) from poses[k] (N, 3).
 
@@ -312,7 +293,6 @@ def integrate_scans(
         integrate_scan(
             maps[k], origin_x, origin_y, resolution, poses[k], cos_a, sin_a, ranges,
             max_free_range, miss, hit_units, clamp, None, free,
-            (subs[0][k], subs[1][k], subs[2][k]),
         )  # fmt: skip
 
 

@@ -144,7 +144,6 @@ class RBPF:
         self.poses = np.zeros((n, 3))
         self.log_weights = np.zeros(n)
         self.maps = np.zeros((n, 0, 0), np.int8)
-        self.subs = [np.zeros((n, 0, 0), np.int8) for _ in range(3)]
         self.origin = (0.0, 0.0)
         self._written = (0, 0, 0, 0)  # rows r0:r1, columns c0:c1 of the maps scans changed
         self.resamples = 0
@@ -325,7 +324,7 @@ class RBPF:
         if beams is None:
             return
         loglik = match_particles(
-            self.maps, (self.subs[0], self.subs[1]), (self.origin[0], self.origin[1], cfg.grid.resolution), self.poses,
+            self.maps, (self.origin[0], self.origin[1], cfg.grid.resolution), self.poses,
             beams, self._levels, (window, cfg.refine_iterations if refine else 0),
             (cfg.likelihood_window, cfg.likelihood_sigma,
              cfg.no_hit_likelihood / cfg.likelihood_sigma),
@@ -359,7 +358,7 @@ class RBPF:
         spread_poses(self.poses, self._spread, self._rng)
         # the refinement of `match_particles`; its likelihood (in a window of one
         # cell, the cheapest) is not used
-        match_particles(self.maps, (self.subs[0], self.subs[1]), (self.origin[0], self.origin[1], cfg.grid.resolution),
+        match_particles(self.maps, (self.origin[0], self.origin[1], cfg.grid.resolution),
                         self.poses, beams, self._levels,
                         (window, cfg.refine_iterations), (0, 1.0, 0.0))  # fmt: skip
 
@@ -372,8 +371,6 @@ class RBPF:
         for array in (self.poses, self._history):
             copy_slots(array, slots)
         copy_map_slots(self.maps, slots, self._written)  # outside it every map is unknown
-        for sub in self.subs:
-            copy_map_slots(sub, slots, self._written)
         self.log_weights[:] = 0.0
         self.resamples += 1
 
@@ -388,7 +385,7 @@ class RBPF:
         integrate_scans(
             self.maps, self.origin[0], self.origin[1], g.resolution, self.poses,
             cos_a, sin_a, ranges, g.max_free_range, self._miss, self._hit, self._clamp,
-            layout.free, (self.subs[0], self.subs[1], self.subs[2]),
+            layout.free,
         )  # fmt: skip
 
     # -- bookkeeping --------------------------------------------------------------------
@@ -462,7 +459,6 @@ class RBPF:
         """
         res = self.config.grid.resolution
         (ox, oy), (r0, r1, c0, c1) = self.origin, self._written
-        self.subs = [grow_to_fit(sub, self.origin, res, lo, hi, self._written)[0] for sub in self.subs]
         self.maps, self.origin = grow_to_fit(self.maps, self.origin, res, lo, hi, self._written)
         h, w = self.maps.shape[1:]
         box = (

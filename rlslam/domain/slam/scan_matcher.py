@@ -44,8 +44,6 @@ def match_levels(threshold: int, unknown_as_free: bool) -> tuple[int, int]:
 @nb.njit(cache=True, nogil=True, inline="always")
 def _nearest_match(
     cells: npt.NDArray[np.int8],
-    sx: npt.NDArray[np.int8],
-    sy: npt.NDArray[np.int8],
     ex: float,
     ey: float,
     fx: float,
@@ -75,17 +73,15 @@ def _nearest_match(
     end = (ex, ey)
     near = (ix, iy, ox, oy)
     if window > _INNER_WINDOW:
-        inner = _window_search(cells, sx, sy, end, near, levels, _INNER_WINDOW)
-        if 0 <= inner[0] < float(_INNER_WINDOW) ** 2:
+        inner = _window_search(cells, end, near, levels, _INNER_WINDOW)
+        if 0 <= inner[0] < (_INNER_WINDOW + 0.5) ** 2:
             return inner
-    return _window_search(cells, sx, sy, end, near, levels, window)
+    return _window_search(cells, end, near, levels, window)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _window_search(
     cells: npt.NDArray[np.int8],
-    sx: npt.NDArray[np.int8],
-    sy: npt.NDArray[np.int8],
     end: tuple[float, float],
     near: tuple[int, int, int, int],
     levels: tuple[int, int],
@@ -106,15 +102,13 @@ def _window_search(
     if x_hi - x_lo == 4 and y_hi - y_lo == 4:
         # the default window, whole: constant trip counts, which the compiler
         # unrolls (refinement and weighing 0.89-0.92x as long, same results)
-        return _scan_window(cells, sx, sy, ex, ey, corner, 5, 5, levels)
-    return _scan_window(cells, sx, sy, ex, ey, corner, x_hi - x_lo + 1, y_hi - y_lo + 1, levels)
+        return _scan_window(cells, ex, ey, corner, 5, 5, levels)
+    return _scan_window(cells, ex, ey, corner, x_hi - x_lo + 1, y_hi - y_lo + 1, levels)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _scan_window(
     cells: npt.NDArray[np.int8],
-    sx: npt.NDArray[np.int8],
-    sy: npt.NDArray[np.int8],
     ex: float,
     ey: float,
     corner: tuple[int, int, int, int],
@@ -138,23 +132,19 @@ def _scan_window(
         for dx in range(columns):
             cx = x_lo + dx
             if cells[y, np.uint64(cx)] >= occupied and cells[free_y, np.uint64(cx + ox)] <= free:
-                qx = cx + 0.5 + sx[y, np.uint64(cx)] / 254.0
-                qy = cy + 0.5 + sy[y, np.uint64(cx)] / 254.0
-                mx = ex - qx
-                my = ey - qy
+                mx = ex - (cx + 0.5)
+                my = ey - (cy + 0.5)
                 d2 = mx * mx + my * my
                 if best < 0 or d2 < best:
                     best = d2
-                    best_x = qx
-                    best_y = qy
+                    best_x = cx + 0.5
+                    best_y = cy + 0.5
     return best, best_x, best_y
 
 
 @nb.njit(cache=True, nogil=True)
 def log_likelihood(
     cells: npt.NDArray[np.int8],
-    sx: npt.NDArray[np.int8],
-    sy: npt.NDArray[np.int8],
     origin_x: float,
     origin_y: float,
     resolution: float,
@@ -180,7 +170,7 @@ def log_likelihood(
     for i in range(bx.shape[0]):
         rx, ry = turn(c, s, bx[i], by[i])
         fx, fy = turn(c, s, ux[i], uy[i])
-        d2, _, _ = _nearest_match(cells, sx, sy, px + rx * inv, py + ry * inv, fx, fy, levels, window)
+        d2, _, _ = _nearest_match(cells, px + rx * inv, py + ry * inv, fx, fy, levels, window)
         if d2 >= 0:
             loglik -= d2 * r2 / likelihood_sigma2
         else:
@@ -191,8 +181,6 @@ def log_likelihood(
 @nb.njit(cache=True, nogil=True)
 def refine_pose(
     cells: npt.NDArray[np.int8],
-    sx: npt.NDArray[np.int8],
-    sy: npt.NDArray[np.int8],
     origin_x: float,
     origin_y: float,
     resolution: float,
@@ -235,7 +223,7 @@ def refine_pose(
             rx, ry = turn(c, s, bx[i], by[i])
             rx, ry = rx * inv, ry * inv
             fx, fy = turn(c, s, ux[i], uy[i])
-            d2, qx, qy = _nearest_match(cells, sx, sy, px + rx, py + ry, fx, fy, levels, window)
+            d2, qx, qy = _nearest_match(cells, px + rx, py + ry, fx, fy, levels, window)
             if d2 < 0:
                 continue
             matched += 1
@@ -270,7 +258,6 @@ def refine_pose(
 @nb.njit(cache=True, nogil=True, parallel=True)
 def match_particles(
     maps: npt.NDArray[np.int8],
-    subs: tuple[npt.NDArray[np.int8], npt.NDArray[np.int8]],
     origin: tuple[float, float, float],
     poses: _Floats,
     beams: Beams,
@@ -300,10 +287,9 @@ def match_particles(
     out = np.empty(n)
     for k in nb.prange(n):
         cells, pose = maps[k], poses[k]
-        sx, sy = subs[0][k], subs[1][k]
-        refine_pose(cells, sx, sy, ox, oy, res, pose, bx, by, ux, uy, nx, ny, levels, window, iterations)
+        refine_pose(cells, ox, oy, res, pose, bx, by, ux, uy, nx, ny, levels, window, iterations)
         out[k] = log_likelihood(
-            cells, sx, sy, ox, oy, res, pose, bx, by, ux, uy, levels, like_window, sigma2, no_hit
+            cells, ox, oy, res, pose, bx, by, ux, uy, levels, like_window, sigma2, no_hit
         )
     return out
 
