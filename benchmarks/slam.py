@@ -8,8 +8,11 @@ Accuracy: ATE, RPE and dead-reckoning ATE, with odometry derived from the
 reference poses with `--odom-noise` (default 0.05 for all four parameters), seeded
 as `rlslam-slam --seed` does; the filter's motion model is `--motion-noise`
 (default: the odometry's). A run is lost when its ATE exceeds 10 % of dead
-reckoning's. Each row runs `--repeats` times per thread count and reports the
-fastest (every repeat does the same work; see `run_mapper`).
+reckoning's. Beside them, a measure that needs no reference
+(`rlslam.domain.slam.map_fit`: how far each part of the run's hits land from the
+walls the rest of it drew, in mm), for the run and for the reference poses. Each
+row runs `--repeats` times per thread count and reports the fastest (every repeat
+does the same work; see `run_mapper`).
 
 Other CARMEN logs differ in beam count, no-return reading and timestamps: the
 first log is also rewritten as two other scanners would have written it (361
@@ -72,10 +75,11 @@ from rlslam.adapters.carmen import (
 )
 from rlslam.adapters.files import write_atomic
 from rlslam.domain.grid import GridConfig
-from rlslam.domain.messages import LaserScan
+from rlslam.domain.messages import LaserScan, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe, trajectory_scale
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 from rlslam.domain.slam import rbpf as rbpf_module
+from rlslam.domain.slam.map_fit import map_fit
 
 ROOT = Path(__file__).resolve().parent.parent
 BUNDLED = {
@@ -132,6 +136,10 @@ class Run:
     rpe_trans_m: float
     rpe_rot_deg: float
     trajectory_scale: float  # the estimate's size over the reference's (metrics)
+    map_fit_m: float  # `map_fit`'s mean distance of the trajectory, needing no reference
+    map_fit_far_fraction: float
+    reference_map_fit_m: float  # ... of the reference poses at the same scans
+    reference_map_fit_far_fraction: float
     dead_reckoning_ate_rmse_m: float
     lost: bool
     trajectory_sha256: str
@@ -142,6 +150,28 @@ class Run:
     speed_ratio_to_baseline: dict[str, float] = field(default_factory=dict)
     cpu_ratio_to_baseline: dict[str, float] = field(default_factory=dict)
     same_trajectory_as_baseline: bool | None = None
+
+
+def seeded_mapper(
+    log: CarmenLog,
+    particles: int,
+    seed: int,
+    noise: tuple[Noise, Noise | None] = (NOISE, None),
+    settings: Settings | None = None,
+    threads: int = 1,
+) -> tuple[Mapper, list[Odometry], np.ndarray]:
+    """(mapper, its odometry messages, the noisy odometry poses) of one seeded run, as
+    `rlslam-slam --seed` draws them; particles 0 is ground-truth mapping.
+    noise = (the odometry's, the filter's motion model or None for the same)."""
+    odom_noise, motion_noise = noise
+    odom_rng, filter_rng = np.random.default_rng(seed).spawn(2)
+    odometry = noisy_odometry(log.reference_poses, odom_noise, rng=odom_rng)
+    if particles == 0:
+        truth = odometry_messages(log.reference_poses, log.scans)
+        return GroundTruthMapper(slam_config(settings)), truth, odometry
+    model = motion_noise or odom_noise
+    config = slam_config(settings, particles=particles, motion_noise=model, threads=threads)
+    return RBPF(config, rng=filter_rng), odometry_messages(odometry, log.scans), odometry
 
 
 def run_mapper(
@@ -174,17 +204,9 @@ def run_mapper(
     trajectories = []
     for _ in range(repeats):
         for t in threads:
-            odom_rng, filter_rng = np.random.default_rng(seed).spawn(2)
-            odometry = noisy_odometry(log.reference_poses, odom_noise, rng=odom_rng)
-            mapper: Mapper
-            if particles == 0:
-                mapper = GroundTruthMapper(slam_config(settings))
-                messages = odometry_messages(log.reference_poses, log.scans)
-            else:
-                noise = motion_noise or odom_noise
-                config = slam_config(settings, particles=particles, motion_noise=noise, threads=t)
-                mapper = RBPF(config, rng=filter_rng)
-                messages = odometry_messages(odometry, log.scans)
+            mapper, messages, odometry = seeded_mapper(
+                log, particles, seed, (odom_noise, motion_noise), settings, t
+            )
             start, cpu = time.perf_counter(), time.process_time()
             for scan, odom in zip(log.scans, messages, strict=True):
                 mapper.update(scan, odom)
@@ -204,6 +226,10 @@ def run_mapper(
     reference = log.reference_poses[indices]
     rpe_trans, rpe_rot = rpe(estimate, reference)
     ate = ate_rmse(estimate, reference)
+    processed = [log.scans[i] for i in indices]
+    fit, reference_fit = (
+        map_fit(processed, poses, mapper.config.grid) for poses in (estimate, reference)
+    )
     dead_reckoning = ate_rmse(odometry, log.reference_poses)
     ms_per_scan = {t: min(ms) for t, ms in timings.items()}
     base_ms = {t: min(ms) for t, ms in base_timings.items()}
@@ -217,6 +243,10 @@ def run_mapper(
         rpe_trans_m=rpe_trans,
         rpe_rot_deg=rpe_rot,
         trajectory_scale=trajectory_scale(estimate, reference),
+        map_fit_m=fit.mean_m,
+        map_fit_far_fraction=fit.far_fraction,
+        reference_map_fit_m=reference_fit.mean_m,
+        reference_map_fit_far_fraction=reference_fit.far_fraction,
         dead_reckoning_ate_rmse_m=dead_reckoning,
         lost=ate > LOST * dead_reckoning,
         trajectory_sha256=digest,
@@ -365,7 +395,7 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
         threads += "".join(f" {f'base {t}T':>8} {'x base':>7}" for t in args.threads)
         threads += f" {'CPU x':>7} same"
     print(f"{'N':>4} {'seed':>4} {'ATE m':>7} {'RPE m':>7} {'RPE deg':>7} {'scale':>7} "
-          f"{'DR ATE m':>8}{threads} lost")  # fmt: skip
+          f"{'fit mm':>6} {'ref mm':>6} {'DR ATE m':>8}{threads} lost")  # fmt: skip
     for row in rows:
         row.speed_ratio_to_ground_truth = {t: v / gt_ms for t, v in row.ms_per_scan.items()}
         ratio = row.speed_ratio_to_ground_truth
@@ -378,6 +408,7 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
             timing += f" {row.same_trajectory_as_baseline!s:>4}"
         print(f"{row.particles:>4} {row.seed:>4} {row.ate_rmse_m:7.3f} {row.rpe_trans_m:7.3f} "
               f"{row.rpe_rot_deg:7.2f} {row.trajectory_scale:7.4f} "
+              f"{1000 * row.map_fit_m:6.1f} {1000 * row.reference_map_fit_m:6.1f} "
               f"{row.dead_reckoning_ate_rmse_m:8.3f}{timing} "
               f"{'LOST' if row.lost else ''}")  # fmt: skip
     for n in args.particles:

@@ -14,7 +14,9 @@ not ours to choose, so the two are set apart. `--ground-truth` maps with
 the reference poses instead (no particles). `--log-odometry` is for a raw log, whose
 poses are the robot's own odometry and no reference: the filter runs on them as they
 are (no noise added, motion model 0.05 each unless `--motion-noise`), and the run
-reports map and trajectory only. Bad input gives one line on stderr and
+reports map and trajectory only. Either way the report gives the trajectory's map
+fit (`rlslam.domain.slam.map_fit`), a measure that needs no reference, and with one,
+the reference's own. Bad input gives one line on stderr and
 exit status 2.
 """
 
@@ -65,6 +67,7 @@ from rlslam.domain.grid import scan_bounds
 from rlslam.domain.messages import LaserScan, MessageError, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe, trajectory_scale
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig, memory_bytes
+from rlslam.domain.slam.map_fit import MapFit, map_fit
 
 PROG = "rlslam-slam"
 DEFAULT_NOISE = (0.05, 0.05, 0.05, 0.05)
@@ -144,6 +147,13 @@ class Report(msgspec.Struct, frozen=True, kw_only=True):
     """The estimate's size over the reference's (`metrics.trajectory_scale`): 0.995 is
     a map drawn 0.5 % small, an error the rigid ATE spreads along the whole run."""
     dead_reckoning_ate_rmse_m: float | None
+    map_fit: MapFit | None
+    """How far the hits of each part of the run land from the walls the rest of it drew
+    (`map_fit`): needs no reference, so it compares runs of a raw log. None with
+    fewer than two processed scans."""
+    reference_map_fit: MapFit | None
+    """The same of the reference poses at the processed scans: a run that fits better
+    than its reference departs from it where the scans disagree with the reference."""
     ms_per_scan: float
     mean_log_likelihood: float | None = None
     """The filter's `RBPF.mean_log_likelihood`: higher is a better fit. Of runs of one
@@ -320,6 +330,9 @@ def run(config: RunConfig) -> Report:
     truth = None if reference is None else reference[indices]
     paired = truth if truth is not None and len(indices) > 1 else None  # motion, scale: 2 poses
     rpe_trans, rpe_rot = (None, None) if paired is None else rpe(estimate, paired)
+    processed = [log_scans[i] for i in indices]
+    fits = [None if p is None or len(p) < 2 else map_fit(processed, p, slam_config.grid)
+            for p in (estimate, truth)]  # fmt: skip
     report = Report(
         log=str(config.log),
         mode="ground-truth" if config.ground_truth else "rbpf",
@@ -336,6 +349,8 @@ def run(config: RunConfig) -> Report:
         rpe_rot_deg=rpe_rot,
         trajectory_scale=None if paired is None else trajectory_scale(estimate, paired),
         dead_reckoning_ate_rmse_m=None if reference is None else ate_rmse(odometry, reference),
+        map_fit=fits[0],
+        reference_map_fit=fits[1],
         ms_per_scan=1000.0 * elapsed / len(log_scans),
         mean_log_likelihood=mapper.mean_log_likelihood if isinstance(mapper, RBPF) else None,
         trajectory=tuple(map(tuple, estimate.tolist())),
@@ -432,11 +447,14 @@ def _summary(report: Report) -> str:
     scale = "" if report.trajectory_scale is None else f" (scale {report.trajectory_scale:.4f})"
     head = f"{report.scans} scans ({report.processed_scans} processed), {report.mode}: "
     speed = f"{report.ms_per_scan:.2f} ms/scan"
+    fit = "" if report.map_fit is None else f"map fit {1000 * report.map_fit.mean_m:.1f} mm"
     if report.ate_rmse_m is None or report.dead_reckoning_ate_rmse_m is None:
-        return head + f"no reference poses (map and trajectory only), {speed}"
+        return head + f"no reference poses, {fit + ', ' if fit else ''}{speed}"
+    if fit and report.reference_map_fit is not None:
+        fit += f" (reference {1000 * report.reference_map_fit.mean_m:.1f} mm)"
     return (
         head + f"ATE {report.ate_rmse_m:.3f} m{scale}{rpe_text}, dead reckoning ATE "
-        f"{report.dead_reckoning_ate_rmse_m:.3f} m, {speed}"
+        f"{report.dead_reckoning_ate_rmse_m:.3f} m, {fit + ', ' if fit else ''}{speed}"
     )
 
 

@@ -13,6 +13,7 @@ import pytest
 
 from rlslam.adapters.carmen import noisy_odometry, read_carmen, write_carmen
 from rlslam.domain.metrics import ate_rmse
+from rlslam.domain.slam.map_fit import map_fit
 
 INTEL_200 = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"
 REPORT_KEYS = {
@@ -27,6 +28,8 @@ REPORT_KEYS = {
     "seed",
     "odom_noise",
     "mean_log_likelihood",
+    "map_fit",
+    "reference_map_fit",
 }
 
 
@@ -172,6 +175,7 @@ def test_ground_truth_mapping_writes_every_output(tmp_path: Path) -> None:
     assert report["mode"] == "ground-truth"
     assert report["ate_rmse_m"] < 1e-6  # mapping with the reference poses
     assert report["trajectory_scale"] == pytest.approx(1.0)
+    assert report["map_fit"] == report["reference_map_fit"]  # the same poses
     assert report["no_return_m"] == 81.83
     assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (tmp_path / "map.pgm").read_bytes()[:2] == b"P5"
@@ -234,6 +238,8 @@ def test_filter_beats_dead_reckoning_on_the_intel_log(tmp_path: Path) -> None:
     assert 0.95 < report["trajectory_scale"] < 1.05, report
     summary = f"ATE {report['ate_rmse_m']:.3f} m (scale {report['trajectory_scale']:.4f})"
     assert summary in result.stdout
+    fits = [1000 * report[key]["mean_m"] for key in ("map_fit", "reference_map_fit")]
+    assert f"map fit {fits[0]:.1f} mm (reference {fits[1]:.1f} mm)" in result.stdout
 
 
 def _other_layout(source: Path, target: Path, beams: int, no_return: float) -> None:
@@ -315,6 +321,9 @@ def test_a_raw_log_runs_on_its_own_odometry(tmp_path: Path) -> None:
     drift = ate_rmse(odometry, corrected.reference_poses)
     assert drift > 1.0  # the odometry is metres off by the end ...
     assert ate_rmse(estimate, corrected.reference_poses) < 0.5 * drift  # ... the filter not
+    # and without a reference, the map fit tells the two apart as well
+    assert report["reference_map_fit"] is None
+    assert report["map_fit"]["mean_m"] < 0.5 * map_fit(corrected.scans, odometry).mean_m
 
 
 @pytest.mark.parametrize(

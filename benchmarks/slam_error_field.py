@@ -1,0 +1,109 @@
+"""Is a log's ATE the same error on every seed? The error field over seeds.
+
+Each seed's trajectory is aligned rigidly to the reference poses (as the ATE is),
+and its error at each processed scan is the aligned position minus the reference.
+Where the seeds' errors point the same way at the same scans, the error is not the
+seed's draw but the filter's and the reference's disagreement, which no seed
+averages away: the reference poses are another particle filter's output (the
+logs' `NEFF` lines), not the truth. Printed and written per log:
+- each seed's ATE, and the cosine between each pair of seeds' error fields (over
+  the scans both processed);
+- the RMS of the seeds' mean error field, against their mean ATE: the part of the
+  error that the seeds share;
+- each seed's `map_fit` and the reference's, which need no reference.
+
+    benchmarks/slam_error_field.py [--logs intel aces freiburg-079] [--seeds 0 1 2 3]
+        [--slam KEY=VALUE ...] --output OUT.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+from pathlib import Path
+
+import msgspec
+import numpy as np
+from slam import BUNDLED, _log, _setting, _settings, seeded_mapper  # benchmarks/
+
+from rlslam.adapters.files import write_atomic
+from rlslam.domain.metrics import align_rigid, ate_rmse
+from rlslam.domain.slam.map_fit import map_fit
+
+
+def error_field(name: str, seeds: list[int], settings: dict[str, object]) -> dict[str, object]:
+    """The seeds' error fields on log `name` (see the module)."""
+    log = _log(name, 0)
+    errors: dict[int, dict[int, np.ndarray]] = {}
+    runs = []
+    for seed in seeds:
+        mapper, messages, _ = seeded_mapper(log, 50, seed, settings=settings)
+        for scan, odom in zip(log.scans, messages, strict=True):
+            mapper.update(scan, odom)
+        indices, estimate = mapper.trajectory()
+        reference = log.reference_poses[indices]
+        rotation, shift = align_rigid(estimate[:, :2], reference[:, :2])
+        error = estimate[:, :2] @ rotation.T + shift - reference[:, :2]
+        errors[seed] = dict(zip(indices.tolist(), error, strict=True))
+        processed = [log.scans[i] for i in indices]
+        fit = map_fit(processed, estimate, mapper.config.grid)
+        reference_fit = map_fit(processed, reference, mapper.config.grid)
+        runs.append({"seed": seed, "ate_rmse_m": ate_rmse(estimate, reference),
+                     "map_fit": msgspec.to_builtins(fit),
+                     "reference_map_fit": msgspec.to_builtins(reference_fit)})  # fmt: skip
+    common = sorted(set.intersection(*(set(e) for e in errors.values())))
+    fields = {s: np.array([errors[s][i] for i in common]) for s in seeds}
+    cosines = {
+        f"{a}-{b}": float((fields[a] * fields[b]).sum()
+                          / np.sqrt((fields[a] ** 2).sum() * (fields[b] ** 2).sum()))
+        for a, b in itertools.combinations(seeds, 2)
+    }  # fmt: skip
+    mean_field = np.mean([fields[s] for s in seeds], axis=0)
+    own = [float(np.sqrt((fields[s] ** 2).sum(axis=1).mean())) for s in seeds]
+    return {
+        "name": name,
+        "scans_in_common": len(common),
+        "runs": runs,
+        "cosines": cosines,
+        "mean_cosine": float(np.mean(list(cosines.values()))) if cosines else None,
+        "mean_field_rms_m": float(np.sqrt((mean_field**2).sum(axis=1).mean())),
+        "mean_ate_over_common_scans_m": float(np.mean(own)),
+    }
+
+
+def _print(result: dict[str, object]) -> None:
+    runs = result["runs"]
+    assert isinstance(runs, list)
+    print(f"{result['name']}: {result['scans_in_common']} scans in common")
+    print(f"{'seed':>4} {'ATE m':>7} {'fit mm':>7} {'ref mm':>7}")
+    for run in runs:
+        print(f"{run['seed']:>4} {run['ate_rmse_m']:7.3f} {1000 * run['map_fit']['mean_m']:7.1f} "
+              f"{1000 * run['reference_map_fit']['mean_m']:7.1f}")  # fmt: skip
+    print(f"mean cosine between seeds' error fields {result['mean_cosine']:.2f}; "
+          f"the mean field's RMS {result['mean_field_rms_m']:.3f} m of a mean ATE "
+          f"{result['mean_ate_over_common_scans_m']:.3f} m")  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--logs", nargs="+", default=list(BUNDLED), choices=list(BUNDLED))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
+    parser.add_argument("--slam", type=_setting, action="append", default=[], metavar="KEY=VALUE",
+                        help="a SlamConfig field (grid.FIELD: the grid's), VALUE JSON")  # fmt: skip
+    parser.add_argument("--output", type=Path, required=True)
+    args = parser.parse_args()
+    if len(args.seeds) < 2:
+        parser.error("--seeds: two or more, to compare their errors")
+    settings = _settings(args.slam, parser)
+    results = []
+    for name in args.logs:
+        results.append(error_field(name, args.seeds, settings))
+        _print(results[-1])
+    doc = {"seeds": args.seeds, "slam_settings": settings, "odom_noise": "0.05 x4",
+           "particles": 50, "logs": results}  # fmt: skip
+    write_atomic(args.output, (json.dumps(doc, indent=1) + "\n").encode())
+
+
+if __name__ == "__main__":
+    main()

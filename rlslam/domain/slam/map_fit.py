@@ -1,0 +1,107 @@
+"""How well a trajectory agrees with its own scans: a measure that needs no reference.
+
+A log's reference poses are another SLAM system's output, not the truth: the
+bundled CARMEN logs' "corrected" poses came from a particle filter (their `NEFF`
+lines), and a filter that departs from them may fit the scans better
+(docs/slam.md, session 21). A user with a robot's own log has no reference at all.
+`map_fit` asks the scans instead: the run is cut into blocks of consecutive scans,
+and each block's hits are measured against the map that the rest of the run draws
+from its poses. A scan's own hits, and those of the scans just before and after it
+(nearly the same view), would fit any trajectory; what the blocks test is where the
+run's parts overlap, the loops and revisits, where drift shows as doubled walls.
+
+A rigid motion of the whole trajectory leaves the measure as it is; a scale hardly
+moves it (every range then misfits by the same fraction). On the Intel log a smooth
+heading drift 2 cm from the reference (ATE) raised the mean distance from 74 to
+83 mm, while a 0.5 % scale changed it by 1 mm.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+
+import msgspec
+import numpy as np
+import numpy.typing as npt
+
+from rlslam.domain import libm
+from rlslam.domain.grid import GridConfig, OccupancyGrid
+from rlslam.domain.messages import LaserScan
+from rlslam.domain.slam.likelihood_field import distance_field
+
+BLOCKS = 10
+"""Blocks of consecutive scans the run is cut into."""
+CAP = 0.5
+"""[m] a hit farther than this from every wall counts this far (people, glass)."""
+
+
+class MapFit(msgspec.Struct, frozen=True, kw_only=True):
+    """Hits of each block against the walls the rest of the run drew.
+
+    Attributes:
+        mean_m: their mean distance to the nearest wall, capped at `CAP` [m].
+        far_fraction: the fraction of them farther than one cell.
+        hits: how many hits were measured: those that land where the rest of the
+            run saw (a cell it left unknown says nothing about the trajectory).
+    """
+
+    mean_m: float
+    far_fraction: float
+    hits: int
+
+
+def map_fit(
+    scans: Sequence[LaserScan],
+    poses: npt.ArrayLike,
+    config: GridConfig | None = None,
+    blocks: int = BLOCKS,
+) -> MapFit:
+    """`MapFit` of `scans` seen from `poses` (K, 3) (x [m], y [m], theta [rad]).
+
+    The maps are drawn as the filter draws its particles' maps (`config`, the
+    default grid if None); there are at most K blocks. Raises ValueError for fewer
+    than two scans, or poses that do not pair with the scans.
+    """
+    grid_config = config or GridConfig()
+    at = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    if len(scans) < 2 or len(at) != len(scans):
+        raise ValueError(
+            f"map_fit needs two or more scans, one pose each: {len(scans)} scans, {len(at)} poses"
+        )
+    edges = np.linspace(0, len(scans), min(blocks, len(scans)) + 1).astype(np.int64)
+    threshold = grid_config.units()[3]
+    distances = []
+    for lo, hi in itertools.pairwise(edges):
+        rest = OccupancyGrid(grid_config)
+        for k in (*range(lo), *range(hi, len(scans))):
+            rest.integrate(at[k], scans[k].angles(), scans[k].ranges_array())
+        cells = rest.cells
+        h, w = cells.shape
+        field = distance_field(cells, 0, 0, w, h, threshold, CAP / rest.resolution)
+        for k in range(lo, hi):
+            ix, iy = _hit_cells(scans[k], at[k], rest)
+            inside = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
+            ix, iy = ix[inside], iy[inside]
+            seen = cells[iy, ix] != 0
+            distances.append(field[iy[seen], ix[seen]] * rest.resolution)
+    d = np.concatenate(distances)
+    if d.size == 0:
+        return MapFit(mean_m=float("nan"), far_fraction=float("nan"), hits=0)
+    return MapFit(
+        mean_m=float(d.mean()),
+        far_fraction=float((d > grid_config.resolution).mean()),
+        hits=int(d.size),
+    )
+
+
+def _hit_cells(
+    scan: LaserScan, pose: npt.NDArray[np.float64], grid: OccupancyGrid
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """(column, row) of `grid`'s cells where `scan`'s returned beams end, seen from `pose`."""
+    ranges = scan.ranges_array().astype(np.float64)
+    hit = np.isfinite(ranges) & (ranges > 0)
+    r, a = ranges[hit], pose[2] + scan.angles()[hit]
+    x = (pose[0] + r * libm.cos(a) - grid.origin[0]) / grid.resolution
+    y = (pose[1] + r * libm.sin(a) - grid.origin[1]) / grid.resolution
+    return np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
