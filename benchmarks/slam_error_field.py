@@ -10,7 +10,11 @@ logs' `NEFF` lines), not the truth. Printed and written per log:
   the scans both processed);
 - the RMS of the seeds' mean error field, against their mean ATE: the part of the
   error that the seeds share;
-- each seed's `map_fit` and the reference's, which need no reference.
+- each seed's `map_fit` and the reference's, which need no reference;
+- what moves the map fit (`calibration`): the reference's own under eight small rigid
+  motions (only the cells the walls fall in change), scaled by 0.5 %, and bent by a
+  smooth random heading error (positions driven again with it) of 1.25 and 2.5 mrad
+  RMS, with the ATE each of those is from the reference.
 
     benchmarks/slam_error_field.py [--logs intel aces freiburg-079] [--seeds 0 1 2 3]
         [--slam KEY=VALUE ...] --output OUT.json
@@ -72,6 +76,44 @@ def error_field(name: str, seeds: list[int], settings: dict[str, object]) -> dic
     }
 
 
+def calibration(name: str, seed: int = 0) -> dict[str, list[dict[str, float]]]:
+    """The reference poses of log `name` moved, scaled and bent, and their map fits
+    (see the module); `seed` draws the motions and the heading error."""
+    log = _log(name, 0)
+    rng = np.random.default_rng(seed)
+    poses, scans = log.reference_poses, log.scans
+
+    def fit(moved: np.ndarray) -> dict[str, float]:
+        return {"ate_rmse_m": ate_rmse(moved, poses), "map_fit_m": map_fit(scans, moved).mean_m}
+
+    rigid = []
+    for _ in range(8):
+        angle, shift = rng.uniform(-0.05, 0.05), rng.uniform(0.0, 0.05, 2)
+        c, s = np.cos(angle), np.sin(angle)
+        moved = poses.copy()
+        moved[:, :2] = poses[:, :2] @ np.array([[c, s], [-s, c]]) + shift
+        moved[:, 2] += angle
+        rigid.append(fit(moved))
+    centre = poses[:, :2].mean(axis=0)
+    scaled = poses.copy()
+    scaled[:, :2] = centre + 0.995 * (poses[:, :2] - centre)
+    bent = []
+    for rms in (0.00125, 0.0025):
+        walk = np.cumsum(rng.normal(0.0, 1.0, len(poses)))
+        error = rms * (walk - walk.mean()) / np.sqrt(((walk - walk.mean()) ** 2).mean())
+        steps = np.diff(poses[:, :2], axis=0, prepend=poses[:1, :2])
+        c, s = np.cos(error), np.sin(error)
+        turned = np.column_stack(
+            [c * steps[:, 0] - s * steps[:, 1], s * steps[:, 0] + c * steps[:, 1]]
+        )
+        moved = poses.copy()
+        moved[:, :2] = poses[0, :2] + np.cumsum(turned, axis=0)
+        moved[:, 2] += error
+        bent.append({"heading_rms_rad": rms, **fit(moved)})
+    return {"reference": [fit(poses)], "rigid": rigid, "scaled_0.995": [fit(scaled)],
+            "bent": bent}  # fmt: skip
+
+
 def _print(result: dict[str, object]) -> None:
     runs = result["runs"]
     assert isinstance(runs, list)
@@ -83,6 +125,12 @@ def _print(result: dict[str, object]) -> None:
     print(f"mean cosine between seeds' error fields {result['mean_cosine']:.2f}; "
           f"the mean field's RMS {result['mean_field_rms_m']:.3f} m of a mean ATE "
           f"{result['mean_ate_over_common_scans_m']:.3f} m")  # fmt: skip
+    calibrated = result["calibration"]
+    assert isinstance(calibrated, dict)
+    for kind, rows in calibrated.items():
+        text = ", ".join(f"{1000 * r['map_fit_m']:.1f} mm (ATE {r['ate_rmse_m']:.3f} m)"
+                         for r in rows)  # fmt: skip
+        print(f"  the reference, {kind}: {text}")
 
 
 def main() -> None:
@@ -98,7 +146,7 @@ def main() -> None:
     settings = _settings(args.slam, parser)
     results = []
     for name in args.logs:
-        results.append(error_field(name, args.seeds, settings))
+        results.append(error_field(name, args.seeds, settings) | {"calibration": calibration(name)})
         _print(results[-1])
     doc = {"seeds": args.seeds, "slam_settings": settings, "odom_noise": "0.05 x4",
            "particles": 50, "logs": results}  # fmt: skip
