@@ -14,7 +14,7 @@ not ours to choose, so the two are set apart. `--ground-truth` maps with
 the reference poses instead (no particles). `--log-odometry` is for a raw log, whose
 poses are the robot's own odometry and no reference: the filter runs on them as they
 are (no noise added, motion model 0.05 each unless `--motion-noise`), and the run
-reports map and trajectory only. Either way the report gives the trajectory's map
+reports no ATE. Either way the report gives the trajectory's map
 fit (`rlslam.domain.slam.map_fit`), a measure that needs no reference, and with one,
 the reference's own. Bad input gives one line on stderr and
 exit status 2.
@@ -96,7 +96,7 @@ class RunConfig:
         record, rerun, rerun_save: record the run to an MCAP log, show it in Rerun,
             save the Rerun recording (see `rlslam.apps.monitoring`).
         scan_topic, odom_topic, reference_topic: the topics of a ROS 2 bag (`.mcap`
-            log); without a reference topic the run reports map and trajectory only.
+            log); without a reference topic the run reports no ATE.
         threads: threads of the filter's per-particle kernels (the same results for
             any count; at most numba's NUMBA_NUM_THREADS).
         log_odometry: a CARMEN log's poses are the robot's own odometry (a raw log):
@@ -449,7 +449,7 @@ def _summary(report: Report) -> str:
     speed = f"{report.ms_per_scan:.2f} ms/scan"
     fit = "" if report.map_fit is None else f"map fit {1000 * report.map_fit.mean_m:.1f} mm"
     if report.ate_rmse_m is None or report.dead_reckoning_ate_rmse_m is None:
-        return head + f"no reference poses, {fit + ', ' if fit else ''}{speed}"
+        return head + f"no reference poses (no ATE), {fit + ', ' if fit else ''}{speed}"
     if fit and report.reference_map_fit is not None:
         fit += f" (reference {1000 * report.reference_map_fit.mean_m:.1f} mm)"
     return (

@@ -52,7 +52,7 @@ def test_bag_gives_the_carmen_ate(bag: Path, tmp_path: Path) -> None:
     assert ros["dead_reckoning_ate_rmse_m"] == pytest.approx(carmen["dead_reckoning_ate_rmse_m"])
 
 
-def test_bag_without_reference_reports_map_and_trajectory_only(
+def test_bag_without_reference_reports_map_trajectory_and_map_fit(
     bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     png = tmp_path / "map.png"
@@ -60,7 +60,8 @@ def test_bag_without_reference_reports_map_and_trajectory_only(
     assert doc["ate_rmse_m"] is None and doc["dead_reckoning_ate_rmse_m"] is None
     assert len(doc["trajectory"]) == doc["processed_scans"] == 200
     assert png.stat().st_size > 0
-    assert "map and trajectory only" in capsys.readouterr().out
+    fit = f"map fit {1000 * doc['map_fit']['mean_m']:.1f} mm"
+    assert f"no reference poses (no ATE), {fit}" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(
