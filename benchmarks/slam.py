@@ -29,7 +29,9 @@ a scan's time goes (the filter's steps and kernels, first seed, one thread).
 `--slam KEY=VALUE` (repeatable; KEY a `SlamConfig` field, `grid.FIELD` for its
 grid's, VALUE JSON) runs the filter with other settings than the defaults, for the
 accuracy table of a knob; a `--baseline` revision runs with its own defaults.
-`--omp-wait passive` makes numba's OpenMP threads sleep between parallel regions
+`--tries K` runs the filter K times per seed on the same odometry, as `rlslam-slam
+--tries` does, and keeps the run whose map fits best (`map_fit`) for the accuracy
+columns. `--omp-wait passive` makes numba's OpenMP threads sleep between parallel regions
 (OMP_WAIT_POLICY, for this run and the baseline's): by default they spin for a
 while, which the CPU times count, and on a machine busy with other work a
 spinning thread holds a core that the other thread needs (two threads ran 3-4x
@@ -39,6 +41,7 @@ slower than one at load 6 on 2 cores; passive: same CPU as one thread).
         [--seeds 0 1] [--threads 1 2] [--repeats 3] [--scans K]
         [--odom-noise 0.05,0.05,0.05,0.05] [--motion-noise ...] [--no-layouts]
         [--baseline REV] [--profile] [--omp-wait active|passive] [--slam KEY=VALUE ...]
+        [--tries K]
 """
 
 from __future__ import annotations
@@ -79,7 +82,7 @@ from rlslam.domain.messages import LaserScan, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe, trajectory_scale
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 from rlslam.domain.slam import rbpf as rbpf_module
-from rlslam.domain.slam.map_fit import map_fit
+from rlslam.domain.slam.map_fit import MapFit, map_fit
 
 ROOT = Path(__file__).resolve().parent.parent
 BUNDLED = {
@@ -140,6 +143,8 @@ class Run:
     map_fit_far_fraction: float
     reference_map_fit_m: float  # ... of the reference poses at the same scans
     reference_map_fit_far_fraction: float
+    tries_map_fit_m: list[float]  # with --tries: every try's map fit (the row is the best)
+    tries_ate_rmse_m: list[float]
     dead_reckoning_ate_rmse_m: float
     lost: bool
     trajectory_sha256: str
@@ -159,12 +164,15 @@ def seeded_mapper(
     noise: tuple[Noise, Noise | None] = (NOISE, None),
     settings: Settings | None = None,
     threads: int = 1,
+    try_index: int = 0,
 ) -> tuple[Mapper, list[Odometry], np.ndarray]:
     """(mapper, its odometry messages, the noisy odometry poses) of one seeded run, as
-    `rlslam-slam --seed` draws them; particles 0 is ground-truth mapping.
-    noise = (the odometry's, the filter's motion model or None for the same)."""
+    `rlslam-slam --seed` draws them (its try `try_index` of `--tries`); particles 0 is
+    ground-truth mapping. noise = (the odometry's, the filter's motion model or None
+    for the same)."""
     odom_noise, motion_noise = noise
-    odom_rng, filter_rng = np.random.default_rng(seed).spawn(2)
+    odom_rng, *filter_rngs = np.random.default_rng(seed).spawn(2 + try_index)
+    filter_rng = filter_rngs[try_index]
     odometry = noisy_odometry(log.reference_poses, odom_noise, rng=odom_rng)
     if particles == 0:
         truth = odometry_messages(log.reference_poses, log.scans)
@@ -172,6 +180,16 @@ def seeded_mapper(
     model = motion_noise or odom_noise
     config = slam_config(settings, particles=particles, motion_noise=model, threads=threads)
     return RBPF(config, rng=filter_rng), odometry_messages(odometry, log.scans), odometry
+
+
+def _fits(
+    log: CarmenLog, indices: np.ndarray, estimate: np.ndarray, grid: GridConfig
+) -> tuple[MapFit, MapFit, tuple[np.ndarray, np.ndarray]]:
+    """(map fit of the trajectory, of the reference at its scans, the trajectory)."""
+    processed = [log.scans[i] for i in indices]
+    reference = log.reference_poses[indices]
+    fit, reference_fit = (map_fit(processed, poses, grid) for poses in (estimate, reference))
+    return fit, reference_fit, (indices, estimate)
 
 
 def run_mapper(
@@ -185,8 +203,13 @@ def run_mapper(
     motion_noise: Noise | None = None,
     baseline: Callable[[int], tuple[float, float, str]] | None = None,
     settings: Settings | None = None,
+    tries: int = 1,
 ) -> Run:
     """Run a mapper over the log; particles 0 is ground-truth mapping.
+
+    With `tries` above one the filter also runs, untimed, on the same odometry with
+    the draws of `rlslam-slam --tries`, and the row's accuracy is the try whose map fits
+    best (its speed the first try's).
 
     The same seeded run `repeats` times on each thread count: a run is
     deterministic (whatever the thread count; checked here), so every repeat does
@@ -220,16 +243,21 @@ def run_mapper(
                 base_timings.setdefault(str(t), []).append(ms)
                 base_cpu[str(t)] = min(base_cpu.get(str(t), cpu_ms), cpu_ms)
                 base_digests.add(digest)
-    indices, estimate = trajectories[0]
-    assert all(np.array_equal(estimate, e) for _, e in trajectories), "runs must repeat"
+    assert all(np.array_equal(trajectories[0][1], e) for _, e in trajectories), "runs repeat"
+    fits = [_fits(log, *trajectories[0], mapper.config.grid)]
+    for j in range(1, tries if particles else 1):  # untimed: the kept try's accuracy
+        other, messages, _ = seeded_mapper(
+            log, particles, seed, (odom_noise, motion_noise), settings, try_index=j
+        )
+        for scan, odom in zip(log.scans, messages, strict=True):
+            other.update(scan, odom)
+        fits.append(_fits(log, *other.trajectory(), mapper.config.grid))
+    kept = min(range(len(fits)), key=lambda j: fits[j][0].mean_m)
+    fit, reference_fit, (indices, estimate) = fits[kept]
     digest = hashlib.sha256(indices.tobytes() + estimate.tobytes()).hexdigest()
     reference = log.reference_poses[indices]
     rpe_trans, rpe_rot = rpe(estimate, reference)
     ate = ate_rmse(estimate, reference)
-    processed = [log.scans[i] for i in indices]
-    fit, reference_fit = (
-        map_fit(processed, poses, mapper.config.grid) for poses in (estimate, reference)
-    )
     dead_reckoning = ate_rmse(odometry, log.reference_poses)
     ms_per_scan = {t: min(ms) for t, ms in timings.items()}
     base_ms = {t: min(ms) for t, ms in base_timings.items()}
@@ -247,6 +275,8 @@ def run_mapper(
         map_fit_far_fraction=fit.far_fraction,
         reference_map_fit_m=reference_fit.mean_m,
         reference_map_fit_far_fraction=reference_fit.far_fraction,
+        tries_map_fit_m=[f[0].mean_m for f in fits],
+        tries_ate_rmse_m=[ate_rmse(f[2][1], log.reference_poses[f[2][0]]) for f in fits],
         dead_reckoning_ate_rmse_m=dead_reckoning,
         lost=ate > LOST * dead_reckoning,
         trajectory_sha256=digest,
@@ -377,7 +407,8 @@ def _log(name: str, scans: int) -> CarmenLog:
 def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str, object]:
     """Ground truth and every (particles, seed) row of one log; prints its table."""
     options = {"repeats": args.repeats, "odom_noise": args.odom_noise,
-               "motion_noise": args.motion_noise, "settings": args.slam}  # fmt: skip
+               "motion_noise": args.motion_noise, "settings": args.slam,
+               "tries": args.tries}  # fmt: skip
     gt_ms = run_mapper(log, 0, 0, **options).ms_per_scan["1"]
     rows = []
     for n in args.particles:
@@ -473,6 +504,12 @@ def main() -> None:
     parser.add_argument("--profile", action="store_true", help="per-step time of a run per log")
     parser.add_argument("--omp-wait", choices=["active", "passive"],
                         help="OMP_WAIT_POLICY of numba's threads (default: OpenMP's)")  # fmt: skip
+    parser.add_argument(
+        "--tries",
+        type=int,
+        default=1,
+        help="filter runs per seed, the best map fit kept (rlslam-slam's)",
+    )
     parser.add_argument("--slam", type=_setting, action="append", default=[], metavar="KEY=VALUE",
                         help="a SlamConfig field (grid.FIELD: the grid's), VALUE JSON")  # fmt: skip
     parser.add_argument("--output", type=Path, default=RESULTS)
@@ -508,6 +545,7 @@ def _bench(args: argparse.Namespace) -> None:
         "load_average_1min": round(os.getloadavg()[0], 2),
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"),
         "slam_settings": args.slam,
+        "tries": args.tries,
         "lost_above_dead_reckoning_fraction": LOST,
         "logs": results,
         "other_layouts": [] if args.no_layouts else _layouts(first, args),

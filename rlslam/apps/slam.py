@@ -30,6 +30,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import msgspec
 import numpy as np
@@ -103,6 +104,10 @@ class RunConfig:
             the filter runs on them as they are, and there is no reference.
         match_unknown_as_free: the filter's `SlamConfig.match_unknown_as_free`
             (gmapping's matching rule; opt-in, docs/slam.md, session 18).
+        tries: run the filter this many times on the same odometry, each with its
+            own draws from `seed`, and keep the run whose map fits its scans best
+            (`map_fit`, no reference needed): a run that lost a loop fits worse, so
+            on ACES two tries lose fewer runs than one (docs/slam.md, session 21).
     """
 
     log: Path
@@ -125,6 +130,15 @@ class RunConfig:
     threads: int = DEFAULT_THREADS
     log_odometry: bool = False
     match_unknown_as_free: bool = False
+    tries: int = 1
+
+
+class Try(msgspec.Struct, frozen=True, kw_only=True):
+    """One of `RunConfig.tries` runs of the filter, kept or not."""
+
+    map_fit_m: float
+    mean_log_likelihood: float | None
+    ate_rmse_m: float | None
 
 
 class Report(msgspec.Struct, frozen=True, kw_only=True):
@@ -158,6 +172,8 @@ class Report(msgspec.Struct, frozen=True, kw_only=True):
     mean_log_likelihood: float | None = None
     """The filter's `RBPF.mean_log_likelihood`: higher is a better fit. Of runs of one
     log with different seeds, keep the highest: it picks a run that closed its loops."""
+    tries: tuple[Try, ...] = ()
+    """With `--tries` above one, every run in order; the report is the kept one's."""
     trajectory: tuple[tuple[float, float, float], ...] = ()
     """The estimate (x [m], y [m], theta [rad]) at each processed scan."""
 
@@ -234,14 +250,23 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         help="a raw CARMEN log: its poses are the robot's odometry, used as they are "
         "(no noise added, no reference)",
     )
+    p.add_argument(
+        "--tries",
+        type=bounded_int(1, "--tries"),
+        default=1,
+        help="run the filter this many times on the same odometry and keep the run whose"
+        " map fits its scans best (no reference needed; that many times the time)",
+    )
     add_monitor_flags(p)
     a = p.parse_args(argv)
     if a.log.suffix != ".mcap":
         topics = ("scan_topic", "odom_topic", "reference_topic")
         refuse_ignored(p, a, topics, "only with a ROS 2 bag (.mcap), not a CARMEN log")
     if a.ground_truth:
-        filter_flags = ("particles", "motion_noise", "threads", "match_unknown_as_free")
+        filter_flags = ("particles", "motion_noise", "threads", "match_unknown_as_free", "tries")
         refuse_ignored(p, a, filter_flags, "not with --ground-truth (no filter runs)")
+    if a.tries > 1:
+        refuse_ignored(p, a, ("record", "rerun", "rerun_save"), "shows one run, not with --tries")
     if a.log_odometry:
         no_reference = "not with --log-odometry (the log holds no reference)"
         refuse_ignored(p, a, ("odom_noise", "ground_truth"), no_reference)
@@ -268,6 +293,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         threads=a.threads,
         log_odometry=a.log_odometry,
         match_unknown_as_free=a.match_unknown_as_free,
+        tries=a.tries,
     )
 
 
@@ -279,7 +305,8 @@ def _check_outputs(config: RunConfig) -> None:
 
 
 def run(config: RunConfig) -> Report:
-    """Read the log, run the mapper over it, write the outputs, return the report.
+    """Read the log, run the mapper over it (the filter `tries` times, keeping the
+    run that fits best), write the outputs, return the report.
 
     Raises:
         CarmenFormatError: the log cannot be read.
@@ -287,52 +314,42 @@ def run(config: RunConfig) -> Report:
         OSError: an output cannot be written.
     """
     _check_outputs(config)
-    odom_rng, filter_rng = np.random.default_rng(config.seed).spawn(2)
-    filter_state = generator_state(None if config.ground_truth else filter_rng)
+    odom_rng, *filter_rngs = np.random.default_rng(config.seed).spawn(1 + config.tries)
     log_scans, reference, odometry, no_return = _inputs(config, odom_rng)
     motion_noise = config.motion_noise or config.odom_noise
     slam_config = SlamConfig(
         particles=config.particles, motion_noise=motion_noise, threads=config.threads,
         match_unknown_as_free=config.match_unknown_as_free,
     )  # fmt: skip
-    if not config.ground_truth:
-        _check_memory(slam_config, log_scans, odometry if reference is None else reference)
-    mapper: Mapper
     if config.ground_truth:
         if reference is None:
             raise UsageError("--ground-truth needs reference poses (--reference-topic)")
-        mapper = GroundTruthMapper(slam_config)
         poses_in = reference
     else:
-        mapper = RBPF(slam_config, rng=filter_rng)
+        _check_memory(
+            slam_config,
+            log_scans,
+            odometry if reference is None else reference,
+            filters=min(config.tries, 2),
+        )  # the best so far and the next
         poses_in = odometry
     messages = odometry_messages(poses_in, log_scans)
 
     _warm_up(config.ground_truth, log_scans[:_WARM_UP_SCANS], messages[:_WARM_UP_SCANS])
-    scans = tqdm(log_scans, disable=not config.progress, unit="scan", file=sys.stderr)
-    with open_sinks(
-        PROG, config, record=config.record, rerun=config.rerun, rerun_save=config.rerun_save
-    ) as sinks:
-        start = time.perf_counter()  # the sinks' imports and set-up are not the run's
-        if sinks:
-            mode = "ground-truth" if config.ground_truth else "rbpf"
-            settings = settings_entries(
-                kind="slam", slam_mode=mode, slam=slam_config, seed=str(config.seed)
-            )
-            begin_sinks(sinks, settings, 0, config.seed, filter_state)
-            feed_mapper(mapper, scans, messages, sinks, reference)
-        else:
-            for scan, odom in zip(scans, messages, strict=True):
-                mapper.update(scan, odom)
-    elapsed = time.perf_counter() - start
-
-    indices, estimate = mapper.trajectory()
-    truth = None if reference is None else reference[indices]
+    elapsed, tries = 0.0, []
+    kept: tuple[Mapper, _Outcome] | None = None  # the best try's so far
+    for rng in [None] if config.ground_truth else filter_rngs:
+        mapper: Mapper = GroundTruthMapper(slam_config) if rng is None else RBPF(slam_config, rng)
+        elapsed += _feed(config, (mapper, slam_config), (log_scans, messages, reference), rng)
+        outcome = _outcome(mapper, log_scans, reference, slam_config)
+        tries.append(outcome.summary)
+        if kept is None or outcome.summary.map_fit_m < kept[1].summary.map_fit_m:
+            kept = mapper, outcome
+    assert kept is not None, "one try at least"
+    mapper, outcome = kept
+    indices, estimate, truth = outcome.indices, outcome.estimate, outcome.truth
     paired = truth if truth is not None and len(indices) > 1 else None  # motion, scale: 2 poses
     rpe_trans, rpe_rot = (None, None) if paired is None else rpe(estimate, paired)
-    processed = [log_scans[i] for i in indices]
-    fits = [None if p is None or len(p) < 2 else map_fit(processed, p, slam_config.grid)
-            for p in (estimate, truth)]  # fmt: skip
     report = Report(
         log=str(config.log),
         mode="ground-truth" if config.ground_truth else "rbpf",
@@ -344,19 +361,76 @@ def run(config: RunConfig) -> Report:
         motion_noise=motion_noise,
         match_unknown_as_free=config.match_unknown_as_free,
         no_return_m=no_return,
-        ate_rmse_m=None if truth is None else ate_rmse(estimate, truth),
+        ate_rmse_m=outcome.summary.ate_rmse_m,
         rpe_trans_m=rpe_trans,
         rpe_rot_deg=rpe_rot,
         trajectory_scale=None if paired is None else trajectory_scale(estimate, paired),
         dead_reckoning_ate_rmse_m=None if reference is None else ate_rmse(odometry, reference),
-        map_fit=fits[0],
-        reference_map_fit=fits[1],
+        map_fit=outcome.fit,
+        reference_map_fit=outcome.reference_fit,
         ms_per_scan=1000.0 * elapsed / len(log_scans),
-        mean_log_likelihood=mapper.mean_log_likelihood if isinstance(mapper, RBPF) else None,
+        mean_log_likelihood=outcome.summary.mean_log_likelihood,
+        tries=tuple(tries) if len(tries) > 1 else (),
         trajectory=tuple(map(tuple, estimate.tolist())),
     )
     _write_outputs(config, mapper, report, truth, estimate, odometry)
     return report
+
+
+def _feed(
+    config: RunConfig,
+    mapping: tuple[Mapper, SlamConfig],
+    run_input: tuple[list[LaserScan], list[Odometry], np.ndarray | None],
+    rng: np.random.Generator | None,
+) -> float:
+    """Feed the log to the mapper (with its config), with the sinks `config` asks for
+    (only with one try); returns the seconds it took, the sinks' set-up left out."""
+    mapper, slam_config = mapping
+    log_scans, messages, reference = run_input
+    scans = tqdm(log_scans, disable=not config.progress, unit="scan", file=sys.stderr)
+    with open_sinks(
+        PROG, config, record=config.record, rerun=config.rerun, rerun_save=config.rerun_save
+    ) as sinks:
+        start = time.perf_counter()  # the sinks' imports and set-up are not the run's
+        if sinks:
+            mode = "ground-truth" if config.ground_truth else "rbpf"
+            settings = settings_entries(
+                kind="slam", slam_mode=mode, slam=slam_config, seed=str(config.seed)
+            )
+            begin_sinks(sinks, settings, 0, config.seed, generator_state(rng))
+            feed_mapper(mapper, scans, messages, sinks, reference)
+        else:
+            for scan, odom in zip(scans, messages, strict=True):
+                mapper.update(scan, odom)
+    return time.perf_counter() - start
+
+
+class _Outcome(NamedTuple):
+    """A mapper's trajectory at its processed scans, the reference there (or None),
+    both map fits (None with fewer than two scans) and the try's summary."""
+
+    indices: np.ndarray
+    estimate: np.ndarray
+    truth: np.ndarray | None
+    fit: MapFit | None
+    reference_fit: MapFit | None
+    summary: Try
+
+
+def _outcome(
+    mapper: Mapper, log_scans: list[LaserScan], reference: np.ndarray | None, config: SlamConfig
+) -> _Outcome:
+    indices, estimate = mapper.trajectory()
+    truth = None if reference is None else reference[indices]
+    processed = [log_scans[i] for i in indices]
+    fit, reference_fit = (None if p is None or len(p) < 2 else map_fit(processed, p, config.grid)
+                          for p in (estimate, truth))  # fmt: skip
+    summary = Try(
+        map_fit_m=math.inf if fit is None else fit.mean_m,
+        mean_log_likelihood=mapper.mean_log_likelihood if isinstance(mapper, RBPF) else None,
+        ate_rmse_m=None if truth is None else ate_rmse(estimate, truth),
+    )
+    return _Outcome(indices, estimate, truth, fit, reference_fit, summary)
 
 
 def _inputs(
@@ -378,9 +452,12 @@ def _inputs(
     return log.scans, log.reference_poses, odometry, log.no_return
 
 
-def _check_memory(config: SlamConfig, scans: list[LaserScan], poses: np.ndarray) -> None:
-    """UsageError, before the run, if the filter's maps and histories over the area the
-    scans cover (seen from the reference poses) would not fit in this machine's memory."""
+def _check_memory(
+    config: SlamConfig, scans: list[LaserScan], poses: np.ndarray, filters: int = 1
+) -> None:
+    """UsageError, before the run, if `filters` filters' maps and histories over the area
+    the scans cover (seen from the reference poses) would not fit in this machine's
+    memory."""
     cap = config.grid.max_free_range
     lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
     for scan, pose in zip(scans, poses, strict=True):
@@ -390,11 +467,12 @@ def _check_memory(config: SlamConfig, scans: list[LaserScan], poses: np.ndarray)
         )
         lo, hi = np.minimum(lo, box[:2]), np.maximum(hi, box[2:])
     width, height = hi - lo
-    needed = memory_bytes(config, float(width), float(height), len(scans))
+    needed = filters * memory_bytes(config, float(width), float(height), len(scans))
     total = machine_memory()
     if needed > total:
         raise UsageError(
-            f"--particles {config.particles}: the filter would need at least {gigabytes(needed)} "
+            f"--particles {config.particles}: {'two filters' if filters > 1 else 'the filter'} "
+            f"would need at least {gigabytes(needed)} "
             f"(a map of {width:.0f} m x {height:.0f} m per particle), "
             f"this machine has {gigabytes(total)} of memory"
         )
@@ -448,10 +526,12 @@ def _summary(report: Report) -> str:
     head = f"{report.scans} scans ({report.processed_scans} processed), {report.mode}: "
     speed = f"{report.ms_per_scan:.2f} ms/scan"
     fit = "" if report.map_fit is None else f"map fit {1000 * report.map_fit.mean_m:.1f} mm"
-    if report.ate_rmse_m is None or report.dead_reckoning_ate_rmse_m is None:
-        return head + f"no reference poses (no ATE), {fit + ', ' if fit else ''}{speed}"
     if fit and report.reference_map_fit is not None:
         fit += f" (reference {1000 * report.reference_map_fit.mean_m:.1f} mm)"
+    if fit and report.tries:
+        fit += f", the best of {len(report.tries)} tries"
+    if report.ate_rmse_m is None or report.dead_reckoning_ate_rmse_m is None:
+        return head + f"no reference poses (no ATE), {fit + ', ' if fit else ''}{speed}"
     return (
         head + f"ATE {report.ate_rmse_m:.3f} m{scale}{rpe_text}, dead reckoning ATE "
         f"{report.dead_reckoning_ate_rmse_m:.3f} m, {fit + ', ' if fit else ''}{speed}"

@@ -110,6 +110,9 @@ def test_a_bad_line_names_the_log_as_typed_not_by_its_basename(tmp_path: Path) -
         ("--particles", "5", "--ground-truth"),
         ("--motion-noise", "0.1,0.1,0.1,0.1", "--ground-truth"),
         ("--match-unknown-as-free", "--ground-truth"),
+        ("--tries", "0"),
+        ("--tries", "2", "--ground-truth"),
+        ("--tries", "2", "--record", "run.mcap"),
     ],
 )
 def test_bad_flag_values(args: tuple[str, ...]) -> None:
@@ -193,6 +196,26 @@ def test_one_thread_or_two_give_the_same_trajectory(tmp_path: Path) -> None:
         reports.append(json.loads(out.read_text()))
     assert reports[0]["trajectory"] == reports[1]["trajectory"]
     assert len(reports[0]["trajectory"]) == 200
+
+
+def test_tries_keep_the_run_that_fits_best_and_the_first_is_the_single_run(
+    tmp_path: Path,
+) -> None:
+    one, three = tmp_path / "one.json", tmp_path / "three.json"
+    flags = ("--no-progress", "--particles", "6", "--seed", "5")
+    assert slam(INTEL_200, *flags, "--report", one).returncode == 0
+    result = slam(INTEL_200, *flags, "--tries", "3", "--report", three)
+    assert result.returncode == 0, result.stderr
+    single, best = json.loads(one.read_text()), json.loads(three.read_text())
+    assert single["tries"] == []
+    fits = [t["map_fit_m"] for t in best["tries"]]
+    assert len(set(fits)) == 3  # each try draws its own
+    assert best["tries"][0]["ate_rmse_m"] == single["ate_rmse_m"]  # the same odometry
+    kept = fits.index(min(fits))
+    assert best["map_fit"]["mean_m"] == fits[kept]
+    assert best["ate_rmse_m"] == best["tries"][kept]["ate_rmse_m"]
+    assert best["dead_reckoning_ate_rmse_m"] == single["dead_reckoning_ate_rmse_m"]
+    assert "the best of 3 tries" in result.stdout
 
 
 def test_same_seed_same_report_and_noise_sets_dead_reckoning(tmp_path: Path) -> None:
