@@ -336,7 +336,7 @@ def run(config: RunConfig) -> Report:
     messages = odometry_messages(poses_in, log_scans)
 
     _warm_up(config.ground_truth, log_scans[:_WARM_UP_SCANS], messages[:_WARM_UP_SCANS])
-    elapsed, tries = 0.0, []
+    elapsed, tries = 0.0, list[Try]()
     kept: tuple[Mapper, _Outcome] | None = None  # the best try's so far
     for rng in [None] if config.ground_truth else filter_rngs:
         mapper: Mapper = GroundTruthMapper(slam_config) if rng is None else RBPF(slam_config, rng)
@@ -420,6 +420,7 @@ class _Outcome(NamedTuple):
 def _outcome(
     mapper: Mapper, log_scans: list[LaserScan], reference: np.ndarray | None, config: SlamConfig
 ) -> _Outcome:
+    """What a finished run of `mapper` gives, its map fit measured as `config`'s grid draws."""
     indices, estimate = mapper.trajectory()
     truth = None if reference is None else reference[indices]
     processed = [log_scans[i] for i in indices]
