@@ -10,10 +10,11 @@ from its poses. A scan's own hits, and those of the scans just before and after 
 (nearly the same view), would fit any trajectory; what the blocks test is where the
 run's parts overlap, the loops and revisits, where drift shows as doubled walls.
 
-A rigid motion of the whole trajectory leaves the measure as it is; a scale hardly
-moves it (every range then misfits by the same fraction). On the Intel log a smooth
-heading drift 2 cm from the reference (ATE) raised the mean distance from 74 to
-83 mm, while a 0.5 % scale changed it by 1 mm.
+A rigid motion of the whole trajectory changes only the cells the walls fall in (up
+to 3 mm on the Intel log); a scale hardly moves it. On the Intel log a smooth heading
+error 1.5 cm from the reference (ATE) raised the mean distance from 74.4 to 77.4 mm,
+and one 4 cm from it to 98.8 mm, while a 0.5 % scale moved it by 0.4 mm
+(`benchmarks/slam_error_field.py`, docs/slam.md, session 21).
 """
 
 from __future__ import annotations
