@@ -72,16 +72,17 @@ def map_fit(
         )
     edges = np.linspace(0, len(scans), min(blocks, len(scans)) + 1).astype(np.int64)
     threshold = grid_config.units()[3]
+    beams = [(scan.angles(), scan.ranges_array()) for scan in scans]  # each drawn blocks - 1 times
     distances = []
     for lo, hi in itertools.pairwise(edges):
         rest = OccupancyGrid(grid_config)
         for k in (*range(lo), *range(hi, len(scans))):
-            rest.integrate(at[k], scans[k].angles(), scans[k].ranges_array())
+            rest.integrate(at[k], *beams[k])
         cells = rest.cells
         h, w = cells.shape
         field = distance_field(cells, 0, 0, w, h, threshold, CAP / rest.resolution)
         for k in range(lo, hi):
-            ix, iy = _hit_cells(scans[k], at[k], rest)
+            ix, iy = _hit_cells(beams[k], at[k], rest)
             inside = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
             ix, iy = ix[inside], iy[inside]
             seen = cells[iy, ix] != 0
@@ -97,12 +98,15 @@ def map_fit(
 
 
 def _hit_cells(
-    scan: LaserScan, pose: npt.NDArray[np.float64], grid: OccupancyGrid
+    beams: tuple[npt.NDArray[np.float64], npt.NDArray[np.float32]],
+    pose: npt.NDArray[np.float64],
+    grid: OccupancyGrid,
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-    """(column, row) of `grid`'s cells where `scan`'s returned beams end, seen from `pose`."""
-    ranges = scan.ranges_array().astype(np.float64)
+    """(column, row) of `grid`'s cells where a scan's returned beams (angles, ranges)
+    end, seen from `pose`."""
+    angles, ranges = beams[0], beams[1].astype(np.float64)
     hit = np.isfinite(ranges) & (ranges > 0)
-    r, a = ranges[hit], pose[2] + scan.angles()[hit]
+    r, a = ranges[hit], pose[2] + angles[hit]
     x = (pose[0] + r * libm.cos(a) - grid.origin[0]) / grid.resolution
     y = (pose[1] + r * libm.sin(a) - grid.origin[1]) / grid.resolution
     return np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
