@@ -182,14 +182,9 @@ def seeded_mapper(
     return RBPF(config, rng=filter_rng), odometry_messages(odometry, log.scans), odometry
 
 
-def _fits(
-    log: CarmenLog, indices: np.ndarray, estimate: np.ndarray, grid: GridConfig
-) -> tuple[MapFit, MapFit, tuple[np.ndarray, np.ndarray]]:
-    """(map fit of the trajectory, of the reference at its scans, the trajectory)."""
-    processed = [log.scans[i] for i in indices]
-    reference = log.reference_poses[indices]
-    fit, reference_fit = (map_fit(processed, poses, grid) for poses in (estimate, reference))
-    return fit, reference_fit, (indices, estimate)
+def scans_fit(log: CarmenLog, indices: np.ndarray, poses: np.ndarray, grid: GridConfig) -> MapFit:
+    """`map_fit` of the log's scans at `indices` seen from `poses`."""
+    return map_fit([log.scans[i] for i in indices], poses, grid)
 
 
 def run_mapper(
@@ -244,18 +239,21 @@ def run_mapper(
                 base_cpu[str(t)] = min(base_cpu.get(str(t), cpu_ms), cpu_ms)
                 base_digests.add(digest)
     assert all(np.array_equal(trajectories[0][1], e) for _, e in trajectories), "runs repeat"
-    fits = [_fits(log, *trajectories[0], mapper.config.grid)]
+    tried = [trajectories[0]]
     for j in range(1, tries if particles else 1):  # untimed: the kept try's accuracy
         other, messages, _ = seeded_mapper(
             log, particles, seed, (odom_noise, motion_noise), settings, try_index=j
         )
         for scan, odom in zip(log.scans, messages, strict=True):
             other.update(scan, odom)
-        fits.append(_fits(log, *other.trajectory(), mapper.config.grid))
-    kept = min(range(len(fits)), key=lambda j: fits[j][0].mean_m)
-    fit, reference_fit, (indices, estimate) = fits[kept]
+        tried.append(other.trajectory())
+    grid = mapper.config.grid
+    fits = [scans_fit(log, indices, estimate, grid) for indices, estimate in tried]
+    kept = min(range(len(fits)), key=lambda j: fits[j].mean_m)
+    (indices, estimate), fit = tried[kept], fits[kept]
     digest = hashlib.sha256(indices.tobytes() + estimate.tobytes()).hexdigest()
     reference = log.reference_poses[indices]
+    reference_fit = scans_fit(log, indices, reference, grid)
     rpe_trans, rpe_rot = rpe(estimate, reference)
     ate = ate_rmse(estimate, reference)
     dead_reckoning = ate_rmse(odometry, log.reference_poses)
@@ -275,8 +273,8 @@ def run_mapper(
         map_fit_far_fraction=fit.far_fraction,
         reference_map_fit_m=reference_fit.mean_m,
         reference_map_fit_far_fraction=reference_fit.far_fraction,
-        tries_map_fit_m=[f[0].mean_m for f in fits],
-        tries_ate_rmse_m=[ate_rmse(f[2][1], log.reference_poses[f[2][0]]) for f in fits],
+        tries_map_fit_m=[f.mean_m for f in fits],
+        tries_ate_rmse_m=[ate_rmse(e, log.reference_poses[i]) for i, e in tried],
         dead_reckoning_ate_rmse_m=dead_reckoning,
         lost=ate > LOST * dead_reckoning,
         trajectory_sha256=digest,

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import msgspec
 import numpy as np
-from slam import BUNDLED, _log, _setting, _settings, seeded_mapper  # benchmarks/
+from slam import BUNDLED, _log, _setting, _settings, scans_fit, seeded_mapper  # benchmarks/
 
 from rlslam.adapters.files import write_atomic
 from rlslam.domain.metrics import align_rigid, ate_rmse
@@ -50,9 +50,8 @@ def error_field(name: str, seeds: list[int], settings: dict[str, object]) -> dic
         rotation, shift = align_rigid(estimate[:, :2], reference[:, :2])
         error = estimate[:, :2] @ rotation.T + shift - reference[:, :2]
         errors[seed] = dict(zip(indices.tolist(), error, strict=True))
-        processed = [log.scans[i] for i in indices]
-        fit = map_fit(processed, estimate, mapper.config.grid)
-        reference_fit = map_fit(processed, reference, mapper.config.grid)
+        fit, reference_fit = (scans_fit(log, indices, poses, mapper.config.grid)
+                              for poses in (estimate, reference))  # fmt: skip
         runs.append({"seed": seed, "ate_rmse_m": ate_rmse(estimate, reference),
                      "map_fit": msgspec.to_builtins(fit),
                      "reference_map_fit": msgspec.to_builtins(reference_fit)})  # fmt: skip

@@ -348,6 +348,7 @@ def run(config: RunConfig) -> Report:
     assert kept is not None, "one try at least"
     mapper, outcome = kept
     indices, estimate, truth = outcome.indices, outcome.estimate, outcome.truth
+    reference_fit = _fit_at(log_scans, indices, truth, slam_config)
     paired = truth if truth is not None and len(indices) > 1 else None  # motion, scale: 2 poses
     rpe_trans, rpe_rot = (None, None) if paired is None else rpe(estimate, paired)
     report = Report(
@@ -367,7 +368,7 @@ def run(config: RunConfig) -> Report:
         trajectory_scale=None if paired is None else trajectory_scale(estimate, paired),
         dead_reckoning_ate_rmse_m=None if reference is None else ate_rmse(odometry, reference),
         map_fit=outcome.fit,
-        reference_map_fit=outcome.reference_fit,
+        reference_map_fit=reference_fit,
         ms_per_scan=1000.0 * elapsed / len(log_scans),
         mean_log_likelihood=outcome.summary.mean_log_likelihood,
         tries=tuple(tries) if len(tries) > 1 else (),
@@ -407,31 +408,38 @@ def _feed(
 
 class _Outcome(NamedTuple):
     """A mapper's trajectory at its processed scans, the reference there (or None),
-    both map fits (None with fewer than two scans) and the try's summary."""
+    its map fit (None with fewer than two scans) and the try's summary."""
 
     indices: np.ndarray
     estimate: np.ndarray
     truth: np.ndarray | None
     fit: MapFit | None
-    reference_fit: MapFit | None
     summary: Try
+
+
+def _fit_at(
+    log_scans: list[LaserScan], indices: np.ndarray, poses: np.ndarray | None, config: SlamConfig
+) -> MapFit | None:
+    """`map_fit` of the scans at `indices` seen from `poses`, drawn as `config`'s grid
+    draws; None without poses or with fewer than two scans."""
+    if poses is None or len(poses) < 2:
+        return None
+    return map_fit([log_scans[i] for i in indices], poses, config.grid)
 
 
 def _outcome(
     mapper: Mapper, log_scans: list[LaserScan], reference: np.ndarray | None, config: SlamConfig
 ) -> _Outcome:
-    """What a finished run of `mapper` gives, its map fit measured as `config`'s grid draws."""
+    """What a finished run of `mapper` gives; the reference's fit is left to the kept run."""
     indices, estimate = mapper.trajectory()
     truth = None if reference is None else reference[indices]
-    processed = [log_scans[i] for i in indices]
-    fit, reference_fit = (None if p is None or len(p) < 2 else map_fit(processed, p, config.grid)
-                          for p in (estimate, truth))  # fmt: skip
+    fit = _fit_at(log_scans, indices, estimate, config)
     summary = Try(
         map_fit_m=math.inf if fit is None else fit.mean_m,
         mean_log_likelihood=mapper.mean_log_likelihood if isinstance(mapper, RBPF) else None,
         ate_rmse_m=None if truth is None else ate_rmse(estimate, truth),
     )
-    return _Outcome(indices, estimate, truth, fit, reference_fit, summary)
+    return _Outcome(indices, estimate, truth, fit, summary)
 
 
 def _inputs(
