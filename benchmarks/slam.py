@@ -30,12 +30,14 @@ a scan's time goes (the filter's steps and kernels, first seed, one thread).
 grid's, VALUE JSON) runs the filter with other settings than the defaults, for the
 accuracy table of a knob; a `--baseline` revision runs with its own defaults.
 `--tries K` runs the filter K times per seed on the same odometry, as `rlslam-slam
---tries` does, and keeps the run whose map fits best (`map_fit`) for the accuracy
-columns. `--omp-wait passive` makes numba's OpenMP threads sleep between parallel regions
-(OMP_WAIT_POLICY, for this run and the baseline's): by default they spin for a
-while, which the CPU times count, and on a machine busy with other work a
-spinning thread holds a core that the other thread needs (two threads ran 3-4x
-slower than one at load 6 on 2 cores; passive: same CPU as one thread).
+--tries` does (side by side, one thread each: the `tries ms` column, wall time of
+them all, and `x 1`, that over one run's on the most threads), and keeps the run
+whose map fits best (`map_fit`) for the accuracy columns. `--omp-wait passive`
+makes numba's OpenMP threads sleep between parallel regions (OMP_WAIT_POLICY, for
+this run and the baseline's): by default they spin for a while, which the CPU
+times count, and on a machine busy with other work a spinning thread holds a core
+that the other thread needs (two threads ran 3-4x slower than one at load 6 on 2
+cores; passive: same CPU as one thread).
 
     python benchmarks/slam.py [--logs intel aces freiburg-079] [--particles 50]
         [--seeds 0 1] [--threads 1 2] [--repeats 3] [--scans K]
@@ -83,6 +85,8 @@ from rlslam.domain.metrics import ate_rmse, rpe, trajectory_scale
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig
 from rlslam.domain.slam import rbpf as rbpf_module
 from rlslam.domain.slam.map_fit import MapFit, map_fit
+from rlslam.domain.slam.rbpf import run_bounds
+from rlslam.domain.slam.side_by_side import feed_side_by_side
 
 ROOT = Path(__file__).resolve().parent.parent
 BUNDLED = {
@@ -145,6 +149,7 @@ class Run:
     reference_map_fit_far_fraction: float
     tries_map_fit_m: list[float]  # with --tries: every try's map fit (the row is the best)
     tries_ate_rmse_m: list[float]
+    tries_ms_per_scan: float | None  # with --tries: wall ms per scan of them all side by side
     dead_reckoning_ate_rmse_m: float
     lost: bool
     trajectory_sha256: str
@@ -167,7 +172,8 @@ def seeded_mapper(
     try_index: int = 0,
 ) -> tuple[Mapper, list[Odometry], np.ndarray]:
     """(mapper, its odometry messages, the noisy odometry poses) of one seeded run, as
-    `rlslam-slam --seed` draws them (its try `try_index` of `--tries`); particles 0 is
+    `rlslam-slam --seed` draws them (its try `try_index` of `--tries`; the maps
+    reserved to the odometry's reach, `RBPF.reserve`, as there); particles 0 is
     ground-truth mapping. noise = (the odometry's, the filter's motion model or None
     for the same)."""
     odom_noise, motion_noise = noise
@@ -179,7 +185,9 @@ def seeded_mapper(
         return GroundTruthMapper(slam_config(settings)), truth, odometry
     model = motion_noise or odom_noise
     config = slam_config(settings, particles=particles, motion_noise=model, threads=threads)
-    return RBPF(config, rng=filter_rng), odometry_messages(odometry, log.scans), odometry
+    rbpf = RBPF(config, rng=filter_rng)
+    rbpf.reserve(run_bounds(log.scans, odometry, config.grid.max_free_range))  # as rlslam-slam
+    return rbpf, odometry_messages(odometry, log.scans), odometry
 
 
 def scans_fit(log: CarmenLog, indices: np.ndarray, poses: np.ndarray, grid: GridConfig) -> MapFit:
@@ -202,9 +210,10 @@ def run_mapper(
 ) -> Run:
     """Run a mapper over the log; particles 0 is ground-truth mapping.
 
-    With `tries` above one the filter also runs, untimed, on the same odometry with
-    the draws of `rlslam-slam --tries`, and the row's accuracy is the try whose map fits
-    best (its speed the first try's).
+    With `tries` above one, all the tries (the draws of `rlslam-slam --tries`, on the
+    same odometry) also run side by side, one thread each, timed as
+    `tries_ms_per_scan`, and the row's accuracy is the try whose map fits best (its
+    `ms_per_scan` the first try's alone).
 
     The same seeded run `repeats` times on each thread count: a run is
     deterministic (whatever the thread count; checked here), so every repeat does
@@ -239,14 +248,15 @@ def run_mapper(
                 base_cpu[str(t)] = min(base_cpu.get(str(t), cpu_ms), cpu_ms)
                 base_digests.add(digest)
     assert all(np.array_equal(trajectories[0][1], e) for _, e in trajectories), "runs repeat"
-    tried = [trajectories[0]]
-    for j in range(1, tries if particles else 1):  # untimed: the kept try's accuracy
-        other, messages, _ = seeded_mapper(
-            log, particles, seed, (odom_noise, motion_noise), settings, try_index=j
-        )
-        for scan, odom in zip(log.scans, messages, strict=True):
-            other.update(scan, odom)
-        tried.append(other.trajectory())
+    tried, tries_ms = [trajectories[0]], list[float]()
+    for _ in range(repeats if particles and tries > 1 else 0):  # every try, side by side
+        made = [seeded_mapper(log, particles, seed, (odom_noise, motion_noise), settings,
+                              try_index=j) for j in range(tries)]  # fmt: skip
+        start = time.perf_counter()
+        feed_side_by_side([m for m, _, _ in made], log.scans, made[0][1], workers=tries)
+        tries_ms.append(1000.0 * (time.perf_counter() - start) / len(log.scans))
+        tried = [m.trajectory() for m, _, _ in made]
+        assert np.array_equal(tried[0][1], trajectories[0][1]), "the first try is the timed run"
     grid = mapper.config.grid
     fits = [scans_fit(log, indices, estimate, grid) for indices, estimate in tried]
     kept = min(range(len(fits)), key=lambda j: fits[j].mean_m)
@@ -275,6 +285,7 @@ def run_mapper(
         reference_map_fit_far_fraction=reference_fit.far_fraction,
         tries_map_fit_m=[f.mean_m for f in fits],
         tries_ate_rmse_m=[ate_rmse(e, log.reference_poses[i]) for i, e in tried],
+        tries_ms_per_scan=min(tries_ms) if tries_ms else None,
         dead_reckoning_ate_rmse_m=dead_reckoning,
         lost=ate > LOST * dead_reckoning,
         trajectory_sha256=digest,
@@ -423,6 +434,9 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
     if args.baseline:
         threads += "".join(f" {f'base {t}T':>8} {'x base':>7}" for t in args.threads)
         threads += f" {'CPU x':>7} same"
+    most = str(max(args.threads))
+    if args.tries > 1:
+        threads += f" {'tries ms':>8} {'x 1':>5}"
     print(f"{'N':>4} {'seed':>4} {'ATE m':>7} {'RPE m':>7} {'RPE deg':>7} {'scale':>7} "
           f"{'fit mm':>6} {'ref mm':>6} {'DR ATE m':>8}{threads} lost")  # fmt: skip
     for row in rows:
@@ -435,6 +449,9 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
             timing += "".join(f" {base[str(t)]:8.2f} {vs[str(t)]:7.2f}" for t in args.threads)
             timing += f" {row.cpu_ratio_to_baseline['1']:7.2f}" if "1" in vs else " " * 8
             timing += f" {row.same_trajectory_as_baseline!s:>4}"
+        if row.tries_ms_per_scan is not None:
+            side = row.tries_ms_per_scan
+            timing += f" {side:8.2f} {side / row.ms_per_scan[most]:5.2f}"
         print(f"{row.particles:>4} {row.seed:>4} {row.ate_rmse_m:7.3f} {row.rpe_trans_m:7.3f} "
               f"{row.rpe_rot_deg:7.2f} {row.trajectory_scale:7.4f} "
               f"{1000 * row.map_fit_m:6.1f} {1000 * row.reference_map_fit_m:6.1f} "

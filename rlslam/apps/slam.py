@@ -63,17 +63,18 @@ from rlslam.apps.monitoring import (
     open_sinks,
     settings_entries,
 )
-from rlslam.domain import libm
-from rlslam.domain.grid import scan_bounds
 from rlslam.domain.messages import LaserScan, MessageError, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe, trajectory_scale
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig, memory_bytes
 from rlslam.domain.slam.map_fit import MapFit, map_fit
+from rlslam.domain.slam.rbpf import run_bounds
+from rlslam.domain.slam.side_by_side import feed_side_by_side
 
 PROG = "rlslam-slam"
 DEFAULT_NOISE = (0.05, 0.05, 0.05, 0.05)
 NO_NOISE = (0.0, 0.0, 0.0, 0.0)
 DEFAULT_THREADS = min(2, os.cpu_count() or 1)  # the 3 ms/scan target holds on two (docs/slam.md)
+Box = tuple[float, float, float, float]  # a world box (lo_x, lo_y, hi_x, hi_y) [m]
 _WARM_UP_SCANS = 10  # scans a throwaway mapper sees first, so numba compiles untimed
 
 
@@ -108,6 +109,9 @@ class RunConfig:
             own draws from `seed`, and keep the run whose map fits its scans best
             (`map_fit`, no reference needed): a run that lost a loop fits worse, so
             on ACES two tries lose fewer runs than one (docs/slam.md, session 21).
+            The tries run side by side, `threads` at a time, each with its share of
+            the threads: the same trajectories as one after another, in about the
+            time of one run on one thread (docs/slam.md, session 22).
     """
 
     log: Path
@@ -169,6 +173,8 @@ class Report(msgspec.Struct, frozen=True, kw_only=True):
     """The same of the reference poses at the processed scans: a run that fits better
     than its reference departs from it where the scans disagree with the reference."""
     ms_per_scan: float
+    """Wall time of the run over the log's scans, per scan; with `--tries`, of all the
+    tries side by side. The map fits are not in it."""
     mean_log_likelihood: float | None = None
     """The filter's `RBPF.mean_log_likelihood`: higher is a better fit. Of runs of one
     log with different seeds, keep the highest: it picks a run that closed its loops."""
@@ -255,7 +261,8 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         type=bounded_int(1, "--tries"),
         default=1,
         help="run the filter this many times on the same odometry and keep the run whose"
-        " map fits its scans best (no reference needed; that many times the time)",
+        " map fits its scans best (no reference needed); the tries run side by side, one"
+        " thread each, on --threads threads",
     )
     add_monitor_flags(p)
     a = p.parse_args(argv)
@@ -321,32 +328,28 @@ def run(config: RunConfig) -> Report:
         particles=config.particles, motion_noise=motion_noise, threads=config.threads,
         match_unknown_as_free=config.match_unknown_as_free,
     )  # fmt: skip
+    mappers: list[Mapper]
     if config.ground_truth:
         if reference is None:
             raise UsageError("--ground-truth needs reference poses (--reference-topic)")
-        poses_in = reference
+        poses_in, mappers = reference, [GroundTruthMapper(slam_config)]
     else:
-        _check_memory(
-            slam_config,
-            log_scans,
-            odometry if reference is None else reference,
-            filters=min(config.tries, 2),
-        )  # the best so far and the next
-        poses_in = odometry
+        box = run_bounds(log_scans, odometry, slam_config.grid.max_free_range)
+        _check_memory(slam_config, box, len(log_scans), filters=config.tries)
+        each = msgspec.structs.replace(slam_config, threads=max(1, config.threads // config.tries))
+        poses_in, mappers = odometry, [_filter(each, rng, box) for rng in filter_rngs]
     messages = odometry_messages(poses_in, log_scans)
 
     _warm_up(config.ground_truth, log_scans[:_WARM_UP_SCANS], messages[:_WARM_UP_SCANS])
-    elapsed, tries = 0.0, list[Try]()
-    kept: tuple[Mapper, _Outcome] | None = None  # the best try's so far
-    for rng in [None] if config.ground_truth else filter_rngs:
-        mapper: Mapper = GroundTruthMapper(slam_config) if rng is None else RBPF(slam_config, rng)
-        elapsed += _feed(config, (mapper, slam_config), (log_scans, messages, reference), rng)
-        outcome = _outcome(mapper, log_scans, reference, slam_config)
-        tries.append(outcome.summary)
-        if kept is None or outcome.summary.map_fit_m < kept[1].summary.map_fit_m:
-            kept = mapper, outcome
-    assert kept is not None, "one try at least"
-    mapper, outcome = kept
+    if len(mappers) > 1:
+        elapsed = _side_by_side(config, mappers, log_scans, messages)
+    else:
+        rng = None if config.ground_truth else filter_rngs[0]
+        elapsed = _feed(config, (mappers[0], slam_config), (log_scans, messages, reference), rng)
+    outcomes = [_outcome(m, log_scans, reference, slam_config) for m in mappers]
+    tries = [o.summary for o in outcomes]
+    best = min(range(len(outcomes)), key=lambda j: tries[j].map_fit_m)  # the first of equals
+    mapper, outcome = mappers[best], outcomes[best]
     indices, estimate, truth = outcome.indices, outcome.estimate, outcome.truth
     reference_fit = _fit_at(log_scans, indices, truth, slam_config)
     paired = truth if truth is not None and len(indices) > 1 else None  # motion, scale: 2 poses
@@ -385,7 +388,7 @@ def _feed(
     rng: np.random.Generator | None,
 ) -> float:
     """Feed the log to the mapper (with its config), with the sinks `config` asks for
-    (only with one try); returns the seconds it took, the sinks' set-up left out."""
+    (one run, not `tries`); returns the seconds it took, the sinks' set-up left out."""
     mapper, slam_config = mapping
     log_scans, messages, reference = run_input
     scans = tqdm(log_scans, disable=not config.progress, unit="scan", file=sys.stderr)
@@ -404,6 +407,27 @@ def _feed(
             for scan, odom in zip(scans, messages, strict=True):
                 mapper.update(scan, odom)
     return time.perf_counter() - start
+
+
+def _filter(config: SlamConfig, rng: np.random.Generator, box: Box) -> RBPF:
+    """A filter whose maps already hold `box`, the odometry's reach (`RBPF.reserve`)."""
+    rbpf = RBPF(config, rng)
+    rbpf.reserve(box)
+    return rbpf
+
+
+def _side_by_side(
+    config: RunConfig, mappers: list[Mapper], log_scans: list[LaserScan], messages: list[Odometry]
+) -> float:
+    """Feed the tries' filters side by side (`feed_side_by_side`), as many at a time as
+    `threads` (each with its share of them: one, on two threads with two tries);
+    returns the seconds it took."""
+    total = len(mappers) * len(log_scans)
+    with tqdm(total=total, disable=not config.progress, unit="scan", file=sys.stderr) as bar:
+        start = time.perf_counter()
+        workers = min(config.tries, config.threads)
+        feed_side_by_side(mappers, log_scans, messages, workers, on_scan=bar.update)
+        return time.perf_counter() - start
 
 
 class _Outcome(NamedTuple):
@@ -461,26 +485,17 @@ def _inputs(
     return log.scans, log.reference_poses, odometry, log.no_return
 
 
-def _check_memory(
-    config: SlamConfig, scans: list[LaserScan], poses: np.ndarray, filters: int = 1
-) -> None:
-    """UsageError, before the run, if `filters` filters' maps and histories over the area
-    the scans cover (seen from the reference poses) would not fit in this machine's
-    memory."""
-    cap = config.grid.max_free_range
-    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
-    for scan, pose in zip(scans, poses, strict=True):
-        angles = scan.angles()
-        box = scan_bounds(
-            pose[None], libm.cos(angles), libm.sin(angles), scan.ranges_array(), cap, 0.0
-        )
-        lo, hi = np.minimum(lo, box[:2]), np.maximum(hi, box[2:])
-    width, height = hi - lo
-    needed = filters * memory_bytes(config, float(width), float(height), len(scans))
+def _check_memory(config: SlamConfig, box: Box, scans: int, filters: int = 1) -> None:
+    """UsageError, before the run, if `filters` filters' maps over the world `box` [m]
+    (the odometry's reach, which the maps are reserved to) and their histories of
+    `scans` scans would not fit in this machine's memory."""
+    width, height = box[2] - box[0], box[3] - box[1]
+    needed = filters * memory_bytes(config, width, height, scans)
     total = machine_memory()
     if needed > total:
         raise UsageError(
-            f"--particles {config.particles}: {'two filters' if filters > 1 else 'the filter'} "
+            f"--particles {config.particles}: "
+            f"{f'{filters} filters' if filters > 1 else 'the filter'} "
             f"would need at least {gigabytes(needed)} "
             f"(a map of {width:.0f} m x {height:.0f} m per particle), "
             f"this machine has {gigabytes(total)} of memory"

@@ -204,7 +204,7 @@ def test_tries_keep_the_run_that_fits_best_and_the_first_is_the_single_run(
     one, three = tmp_path / "one.json", tmp_path / "three.json"
     flags = ("--no-progress", "--particles", "6", "--seed", "5")
     assert slam(INTEL_200, *flags, "--report", one).returncode == 0
-    result = slam(INTEL_200, *flags, "--tries", "3", "--report", three)
+    result = slam(INTEL_200, *flags, "--tries", "3", "--threads", "2", "--report", three)
     assert result.returncode == 0, result.stderr
     single, best = json.loads(one.read_text()), json.loads(three.read_text())
     assert single["tries"] == []
@@ -216,6 +216,11 @@ def test_tries_keep_the_run_that_fits_best_and_the_first_is_the_single_run(
     assert best["ate_rmse_m"] == best["tries"][kept]["ate_rmse_m"]
     assert best["dead_reckoning_ate_rmse_m"] == single["dead_reckoning_ate_rmse_m"]
     assert "the best of 3 tries" in result.stdout
+    one_thread = tmp_path / "one-thread.json"  # the tries one after another
+    assert slam(INTEL_200, *flags, "--tries", "3", "--threads", "1",
+                "--report", one_thread).returncode == 0  # fmt: skip
+    after = json.loads(one_thread.read_text())
+    assert (after["tries"], after["trajectory"]) == (best["tries"], best["trajectory"])
 
 
 def test_same_seed_same_report_and_noise_sets_dead_reckoning(tmp_path: Path) -> None:

@@ -13,6 +13,7 @@ from rlslam.domain.grid import OccupancyGrid, beam_stride
 from rlslam.domain.motion import MotionNoise, compose, decompose, step_sd
 from rlslam.domain.slam import RBPF, SlamConfig
 from rlslam.domain.slam.likelihood_field import distance_field, match_cost, match_field
+from rlslam.domain.slam.rbpf import run_bounds
 from rlslam.domain.slam.resampling import (
     assign_slots,
     copy_map_slots,
@@ -330,10 +331,12 @@ def test_a_wall_cell_with_an_unseen_cell_behind_matches_only_with_unknown_as_fre
     )
 
 
-def _run(seed: int, scans: int = 40, threads: int = 1) -> RBPF:
+def _run(seed: int, scans: int = 40, threads: int = 1, reserve: bool = False) -> RBPF:
     log = read_carmen(INTEL_200)
     odom = noisy_odometry(log.reference_poses[:scans], rng=np.random.default_rng(seed))
     filt = RBPF(SlamConfig(particles=8, threads=threads), rng=np.random.default_rng(seed))
+    if reserve:
+        filt.reserve(run_bounds(log.scans[:scans], odom, filt.config.grid.max_free_range))
     for scan, msg in zip(
         log.scans[:scans], odometry_messages(odom, log.scans[:scans]), strict=True
     ):
@@ -349,6 +352,30 @@ def test_maps_stay_unknown_outside_the_written_box_that_growth_and_resampling_co
     outside[:, r0:r1, c0:c1] = 0
     assert not outside.any()
     assert filt.maps[:, r0:r1, c0:c1].any(axis=(1, 2)).all()
+
+
+def _known_cells(filt: RBPF) -> set[tuple[int, int, int, int]]:
+    """(particle, world row, world column, log-odds) of every known cell of the maps."""
+    k, r, c = np.nonzero(filt.maps)
+    dy, dx = (round(o / filt.config.grid.resolution) for o in filt.origin[::-1])
+    return set(zip(k, r + dy, c + dx, filt.maps[k, r, c], strict=True))
+
+
+def test_maps_reserved_to_the_odometrys_reach_hold_it_and_map_the_same_world_cells() -> None:
+    log = read_carmen(INTEL_200)
+    odom = noisy_odometry(log.reference_poses[:120], rng=np.random.default_rng(3))
+    box = run_bounds(log.scans[:120], odom, SlamConfig().grid.max_free_range)
+    fresh = RBPF(SlamConfig(particles=8), rng=np.random.default_rng(3))
+    fresh.reserve(box)
+    (ox, oy), (h, w) = fresh.origin, fresh.maps.shape[1:]
+    assert ox <= box[0] and oy <= box[1] and ox + 0.05 * w >= box[2] and oy + 0.05 * h >= box[3]
+    assert not fresh.maps.any() and fresh._written == (0, 0, 0, 0)  # reserved, not written
+    grown, reserved = _run(3, scans=120), _run(3, scans=120, reserve=True)
+    assert reserved.origin != grown.origin
+    np.testing.assert_allclose(reserved.trajectory()[1], grown.trajectory()[1], atol=1e-9)
+    assert _known_cells(reserved) == _known_cells(grown)
+    assert reserved.grid.statistics()[:2] == grown.grid.statistics()[:2]  # known, occupied
+    assert reserved.grid.information() == pytest.approx(grown.grid.information())
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread here")

@@ -17,6 +17,7 @@ is the odometry frame at the first scan.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numba as nb
@@ -110,6 +111,25 @@ def _field_box(
     )
 
 
+def run_bounds(
+    scans: Sequence[LaserScan], poses: npt.NDArray[np.float64], max_free_range: float
+) -> tuple[float, float, float, float]:
+    """World box (lo_x, lo_y, hi_x, hi_y) [m] of the cells that `scans`, seen from
+    `poses` (K, 3), can change (`scan_bounds` of each): what `RBPF.reserve` takes for
+    a log whose poses are known before the run."""
+    lo_x = lo_y = math.inf
+    hi_x = hi_y = -math.inf
+    for scan, pose in zip(scans, poses, strict=True):
+        angles = scan.angles()
+        box = scan_bounds(
+            pose[None], libm.cos(angles), libm.sin(angles), scan.ranges_array(),
+            max_free_range, 0.0,
+        )  # fmt: skip
+        lo_x, lo_y = min(lo_x, box[0]), min(lo_y, box[1])
+        hi_x, hi_y = max(hi_x, box[2]), max(hi_y, box[3])
+    return lo_x, lo_y, hi_x, hi_y
+
+
 def memory_bytes(config: SlamConfig, width: float, height: float, scans: int) -> int:
     """Least memory [bytes] the filter takes over a map `width` x `height` [m] and
     `scans` processed scans: an int8 map per particle and each particle's history of
@@ -180,6 +200,20 @@ class RBPF:
             return self._update(scan, odom)
         finally:
             nb.set_num_threads(previous)
+
+    def reserve(self, box: tuple[float, float, float, float]) -> None:
+        """Size the maps now to hold the world `box` (lo_x, lo_y, hi_x, hi_y) [m], in
+        the frame of the first scan's odometry.
+
+        A run whose extent is known before it starts (a log: `run_bounds` of its
+        scans from its odometry) then seldom copies its maps to grow them: on ACES
+        0-1 growths instead of about 11, which took a sixth of the filter's time on
+        one thread. Where the run leaves the box, the maps grow as without it. The
+        cells are the same world cells either way, but the maps' origin enters the
+        cell arithmetic, so the trajectories agree to about 1e-14 m, not to the bit
+        (docs/slam.md, session 22).
+        """
+        self._fit(box[:2], box[2:])
 
     def _update(self, scan: LaserScan, odom: Odometry) -> bool:
         index = self._calls
@@ -457,9 +491,8 @@ class RBPF:
         machine a growth of 50 maps of a 50 m square took 15-100 ms, more when the
         kernel compacted memory for huge pages, nearly all of it first writes.
         """
-        res = self.config.grid.resolution
-        (ox, oy), (r0, r1, c0, c1) = self.origin, self._written
-        self.maps, self.origin = grow_to_fit(self.maps, self.origin, res, lo, hi, self._written)
+        self._fit(lo, hi)
+        res, (r0, r1, c0, c1) = self.config.grid.resolution, self._written
         h, w = self.maps.shape[1:]
         box = (
             max(0, math.floor((lo[1] - self.origin[1]) / res)),
@@ -470,9 +503,18 @@ class RBPF:
         if r1 == r0:  # nothing written yet
             self._written = box
             return
-        dr, dc = round((oy - self.origin[1]) / res), round((ox - self.origin[0]) / res)
-        self._written = (min(r0 + dr, box[0]), max(r1 + dr, box[1]),
-                         min(c0 + dc, box[2]), max(c1 + dc, box[3]))  # fmt: skip
+        self._written = (min(r0, box[0]), max(r1, box[1]),
+                         min(c0, box[2]), max(c1, box[3]))  # fmt: skip
+
+    def _fit(self, lo: Sequence[float], hi: Sequence[float]) -> None:
+        """Grow the maps so that the world box [lo, hi] [m] fits, keeping the written
+        part's place (`_written` moves with the origin)."""
+        res = self.config.grid.resolution
+        (ox, oy), (r0, r1, c0, c1) = self.origin, self._written
+        self.maps, self.origin = grow_to_fit(self.maps, self.origin, res, lo, hi, self._written)
+        if r1 > r0:
+            dr, dc = round((oy - self.origin[1]) / res), round((ox - self.origin[0]) / res)
+            self._written = (r0 + dr, r1 + dr, c0 + dc, c1 + dc)
 
     def _record(self, index: int) -> None:
         k = len(self._indices)
