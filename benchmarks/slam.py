@@ -26,13 +26,16 @@ this script in a subprocess) on every RBPF row, interleaved with the current one
 repeat by repeat so that both see the same machine, and reports the speed ratio
 and whether the trajectories are the same bits. `--profile` adds, per log, where
 a scan's time goes (the filter's steps and kernels, first seed, one thread).
-`--slam KEY=VALUE` (repeatable; KEY a `SlamConfig` field, `grid.FIELD` for its
-grid's, VALUE JSON) runs the filter with other settings than the defaults, for the
+The filter runs as `rlslam-slam` runs it by default: `match_unknown_as_free` on,
+and two tries (`--tries`, below). `--slam KEY=VALUE` (repeatable; KEY a
+`SlamConfig` field, `grid.FIELD` for its grid's, VALUE JSON) runs it with other
+settings (`--slam match_unknown_as_free=false` for `SlamConfig`'s own), for the
 accuracy table of a knob; a `--baseline` revision runs with its own defaults.
-`--tries K` runs the filter K times per seed on the same odometry, as `rlslam-slam
---tries` does (side by side, one thread each: the `tries ms` column, wall time of
-them all, and `x 1`, that over one run's on the most threads), and keeps the run
-whose map fits best (`map_fit`) for the accuracy columns. `--omp-wait passive`
+`--tries K` (default 2; 1 for one run) runs the filter K times per seed on the same
+odometry, as `rlslam-slam --tries` does (side by side, one thread each: the `tries
+ms` column, wall time of them all, and `x 1`, that over one run's on the most
+threads; the other columns time the first try alone), and keeps the run whose map
+fits best (`map_fit`) for the accuracy columns. `--omp-wait passive`
 makes numba's OpenMP threads sleep between parallel regions (OMP_WAIT_POLICY, for
 this run and the baseline's): by default they spin for a while, which the CPU
 times count, and on a machine busy with other work a spinning thread holds a core
@@ -79,6 +82,7 @@ from rlslam.adapters.carmen import (
     write_carmen,
 )
 from rlslam.adapters.files import write_atomic
+from rlslam.apps.slam import DEFAULT_MATCH_UNKNOWN_AS_FREE, DEFAULT_TRIES
 from rlslam.domain.grid import GridConfig
 from rlslam.domain.messages import LaserScan, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe, trajectory_scale
@@ -99,6 +103,7 @@ LOST = 0.1  # a run is lost when its ATE exceeds this fraction of dead reckoning
 VARIANTS = ((361, 50.0), (360, 32.76))  # beams, no-return reading [m]
 Noise = tuple[float, float, float, float]
 Settings = dict[str, Any]  # `--slam`: SlamConfig fields to change, nested for `grid`
+LOG_SETTINGS: Settings = {"match_unknown_as_free": DEFAULT_MATCH_UNKNOWN_AS_FREE}  # rlslam-slam's
 
 
 def slam_config(settings: Settings | None = None, **fields: Any) -> SlamConfig:
@@ -522,14 +527,14 @@ def main() -> None:
     parser.add_argument(
         "--tries",
         type=int,
-        default=1,
-        help="filter runs per seed, the best map fit kept (rlslam-slam's)",
+        default=DEFAULT_TRIES,
+        help=f"filter runs per seed, the best map fit kept (default {DEFAULT_TRIES}: rlslam-slam)",
     )
     parser.add_argument("--slam", type=_setting, action="append", default=[], metavar="KEY=VALUE",
                         help="a SlamConfig field (grid.FIELD: the grid's), VALUE JSON")  # fmt: skip
     parser.add_argument("--output", type=Path, default=RESULTS)
     args = parser.parse_args()
-    args.slam = _settings(args.slam, parser)
+    args.slam = LOG_SETTINGS | _settings(args.slam, parser)
     try:  # a log that cannot be read is one line before any work, as in the tools
         args.loaded = {name: _log(name, args.scans) for name in args.logs}
     except CarmenFormatError as exc:

@@ -74,6 +74,8 @@ PROG = "rlslam-slam"
 DEFAULT_NOISE = (0.05, 0.05, 0.05, 0.05)
 NO_NOISE = (0.0, 0.0, 0.0, 0.0)
 DEFAULT_THREADS = min(2, os.cpu_count() or 1)  # the 3 ms/scan target holds on two (docs/slam.md)
+DEFAULT_TRIES = 2  # side by side on the two threads, in about one run's time on one
+DEFAULT_MATCH_UNKNOWN_AS_FREE = True  # for logs; the simulator's filter: SlamConfig's default
 Box = tuple[float, float, float, float]  # a world box (lo_x, lo_y, hi_x, hi_y) [m]
 _WARM_UP_SCANS = 10  # scans a throwaway mapper sees first, so numba compiles untimed
 
@@ -104,14 +106,17 @@ class RunConfig:
         log_odometry: a CARMEN log's poses are the robot's own odometry (a raw log):
             the filter runs on them as they are, and there is no reference.
         match_unknown_as_free: the filter's `SlamConfig.match_unknown_as_free`
-            (gmapping's matching rule; opt-in, docs/slam.md, session 18).
+            (gmapping's matching rule). On here, for logs: it lowered every bundled
+            log's median ATE (docs/slam.md, session 18); the simulator's filter keeps
+            `SlamConfig`'s default until its results are rerun with it.
         tries: run the filter this many times on the same odometry, each with its
             own draws from `seed`, and keep the run whose map fits its scans best
             (`map_fit`, no reference needed): a run that lost a loop fits worse, so
             on ACES two tries lose fewer runs than one (docs/slam.md, session 21).
             The tries run side by side, `threads` at a time, each with its share of
             the threads: the same trajectories as one after another, in about the
-            time of one run on one thread (docs/slam.md, session 22).
+            time of one run on one thread (docs/slam.md, session 22). Above one,
+            not with `record`, `rerun` or `rerun_save`, which show one run.
     """
 
     log: Path
@@ -133,8 +138,8 @@ class RunConfig:
     reference_topic: str | None = None
     threads: int = DEFAULT_THREADS
     log_odometry: bool = False
-    match_unknown_as_free: bool = False
-    tries: int = 1
+    match_unknown_as_free: bool = DEFAULT_MATCH_UNKNOWN_AS_FREE
+    tries: int = DEFAULT_TRIES
 
 
 class Try(msgspec.Struct, frozen=True, kw_only=True):
@@ -245,10 +250,10 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     )
     p.add_argument(
         "--match-unknown-as-free",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
+        default=DEFAULT_MATCH_UNKNOWN_AS_FREE,
         help="a beam matches a wall cell whose neighbour back along the beam is merely"
-        " not occupied, as in gmapping (opt-in; ACES median ATE 0.165 against 0.203 m"
-        " over 200 seeds)",
+        " not occupied, as in gmapping (default; --no-match-unknown-as-free: known free)",
     )
     p.add_argument(
         "--log-odometry",
@@ -259,10 +264,11 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     p.add_argument(
         "--tries",
         type=bounded_int(1, "--tries"),
-        default=1,
-        help="run the filter this many times on the same odometry and keep the run whose"
-        " map fits its scans best (no reference needed); the tries run side by side, one"
-        " thread each, on --threads threads",
+        default=None,
+        help=f"run the filter this many times on the same odometry and keep the run whose"
+        f" map fits its scans best (no reference needed; default {DEFAULT_TRIES}, or 1"
+        f" with --ground-truth, --record or --rerun); the tries run side by side, one"
+        f" thread each, on --threads threads",
     )
     add_monitor_flags(p)
     a = p.parse_args(argv)
@@ -272,7 +278,8 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     if a.ground_truth:
         filter_flags = ("particles", "motion_noise", "threads", "match_unknown_as_free", "tries")
         refuse_ignored(p, a, filter_flags, "not with --ground-truth (no filter runs)")
-    if a.tries > 1:
+    one_run = a.ground_truth or a.record or a.rerun or a.rerun_save
+    if a.tries is not None and a.tries > 1:
         refuse_ignored(p, a, ("record", "rerun", "rerun_save"), "shows one run, not with --tries")
     if a.log_odometry:
         no_reference = "not with --log-odometry (the log holds no reference)"
@@ -300,7 +307,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         threads=a.threads,
         log_odometry=a.log_odometry,
         match_unknown_as_free=a.match_unknown_as_free,
-        tries=a.tries,
+        tries=a.tries or (1 if one_run else DEFAULT_TRIES),
     )
 
 
@@ -321,6 +328,12 @@ def run(config: RunConfig) -> Report:
         OSError: an output cannot be written.
     """
     _check_outputs(config)
+    if (
+        config.tries > 1
+        and not config.ground_truth
+        and (config.record or config.rerun or config.rerun_save)
+    ):
+        raise UsageError(f"--tries {config.tries}: --record and --rerun show one run")
     odom_rng, *filter_rngs = np.random.default_rng(config.seed).spawn(1 + config.tries)
     log_scans, reference, odometry, no_return = _inputs(config, odom_rng)
     motion_noise = config.motion_noise or config.odom_noise

@@ -109,7 +109,7 @@ def test_a_bad_line_names_the_log_as_typed_not_by_its_basename(tmp_path: Path) -
         ("--scan-topic", "/foo"),
         ("--particles", "5", "--ground-truth"),
         ("--motion-noise", "0.1,0.1,0.1,0.1", "--ground-truth"),
-        ("--match-unknown-as-free", "--ground-truth"),
+        ("--ground-truth", "--no-match-unknown-as-free"),
         ("--tries", "0"),
         ("--tries", "2", "--ground-truth"),
         ("--tries", "2", "--record", "run.mcap"),
@@ -141,17 +141,17 @@ def test_motion_model_defaults_to_the_odometry_noise_and_is_its_own_setting(
     assert wide["ate_rmse_m"] != same["ate_rmse_m"]
 
 
-def test_gmappings_matching_rule_is_opt_in_and_said_in_the_report(tmp_path: Path) -> None:
+def test_gmappings_matching_rule_is_the_default_and_said_in_the_report(tmp_path: Path) -> None:
     reports = []
-    for name, extra in [("default", ()), ("gmapping", ("--match-unknown-as-free",))]:
+    for name, extra in [("default", ()), ("known-free", ("--no-match-unknown-as-free",))]:
         out = tmp_path / f"{name}.json"
         result = slam(INTEL_200, "--no-progress", "--particles", "5", "--report", out, *extra)
         assert result.returncode == 0, result.stderr
         reports.append(json.loads(out.read_text()))
-    default, gmapping = reports
-    assert not default["match_unknown_as_free"] and gmapping["match_unknown_as_free"]
-    assert gmapping["dead_reckoning_ate_rmse_m"] == default["dead_reckoning_ate_rmse_m"]
-    assert gmapping["trajectory"] != default["trajectory"]
+    gmapping, known_free = reports
+    assert gmapping["match_unknown_as_free"] and not known_free["match_unknown_as_free"]
+    assert gmapping["dead_reckoning_ate_rmse_m"] == known_free["dead_reckoning_ate_rmse_m"]
+    assert gmapping["trajectory"] != known_free["trajectory"]
 
 
 def test_missing_output_folder(tmp_path: Path) -> None:
@@ -203,7 +203,7 @@ def test_tries_keep_the_run_that_fits_best_and_the_first_is_the_single_run(
 ) -> None:
     one, three = tmp_path / "one.json", tmp_path / "three.json"
     flags = ("--no-progress", "--particles", "6", "--seed", "5")
-    assert slam(INTEL_200, *flags, "--report", one).returncode == 0
+    assert slam(INTEL_200, *flags, "--tries", "1", "--report", one).returncode == 0
     result = slam(INTEL_200, *flags, "--tries", "3", "--threads", "2", "--report", three)
     assert result.returncode == 0, result.stderr
     single, best = json.loads(one.read_text()), json.loads(three.read_text())
@@ -221,6 +221,19 @@ def test_tries_keep_the_run_that_fits_best_and_the_first_is_the_single_run(
                 "--report", one_thread).returncode == 0  # fmt: skip
     after = json.loads(one_thread.read_text())
     assert (after["tries"], after["trajectory"]) == (best["tries"], best["trajectory"])
+
+
+def test_two_tries_by_default_and_one_where_a_run_is_recorded(tmp_path: Path) -> None:
+    default, recorded = tmp_path / "default.json", tmp_path / "recorded.json"
+    flags = ("--no-progress", "--particles", "6")
+    result = slam(INTEL_200, *flags, "--report", default)
+    assert result.returncode == 0, result.stderr
+    assert len(json.loads(default.read_text())["tries"]) == 2
+    assert "the best of 2 tries" in result.stdout
+    log = tmp_path / "run.mcap"
+    result = slam(INTEL_200, *flags, "--record", log, "--report", recorded)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(recorded.read_text())["tries"] == [] and log.stat().st_size > 0
 
 
 def test_same_seed_same_report_and_noise_sets_dead_reckoning(tmp_path: Path) -> None:

@@ -22,7 +22,7 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The Intel scans, the odometry rlslam-slam derives from the log for SEED, and the
     log's reference poses on /ground_truth, as a ROS 2 MCAP bag."""
     log = read_carmen(INTEL)
-    odom_rng, _ = np.random.default_rng(SEED).spawn(2)  # as rlslam-slam splits the seed
+    odom_rng = np.random.default_rng(SEED).spawn(1)[0]  # rlslam-slam's first child of the seed
     odometry = noisy_odometry(log.reference_poses, slam.DEFAULT_NOISE, rng=odom_rng)
     path = tmp_path_factory.mktemp("bag") / "intel.mcap"
     write_bag(path, log.scans, odometry, reference=log.reference_poses)
