@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -9,8 +10,11 @@ import numpy as np
 import pytest
 
 from rlslam.adapters.carmen import CarmenLog, read_carmen
+from rlslam.domain.grid import OccupancyGrid
+from rlslam.domain.messages import LaserScan
 from rlslam.domain.metrics import ate_rmse
-from rlslam.domain.slam.map_fit import map_fit
+from rlslam.domain.slam.likelihood_field import distance_field
+from rlslam.domain.slam.map_fit import CAP, map_fit
 
 INTEL_200 = Path(__file__).parent.parent / "data" / "intel-first200.log.gz"
 
@@ -66,3 +70,34 @@ def test_bad_input_is_refused(log: CarmenLog) -> None:
         map_fit(log.scans[:1], log.reference_poses[:1])
     with pytest.raises(ValueError, match="199 poses"):
         map_fit(log.scans, log.reference_poses[:199])
+
+
+def _fit_by_definition(scans: list[LaserScan], poses: np.ndarray, blocks: int) -> float:
+    """The mean distance as `map_fit`'s docstring defines it, drawn the slow way: a
+    fresh map of every other scan per block, its field over the whole map."""
+    edges = np.linspace(0, len(scans), blocks + 1).astype(int)
+    distances = []
+    for lo, hi in itertools.pairwise(edges):
+        rest = OccupancyGrid()
+        for k in [*range(lo), *range(hi, len(scans))]:
+            rest.integrate(poses[k], scans[k].angles(), scans[k].ranges_array())
+        cells = rest.cells
+        field = distance_field(cells, 0, 0, cells.shape[1], cells.shape[0],
+                               rest.config.units()[3], CAP / rest.resolution)  # fmt: skip
+        for k in range(lo, hi):
+            r = scans[k].ranges_array().astype(np.float64)
+            hit = np.isfinite(r) & (r > 0)
+            a = poses[k, 2] + scans[k].angles()[hit]
+            ix = np.floor((poses[k, 0] + r[hit] * np.cos(a) - rest.origin[0]) / rest.resolution)
+            iy = np.floor((poses[k, 1] + r[hit] * np.sin(a) - rest.origin[1]) / rest.resolution)
+            ix, iy = ix.astype(int), iy.astype(int)
+            ok = (ix >= 0) & (ix < cells.shape[1]) & (iy >= 0) & (iy < cells.shape[0])
+            ix, iy = ix[ok], iy[ok]
+            seen = cells[iy, ix] != 0
+            distances.append(field[iy[seen], ix[seen]] * rest.resolution)
+    return float(np.concatenate(distances).mean())
+
+
+def test_the_fit_is_its_definition_drawn_the_slow_way(log: CarmenLog) -> None:
+    scans, poses = log.scans[:60], _heading_drift(log.reference_poses[:60], 0.05)
+    assert map_fit(scans, poses, blocks=4).mean_m == _fit_by_definition(scans, poses, blocks=4)

@@ -20,6 +20,7 @@ and one 4 cm from it to 98.8 mm, while a 0.5 % scale moved it by 0.4 mm
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 
 import msgspec
@@ -63,6 +64,11 @@ def map_fit(
     The maps are drawn as the filter draws its particles' maps (`config`, the
     default grid if None); there are at most K blocks. Raises ValueError for fewer
     than two scans, or poses that do not pair with the scans.
+
+    Each block's rest starts from a copy of the blocks before it, drawn once as the
+    loop goes, and its field covers only the block's hits: the same fit as fresh
+    maps and whole fields (`tests/unit/test_map_fit.py`), 1.4-2.6x faster on the
+    bundled logs (docs/slam.md, session 22).
     """
     grid_config = config or GridConfig()
     at = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
@@ -72,22 +78,34 @@ def map_fit(
         )
     edges = np.linspace(0, len(scans), min(blocks, len(scans)) + 1).astype(np.int64)
     threshold = grid_config.units()[3]
-    beams = [(scan.angles(), scan.ranges_array()) for scan in scans]  # each drawn blocks - 1 times
+    beams = [(scan.angles(), scan.ranges_array()) for scan in scans]  # each drawn several times
     distances = []
+    before = OccupancyGrid(grid_config)  # the blocks before this one, drawn once
     for lo, hi in itertools.pairwise(edges):
-        rest = OccupancyGrid(grid_config)
-        for k in (*range(lo), *range(hi, len(scans))):
+        # the rest: the scans before the block, then those after it, in that order
+        rest = OccupancyGrid(grid_config, before.cells.copy(), before.origin)
+        for k in range(hi, len(scans)):
             rest.integrate(at[k], *beams[k])
+        for k in range(lo, hi):
+            before.integrate(at[k], *beams[k])
         cells = rest.cells
         h, w = cells.shape
-        field = distance_field(cells, 0, 0, w, h, threshold, CAP / rest.resolution)
-        for k in range(lo, hi):
-            ix, iy = _hit_cells(beams[k], at[k], rest)
-            inside = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
-            ix, iy = ix[inside], iy[inside]
-            seen = cells[iy, ix] != 0
-            distances.append(field[iy[seen], ix[seen]] * rest.resolution)
-    d = np.concatenate(distances)
+        hits = [_hit_cells(beams[k], at[k], rest) for k in range(lo, hi)]
+        ix, iy = (np.concatenate(axis) for axis in zip(*hits, strict=True))
+        inside = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
+        ix, iy = ix[inside], iy[inside]
+        seen = cells[iy, ix] != 0
+        ix, iy = ix[seen], iy[seen]
+        if ix.size == 0:
+            continue
+        # the field over the block's hits and a cap around them, not the whole map:
+        # a wall farther than the cap changes no distance
+        cap = math.ceil(CAP / rest.resolution)
+        x0, y0 = int(ix.min()) - cap, int(iy.min()) - cap
+        width, height = int(ix.max()) + cap + 1 - x0, int(iy.max()) + cap + 1 - y0
+        field = distance_field(cells, x0, y0, width, height, threshold, CAP / rest.resolution)
+        distances.append(field[iy - y0, ix - x0] * rest.resolution)
+    d = np.concatenate(distances) if distances else np.zeros(0)
     if d.size == 0:
         return MapFit(mean_m=float("nan"), far_fraction=float("nan"), hits=0)
     return MapFit(
