@@ -155,6 +155,7 @@ class Run:
     tries_map_fit_m: list[float]  # with --tries: every try's map fit (the row is the best)
     tries_ate_rmse_m: list[float]
     tries_ms_per_scan: float | None  # with --tries: wall ms per scan of them all side by side
+    map_fit_ms_per_scan: float  # one try's `map_fit`, wall ms per scan of the log (one thread)
     dead_reckoning_ate_rmse_m: float
     lost: bool
     trajectory_sha256: str
@@ -263,7 +264,9 @@ def run_mapper(
         tried = [m.trajectory() for m, _, _ in made]
         assert np.array_equal(tried[0][1], trajectories[0][1]), "the first try is the timed run"
     grid = mapper.config.grid
+    start = time.perf_counter()
     fits = [scans_fit(log, indices, estimate, grid) for indices, estimate in tried]
+    fit_ms = 1000.0 * (time.perf_counter() - start) / (len(fits) * len(log.scans))
     kept = min(range(len(fits)), key=lambda j: fits[j].mean_m)
     (indices, estimate), fit = tried[kept], fits[kept]
     digest = hashlib.sha256(indices.tobytes() + estimate.tobytes()).hexdigest()
@@ -291,6 +294,7 @@ def run_mapper(
         tries_map_fit_m=[f.mean_m for f in fits],
         tries_ate_rmse_m=[ate_rmse(e, log.reference_poses[i]) for i, e in tried],
         tries_ms_per_scan=min(tries_ms) if tries_ms else None,
+        map_fit_ms_per_scan=fit_ms,
         dead_reckoning_ate_rmse_m=dead_reckoning,
         lost=ate > LOST * dead_reckoning,
         trajectory_sha256=digest,
@@ -465,8 +469,10 @@ def _bench_log(name: str, log: CarmenLog, args: argparse.Namespace) -> dict[str,
     for n in args.particles:
         ates = [r.ate_rmse_m for r in rows if r.particles == n]
         lost = sum(r.lost for r in rows if r.particles == n)
+        fit_ms = np.median([r.map_fit_ms_per_scan for r in rows if r.particles == n])
         print(f"{name}, {n} particles: mean ATE {np.mean(ates):.3f} m "
-              f"({min(ates):.3f}-{max(ates):.3f}), {lost} of {len(ates)} lost")  # fmt: skip
+              f"({min(ates):.3f}-{max(ates):.3f}), {lost} of {len(ates)} lost; "
+              f"a map fit takes {fit_ms:.2f} ms per scan (median)")  # fmt: skip
     stages = profile(log, max(args.particles), args.seeds[0], args) if args.profile else {}
     if stages:
         spent = ", ".join(f"{k} {v:.2f}" for k, v in stages.items())

@@ -67,8 +67,8 @@ def map_fit(
 
     Each block's rest starts from a copy of the blocks before it, drawn once as the
     loop goes, and its field covers only the block's hits: the same fit as fresh
-    maps and whole fields (`tests/unit/test_map_fit.py`), 1.4-2.6x faster on the
-    bundled logs (docs/slam.md, session 22).
+    maps and whole fields (`tests/unit/test_map_fit.py`), in less time
+    (docs/slam.md, session 22).
     """
     grid_config = config or GridConfig()
     at = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
