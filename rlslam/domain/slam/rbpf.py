@@ -210,8 +210,9 @@ class RBPF:
         0-1 growths instead of about 11, which took a sixth of the filter's time on
         one thread. Where the run leaves the box, the maps grow as without it. The
         cells are the same world cells either way, but the maps' origin enters the
-        cell arithmetic, so the trajectories agree to about 1e-14 m, not to the bit
-        (docs/slam.md, session 22).
+        cell arithmetic, so a run agrees with its unreserved twin to about 1e-14 m,
+        not to the bit, and rarely (1 of 1,200 runs of ACES and Intel) a difference
+        that small tips a draw and the runs part (docs/slam.md, session 22).
         """
         self._fit(box[:2], box[2:])
 
