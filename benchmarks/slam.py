@@ -22,10 +22,11 @@ particle count (`--no-layouts` skips this). Prints a table and writes
 benchmarks/results/slam.json.
 
 `--baseline REV` also times the filter of a git revision (its `rlslam/`, run by
-this script in a subprocess) on every RBPF row, interleaved with the current one
-repeat by repeat so that both see the same machine, and reports the speed ratio
-and whether the trajectories are the same bits. `--profile` adds, per log, where
-a scan's time goes (the filter's steps and kernels, first seed, one thread).
+its own copy of this script in a subprocess, with its defaults) on every RBPF row,
+interleaved with the current one repeat by repeat so that both see the same
+machine, and reports the speed ratio and whether the trajectories are the same
+bits. `--profile` adds, per log, where a scan's time goes (the filter's steps and
+kernels, first seed, one thread).
 The filter runs as `rlslam-slam` runs it by default: `match_unknown_as_free` on,
 and two tries (`--tries`, below). `--slam KEY=VALUE` (repeatable; KEY a
 `SlamConfig` field, `grid.FIELD` for its grid's, VALUE JSON) runs it with other
@@ -311,13 +312,15 @@ def baseline_runner(
     source: Path, log: CarmenLog, particles: int, seed: int, args: argparse.Namespace
 ) -> Callable[[int], tuple[float, float, str]]:
     """A function that runs this row once with the filter in `source` (a copy of a
-    revision's rlslam/): this script in a subprocess, one thread count per call."""
+    revision's rlslam/ and benchmarks/): that revision's own copy of this script in a
+    subprocess, with that revision's defaults, one thread count per call."""
 
     def run(threads: int) -> tuple[float, float, str]:
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "row.json"
             command = [
-                sys.executable, __file__, "--logs", log.path, "--particles", str(particles),
+                sys.executable, str(source / "benchmarks" / "slam.py"), "--logs", log.path,
+                "--particles", str(particles),
                 "--seeds", str(seed), "--threads", str(threads), "--repeats", "1",
                 "--scans", str(args.scans), "--odom-noise", ",".join(map(str, args.odom_noise)),
                 "--motion-noise", ",".join(map(str, args.motion_noise or args.odom_noise)),
@@ -333,9 +336,9 @@ def baseline_runner(
 
 
 def checkout(revision: str, into: Path) -> Path:
-    """`revision`'s rlslam/ package extracted under `into` (for PYTHONPATH)."""
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision, "rlslam"],
-                             check=True, capture_output=True).stdout  # fmt: skip
+    """`revision`'s rlslam/ package (for PYTHONPATH) and benchmarks/ extracted under `into`."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision, "rlslam",
+                              "benchmarks"], check=True, capture_output=True).stdout  # fmt: skip
     subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
     return into
 
