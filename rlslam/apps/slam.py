@@ -2,6 +2,7 @@
 
     rlslam-slam LOG [--particles 50] [--seed 0] [--odom-noise SRR,SRT,STR,STT]
                     [--motion-noise SRR,SRT,STR,STT] [--no-return METRES]
+                    [--threads 2] [--tries 2] [--no-match-unknown-as-free]
                     [--map OUT.png] [--ros-map OUT_PREFIX] [--report OUT.json]
                     [--no-progress] [--ground-truth] [--log-odometry]
 
@@ -16,8 +17,10 @@ poses are the robot's own odometry and no reference: the filter runs on them as 
 are (no noise added, motion model 0.05 each unless `--motion-noise`), and the run
 reports no ATE. Either way the report gives the trajectory's map
 fit (`rlslam.domain.slam.map_fit`), a measure that needs no reference, and with one,
-the reference's own. Bad input gives one line on stderr and
-exit status 2.
+the reference's own. By default the filter runs twice, side by side, and the run whose
+map fits best is kept (`--tries`), with gmapping's matching rule: over 200 seeds of the
+ACES log that loses 4 runs where one run with the known-free rule loses 15
+(docs/slam.md, session 22). Bad input gives one line on stderr and exit status 2.
 """
 
 from __future__ import annotations
@@ -74,7 +77,7 @@ PROG = "rlslam-slam"
 DEFAULT_NOISE = (0.05, 0.05, 0.05, 0.05)
 NO_NOISE = (0.0, 0.0, 0.0, 0.0)
 DEFAULT_THREADS = min(2, os.cpu_count() or 1)  # the 3 ms/scan target holds on two (docs/slam.md)
-DEFAULT_TRIES = 2  # side by side on the two threads, in about one run's time on one
+DEFAULT_TRIES = 2  # side by side on two threads: 1.2-1.65x one run's wall time there
 DEFAULT_MATCH_UNKNOWN_AS_FREE = True  # for logs; the simulator's filter: SlamConfig's default
 Box = tuple[float, float, float, float]  # a world box (lo_x, lo_y, hi_x, hi_y) [m]
 _WARM_UP_SCANS = 10  # scans a throwaway mapper sees first, so numba compiles untimed
