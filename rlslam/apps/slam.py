@@ -117,7 +117,7 @@ class RunConfig:
             (`map_fit`, no reference needed): a run that lost a loop fits worse, so
             on ACES two tries lose fewer runs than one (docs/slam.md, session 21).
             The tries run side by side, `threads` at a time, each with its share of
-            the threads: the same trajectories as one after another, in about the
+            the threads: the same trajectories as one after another, in 1.1-1.4x the
             time of one run on one thread (docs/slam.md, session 22). Above one,
             not with `record`, `rerun` or `rerun_save`, which show one run.
     """

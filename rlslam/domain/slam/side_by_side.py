@@ -3,8 +3,9 @@
 This is how `rlslam-slam --tries K` uses a second core: the filter's kernels release
 the GIL (numba `nogil`), and a run's trajectory does not depend on its thread count
 or on what runs beside it, so K filters of one thread each, side by side on K cores,
-give the very trajectories that K runs one after another give, in about the time of
-one run on one thread (docs/slam.md, session 22).
+give the very trajectories that K runs one after another give. Two filters side by
+side on two cores took 1.1-1.4x one filter's time on one thread: they share the
+memory bandwidth and cache (docs/slam.md, session 22).
 """
 
 from __future__ import annotations
