@@ -18,7 +18,7 @@ Other CARMEN logs differ in beam count, no-return reading and timestamps: the
 first log is also rewritten as two other scanners would have written it (361
 beams with no-return 50.0 m, 360 beams with 32.76 m, timestamps all zero; each
 beam the original's nearest), read back as a user would, and run with the largest
-particle count (`--no-layouts` skips this). Prints a table and writes
+particle count, one try (`--no-layouts` skips this). Prints a table and writes
 benchmarks/results/slam.json.
 
 `--baseline REV` also times the filter of a git revision (its `rlslam/`, run by

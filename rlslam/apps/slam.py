@@ -281,9 +281,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     if a.ground_truth:
         filter_flags = ("particles", "motion_noise", "threads", "match_unknown_as_free", "tries")
         refuse_ignored(p, a, filter_flags, "not with --ground-truth (no filter runs)")
-    one_run = a.ground_truth or a.record or a.rerun or a.rerun_save
-    if a.tries is not None and a.tries > 1:
-        refuse_ignored(p, a, ("record", "rerun", "rerun_save"), "shows one run, not with --tries")
+    one_run = a.ground_truth or a.record or a.rerun or a.rerun_save  # `run` refuses tries then
     if a.log_odometry:
         no_reference = "not with --log-odometry (the log holds no reference)"
         refuse_ignored(p, a, ("odom_noise", "ground_truth"), no_reference)
