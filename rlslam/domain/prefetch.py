@@ -1,12 +1,14 @@
 """`prefetch`: ask the CPU to start loading a map cell before a kernel reads it.
 
-A particle's scan matching reads its own map in small windows around the beams'
-end points, and 50 particles' maps do not fit in the cache, so most of those
-windows come from memory. The window search branches on what it reads, which keeps
-the CPU from running far enough ahead to overlap the loads; a hint issued early,
-while another particle is being matched, lets them arrive in the meantime. A hint
-changes no value: on ACES the matching of every particle took 0.8x as long with
-cold caches, the same bits (docs/slam.md, session 23).
+The filter's kernels go through 50 particles' maps, which do not fit in the cache,
+so many of the cells they read come from memory: the windows around the beams' end
+points that scan matching searches, and the far cells of the beams that ray-casting
+traces. Both loops stall on those loads: the window search branches on what it
+reads, and a beam's cells come one after another. A hint issued for the next
+particle's map while one particle is handled lets its loads arrive in the meantime.
+A hint changes no value. On ACES, with cold caches, matching took 0.8x as long and
+ray-casting 0.9x; the filter 0.85-0.9x on one thread, the same bits (docs/slam.md,
+session 23).
 
 It is a numba intrinsic (LLVM's `llvm.prefetch`), so it is built with llvmlite,
 numba's own code generator, and is callable only from numba functions.
