@@ -119,12 +119,14 @@ def run_bounds(
     a log whose poses are known before the run."""
     lo_x = lo_y = math.inf
     hi_x = hi_y = -math.inf
+    turns: dict[tuple[float, float, int], tuple[npt.NDArray[np.float64], ...]] = {}
     for scan, pose in zip(scans, poses, strict=True):
-        angles = scan.angles()
-        box = scan_bounds(
-            pose[None], libm.cos(angles), libm.sin(angles), scan.ranges_array(),
-            max_free_range, 0.0,
-        )  # fmt: skip
+        layout = (scan.angle_min, scan.angle_increment, scan.beam_count)  # as `_layout_of`
+        if layout not in turns:
+            angles = scan.angles()
+            turns[layout] = libm.cos(angles), libm.sin(angles)
+        cos_a, sin_a = turns[layout]
+        box = scan_bounds(pose[None], cos_a, sin_a, scan.ranges_array(), max_free_range, 0.0)
         lo_x, lo_y = min(lo_x, box[0]), min(lo_y, box[1])
         hi_x, hi_y = max(hi_x, box[2]), max(hi_y, box[3])
     return lo_x, lo_y, hi_x, hi_y
