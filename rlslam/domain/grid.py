@@ -277,10 +277,12 @@ def _prefetch_rays(
     pose: npt.NDArray[np.float64],
     beams: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float32]],
     max_free_range: float,
+    stride: int,
 ) -> None:
-    """`prefetch` a cell every `_PREFETCH_GAP` cells along each beam that `integrate_scan`
-    traces into `cells` from `pose`; origin = (x, y, resolution) [m] of the map,
-    beams = (cos, sin, ranges) of the scan's beams.
+    """`prefetch` the cells `integrate_scan` will write into `cells` from `pose`: a cell
+    every `_PREFETCH_GAP` cells along each beam that marks free space (every `stride`-th,
+    see `free_marking`), the end cell of the others; origin = (x, y, resolution) [m]
+    of the map, beams = (cos, sin, ranges) of the scan's beams.
 
     A beam's far cells are seldom in the cache (the near ones are, from the last
     scans), and the tracing loop cannot run far enough ahead to overlap their loads.
@@ -295,7 +297,7 @@ def _prefetch_rays(
         d, _ = _traced_length(ranges[i], max_free_range)
         dx, dy = turn(c, s, cos_a[i], sin_a[i])
         length = d * inv  # [cells]
-        hints = int(length * max(abs(dx), abs(dy))) // _PREFETCH_GAP + 1
+        hints = int(length * max(abs(dx), abs(dy))) // _PREFETCH_GAP + 1 if i % stride == 0 else 1
         gap = length / hints
         for j in range(1, hints + 1):  # an address outside the map is a hint that does nothing
             prefetch(cells, np.uint64(int(py + j * gap * dy)), np.uint64(int(px + j * gap * dx)))
@@ -327,7 +329,7 @@ def integrate_scans(
     origin, beams = (origin_x, origin_y, resolution), (cos_a, sin_a, ranges)
     for k in nb.prange(poses.shape[0]):
         if k + 1 < poses.shape[0]:  # the next particle's map, while this one is drawn
-            _prefetch_rays(maps[k + 1], origin, poses[k + 1], beams, max_free_range)
+            _prefetch_rays(maps[k + 1], origin, poses[k + 1], beams, max_free_range, free[0])
         integrate_scan(
             maps[k], origin_x, origin_y, resolution, poses[k], cos_a, sin_a, ranges,
             max_free_range, miss, hit_units, clamp, None, free,
