@@ -268,8 +268,10 @@ def _prefetch_windows(
     by: npt.NDArray[np.float64],
 ) -> None:
     """`prefetch` the cells that matching the beams (bx, by) seen from `pose` on `cells`
-    will read first: a square of `_PREFETCH_REACH` cells around each end point, which
-    holds the default window and the cells one step back along the beam."""
+    will read first: the rows `_PREFETCH_REACH` cells around each end point, which hold
+    the default window and the cells one step back along the beam, at the end point's
+    column (a hint a line; a second at the window's edges, where it crosses into the
+    next line, made the filter slower: 0.92-0.97x without it on ACES and Freiburg 079)."""
     h, w = cells.shape
     inv = 1.0 / resolution
     reach = _PREFETCH_REACH
@@ -279,9 +281,8 @@ def _prefetch_windows(
         ix = int(math.floor(px + rx * inv))
         iy = int(math.floor(py + ry * inv))
         if reach <= ix < w - reach and reach <= iy < h - reach:
-            for y in range(iy - reach, iy + reach + 1):  # a row's cells lie in one or two lines
-                prefetch(cells, np.uint64(y), np.uint64(ix - reach))
-                prefetch(cells, np.uint64(y), np.uint64(ix + reach))
+            for y in range(iy - reach, iy + reach + 1):
+                prefetch(cells, np.uint64(y), np.uint64(ix))
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
