@@ -29,7 +29,7 @@ from rlslam.domain.slam.likelihood_field import solve3
 _Floats = npt.NDArray[np.float64]
 _MAX_STEP_WINDOWS = 10  # see `refine_pose`
 _INNER_WINDOW = 2  # [cells] see `_nearest_match`
-_PREFETCH_REACH = _INNER_WINDOW + 1  # [cells] see `_prefetch_windows`
+_PREFETCH_REACH = _INNER_WINDOW  # [cells] see `_prefetch_windows`
 
 Beams = tuple[_Floats, _Floats, _Floats, _Floats, _Floats, _Floats]
 """(bx, by, ux, uy, nx, ny) of the beams that match: see `matching_beams`."""
@@ -268,10 +268,11 @@ def _prefetch_windows(
     by: npt.NDArray[np.float64],
 ) -> None:
     """`prefetch` the cells that matching the beams (bx, by) seen from `pose` on `cells`
-    will read first: the rows `_PREFETCH_REACH` cells around each end point, which hold
-    the default window and the cells one step back along the beam, at the end point's
-    column (a hint a line; a second at the window's edges, where it crosses into the
-    next line, made the filter slower: 0.92-0.97x without it on ACES and Freiburg 079)."""
+    will read first: the rows of the inner window around each end point (see
+    `_nearest_match`), at the end point's column. One hint a row: a second at the
+    window's edges, where a row crosses into the next line, made the filter slower
+    (0.92-0.97x without it on ACES and Freiburg 079), and hints for the rows just
+    outside, which the cells one step back may need, did not pay (0.95-1.02x)."""
     h, w = cells.shape
     inv = 1.0 / resolution
     reach = _PREFETCH_REACH
