@@ -29,7 +29,6 @@ from rlslam.domain.slam.likelihood_field import solve3
 _Floats = npt.NDArray[np.float64]
 _MAX_STEP_WINDOWS = 10  # see `refine_pose`
 _INNER_WINDOW = 2  # [cells] see `_nearest_match`
-_PREFETCH_REACH = _INNER_WINDOW  # [cells] see `_prefetch_windows`
 
 Beams = tuple[_Floats, _Floats, _Floats, _Floats, _Floats, _Floats]
 """(bx, by, ux, uy, nx, ny) of the beams that match: see `matching_beams`."""
@@ -275,7 +274,7 @@ def _prefetch_windows(
     outside, which the cells one step back may need, did not pay (0.95-1.02x)."""
     h, w = cells.shape
     inv = 1.0 / resolution
-    reach = _PREFETCH_REACH
+    reach = _INNER_WINDOW
     px, py, c, s = robot_in_cells(origin_x, origin_y, resolution, pose)
     for i in range(bx.shape[0]):
         rx, ry = turn(c, s, bx[i], by[i])
