@@ -21,12 +21,10 @@ import numpy as np
 import numpy.typing as npt
 
 from rlslam.domain import libm
-from rlslam.domain.prefetch import prefetch
 
 LOGODDS_STEP: Final = 0.1  # log-odds per int8 unit
 _LOG2: Final = math.log(2.0)
 _CHUNK: Final = 64  # the grid grows in multiples of this many cells per side
-_PREFETCH_GAP: Final = 16  # [cells] see `_prefetch_rays`
 
 
 class GridConfig(msgspec.Struct, frozen=True, kw_only=True):
@@ -270,39 +268,6 @@ def integrate_scan(
         cells[hit_y[k], hit_x[k]] = new
 
 
-@nb.njit(cache=True, nogil=True)
-def _prefetch_rays(
-    cells: npt.NDArray[np.int8],
-    origin: tuple[float, float, float],
-    pose: npt.NDArray[np.float64],
-    beams: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float32]],
-    max_free_range: float,
-    stride: int,
-) -> None:
-    """`prefetch` the cells `integrate_scan` will write into `cells` from `pose`: a cell
-    every `_PREFETCH_GAP` cells along each beam that marks free space (every `stride`-th,
-    see `free_marking`), the end cell of the others; origin = (x, y, resolution) [m]
-    of the map, beams = (cos, sin, ranges) of the scan's beams.
-
-    A beam's far cells are seldom in the cache (the near ones are, from the last
-    scans), and the tracing loop cannot run far enough ahead to overlap their loads.
-    """
-    origin_x, origin_y, resolution = origin
-    cos_a, sin_a, ranges = beams
-    inv = 1.0 / resolution
-    px, py, c, s = robot_in_cells(origin_x, origin_y, resolution, pose)
-    for i in range(ranges.shape[0]):
-        if ranges[i] == -np.inf:
-            continue
-        d, _ = _traced_length(ranges[i], max_free_range)
-        dx, dy = turn(c, s, cos_a[i], sin_a[i])
-        length = d * inv  # [cells]
-        hints = int(length * max(abs(dx), abs(dy))) // _PREFETCH_GAP + 1 if i % stride == 0 else 1
-        gap = length / hints
-        for j in range(1, hints + 1):  # an address outside the map is a hint that does nothing
-            prefetch(cells, np.uint64(int(py + j * gap * dy)), np.uint64(int(px + j * gap * dx)))
-
-
 @nb.njit(cache=True, nogil=True, parallel=True)
 def integrate_scans(
     maps: npt.NDArray[np.int8],
@@ -322,14 +287,9 @@ def integrate_scans(
     """`integrate_scan` of one scan into each map maps[k] (N, H, W) from poses[k] (N, 3).
 
     Maps spread over numba's threads (`numba.set_num_threads`); each thread writes
-    only its own maps, so the result does not depend on the thread count. The next
-    map's beams are prefetched while one is drawn (`_prefetch_rays`): the filter took
-    0.92-0.97x as long on one thread, same results (docs/slam.md, session 23).
+    only its own maps, so the result does not depend on the thread count.
     """
-    origin, beams = (origin_x, origin_y, resolution), (cos_a, sin_a, ranges)
     for k in nb.prange(poses.shape[0]):
-        if k + 1 < poses.shape[0]:  # the next particle's map, while this one is drawn
-            _prefetch_rays(maps[k + 1], origin, poses[k + 1], beams, max_free_range, free[0])
         integrate_scan(
             maps[k], origin_x, origin_y, resolution, poses[k], cos_a, sin_a, ranges,
             max_free_range, miss, hit_units, clamp, None, free,

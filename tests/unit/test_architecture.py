@@ -1,7 +1,6 @@
 """The dependency rules of the hexagon, checked on the source (imports resolved, relative ones too).
 
-1. The domain imports only itself, numpy, numba (and llvmlite, numba's code generator,
-   which its intrinsics are written in), msgspec, torch and the standard
+1. The domain imports only itself, numpy, numba, msgspec, torch and the standard
    library's *pure* modules (`PURE_STDLIB`): an allowlist, so whatever is not named
    there (a new library, a file format, a new standard module) fails until someone
    decides it belongs.
@@ -37,7 +36,7 @@ PURE_STDLIB = frozenset({
     "statistics", "string", "struct", "textwrap", "threading", "types", "typing", "warnings",
     "weakref",
 })  # fmt: skip
-DOMAIN_LIBRARIES = frozenset({"numpy", "numba", "llvmlite", "msgspec", "torch"})
+DOMAIN_LIBRARIES = frozenset({"numpy", "numba", "msgspec", "torch"})
 
 
 def module_name(path: Path, root: Path) -> str:

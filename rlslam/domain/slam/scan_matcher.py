@@ -23,7 +23,6 @@ import numpy as np
 import numpy.typing as npt
 
 from rlslam.domain.grid import robot_in_cells, turn
-from rlslam.domain.prefetch import prefetch
 from rlslam.domain.slam.likelihood_field import solve3
 
 _Floats = npt.NDArray[np.float64]
@@ -256,35 +255,6 @@ def refine_pose(
             break  # converged: under a millimetre and a hundredth of a degree
 
 
-@nb.njit(cache=True, nogil=True)
-def _prefetch_windows(
-    cells: npt.NDArray[np.int8],
-    origin_x: float,
-    origin_y: float,
-    resolution: float,
-    pose: npt.NDArray[np.float64],
-    bx: npt.NDArray[np.float64],
-    by: npt.NDArray[np.float64],
-) -> None:
-    """`prefetch` the cells that matching the beams (bx, by) seen from `pose` on `cells`
-    will read first: the rows of the inner window around each end point (see
-    `_nearest_match`), at the end point's column. One hint a row: a second at the
-    window's edges, where a row crosses into the next line, made the filter slower
-    (0.92-0.97x without it on ACES and Freiburg 079), and hints for the rows just
-    outside, which the cells one step back may need, did not pay (0.95-1.02x)."""
-    h, w = cells.shape
-    inv = 1.0 / resolution
-    reach = _INNER_WINDOW
-    px, py, c, s = robot_in_cells(origin_x, origin_y, resolution, pose)
-    for i in range(bx.shape[0]):
-        rx, ry = turn(c, s, bx[i], by[i])
-        ix = int(math.floor(px + rx * inv))
-        iy = int(math.floor(py + ry * inv))
-        if reach <= ix < w - reach and reach <= iy < h - reach:
-            for y in range(iy - reach, iy + reach + 1):
-                prefetch(cells, np.uint64(y), np.uint64(ix))
-
-
 @nb.njit(cache=True, nogil=True, parallel=True)
 def match_particles(
     maps: npt.NDArray[np.int8],
@@ -304,8 +274,6 @@ def match_particles(
     (window, sigma² [m²], no-hit penalty) weighs the beams from the refined pose
     (`log_likelihood`).
     Both in one loop: the likelihood reads the cells that refinement just read.
-    Each particle's first cells are prefetched while the one before it is matched
-    (`_prefetch_windows`): 0.9-0.95x the filter's time on one thread, same results.
 
     Particles spread over numba's threads (`numba.set_num_threads`); each changes
     only its own pose and writes only its own entry, so the result does not depend
@@ -318,8 +286,6 @@ def match_particles(
     n = poses.shape[0]
     out = np.empty(n)
     for k in nb.prange(n):
-        if k + 1 < n:  # the next particle's map, while this one is matched
-            _prefetch_windows(maps[k + 1], ox, oy, res, poses[k + 1], bx, by)
         cells, pose = maps[k], poses[k]
         refine_pose(cells, ox, oy, res, pose, bx, by, ux, uy, nx, ny, levels, window, iterations)
         out[k] = log_likelihood(
