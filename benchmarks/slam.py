@@ -313,13 +313,17 @@ def baseline_runner(
 ) -> Callable[[int], tuple[float, float, str]]:
     """A function that runs this row once with the filter in `source` (a copy of a
     revision's rlslam/ and benchmarks/): that revision's own copy of this script in a
-    subprocess, with that revision's defaults, one thread count per call."""
+    subprocess, with that revision's defaults, one thread count per call. `--tries`
+    goes along where that script takes it (session 22 on), so that the digests compare
+    the same kept run; an older one runs one try."""
+    script = source / "benchmarks" / "slam.py"
+    tries = ["--tries", str(args.tries)] if '"--tries"' in script.read_text() else []
 
     def run(threads: int) -> tuple[float, float, str]:
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "row.json"
             command = [
-                sys.executable, str(source / "benchmarks" / "slam.py"), "--logs", log.path,
+                sys.executable, str(script), "--logs", log.path, *tries,
                 "--particles", str(particles),
                 "--seeds", str(seed), "--threads", str(threads), "--repeats", "1",
                 "--scans", str(args.scans), "--odom-noise", ",".join(map(str, args.odom_noise)),
