@@ -568,7 +568,14 @@ class OccupancyGrid:
         angles: npt.NDArray[np.float64],
         ranges: npt.NDArray[np.float32],
     ) -> None:
-        """Add one scan seen from `pose` (x [m], y [m], theta [rad]) to the map."""
+        """Add one scan seen from `pose` (x [m], y [m], theta [rad]) to the map.
+
+        The value counts are kept in step where the grid holds them; where it does not
+        (none asked for yet, or dropped by reading `cells`), the scan is drawn without
+        them and the next statistics recount, as they would have. A grid nobody asks
+        for statistics, such as `map_fit`'s, then never counts: a fit took 0.64-0.85x
+        the time (docs/slam.md, session 23).
+        """
         pose = np.asarray(pose, dtype=np.float64)
         cos_a, sin_a = libm.cos(angles), libm.sin(angles)
         cap = self.config.max_free_range
@@ -577,7 +584,7 @@ class OccupancyGrid:
         integrate_scan(
             self._cells, self.origin[0], self.origin[1], self.resolution, pose,
             cos_a, sin_a, ranges, cap, self._miss,
-            self._hit, self._clamp, self._value_counts(), free_marking(angles, self.config),
+            self._hit, self._clamp, self._counts, free_marking(angles, self.config),
         )  # fmt: skip
 
     def ensure(self, lo: npt.ArrayLike, hi: npt.ArrayLike) -> None:

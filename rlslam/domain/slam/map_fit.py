@@ -22,14 +22,13 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
 
 import msgspec
 import numpy as np
 import numpy.typing as npt
 
 from rlslam.domain import libm
-from rlslam.domain.grid import GridConfig, free_marking, grow_to_fit, integrate_scan, scan_bounds
+from rlslam.domain.grid import GridConfig, OccupancyGrid
 from rlslam.domain.messages import LaserScan
 from rlslam.domain.slam.likelihood_field import distance_field
 
@@ -79,17 +78,17 @@ def map_fit(
         )
     edges = np.linspace(0, len(scans), min(blocks, len(scans)) + 1).astype(np.int64)
     threshold = grid_config.units()[3]
-    beams = [_Beams.of(scan, grid_config) for scan in scans]  # each drawn several times
+    beams = [(scan.angles(), scan.ranges_array()) for scan in scans]  # each drawn several times
     distances = []
-    before = _Map(grid_config)  # the blocks before this one, drawn once
+    before = OccupancyGrid(grid_config)  # the blocks before this one, drawn once
     for lo, hi in itertools.pairwise(edges):
         # the rest: the scans before the block, then those after it, in that order
-        rest = _Map(grid_config, before.cells.copy(), before.origin)
+        rest = OccupancyGrid(grid_config, before.cells.copy(), before.origin)
         for k in range(hi, len(scans)):
-            rest.draw(at[k], beams[k])
+            rest.integrate(at[k], *beams[k])
         for k in range(lo, hi):
-            before.draw(at[k], beams[k])
-        cells, resolution = rest.cells, grid_config.resolution
+            before.integrate(at[k], *beams[k])
+        cells = rest.cells
         h, w = cells.shape
         hits = [_hit_cells(beams[k], at[k], rest) for k in range(lo, hi)]
         ix, iy = (np.concatenate(axis) for axis in zip(*hits, strict=True))
@@ -101,11 +100,11 @@ def map_fit(
             continue
         # the field over the block's hits and a cap around them, not the whole map:
         # a wall farther than the cap changes no distance
-        cap = math.ceil(CAP / resolution)
+        cap = math.ceil(CAP / rest.resolution)
         x0, y0 = int(ix.min()) - cap, int(iy.min()) - cap
         width, height = int(ix.max()) + cap + 1 - x0, int(iy.max()) + cap + 1 - y0
-        field = distance_field(cells, x0, y0, width, height, threshold, CAP / resolution)
-        distances.append(field[iy - y0, ix - x0] * resolution)
+        field = distance_field(cells, x0, y0, width, height, threshold, CAP / rest.resolution)
+        distances.append(field[iy - y0, ix - x0] * rest.resolution)
     d = np.concatenate(distances) if distances else np.zeros(0)
     if d.size == 0:
         return MapFit(mean_m=float("nan"), far_fraction=float("nan"), hits=0)
@@ -116,59 +115,16 @@ def map_fit(
     )
 
 
-class _Beams(NamedTuple):
-    """What drawing a scan and finding its hits take, computed once per scan."""
-
-    angles: npt.NDArray[np.float64]
-    cos: npt.NDArray[np.float64]
-    sin: npt.NDArray[np.float64]
-    ranges: npt.NDArray[np.float32]
-    free: tuple[int, float]
-
-    @classmethod
-    def of(cls, scan: LaserScan, config: GridConfig) -> _Beams:
-        angles = scan.angles()
-        return cls(angles, libm.cos(angles), libm.sin(angles), scan.ranges_array(),
-                   free_marking(angles, config))  # fmt: skip
-
-
-class _Map:
-    """A map drawn as `OccupancyGrid.integrate` draws it, the same cells, without the
-    value counts that its statistics keep (a fit reads none: they took a third of it)."""
-
-    def __init__(
-        self,
-        config: GridConfig,
-        cells: npt.NDArray[np.int8] | None = None,
-        origin: tuple[float, float] = (0.0, 0.0),
-    ) -> None:
-        self.config = config
-        self.cells = np.zeros((0, 0), np.int8) if cells is None else cells
-        self.origin = origin
-        self._units = config.units()
-
-    def draw(self, pose: npt.NDArray[np.float64], beams: _Beams) -> None:
-        """Add one scan's `beams` seen from `pose` (x [m], y [m], theta [rad])."""
-        res, reach = self.config.resolution, self.config.max_free_range
-        hit, miss, clamp, _ = self._units
-        lo_x, lo_y, hi_x, hi_y = scan_bounds(pose[None], beams.cos, beams.sin, beams.ranges,
-                                             reach, res)  # fmt: skip
-        self.cells, self.origin = grow_to_fit(self.cells, self.origin, res, (lo_x, lo_y),
-                                              (hi_x, hi_y))  # fmt: skip
-        integrate_scan(
-            self.cells, self.origin[0], self.origin[1], res, pose, beams.cos, beams.sin,
-            beams.ranges, reach, miss, hit, clamp, None, beams.free,
-        )  # fmt: skip
-
-
 def _hit_cells(
-    beams: _Beams, pose: npt.NDArray[np.float64], grid: _Map
+    beams: tuple[npt.NDArray[np.float64], npt.NDArray[np.float32]],
+    pose: npt.NDArray[np.float64],
+    grid: OccupancyGrid,
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-    """(column, row) of `grid`'s cells where a scan's returned beams end, seen from
-    `pose`."""
-    angles, ranges = beams.angles, beams.ranges.astype(np.float64)
+    """(column, row) of `grid`'s cells where a scan's returned beams (angles, ranges)
+    end, seen from `pose`."""
+    angles, ranges = beams[0], beams[1].astype(np.float64)
     hit = np.isfinite(ranges) & (ranges > 0)
     r, a = ranges[hit], pose[2] + angles[hit]
-    x = (pose[0] + r * libm.cos(a) - grid.origin[0]) / grid.config.resolution
-    y = (pose[1] + r * libm.sin(a) - grid.origin[1]) / grid.config.resolution
+    x = (pose[0] + r * libm.cos(a) - grid.origin[0]) / grid.resolution
+    y = (pose[1] + r * libm.sin(a) - grid.origin[1]) / grid.resolution
     return np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
