@@ -573,7 +573,7 @@ class OccupancyGrid:
         The value counts are kept in step where the grid holds them; where it does not
         (none asked for yet, or dropped by reading `cells`), the scan is drawn without
         them and the next statistics recount, as they would have. A grid nobody asks
-        for statistics, such as `map_fit`'s, then never counts: a fit took 0.64-0.85x
+        for statistics, such as `map_fit`'s, then never counts: a fit took 0.63-0.88x
         the time (docs/slam.md, session 23).
         """
         pose = np.asarray(pose, dtype=np.float64)
