@@ -85,6 +85,12 @@ class LaserScan(msgspec.Struct, frozen=True, kw_only=True):
         """Beam angles in the robot frame [rad], shape (n,)."""
         return self.angle_min + self.angle_increment * np.arange(self.beam_count, dtype=np.float64)
 
+    @property
+    def geometry(self) -> tuple[float, float, int]:
+        """(angle_min, angle_increment, beam_count): what `angles` depends on, so scans
+        with equal geometry share whatever is computed from their angles."""
+        return self.angle_min, self.angle_increment, self.beam_count
+
 
 class Odometry(msgspec.Struct, frozen=True, kw_only=True):
     """Wheel-odometry pose in the odometry frame, and the current velocities.

@@ -73,8 +73,7 @@ def scan_points(
     Scans of one geometry (the usual case) take one numpy pass over all of them.
     """
     first = scans[0]
-    geometry = (first.angle_min, first.angle_increment, first.beam_count)
-    if any((s.angle_min, s.angle_increment, s.beam_count) != geometry for s in scans):
+    if any(s.geometry != first.geometry for s in scans):
         parts = [scan_points([s], poses[i : i + 1]) for i, s in enumerate(scans)]
         return np.concatenate([p for p, _ in parts]), np.concatenate([n for _, n in parts])
     r = np.stack([s.ranges_array() for s in scans]).astype(np.float64)

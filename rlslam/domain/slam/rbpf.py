@@ -121,11 +121,10 @@ def run_bounds(
     hi_x = hi_y = -math.inf
     turns: dict[tuple[float, float, int], tuple[npt.NDArray[np.float64], ...]] = {}
     for scan, pose in zip(scans, poses, strict=True):
-        layout = (scan.angle_min, scan.angle_increment, scan.beam_count)  # as `_layout_of`
-        if layout not in turns:
+        if scan.geometry not in turns:
             angles = scan.angles()
-            turns[layout] = libm.cos(angles), libm.sin(angles)
-        cos_a, sin_a = turns[layout]
+            turns[scan.geometry] = libm.cos(angles), libm.sin(angles)
+        cos_a, sin_a = turns[scan.geometry]
         box = scan_bounds(pose[None], cos_a, sin_a, scan.ranges_array(), max_free_range, 0.0)
         lo_x, lo_y = min(lo_x, box[0]), min(lo_y, box[1])
         hi_x, hi_y = max(hi_x, box[2]), max(hi_y, box[3])
@@ -430,7 +429,7 @@ class RBPF:
     def _layout_of(self, scan: LaserScan) -> BeamLayout:
         """The `BeamLayout` of `scan`'s beams, computed once for a run of scans that share
         it (their angles come from angle_min, the increment and the beam count alone)."""
-        key = (scan.angle_min, scan.angle_increment, scan.beam_count)
+        key = scan.geometry
         if self._layout is None or self._layout[0] != key:
             angles = scan.angles()
             free = free_marking(angles, self.config.grid, self.config.free_fan_gap)
