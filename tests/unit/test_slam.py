@@ -89,19 +89,26 @@ def _room_scan(pose: np.ndarray, size: float = 4.0, beams: int = 360):
 
 
 @pytest.mark.parametrize("cap", [3.0, 4.5])
+@pytest.mark.parametrize("density", [0.0, 0.002, 0.02, 0.3])
 def test_distance_field_is_the_capped_euclidean_distance_to_the_nearest_occupied_cell(
-    cap: float,
+    cap: float, density: float
 ) -> None:
+    """Against brute force, from no wall at all (every row at the cap) to dense walls.
+    The window sticks out of the map at the left and the bottom; walls above and
+    below it within the cap count, walls right of its columns do not."""
     rng = np.random.default_rng(5)
-    cells = np.where(rng.random((30, 40)) < 0.02, 9, 0).astype(np.int8)
-    x0, y0, width, height = -4, 3, 45, 20  # sticks out of the map on two sides
+    cells = np.where(rng.random((30, 40)) < density, 9, 0).astype(np.int8)
+    x0, y0, width, height = -4, 3, 30, 20
     field = distance_field(cells, x0, y0, width, height, 7, cap)
     occ_y, occ_x = np.nonzero(cells >= 7)
-    yy, xx = np.mgrid[y0 : y0 + height, x0 : x0 + width]
-    d2 = (yy[..., None] - occ_y) ** 2 + (xx[..., None] - occ_x) ** 2
-    expected = np.minimum(np.sqrt(d2.min(axis=-1)), cap)
+    occ_y, occ_x = occ_y[occ_x < x0 + width], occ_x[occ_x < x0 + width]
+    expected = np.full((height, width), cap)
+    if occ_y.size:
+        yy, xx = np.mgrid[y0 : y0 + height, x0 : x0 + width]
+        d2 = (yy[..., None] - occ_y) ** 2 + (xx[..., None] - occ_x) ** 2
+        expected = np.minimum(np.sqrt(d2.min(axis=-1)), cap)
     np.testing.assert_allclose(field, expected, rtol=1e-6)
-    assert (field == 0).sum() == ((cells[3:23, :41] >= 7).sum())
+    assert (field == 0).sum() == ((cells[3:23, : x0 + width] >= 7).sum())
 
 
 def test_field_match_recovers_a_known_offset_in_a_synthetic_room() -> None:

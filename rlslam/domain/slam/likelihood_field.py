@@ -48,10 +48,15 @@ def distance_field(
       row of the cells within the cap (walls are sparse, a few cells per row: 1.4x
       faster than two passes along every row on Intel maps); it first tests blocks
       of `_ROW_BLOCK` cells for a wall with a loop that vectorises (the field over
-      ACES windows then took 0.88x as long);
+      ACES windows then took 0.88x as long). Each row's buffer reaches `cap` cells
+      past the window on both sides, so every wall writes the same 2 cap + 1 squares,
+      and each row notes the columns its walls reach;
     - then d² = min over rows within the cap of dy² + row distance², an inner loop
-      over contiguous columns that the compiler vectorises (skipping blocks of
-      columns that no wall reached was 2x slower: the loop no longer vectorised well).
+      over contiguous columns that the compiler vectorises, over the columns that a
+      wall within the cap reaches; the rest of the row is at the cap. (Skipping
+      blocks of columns inside that span was 2x slower: the loop no longer
+      vectorised well.) The padding and the span took the field over ACES windows
+      0.63x as long, over Intel windows 0.75x (docs/slam.md, session 24).
     Squares are uint16, so twice as many lanes per vector as int32 (2.2x faster on a
     400 x 400 window); a cap of up to 179 cells fits. Both loops take `min` rather
     than storing only where a value is smaller: without AVX-512's masked stores a
@@ -64,39 +69,60 @@ def distance_field(
     if 2 * far * far > 65535:
         raise ValueError("distance_field: max_distance must be below 179 cells")
     far2 = np.uint16(far * far)
-    # squared row distances of the window's rows and of `cap` rows above and below it
-    rows = np.full((height + 2 * cap, width), far2, np.uint16)
+    span = 2 * cap + 1
+    squares = np.empty(span, np.uint16)  # squares[t] = (t - cap)²
+    for t in range(span):
+        squares[t] = np.uint16((t - cap) * (t - cap))
+    # squared row distances of the window's rows and of `cap` rows above and below
+    # it; column c of the window is entry cap + c
+    rows = np.full((height + 2 * cap, width + 2 * cap), far2, np.uint16)
+    reach = np.empty((height + 2 * cap, 2), np.int64)  # first, last column walls reach
+    first, end = max(x0, 0), min(x0 + width, w)
     for r in nb.prange(height + 2 * cap):  # rows spread over numba's threads
+        reach[r, 0], reach[r, 1] = width, -1
         y = y0 - cap + r
         if y < 0 or y >= h:
             continue
         row, line = rows[r], cells[y]
-        first, end = max(x0, 0), min(x0 + width, w)
         for block in range(first, end, _ROW_BLOCK):
             block_end = min(block + _ROW_BLOCK, end)
             top = np.int8(-128)
             for x in range(block, block_end):  # a test of the whole block that vectorises
-                top = max(top, line[x])
+                top = max(top, line[np.uint64(x)])
             if top < threshold:
                 continue
             for x in range(block, block_end):
-                if line[x] >= threshold:
-                    c = x - x0
-                    lo, hi = max(c - cap, 0), min(c + cap, width - 1)
-                    for t in range(lo, hi + 1):
-                        row[t] = min(row[t], np.uint16((t - c) * (t - c)))
+                if line[np.uint64(x)] >= threshold:
+                    c = x - x0  # entries c .. c + 2 cap are columns c - cap .. c + cap
+                    for t in range(span):
+                        # unsigned: numba then skips its handling of negative indices
+                        i = np.uint64(c + t)
+                        row[i] = min(row[i], squares[t])
+                    reach[r, 0] = min(reach[r, 0], max(c - cap, 0))
+                    reach[r, 1] = max(reach[r, 1], min(c + cap, width - 1))
     roots = np.minimum(np.sqrt(np.arange(2 * far * far + 1)), max_distance).astype(np.float32)
+    capped = roots[far2]
     field = np.empty((height, width), np.float32)
     for r in nb.prange(height):
-        best = np.full(width, far2, np.uint16)
-        for dy in range(-cap, cap + 1):
-            src = rows[r + cap + dy]
-            add = np.uint16(dy * dy)
-            for c in range(width):
+        lo, hi = width, -1
+        for dy in range(span):
+            lo, hi = min(lo, reach[r + dy, 0]), max(hi, reach[r + dy, 1])
+        out = field[r]
+        if hi < lo:  # no wall within the cap
+            out[:] = capped
+            continue
+        out[:lo] = capped
+        out[hi + 1 :] = capped
+        best = np.full(hi - lo + 1, far2, np.uint16)
+        for dy in range(span):
+            src = rows[r + dy, cap + lo : cap + hi + 1]
+            add = squares[dy]
+            for c in range(best.shape[0]):
                 # narrowed to uint16 so that the loop vectorises in 16-bit lanes
                 best[c] = min(best[c], np.uint16(src[c] + add))
-        for c in range(width):
-            field[r, c] = roots[best[c]]
+        inner = out[lo : hi + 1]
+        for c in range(best.shape[0]):
+            inner[c] = roots[best[c]]
     return field
 
 
