@@ -55,8 +55,8 @@ def distance_field(
       over contiguous columns that the compiler vectorises, over the columns that a
       wall within the cap reaches; the rest of the row is at the cap. (Skipping
       blocks of columns inside that span was 2x slower: the loop no longer
-      vectorised well.) The padding and the span took the field over ACES windows
-      0.63x as long, over Intel windows 0.75x (docs/slam.md, session 24).
+      vectorised well.) The padding and the span took the field 0.60-0.72x as long
+      over windows of the three logs on one thread (docs/slam.md, session 24).
     Squares are uint16, so twice as many lanes per vector as int32 (2.2x faster on a
     400 x 400 window); a cap of up to 179 cells fits. Both loops take `min` rather
     than storing only where a value is smaller: without AVX-512's masked stores a
