@@ -68,6 +68,18 @@ def mcnemar_p(only_a: int, only_b: int) -> float:
     return min(1.0, 2 * sum(math.comb(n, i) for i in range(k + 1)) / 2**n)
 
 
+def across_particles(runs: Runs) -> Runs:
+    """`runs` keyed as if every run had one particle count (0), so that filters of
+    different sizes pair seed by seed; a log with runs of several counts is refused."""
+    counts: dict[tuple[str, str], set[int]] = {}
+    for log, noise, particles, _ in runs:
+        counts.setdefault((log, noise), set()).add(particles)
+    if mixed := sorted(key for key, found in counts.items() if len(found) > 1):
+        raise SystemExit(f"slam_seeds: --across-particles: {mixed[0]} has runs of "
+                         f"{sorted(counts[mixed[0]])} particles")  # fmt: skip
+    return {(log, noise, 0, seed): run for (log, noise, _, seed), run in runs.items()}
+
+
 def compare(a: Runs, b: Runs) -> list[dict[str, Any]]:
     """One row per (log, noise, particles) that both `a` and `b` ran, over their shared
     seeds."""
@@ -119,8 +131,13 @@ def main() -> None:
     parser.add_argument("--a", nargs="+", required=True, metavar="GLOB", help="filter A's files")
     parser.add_argument("--b", nargs="+", required=True, metavar="GLOB", help="filter B's files")
     parser.add_argument("--output", type=Path, help="also write the rows as JSON")
+    parser.add_argument("--across-particles", action="store_true",
+                        help="pair filters of different sizes (rows: particles 0)")  # fmt: skip
     args = parser.parse_args()
-    rows = compare(load_runs(args.a), load_runs(args.b))
+    a, b = load_runs(args.a), load_runs(args.b)
+    if args.across_particles:
+        a, b = across_particles(a), across_particles(b)
+    rows = compare(a, b)
     if not rows:
         raise SystemExit("slam_seeds: the two sets share no (log, noise, particles, seed)")
     print_table(rows, (" ".join(args.a), " ".join(args.b)))
