@@ -31,8 +31,10 @@ poses) by `noisy_odometry`, with the four-parameter motion noise of
 from __future__ import annotations
 
 import gzip
+import io
 import math
 import os
+import zlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -255,21 +257,22 @@ def odometry_messages(
 
 
 def _text_lines(name: str) -> Iterator[str]:
-    """Lines of a plain or gzip text file; OSError/EOFError as CarmenFormatError."""
+    """Lines of a plain or gzip text file; a read or decompression error as
+    CarmenFormatError.
+
+    The file is opened once and its first bytes are peeked at, not read, so that a
+    pipe (`rlslam-slam <(zcat big.log.gz | head -300)`) loses none of its lines."""
     try:
-        with open(name, "rb") as probe:
-            compressed = probe.read(2) == _GZIP_MAGIC
-        if compressed:
-            with gzip.open(name, "rt", encoding="ascii", errors="replace") as f:
-                yield from f
-        else:
-            with open(name, encoding="ascii", errors="replace") as f:
+        with open(name, "rb") as raw:
+            compressed = raw.peek(2)[:2] == _GZIP_MAGIC
+            binary = gzip.GzipFile(fileobj=raw) if compressed else raw
+            with io.TextIOWrapper(binary, encoding="ascii", errors="replace") as f:
                 yield from f
     except FileNotFoundError:
         raise CarmenFormatError(f"{name}: no such file") from None
     except IsADirectoryError:
         raise CarmenFormatError(f"{name}: is a directory, not a log file") from None
-    except (OSError, EOFError) as exc:
+    except (OSError, EOFError, zlib.error) as exc:
         raise CarmenFormatError(f"{name}: cannot read: {exc}") from None
 
 
@@ -314,8 +317,10 @@ def _parse_robotlaser(number: int, fields: list[str]) -> _Line:
         raise ValueError(
             f"ROBOTLASER1 remission count {fields[remissions]!r} is not an integer"
         ) from None
-    pose = remissions + 1 + max(m, 0)
-    if m < 0 or len(fields) != pose + _ROBOT_TRAILER:
+    if m < 0:
+        raise ValueError(f"ROBOTLASER1 remission count must be >= 0, got {m}")
+    pose = remissions + 1 + m
+    if len(fields) != pose + _ROBOT_TRAILER:
         raise ValueError(
             f"ROBOTLASER1 line has {len(fields)} fields, its counts ({n} ranges, "
             f"{m} remissions) say {pose + _ROBOT_TRAILER}"

@@ -16,5 +16,8 @@ def machine_memory() -> int:
 
 
 def gigabytes(size: int) -> str:
-    """`size` [bytes] as the tools print it: "17,280.3 GB"."""
+    """`size` [bytes] as the tools print it: "17,280.3 GB", or "about 10^20 GB" for a
+    size too large for a float."""
+    if size >= 10**24:
+        return f"about 10^{len(str(size)) - 10} GB"
     return f"{size / 1e9:,.1f} GB"

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -95,8 +96,9 @@ def _yaw(q: Any) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
-def scan_from_ros(msg: Any) -> LaserScan:
-    """A `sensor_msgs/msg/LaserScan` as a LaserScan (REP 117 ranges, see the module)."""
+def scan_from_ros(msg: Any, stamp_ns: int | None = None) -> LaserScan:
+    """A `sensor_msgs/msg/LaserScan` as a LaserScan (REP 117 ranges, see the module),
+    stamped `stamp_ns` if given, else with its header's stamp."""
     r = np.asarray(msg.ranges, dtype=np.float32)
     lo, hi = float(msg.range_min), float(msg.range_max)
     out = np.where(np.isnan(r) | (r > hi), np.float32(np.inf), r)
@@ -106,12 +108,15 @@ def scan_from_ros(msg: Any) -> LaserScan:
         angle_min, increment, out = angle_min + increment * (len(out) - 1), -increment, out[::-1]
     return LaserScan.from_ranges(
         out, angle_min=angle_min, angle_increment=increment, range_min=lo, range_max=hi,
-        stamp_ns=_stamp_ns(msg.header), frame_id=str(msg.header.frame_id),
+        stamp_ns=_stamp_ns(msg.header) if stamp_ns is None else stamp_ns,
+        frame_id=str(msg.header.frame_id),
     )  # fmt: skip
 
 
 def _messages(path: str, topic: str, datatype: str) -> list[tuple[int, Any]]:
-    """(stamp [ns], decoded message) of every message on `topic`, checked for `datatype`."""
+    """(stamp [ns], decoded message) of every message on `topic`, checked for `datatype`:
+    the header's stamp, or where that is zero (hand-made and converted bags) the time
+    the message was logged."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -141,7 +146,8 @@ def _messages(path: str, topic: str, datatype: str) -> list[tuple[int, Any]]:
         raise BagError(f"{path}: no such file") from None
     except BagError:
         raise
-    except (McapError, OSError, ValueError, KeyError, EOFError) as exc:
+    except (McapError, OSError, ValueError, KeyError, EOFError, IndexError, struct.error) as exc:
+        # a payload that does not decode by its schema raises struct.error or IndexError
         reason = " ".join(str(exc).split()) or type(exc).__name__
         raise BagError(f"{path}: not a readable ROS 2 MCAP bag ({reason})") from None
     if not out:
@@ -166,6 +172,13 @@ def _poses(path: str, topic: str, at: npt.NDArray[np.int64]) -> npt.NDArray[np.f
         (m.pose.pose.position.x, m.pose.pose.position.y, _yaw(m.pose.pose.orientation))
         for _, m in messages
     ])  # fmt: skip
+    bad = np.flatnonzero(~np.isfinite(poses).all(axis=1))
+    if bad.size:
+        x, y, theta = poses[bad[0]]
+        raise BagError(
+            f"{path}: {topic} message {bad[0]} (in time order): pose ({x}, {y}, {theta}) "
+            "is not finite"
+        )
     return poses[_paired(stamps, at)]
 
 
@@ -180,11 +193,11 @@ def read_bag(
     """
     name = os.fspath(path)
     scans: list[LaserScan] = []
-    for i, (_, msg) in enumerate(
+    for i, (stamp, msg) in enumerate(
         sorted(_messages(name, scan_topic, SCAN_TYPE), key=lambda m: m[0])
     ):
         try:
-            scans.append(scan_from_ros(msg))
+            scans.append(scan_from_ros(msg, stamp))
         except MessageError as exc:
             raise BagError(f"{name}: scan {i} on {scan_topic}: {exc}") from None
     at = np.array([s.stamp_ns for s in scans], np.int64)

@@ -78,6 +78,9 @@ from rlslam.domain.slam.side_by_side import feed_side_by_side
 PROG = "rlslam-slam"
 DEFAULT_NOISE = (0.05, 0.05, 0.05, 0.05)
 NO_NOISE = (0.0, 0.0, 0.0, 0.0)
+_MAX_NOISE = 10.0
+"""The most a motion-noise parameter may be: 10 m of noise per metre driven, far past
+any odometry, and short of the values that overflow the filter's arithmetic."""
 DEFAULT_THREADS = min(2, os.cpu_count() or 1)  # the 3 ms/scan target holds on two (docs/slam.md)
 DEFAULT_TRIES = 2  # side by side on two threads: 1.2-1.65x one run's wall time there
 DEFAULT_MATCH_UNKNOWN_AS_FREE = True  # for logs; the simulator's filter: SlamConfig's default
@@ -194,14 +197,19 @@ class Report(msgspec.Struct, frozen=True, kw_only=True):
     """The estimate (x [m], y [m], theta [rad]) at each processed scan."""
 
 
+def is_bag(path: Path) -> bool:
+    """Whether `path` names a ROS 2 bag (`.mcap`, in any case) rather than a CARMEN log."""
+    return path.suffix.lower() == ".mcap"
+
+
 def _noise(text: str) -> tuple[float, float, float, float]:
     try:
         values = tuple(float(v) for v in text.split(","))
     except ValueError:
         values = ()
-    if len(values) != 4 or not all(math.isfinite(v) and v >= 0 for v in values):
+    if len(values) != 4 or not all(0 <= v <= _MAX_NOISE for v in values):
         raise argparse.ArgumentTypeError(
-            f"expected four non-negative numbers SRR,SRT,STR,STT, got {text!r}"
+            f"expected four numbers SRR,SRT,STR,STT from 0 to {_MAX_NOISE:g}, got {text!r}"
         )
     srr, srt, s_rt, stt = values
     return srr, srt, s_rt, stt
@@ -277,7 +285,13 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     )
     add_monitor_flags(p)
     a = p.parse_args(argv)
-    if a.log.suffix != ".mcap":
+    bag = is_bag(a.log)
+    if bag:
+        refuse_ignored(
+            p, a, ("odom_noise",), "not with a ROS 2 bag (its odometry is used as recorded)"
+        )
+        refuse_ignored(p, a, ("no_return",), "not with a ROS 2 bag (its ranges say no return)")
+    else:
         topics = ("scan_topic", "odom_topic", "reference_topic")
         refuse_ignored(p, a, topics, "only with a ROS 2 bag (.mcap), not a CARMEN log")
     if a.ground_truth:
@@ -287,14 +301,14 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     if a.log_odometry:
         no_reference = "not with --log-odometry (the log holds no reference)"
         refuse_ignored(p, a, ("odom_noise", "ground_truth"), no_reference)
-        if a.log.suffix == ".mcap":
+        if bag:
             raise UsageError("--log-odometry: a bag's odometry is always its own (--odom-topic)")
     return RunConfig(
         log=a.log,
         particles=a.particles,
         seed=a.seed,
-        odom_noise=NO_NOISE if a.log_odometry else a.odom_noise or DEFAULT_NOISE,
-        motion_noise=a.motion_noise or (DEFAULT_NOISE if a.log_odometry else None),
+        odom_noise=NO_NOISE if a.log_odometry or bag else a.odom_noise or DEFAULT_NOISE,
+        motion_noise=a.motion_noise or (DEFAULT_NOISE if a.log_odometry or bag else None),
         no_return=a.no_return,
         map_png=a.map_png,
         ros_map=a.ros_map,
@@ -348,10 +362,15 @@ def run(config: RunConfig) -> Report:
     if config.ground_truth:
         if reference is None:
             raise UsageError("--ground-truth needs reference poses (--reference-topic)")
+        one_map = msgspec.structs.replace(slam_config, particles=1)
+        mapped = (log_scans, reference, reference)
+        _check_memory(config.log, "reference poses span", one_map, mapped, filters=1)
         poses_in, mappers = reference, [GroundTruthMapper(slam_config)]
     else:
-        box = run_bounds(log_scans, odometry, slam_config.grid.max_free_range)
-        _check_memory(slam_config, box, len(log_scans), filters=config.tries)
+        # a CARMEN log's odometry comes from its poses: a pose far off is the log's
+        source = reference if reference is not None and not is_bag(config.log) else odometry
+        poses = (log_scans, odometry, source)
+        box = _check_memory(config.log, "odometry spans", slam_config, poses, config.tries)
         each = msgspec.structs.replace(slam_config, threads=max(1, config.threads // config.tries))
         poses_in, mappers = odometry, [_filter(each, rng, box) for rng in filter_rngs]
     messages = odometry_messages(poses_in, log_scans)
@@ -384,7 +403,7 @@ def run(config: RunConfig) -> Report:
         ate_rmse_m=outcome.summary.ate_rmse_m,
         rpe_trans_m=rpe_trans,
         rpe_rot_deg=rpe_rot,
-        trajectory_scale=None if paired is None else trajectory_scale(estimate, paired),
+        trajectory_scale=None if paired is None else _finite(trajectory_scale(estimate, paired)),
         dead_reckoning_ate_rmse_m=None if reference is None else ate_rmse(odometry, reference),
         map_fit=outcome.fit,
         reference_map_fit=reference_fit,
@@ -457,14 +476,21 @@ class _Outcome(NamedTuple):
     summary: Try
 
 
+def _finite(value: float) -> float | None:
+    """`value`, or None where it is not finite (a trajectory that never moved has no scale)."""
+    return value if math.isfinite(value) else None
+
+
 def _fit_at(
     log_scans: list[LaserScan], indices: np.ndarray, poses: np.ndarray | None, config: SlamConfig
 ) -> MapFit | None:
     """`map_fit` of the scans at `indices` seen from `poses`, drawn as `config`'s grid
-    draws; None without poses or with fewer than two scans."""
+    draws; None without poses, with fewer than two scans, or with no hit to measure
+    (a log whose beams all return nothing)."""
     if poses is None or len(poses) < 2:
         return None
-    return map_fit([log_scans[i] for i in indices], poses, config.grid)
+    fit = map_fit([log_scans[i] for i in indices], poses, config.grid)
+    return fit if fit.hits else None
 
 
 def _outcomes(
@@ -513,7 +539,7 @@ def _inputs(
     `log_odometry` its poses as they are, with no reference; a ROS 2 bag's is as
     recorded.
     """
-    if config.log.suffix == ".mcap":
+    if is_bag(config.log):
         bag = read_bag(config.log, config.scan_topic, config.odom_topic, config.reference_topic)
         return bag.scans, bag.reference, bag.odometry, None
     log = read_carmen(config.log, no_return=config.no_return)
@@ -523,21 +549,59 @@ def _inputs(
     return log.scans, log.reference_poses, odometry, log.no_return
 
 
-def _check_memory(config: SlamConfig, box: Box, scans: int, filters: int = 1) -> None:
-    """UsageError, before the run, if `filters` filters' maps over the world `box` [m]
-    (the odometry's reach, which the maps are reserved to) and their histories of
-    `scans` scans would not fit in this machine's memory."""
+def _check_memory(
+    log: Path,
+    what: str,
+    config: SlamConfig,
+    run: tuple[list[LaserScan], np.ndarray, np.ndarray],
+    filters: int,
+) -> Box:
+    """The world box [m] that the scans reach from the poses, which the maps are reserved
+    to: run = (scans, their poses, the log's poses they come from). UsageError, before
+    the run, if `filters` filters' maps over it and their histories would not fit in
+    this machine's memory. Where one map alone would not fit, the line blames the poses
+    (`what`: "odometry spans" or "reference poses span") and names the log's largest
+    jump between two scans (a corrupt line), not the particle count."""
+    scans, poses, source = run
+    box = run_bounds(scans, poses, config.grid.max_free_range)
     width, height = box[2] - box[0], box[3] - box[1]
-    needed = filters * memory_bytes(config, width, height, scans)
     total = machine_memory()
+    alone = msgspec.structs.replace(config, particles=1)
+    if not math.isfinite(width + height) or memory_bytes(alone, width, height, 0) > total:
+        raise UsageError(
+            f"{log}: its {what} {_metres(width)} m x {_metres(height)} m, more than "
+            f"one map of {config.grid.resolution} m cells can hold in this machine's "
+            f"{gigabytes(total)} of memory ({_far_pose(source)})"
+        )
+    needed = filters * memory_bytes(config, width, height, len(scans))
     if needed > total:
         raise UsageError(
             f"--particles {config.particles}: "
             f"{f'{filters} filters' if filters > 1 else 'the filter'} "
             f"would need at least {gigabytes(needed)} "
-            f"(a map of {width:.0f} m x {height:.0f} m per particle), "
+            f"(a map of {_metres(width)} m x {_metres(height)} m per particle), "
             f"this machine has {gigabytes(total)} of memory"
         )
+    return box
+
+
+def _far_pose(poses: np.ndarray) -> str:
+    """Where the poses (K, 3) go far: the scan farthest from both of its neighbours (a
+    corrupt line), or where there is none, the largest step between two scans."""
+    steps = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    if steps.size == 0:
+        return "a single scan"
+    nearer = np.minimum(np.append(steps, np.inf), np.insert(steps, 0, np.inf))
+    k = int(np.argmax(nearer))
+    if nearer[k] >= steps.max() / 2:
+        return f"scan {k} lies {_metres(float(nearer[k]))} m from the scans beside it"
+    k = int(np.argmax(steps))
+    return f"the poses jump {_metres(float(steps[k]))} m from scan {k} to scan {k + 1}"
+
+
+def _metres(value: float) -> str:
+    """A distance [m] for a line: '1,250', or '1.92e+06' when it is huge."""
+    return f"{value:,.0f}" if value < 1e7 else f"{value:.3g}"
 
 
 def _warm_up(ground_truth: bool, scans: list[LaserScan], messages: list[Odometry]) -> None:

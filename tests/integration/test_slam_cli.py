@@ -5,6 +5,7 @@ from __future__ import annotations
 import gzip
 import json
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import clitools
@@ -37,8 +38,8 @@ def slam(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProcess
     return clitools.run_cli("rlslam-slam", *args, timeout=timeout)
 
 
-def assert_one_line_error(result: subprocess.CompletedProcess[str], *fragments: str) -> None:
-    clitools.assert_one_line_error(result, "rlslam-slam", *fragments)
+def assert_one_line_error(result: subprocess.CompletedProcess[str], *fragments: str) -> str:
+    return clitools.assert_one_line_error(result, "rlslam-slam", *fragments)
 
 
 def test_missing_file(tmp_path: Path) -> None:
@@ -100,6 +101,8 @@ def test_a_bad_line_names_the_log_as_typed_not_by_its_basename(tmp_path: Path) -
         ("--odom-noise", "0.1,-0.1,0.1,0.1"),
         ("--odom-noise", "nan,0,0,0"),
         ("--motion-noise", "0.1,0.1"),
+        ("--odom-noise", "11,0,0,0"),
+        ("--motion-noise", "0,0,0,1e308"),
         ("--particles", "0"),
         ("--particles", "many"),
         ("--seed", "-1"),
@@ -122,6 +125,49 @@ def test_bad_flag_values(args: tuple[str, ...]) -> None:
 def test_too_many_particles_for_this_machine_say_how_much_memory() -> None:
     result = slam(INTEL_200, "--no-progress", "--particles", "100000000", timeout=60)
     assert_one_line_error(result, "--particles 100000000", "GB", "this machine has")
+
+
+def _intel_lines(tmp_path: Path, name: str, edit: Callable[[list[str]], None]) -> Path:
+    """The first 40 scans of the Intel log, their FLASER lines' fields changed by `edit`."""
+    lines = gzip.decompress(INTEL_200.read_bytes()).decode().splitlines(keepends=True)
+    flaser = [i for i, line in enumerate(lines) if line.startswith("FLASER")][:40]
+    fields = [lines[i].split() for i in flaser]
+    edit(fields)
+    (tmp_path / name).write_text("".join(" ".join(f) + "\n" for f in fields))
+    return tmp_path / name
+
+
+@pytest.mark.parametrize(
+    ("flag", "what"), [((), "odometry spans"), (("--ground-truth",), "reference poses span")]
+)
+def test_a_pose_far_off_is_blamed_not_the_particle_count(
+    tmp_path: Path, flag: tuple[str, ...], what: str
+) -> None:
+    """One pose a billion kilometres off (a corrupt line): the line names the log, the
+    span and the scan, not --particles, before any map is allocated."""
+
+    def far(fields: list[list[str]]) -> None:
+        fields[4][182] = fields[4][185] = "1e12"  # the laser pose's x, and the odometry's
+
+    log = _intel_lines(tmp_path, "far.log", far)
+    line = assert_one_line_error(
+        slam(log, "--no-progress", *flag, timeout=60), f"far.log: its {what}"
+    )
+    assert "scan 4 lies 1e+12 m from the scans beside it" in line, line
+    assert "--particles" not in line
+
+
+def test_a_log_without_hits_reports_no_map_fit_rather_than_nan(tmp_path: Path) -> None:
+    def no_returns(fields: list[list[str]]) -> None:
+        for f in fields:
+            f[2:182] = ["81.83"] * 180
+
+    report = tmp_path / "r.json"
+    done = slam(_intel_lines(tmp_path, "blind.log", no_returns), "--no-progress",
+                "--particles", "5", "--report", report)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "nan" not in done.stdout and "map fit" not in done.stdout, done.stdout
+    assert json.loads(report.read_text())["map_fit"] is None
 
 
 def test_motion_model_defaults_to_the_odometry_noise_and_is_its_own_setting(

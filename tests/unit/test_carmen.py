@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import gzip
 import math
+import os
 import re
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +27,15 @@ HEADER = (
     "# message formats defined: PARAM SYNC ODOM FLASER RLASER TRUEPOS\n"
     "PARAM robot_frontlaser_offset 0.0 nohost 0\n"
 )
+
+
+def _garbled_gzip() -> bytes:
+    """The Intel log's gzip stream with a hundred bytes near its start overwritten:
+    zlib's own error (not an OSError) when the reader gets there."""
+    data = bytearray((Path(__file__).parent.parent / "data" / "intel-first200.log.gz").read_bytes())
+    rng = np.random.default_rng(0)
+    data[2000:2100] = rng.integers(0, 256, 100, dtype=np.uint8).tobytes()
+    return bytes(data)
 
 
 def flaser(ranges: np.ndarray, pose: tuple[float, float, float], stamp: float) -> str:
@@ -141,6 +152,7 @@ def test_flaser_lines_win_over_robotlaser_lines_of_the_same_scans(tmp_path: Path
         (189, "r", "remission count 'r' is not an integer"),
         (190, "nan", "ROBOTLASER1 pose 'nan' is not finite"),
         (201, "-1", "ROBOTLASER1 timestamp is negative"),
+        (189, "-1", "remission count must be >= 0, got -1"),
     ],
 )
 def test_malformed_robotlaser_lines_give_one_line_errors(
@@ -166,6 +178,25 @@ def test_gzip_is_recognised_by_content_not_name(tmp_path: Path) -> None:
     renamed = tmp_path / "a.log"
     renamed.write_bytes(gz.read_bytes())
     assert len(read_carmen(renamed).scans) == len(lines)
+
+
+@pytest.mark.parametrize("compressed", [False, True])
+def test_a_log_read_from_a_pipe_keeps_every_scan(tmp_path: Path, compressed: bool) -> None:
+    """`rlslam-slam <(zcat big.log.gz | head -300)`: a pipe cannot be read twice, so
+    the reader must not take its first bytes before it reads the lines."""
+    lines, _, _ = synthetic_lines(180, k=40)
+    data = write_log(tmp_path / ("a.log.gz" if compressed else "a.log"), lines).read_bytes()
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    read: list[int] = []
+    threads = [
+        threading.Thread(target=fifo.write_bytes, args=(data,), daemon=True),
+        threading.Thread(target=lambda: read.append(len(read_carmen(fifo).scans)), daemon=True),
+    ]
+    for thread in threads:
+        thread.start()
+    threads[1].join(timeout=30)  # a reader that opens the pipe twice waits for ever
+    assert read == [len(lines)]
 
 
 @pytest.mark.parametrize("no_return", [81.83, 50.0, 32.76])
@@ -307,6 +338,7 @@ def test_truncated_line(tmp_path: Path) -> None:
         (bytes(range(256)) * 20, "no FLASER or ROBOTLASER1 lines"),
         (b"\x1f\x8b\x08\x00garbage", "cannot read"),
         (gzip.compress(b"FLASER 2 1 1 0 0 0 0 0 0 0 h 0\n")[:-10], "cannot read"),
+        (_garbled_gzip(), "cannot read: Error -3"),
     ],
 )
 def test_unreadable_files_give_clear_errors(tmp_path: Path, content: bytes, expected: str) -> None:
