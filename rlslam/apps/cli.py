@@ -471,7 +471,15 @@ def run_tool(
     args = list(sys.argv[1:] if argv is None else argv)
     bad_input: tuple[type[BaseException], ...] = (UsageError, OSError, *errors)
     try:
-        return body(args)
+        try:
+            return body(args)
+        except SystemError as exc:
+            # a Ctrl-C that lands inside a numba function comes out of it as a
+            # SystemError ("returned a result with an exception set") over the
+            # KeyboardInterrupt
+            if isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+                raise (exc.__cause__ or exc.__context__) from None
+            raise
     except bad_input as exc:
         if isinstance(exc, BrokenPipeError) and _stdout_gone():
             return EXIT_BROKEN_PIPE

@@ -190,6 +190,27 @@ def test_run_tool_reports_an_interrupt_with_status_130(capsys) -> None:
     assert capsys.readouterr().err == "tool: interrupted\n"
 
 
+def _interrupted_in_compiled_code(args: Sequence[str]) -> int:
+    """What numba's dispatcher raises when Ctrl-C lands inside a compiled function: a
+    SystemError over the KeyboardInterrupt."""
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        raise SystemError(  # noqa: B904 -- numba's chaining is implicit, as here
+            "CPUDispatcher(<function _search>) returned a result with an exception set"
+        )
+
+
+def test_a_ctrl_c_inside_compiled_code_is_an_interrupt_not_a_traceback(capsys) -> None:
+    assert run_tool("tool", _interrupted_in_compiled_code, []) == EXIT_INTERRUPTED
+    assert capsys.readouterr().err == "tool: interrupted\n"
+
+
+def test_any_other_system_error_is_not_taken_for_an_interrupt() -> None:
+    with pytest.raises(SystemError):
+        run_tool("tool", _raise(SystemError("a bug")), [])
+
+
 def test_run_tool_says_where_interrupted_work_stopped_with_status_130(capsys) -> None:
     stopped = Interrupted("interrupted at step 7; continue with --resume")
     assert run_tool("tool", _raise(stopped), []) == EXIT_INTERRUPTED
