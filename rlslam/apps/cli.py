@@ -477,8 +477,9 @@ def run_tool(
             # a Ctrl-C that lands inside a numba function comes out of it as a
             # SystemError ("returned a result with an exception set") over the
             # KeyboardInterrupt
-            if isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
-                raise (exc.__cause__ or exc.__context__) from None
+            under = exc.__cause__ or exc.__context__
+            if isinstance(under, KeyboardInterrupt):
+                raise under from None
             raise
     except bad_input as exc:
         if isinstance(exc, BrokenPipeError) and _stdout_gone():

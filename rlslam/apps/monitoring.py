@@ -12,6 +12,7 @@ leaves a complete, indexed log).
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -22,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rlslam.adapters.sinks import RunSink, StepView
-from rlslam.apps.cli import output_path
+from rlslam.apps.cli import UsageError, output_path
 from rlslam.domain.explorer import Explorer
 from rlslam.domain.messages import LaserScan, Odometry
 from rlslam.domain.slam import Mapper, SlamConfig
@@ -66,13 +67,27 @@ def open_sinks(
 
             sinks.append(Recorder(record, {"tool": tool, "run": to_json(run)}))
         if rerun or rerun_save is not None:
-            from rlslam.adapters.rerun.monitor import RerunMonitor
+            from rlslam.adapters.rerun.monitor import RerunMonitor, ViewerError
 
-            sinks.append(RerunMonitor(tool, spawn=rerun, save=rerun_save))
+            try:
+                sinks.append(RerunMonitor(tool, spawn=rerun, save=rerun_save))
+            except ViewerError as exc:
+                raise UsageError(str(exc)) from None
         yield sinks
     finally:
         for sink in sinks:
-            sink.close()
+            _close(tool, sink)
+
+
+def _close(tool: str, sink: RunSink) -> None:
+    """Close `sink`; a viewer that went away during the run is a warning line, so that
+    the run's own outputs (map, report, log) are still written."""
+    from rlslam.adapters.rerun.monitor import ViewerError
+
+    try:
+        sink.close()
+    except ViewerError as exc:
+        print(f"{tool}: warning: {exc}", file=sys.stderr)
 
 
 def begin_sinks(

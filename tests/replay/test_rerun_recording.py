@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -10,12 +11,15 @@ from types import SimpleNamespace
 import numpy as np
 import pyarrow as pa
 import pytest
+import rerun as rr
 from rerun.chunk import RrdReader
 
 from rlslam.adapters.rerun import paths
 from rlslam.adapters.rerun.monitor import MAP_CELLS, MAP_FIXED_CELLS, RerunMonitor
 from rlslam.adapters.sinks import StepView
 from rlslam.apps import eval as eval_app
+from rlslam.apps.cli import UsageError
+from rlslam.apps.monitoring import open_sinks
 from rlslam.domain.grid import GridConfig, OccupancyGrid
 from rlslam.domain.messages import LaserScan
 
@@ -146,3 +150,33 @@ def test_scans_read_back_in_the_map_frame_at_their_poses(tmp_path: Path) -> None
         assert sorted(got) == list(range(7)), entity
         for step, points in enumerate(want):
             assert np.allclose(got[step], points, atol=1e-5), (entity, step)  # float32
+
+
+def test_a_viewer_that_dies_on_a_headless_machine_costs_the_run_nothing(tmp_path: Path) -> None:
+    """`--rerun` over ssh: the real viewer starts, finds no display and dies. The run
+    goes on, writes its report and recording, and says in one line that the viewer got
+    nothing."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["PATH"] = "/usr/bin:/bin"  # the venv's own viewer is found all the same
+    report, rrd = tmp_path / "run.json", tmp_path / "run.rrd"
+    args = ["--planner", "frontier", "--world", "env1", "--max-steps", "5"]
+    done = subprocess.run(
+        [str(Path(sys.executable).with_name("rlslam-eval")), *args, "--rerun",
+         "--rerun-save", str(rrd), "--json", str(report)],
+        capture_output=True, text=True, env=env, timeout=120, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr
+    warnings = [line for line in done.stderr.splitlines() if line.startswith("rlslam-eval:")]
+    assert warnings == [warnings[0]] and "warning: the Rerun viewer got nothing" in warnings[0]
+    assert report.stat().st_size > 0 and rows_and_steps(rrd)[paths.ROBOT] == list(range(6))
+
+
+def test_no_viewer_to_start_is_one_line_before_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    def no_viewer(self: object, **_: object) -> None:
+        raise RuntimeError("Failed to find Rerun Viewer executable in PATH.\nmore")
+
+    monkeypatch.setattr(rr.RecordingStream, "spawn", no_viewer)
+    refused = pytest.raises(UsageError, match=r"^--rerun: cannot start a Rerun viewer \(Failed")
+    with refused, open_sinks("rlslam-eval", {}, rerun=True):
+        pytest.fail("the run started")

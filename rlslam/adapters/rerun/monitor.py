@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -131,6 +133,29 @@ class _Rows:
         values.append(strip.points)  # a view: the points below `size` never change
 
 
+class ViewerError(RuntimeError):
+    """The Rerun viewer could not be started or reached; one line saying why."""
+
+
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
+def _spawn_viewer(rec: rr.RecordingStream) -> None:
+    """Start a Rerun viewer for `rec`, found on PATH as `rerun` looks for it, with this
+    interpreter's own folder first: a tool run as `.venv/bin/rlslam-agent` without the
+    venv activated has the venv's `rerun` beside it, not on PATH. ViewerError if none
+    starts."""
+    path = os.environ.get("PATH", "")
+    os.environ["PATH"] = os.pathsep.join((str(Path(sys.executable).parent), path))
+    try:
+        rec.spawn(connect=False)
+    except RuntimeError as exc:
+        raise ViewerError(f"--rerun: cannot start a Rerun viewer ({_first_line(exc)})") from None
+    finally:
+        os.environ["PATH"] = path
+
+
 class RerunMonitor:
     """Shows a run in Rerun (see the module docstring).
 
@@ -148,7 +173,7 @@ class RerunMonitor:
         self.rec = rr.RecordingStream(application, batcher_config=batching)
         sinks: list[Any] = []
         if spawn:
-            self.rec.spawn(connect=False)
+            _spawn_viewer(self.rec)
             sinks.append(rr.GrpcSink())
         if save is not None:
             sinks.append(rr.FileSink(str(save)))
@@ -238,10 +263,17 @@ class RerunMonitor:
             self._send_train()
 
     def close(self) -> None:
+        """Send what is left and close the sinks. ViewerError where a spawned viewer
+        went away (a headless machine: it starts, then dies for want of a display); the
+        `.rrd` file is complete all the same."""
         self._send()
         self._send_train()
-        self.rec.flush()
-        self.rec.disconnect()
+        try:
+            self.rec.flush()
+        except RuntimeError as exc:
+            raise ViewerError(f"the Rerun viewer got nothing ({_first_line(exc)})") from None
+        finally:
+            self.rec.disconnect()
 
     def _time(self, at: tuple[int, float, int]) -> None:
         self.rec.set_time(paths.STEP, sequence=at[0])
