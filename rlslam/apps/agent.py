@@ -75,7 +75,9 @@ from rlslam.adapters.worlds import (
     world_id,
 )
 from rlslam.apps.cli import (
+    EXIT_INTERRUPTED,
     Parser,
+    StopRequest,
     UsageError,
     bounded_int,
     output_path,
@@ -85,6 +87,7 @@ from rlslam.apps.cli import (
     ros_map_prefix,
     run_tool,
     seed_int,
+    stop_requests,
 )
 from rlslam.apps.episode import run_loop
 from rlslam.apps.eval import EpisodeReport, make_planner, summarise
@@ -245,8 +248,10 @@ def explore(
     world: World | None,
     start: StartPose | None,
     sinks: Sequence[RunSink] = (),
+    stopped: Callable[[], str | None] | None = None,
 ) -> Episode:
-    """Run one episode of `planner` over `link`; a lost robot ends it with `error` set.
+    """Run one episode of `planner` over `link`; a lost robot, or a reason from
+    `stopped` (SIGINT, SIGTERM), ends it with `error` set.
 
     `sinks` (a recorder, a Rerun viewer) see every port message and each step's outputs.
     """
@@ -291,7 +296,7 @@ def explore(
         )
     began = time.perf_counter()
     trace = run_loop(explorer, lambda: explorer.reset(mapper), planner, sinks, give_up=give_up,
-                     lost=(RobotLost, RobotUnresponsive, RobotFault))  # fmt: skip
+                     lost=(RobotLost, RobotUnresponsive, RobotFault), stopped=stopped)  # fmt: skip
     track = np.asarray(trace.poses).reshape(-1, 3)
     path, source = _path_length(link, track)
     report = EpisodeReport(
@@ -306,6 +311,11 @@ def explore(
     )
     grid = explorer.mapper.grid if trace.poses else mapper.grid
     return Episode(report, trace.actions, track, grid, source, trace.error)
+
+
+def _why(stop: StopRequest) -> str | None:
+    """The reason to stop the episode now: "interrupted (SIGTERM)", or None."""
+    return None if stop.signal is None else f"interrupted ({stop.signal.name})"
 
 
 def _path_length(link: Link, poses: npt.NDArray[np.float64]) -> tuple[float, str]:
@@ -384,8 +394,10 @@ def run(config: AgentConfig) -> int:
         PROG, config, record=config.record, rerun=config.rerun, rerun_save=config.rerun_save
     )
     try:
-        with monitors as sinks:
-            episode = explore(config, link, planner, world, start, sinks)
+        with stop_requests() as stop, monitors as sinks:
+            episode = explore(config, link, planner, world, start, sinks, lambda: _why(stop))
+            if episode.report.end == "interrupted":
+                stop.acted_on()  # saved below, as a lost robot's run is
         dropped = link.dropped()
         r = episode.report
         if episode.error is not None:  # the line first: saving a picture takes a while
@@ -397,7 +409,7 @@ def run(config: AgentConfig) -> int:
         link.close()  # before saving: a robot that comes back finds nobody listening
     _save(config, episode, dropped)
     if episode.error is not None:
-        return EXIT_ROBOT_LOST
+        return EXIT_INTERRUPTED if episode.report.end == "interrupted" else EXIT_ROBOT_LOST
     # with neither a floor plan nor an area there is nothing to measure the map against
     measured = world is not None or config.area is not None
     completeness = f"{r.completeness:.3f}" if measured else "not measured"

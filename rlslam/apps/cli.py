@@ -100,6 +100,12 @@ class StopRequest:
         if self.notice is not None:
             self.notice.cancel()
 
+    def acted_on(self) -> None:
+        """The work stopped for the request and ends on its own (saves, exits 130):
+        leaving `stop_requests` then sends the signal to no one."""
+        self.reached()
+        self.signal = None
+
 
 _STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 NOTICE_AFTER_S = 2.0

@@ -21,7 +21,7 @@ from rlslam.adapters.sinks import RunSink, StepView
 from rlslam.domain.explorer import Explorer
 from rlslam.domain.planning import Planner
 
-EndReason = Literal["completed", "no-frontier", "step-limit", "robot-lost"]
+EndReason = Literal["completed", "no-frontier", "step-limit", "robot-lost", "interrupted"]
 Pose = npt.NDArray[np.float64]
 
 
@@ -36,7 +36,7 @@ class EpisodeTrace:
             each action; empty if the reset itself failed.
         true_poses: the true poses at the same steps, where `true_pose` was given.
         rewards: r_t of each action.
-        error: the one-line reason, for "robot-lost".
+        error: the one-line reason, for "robot-lost" and "interrupted".
     """
 
     end: EndReason = "step-limit"
@@ -65,6 +65,7 @@ def run_loop(
     true_pose: Callable[[], Pose] | None = None,
     give_up: Callable[[], bool] | None = None,
     lost: tuple[type[Exception], ...] = (),
+    stopped: Callable[[], str | None] | None = None,
 ) -> EpisodeTrace:
     """Drive one episode of `explorer` with `planner` (see the module docstring).
 
@@ -78,6 +79,9 @@ def run_loop(
         give_up: asked after each action is chosen: True ends the episode as
             "no-frontier" (e.g. no reachable frontier is left for a policy).
         lost: exceptions that end the episode as "robot-lost" instead of raising.
+        stopped: asked before each action: a reason (e.g. "interrupted (SIGTERM)")
+            ends the episode there as "interrupted", as a lost robot ends it, so that
+            the run's outputs so far are saved.
     """
     trace = EpisodeTrace()
     truth: Callable[[], Pose | None] = true_pose or (lambda: None)
@@ -90,6 +94,10 @@ def run_loop(
                                      planner=planner))  # fmt: skip
         trace.end = "completed" if complete(explorer) else "step-limit"
         while trace.end != "completed":
+            reason = None if stopped is None else stopped()
+            if reason is not None:
+                trace.end, trace.error = "interrupted", reason
+                break
             action = planner.act(mapper.grid, pose, observation, explorer.scan)
             if action is None or (give_up is not None and give_up()):
                 trace.end = "no-frontier"

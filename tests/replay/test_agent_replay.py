@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import signal
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -36,3 +38,41 @@ def test_an_agent_run_replays_identically_and_a_different_planner_diverges(
 def test_replay_without_a_log_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert agent.main(["--transport", "replay", "--planner", "frontier"]) == 2
     assert "--log" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_stop_signal_ends_the_run_saving_what_it_has(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+    sig: signal.Signals,
+) -> None:  # fmt: skip
+    """`systemctl stop` (SIGTERM) or Ctrl-C: the episode ends at the next step, as a lost
+    robot's does. Map, report and log are written, one line says so, and the exit
+    status is 130."""
+    make = agent.make_planner
+
+    class Stopped:
+        """The frontier planner, with the signal coming during its sixth choice."""
+
+        def __init__(self, inner: Any) -> None:
+            self.inner, self.calls = inner, 0
+
+        def act(self, *args: Any) -> Any:
+            self.calls += 1
+            if self.calls == 6:
+                signal.raise_signal(sig)
+            return self.inner.act(*args)
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.inner, name)
+
+    monkeypatch.setattr(agent, "make_planner", lambda *a: Stopped(make(*a)))
+    log, report, png = tmp_path / "run.mcap", tmp_path / "run.json", tmp_path / "run.png"
+    run = ["--transport", "sim", "--sim", "raster", "--world", "env1", "--planner", "frontier"]
+    outputs = ["--record", str(log), "--json", str(report), "--map", str(png)]
+    assert agent.main([*run, "--max-steps", "100", *outputs]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"rlslam-agent: stopped after 6 step(s): interrupted ({sig.name}); "
+                   f"saving {png}, {report}"]  # fmt: skip
+    doc = json.loads(report.read_text())
+    assert doc["error"] == f"interrupted ({sig.name})" and len(doc["actions"]) == 6
+    assert read_log(log).counts()["/run/action"] == 6 and png.stat().st_size > 0
