@@ -65,7 +65,10 @@ def _reason(exc: Exception) -> str:
     for line in lines:
         if line.startswith("WeightsUnpickler error:"):
             return line.removeprefix("WeightsUnpickler error:").strip().split(". ")[0]
-    return (lines[0][:160] if lines else "") or type(exc).__name__
+    if not lines:
+        return type(exc).__name__
+    sentence = lines[0].split(". ")[0]  # torch's own first sentence, not its advice after
+    return sentence if len(sentence) <= 160 else sentence[:157].rsplit(" ", 1)[0] + " ..."
 
 
 def load_policy_file(path: Path) -> Planner:

@@ -101,7 +101,7 @@ class EvalConfig:
     """One `rlslam-eval` run.
 
     Attributes:
-        planner: "frontier", "random" or a policy checkpoint path.
+        planner: "frontier", "random" or a policy file's path.
         world: shipped world name, world TOML or ROS map YAML.
         start: a start name, "x,y,theta" [m, m, rad], or None for the world's first.
         episodes: number of episodes, >= 1.
@@ -163,7 +163,7 @@ def _no_planner(spec: str) -> str:
     what = "it is a folder; " if path.is_dir() else "no such file; " if path.suffix else ""
     return (
         f"no planner {spec!r}: {what}expected {' or '.join(BUILTIN_PLANNERS)}"
-        " or the path of a policy checkpoint file"
+        " or the path of a policy file (a run's RUN_DIR/policy.pt, or policies/*.pt)"
     )
 
 
@@ -404,7 +404,7 @@ def _run_parser() -> argparse.ArgumentParser:
         "--planner",
         type=planner_spec,
         required=True,
-        help="frontier, random or the path of a policy checkpoint",
+        help="frontier, random or a policy file (RUN_DIR/policy.pt, policies/*.pt)",
     )
     parser.add_argument(
         "--world", required=True, help="env1, env2, env3, a world .toml or a ROS map .yaml"

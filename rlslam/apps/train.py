@@ -103,6 +103,8 @@ def _with_flags(config: TrainConfig, args: argparse.Namespace) -> TrainConfig:
     if args.generated and not args.world:
         env["worlds"] = ()
     learn = {"algo": args.algo, "steps": args.steps}
+    if args.algo not in (None, "ddqn") and (args.policy or config.policy) == "map":
+        raise UsageError(f"--algo {args.algo}: --policy map learns with ddqn (over decisions)")
     doc = msgspec.to_builtins(config)
     doc["env"].update({k: v for k, v in env.items() if v is not None})
     doc["learn"].update({k: v for k, v in learn.items() if v is not None})
@@ -129,7 +131,13 @@ def _body(argv: Sequence[str]) -> int:
     # and numba load their OpenMP runtimes, so before they do
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     from rlslam.adapters.worlds import WorldError
-    from rlslam.apps.training import CHECKPOINT, Trainer, load_checkpoint
+    from rlslam.apps.training import CHECKPOINT, RUN_FILES, Trainer, load_checkpoint
+
+    for flag, path in (("--record", args.record), ("--rerun-save", args.rerun_save)):
+        if path is not None and path.resolve() in {(args.out / n).resolve() for n in RUN_FILES}:
+            raise UsageError(
+                f"{flag} {str(path)!r} is the run's own {path.name}; writing it would destroy it"
+            )
 
     if args.resume:
         given = [f"--{n.replace('_', '-')}" for n in _OVERRIDES if getattr(args, n) is not None]

@@ -62,7 +62,7 @@ from rlslam.adapters.learners import LearnerProcess
 from rlslam.adapters.sinks import PortTee, RunSink, generator_state
 from rlslam.adapters.worlds import World, load_world
 from rlslam.adapters.worlds.generator import generate_apartment
-from rlslam.apps.cli import Interrupted, StopRequest, stop_requests
+from rlslam.apps.cli import Interrupted, StopRequest, UsageError, stop_requests
 from rlslam.apps.episode import run_loop
 from rlslam.apps.monitoring import begin_sinks, episode_settings, explore_settings
 from rlslam.domain.policy.actor import Actor, PolicyPlanner
@@ -85,6 +85,8 @@ POLICY = "policy.pt"
 METRICS = "metrics.csv"
 CURVE = "curve.png"
 RUN_RECORD = "run.json"
+RUN_FILES = (CHECKPOINT, POLICY, METRICS, CURVE, RUN_RECORD)
+"""The files a run writes into its folder (no output flag may name one)."""
 _EVAL_STREAM = 1 << 30  # evaluation episode seeds: far from any training environment index
 Cases = tuple[tuple[World, str], ...]
 """(world, start name) pairs."""
@@ -592,11 +594,17 @@ def truncate_metrics(path: Path, count: int) -> list[dict[str, Any]]:
     """Keep the first `count` rows of a resumed run's metrics.csv (the rows its checkpoint
     had seen; a killed run may have written more); returns them."""
     rows: list[dict[str, Any]] = []
-    if path.is_file():
-        with path.open(newline="") as f:
-            rows = list(csv.DictReader(f))[:count]
-    for r in rows:
-        r["env_steps"] = int(r["env_steps"])
+    try:
+        if path.is_file():
+            with path.open(newline="") as f:
+                rows = list(csv.DictReader(f))[:count]
+        for r in rows:
+            r["env_steps"] = int(r["env_steps"])
+    except (UnicodeDecodeError, csv.Error, KeyError, ValueError, TypeError) as exc:
+        reason = exc.reason if isinstance(exc, UnicodeDecodeError) else exc
+        raise UsageError(
+            f"{path}: not the metrics this run wrote ({reason}); restore it or move it away"
+        ) from None
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=COLUMNS)
     writer.writeheader()

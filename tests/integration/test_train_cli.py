@@ -68,6 +68,7 @@ def _train(*args: str | Path) -> int:
         ("[env]\nbeams = 0\n", "env.beams = 0: must divide"),
         ("[learn]\nweight_decay = nan\n", "learn.weight_decay must be >= 0, got nan"),
         ("[map.rollout]\nmargins_m = [0.0, inf]\n", "map.rollout.margins_m must be finite"),
+        ('policy = "map"\n[learn]\nalgo = "drqn"\n', 'learn.algo = "drqn": policy = "map" learns'),
     ],
 )
 def test_a_bad_config_is_one_line_naming_the_key_and_exit_2(
@@ -192,6 +193,45 @@ def test_a_damaged_checkpoint_is_one_line_and_exit_2(
     assert _train("--resume", "--steps", "200", "--out", run) == 2
     err = capsys.readouterr().err
     assert err.startswith("rlslam-train: error: ") and err.count("\n") == 1 and str(path) in err
+    if damage == "truncated":  # torch's own sentence whole, without its advice after it
+        assert err.endswith("failed finding central directory)\n"), err
+
+
+def test_damaged_metrics_are_one_line_naming_the_file_and_kept(
+    config: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    damage = b"garbage\n\xff\xfe"  # not text: the rows the checkpoint counts cannot be read
+    run = tmp_path / "run"
+    assert _train("--config", config, "--steps", "100", "--out", run) == 0
+    (run / "metrics.csv").write_bytes(damage)
+    capsys.readouterr()
+    assert _train("--resume", "--steps", "200", "--out", run) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"rlslam-train: error: {run / 'metrics.csv'}: not the metrics this run")
+    assert err.count("\n") == 1 and (run / "metrics.csv").read_bytes() == damage
+
+
+@pytest.mark.parametrize("name", ["metrics.csv", "checkpoint.pt", "policy.pt"])
+@pytest.mark.parametrize("flag", ["--record", "--rerun-save"])
+def test_a_recording_over_the_runs_own_files_is_refused(
+    config: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], flag: str, name: str
+) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    args = ("--config", config, "--steps", "100", "--out", run, flag, run / name)
+    assert _train(*args) == 2
+    err = capsys.readouterr().err
+    assert err == (f"rlslam-train: error: {flag} {str(run / name)!r} is the run's own {name}; "
+                   "writing it would destroy it\n")  # fmt: skip
+    assert not any(run.iterdir())
+
+
+def test_the_map_family_refuses_another_algorithm_than_its_own(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ("--policy", "map", "--algo", "drqn", "--steps", "20", "--slam", "ground-truth")
+    assert _train(*args, "--out", tmp_path / "run") == 2
+    assert "--algo drqn: --policy map learns with ddqn" in capsys.readouterr().err
 
 
 def test_kill_9_at_any_moment_leaves_a_loadable_checkpoint(config: Path, tmp_path: Path) -> None:

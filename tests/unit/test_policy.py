@@ -265,8 +265,9 @@ def test_policy_documents_round_trip_and_foreign_ones_are_refused() -> None:
     x = torch.rand(2, 20)
     assert torch.equal(planner.network(x), net(x))
     assert planner.state_config.window == 1
-    with pytest.raises(DocumentError, match="expected 'rlslam-policy'"):
-        check_document({**doc, "format": CHECKPOINT_FORMAT}, POLICY_FORMAT, "p.pt")
+    # a run's checkpoint given as a planner: the line says which file to give
+    with pytest.raises(DocumentError, match=r"expected 'rlslam-policy' \(a planner is a run's "):
+        check_document({**doc, "format": CHECKPOINT_FORMAT}, POLICY_FORMAT, "run/checkpoint.pt")
     with pytest.raises(DocumentError, match="not an rlslam"):
         check_document([1, 2], POLICY_FORMAT, "p.pt")
     with pytest.raises(DocumentError, match="version"):

@@ -292,5 +292,10 @@ class TrainConfig(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
         _finite("", self)  # here once, for every section and the Structs nested in them
         if self.learn.algo == "rollout" and self.policy != "map":
             raise ValueError('learn.algo = "rollout" needs policy = "map"')
+        if self.learn.algo == "drqn" and self.policy == "map":
+            raise ValueError(
+                'learn.algo = "drqn": policy = "map" learns with "ddqn" (over decisions) '
+                'or "rollout"'
+            )
         if self.policy == "paper" and (self.learn.n_step != 1 or self.learn.mc_mix):
             raise ValueError('learn.n_step and learn.mc_mix apply to policy = "map" only')

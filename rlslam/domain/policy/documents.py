@@ -11,6 +11,7 @@ adapters' business (`rlslam.adapters.checkpoints`).
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import msgspec
@@ -38,7 +39,12 @@ def check_document(doc: Any, expected: str, source: str) -> dict[str, Any]:
     if not isinstance(doc, dict) or "format" not in doc:
         raise DocumentError(f"{source}: not an rlslam policy or checkpoint file")
     if doc["format"] != expected:
-        raise DocumentError(f"{source}: is a {doc['format']!r} file, expected {expected!r}")
+        hint = (
+            f" (a planner is a run's {Path(source).with_name('policy.pt')})"
+            if (doc["format"], expected) == (CHECKPOINT_FORMAT, POLICY_FORMAT)
+            else ""
+        )
+        raise DocumentError(f"{source}: is a {doc['format']!r} file, expected {expected!r}{hint}")
     if doc.get("version") != FORMAT_VERSION:
         raise DocumentError(
             f"{source}: format version {doc.get('version')!r}, this rlslam reads {FORMAT_VERSION}"
