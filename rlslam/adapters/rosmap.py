@@ -16,7 +16,6 @@ free_thresh free, anything else unknown, as in map_server.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 import sys
@@ -306,6 +305,10 @@ def map_yaml_image(yaml_path: str | os.PathLike[str]) -> Path | None:
     return None
 
 
+_RESOLUTION_M = (0.001, 1000.0)
+"""[m per pixel] the resolutions a map may state: a millimetre to a kilometre."""
+
+
 def load_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
     """Load a map_server map (YAML + image); raise RosMapError with one clear line, which
     names the YAML as `yaml_path` gives it and the image as its folder joined with the
@@ -316,17 +319,25 @@ def load_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
     except (OSError, UnicodeDecodeError) as exc:  # an OSError's text names the file again
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
         raise RosMapError(f"{path}: cannot read map YAML: {reason}") from exc
+    from rlslam.adapters.worlds.checks import MAX_COORDINATE_M  # a world's own bound
+
     meta = parse_map_yaml(text, str(path))
     origin = meta["origin"]
     if not (
         isinstance(origin, list)
         and len(origin) == 3
-        and all(isinstance(v, int | float) and math.isfinite(v) for v in origin)
+        and all(isinstance(v, int | float) and abs(v) <= MAX_COORDINATE_M for v in origin)
     ):
-        raise RosMapError(f"{path}: origin must be [x, y, yaw] of finite numbers, got {origin!r}")
+        raise RosMapError(
+            f"{path}: origin must be [x, y, yaw] of numbers within ±{MAX_COORDINATE_M:,.0f},"
+            f" got {origin!r}"
+        )
     resolution = _number(meta, "resolution", 0.0, str(path))
-    if not (math.isfinite(resolution) and resolution > 0):
-        raise RosMapError(f"{path}: resolution must be a finite number > 0, got {resolution}")
+    low, high = _RESOLUTION_M
+    if not low <= resolution <= high:
+        raise RosMapError(
+            f"{path}: resolution must be from {low} to {high:g} m per pixel, got {resolution}"
+        )
     occ = _number(meta, "occupied_thresh", 0.65, str(path))
     free = _number(meta, "free_thresh", 0.196, str(path))
     if not 0 <= free <= occ <= 1:
@@ -357,6 +368,10 @@ def ros_map_paths(prefix: str | os.PathLike[str]) -> tuple[Path, Path]:
     `e1.yaml.yaml`.
     """
     base = Path(prefix)
+    if base.name in ("", ".."):  # ".", "..", "/": a folder, which names no file
+        raise ValueError(
+            f"{str(prefix)!r} is a folder; give a file prefix such as {str(base / 'map')!r}"
+        )
     if base.suffix.lower() in (".yaml", ".yml", ".pgm") and base.stem:
         base = base.with_suffix("")
     return base.with_name(base.name + ".pgm"), base.with_name(base.name + ".yaml")

@@ -255,13 +255,16 @@ def check_distinct_files(parser: argparse.ArgumentParser, args: argparse.Namespa
 
 
 def _read_through(path: Path) -> list[Path]:
-    """The files a tool reads because the input `path` names them: a map YAML's image,
-    a world TOML's `occupancy_map` and that map's image (none where `path` is no such
-    file, or cannot be read: the tool's own reading says why)."""
+    """The files a tool reads because the input `path` names them: a map YAML's image
+    and its start poses (`<map>.starts.toml`), a world TOML's `occupancy_map` and that
+    map's files (none where `path` is no such file, or cannot be read: the tool's own
+    reading says why)."""
+    from rlslam.adapters.worlds.loader import side_file
+
     suffix = path.suffix.lower()
     if suffix in (".yaml", ".yml"):
         image = map_yaml_image(path)
-        return [] if image is None else [image]
+        return [side_file(path), *([] if image is None else [image])]
     if suffix == ".toml":
         import tomllib
 
@@ -421,7 +424,11 @@ def output_files(flag: str, written: Callable[[Path], tuple[Path, ...]]) -> Call
     itself (a prefix): each of them is checked, and compared with the other flags'."""
 
     def check(path: Path, flag: str) -> None:
-        for target in written(path):
+        try:
+            targets = written(path)
+        except ValueError as exc:  # a value that names no file: a folder
+            raise UsageError(f"{flag}: {exc}") from None
+        for target in targets:
             check_output(target, flag)
 
     return _output_converter(check, flag, written)

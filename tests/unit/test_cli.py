@@ -449,6 +449,11 @@ def ros_map_parser() -> Parser:
          "--ros-map: 'w' writes 'w.yaml', which is the file --world reads"),
         (["--world", "w.yaml", "--ros-map", "./w.pgm"],
          "--ros-map: 'w.pgm' writes 'w.yaml', which is the file --world reads"),
+        # the map's start poses, read beside its YAML
+        (["--world", "w.yaml", "--json", "w.starts.toml"],
+         "--json: 'w.starts.toml' is the file --world reads through 'w.yaml'"),
+        (["--ros-map", "."], "--ros-map: '.' is a folder; give a file prefix such as 'map'"),
+        (["--ros-map", "runs/.."], "--ros-map: 'runs/..' is a folder; give a file prefix"),
     ],
 )  # fmt: skip
 def test_a_ros_map_prefix_is_checked_by_the_files_it_writes(
@@ -456,6 +461,8 @@ def test_a_ros_map_prefix_is_checked_by_the_files_it_writes(
 ) -> None:
     monkeypatch.chdir(tmp_path)
     (tmp_path / "w.yaml").write_text("image: w.pgm\n")
+    (tmp_path / "w.starts.toml").write_text("[starts.start]\nx = 1.0\ny = 1.0\n")
+    (tmp_path / "runs").mkdir()
     with pytest.raises(UsageError) as info:
         ros_map_parser().parse_args(argv)
     assert str(info.value).startswith(fragment), info.value

@@ -71,6 +71,10 @@ def test_ascii_pgm_with_comments_and_negate_loads(tmp_path: Path) -> None:
         ("image: missing.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n", "cannot read image"),
         ("image: a.pgm\nresolution: nan\norigin: [0, 0, 0]\n", "resolution"),
         ("image: a.pgm\nresolution: 0.05\norigin: [inf, 0, 0]\n", "origin"),
+        # numbers a raster cannot be made of: one line, not an overflow or an index error
+        ("image: a.pgm\nresolution: 1e300\norigin: [0, 0, 0]\n", "resolution must be from"),
+        ("image: a.pgm\nresolution: 1e-300\norigin: [0, 0, 0]\n", "resolution must be from"),
+        ("image: a.pgm\nresolution: 0.05\norigin: [1e300, 0, 0]\n", "within ±100,000"),
         ('image: "a.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n', "unterminated string"),
         ('image: "a\\q.pgm"\nresolution: 0.05\norigin: [0, 0, 0]\n', "bad escape"),
         ('image: "a.pgm" b\nresolution: 0.05\norigin: [0, 0, 0]\n', "after the closing quote"),
