@@ -152,8 +152,8 @@ def _worker(spec: EnvSpec, conn: Connection) -> None:
             if command == "close":
                 break
             conn.send(getattr(env, command)(*arg))
-    except (EOFError, KeyboardInterrupt):
-        pass
+    except (EOFError, KeyboardInterrupt, ConnectionError):
+        pass  # the trainer closed the pipe, or died (kill -9): nothing to say for it
     finally:
         env.close()
 

@@ -27,7 +27,7 @@ from pathlib import Path
 from rlslam.adapters.exploration import SIMS, make_sim, sim_seeds, world_and_start
 from rlslam.adapters.sim import RobotConfig
 from rlslam.adapters.worlds import WorldError, world_id
-from rlslam.apps.cli import Parser, positive_float, run_tool, seed_int
+from rlslam.apps.cli import Parser, positive_float, refuse_ignored, run_tool, seed_int
 
 PROG = "rlslam-robot"
 
@@ -61,7 +61,10 @@ def _body(argv: Sequence[str]) -> int:
     from rlslam.adapters.zenoh.keys import check_robot_id
     from rlslam.adapters.zenoh.server import RobotServer
 
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.mode != "realtime":
+        refuse_ignored(parser, args, ("scan_hz",), "only with --mode realtime")
     check_robot_id(args.robot_id)
     world, start = world_and_start(args.world, args.start)
     served = world_id(world)

@@ -263,6 +263,24 @@ def test_kill_9_at_any_moment_leaves_a_loadable_checkpoint(config: Path, tmp_pat
                "--out", str(run), "--no-progress"]  # fmt: skip
 
 
+def test_the_workers_of_a_trainer_killed_alone_end_without_a_word(
+    config: Path, tmp_path: Path
+) -> None:
+    """kill -9 of the trainer only (the OOM killer): its environment processes find the
+    pipe gone and end quietly, not with a traceback each that looks like the cause."""
+    config.write_text(TINY.replace("[env]\n", "[env]\nenvs = 2\n"))
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "rlslam.apps.train", "--config", str(config), "--steps",
+           "100000", "--out", str(run), "--no-progress"]  # fmt: skip
+    child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_training(run, lambda: child.poll() is None)
+    finally:
+        os.kill(child.pid, signal.SIGKILL)
+    _, err = child.communicate(timeout=120)  # returns once the workers, who share stderr, end
+    assert "Traceback" not in err, err
+
+
 def _interrupted(config: Path, run: Path, sig: signal.Signals) -> tuple[int, str]:
     """`rlslam-train` in a child process group, `sig` sent to the whole group (as a
     terminal's Ctrl-C, a systemd stop or a scheduler's does) once it steps, before the

@@ -47,6 +47,8 @@ EVAL = ("--planner", "frontier", "--world", "env1")
          f"--out: '{INTEL_200}' is a file, not a folder"),
         ("rlslam-train", ("--out", "{tmp}/d", "--steps", "5", "--record-every", "3"),
          "--record-every: only with --record, --rerun or --rerun-save"),
+        ("rlslam-robot", ("--world", "env1", "--scan-hz", "5"),
+         "--scan-hz: only with --mode realtime"),
     ],
 )  # fmt: skip
 def test_a_bad_flag_is_one_line_and_exit_2_before_the_run(
