@@ -83,6 +83,7 @@ from rlslam.adapters.carmen import (
     write_carmen,
 )
 from rlslam.adapters.files import write_atomic
+from rlslam.apps.cli import bounded_int, output_path, seed_int
 from rlslam.apps.slam import DEFAULT_MATCH_UNKNOWN_AS_FREE, DEFAULT_TRIES
 from rlslam.domain.grid import GridConfig
 from rlslam.domain.messages import LaserScan, Odometry
@@ -524,11 +525,13 @@ def _commit(revision: str) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--logs", nargs="+", default=list(BUNDLED), help="bundled names or paths")
-    parser.add_argument("--particles", type=int, nargs="+", default=[50])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument("--particles", type=bounded_int(1, "--particles"), nargs="+", default=[50])
+    parser.add_argument("--seeds", type=seed_int, nargs="+", default=[0, 1])
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], choices=[1, 2])
-    parser.add_argument("--scans", type=int, default=0, help="use only the first K scans")
-    parser.add_argument("--repeats", type=int, default=3, help="timed runs per row (fastest)")
+    parser.add_argument("--scans", type=bounded_int(0, "--scans"), default=0,
+                        help="use only the first K scans (0: all)")  # fmt: skip
+    parser.add_argument("--repeats", type=bounded_int(1, "--repeats"), default=3,
+                        help="timed runs per row (fastest)")  # fmt: skip
     parser.add_argument("--odom-noise", type=_noise, default=NOISE, metavar="SRR,SRT,STR,STT")
     parser.add_argument("--motion-noise", type=_noise, default=None, metavar="SRR,SRT,STR,STT",
                         help="the filter's motion model (default: --odom-noise)")  # fmt: skip
@@ -539,13 +542,14 @@ def main() -> None:
                         help="OMP_WAIT_POLICY of numba's threads (default: OpenMP's)")  # fmt: skip
     parser.add_argument(
         "--tries",
-        type=int,
+        type=bounded_int(1, "--tries"),
         default=DEFAULT_TRIES,
         help=f"filter runs per seed, the best map fit kept (default {DEFAULT_TRIES}: rlslam-slam)",
     )
     parser.add_argument("--slam", type=_setting, action="append", default=[], metavar="KEY=VALUE",
                         help="a SlamConfig field (grid.FIELD: the grid's), VALUE JSON")  # fmt: skip
-    parser.add_argument("--output", type=Path, default=RESULTS)
+    parser.add_argument("--output", type=output_path("--output"), default=RESULTS,
+                        help="the JSON written (checked before the run)")  # fmt: skip
     args = parser.parse_args()
     args.slam = LOG_SETTINGS | _settings(args.slam, parser)
     try:  # a log that cannot be read is one line before any work, as in the tools

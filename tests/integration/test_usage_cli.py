@@ -7,6 +7,8 @@ Empty stdout shows the refusal came before the run: the tools print as they go.
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -149,3 +151,27 @@ def test_a_ros_map_beside_outputs_and_a_world_of_the_same_stem_still_runs(
         "x.pgm", "x.yaml", "x.starts.toml", "out.pgm", "out.yaml", "out.png", "out.json",
         "x.v2.pgm", "x.v2.yaml",
     }  # fmt: skip
+
+
+BENCHMARK = Path(__file__).resolve().parents[2] / "benchmarks" / "slam.py"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("--seeds", "-1"), "--seed must be >= 0, got -1"),
+        (("--particles", "0"), "--particles must be >= 1, got 0"),
+        (("--output", "{tmp}/no/r.json"), "--output: output folder '{tmp}/no' does not exist"),
+    ],
+)
+def test_the_slam_benchmark_checks_its_flags_before_it_runs(
+    tmp_path: Path, args: Sequence[str], message: str
+) -> None:
+    """A bad --output used to throw away a whole run's results at its end."""
+    flags = [a.format(tmp=tmp_path) for a in args]
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARK), "--logs", "intel", *flags],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    assert message.format(tmp=tmp_path) in done.stderr and done.stdout == ""
