@@ -121,7 +121,7 @@ class MapTrainer:
         self.config, self.out, self.progress = config, out, progress
         learn, run, crop = config.learn, config.run, config.map.crop
         torch.set_num_threads(run.threads)
-        self.cases, self.validation = open_run(config, out)
+        self.cases, self.validation = open_run(config, out, progress)
         actor_seq, replay_seq, net_seq, order_seq = np.random.SeedSequence(run.seed).spawn(4)
         self.order = np.random.default_rng(order_seq).permutation(len(self.cases))
         self.learner = CandidateLearner(learn, config.map, int(net_seq.generate_state(1)[0]))

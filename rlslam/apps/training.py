@@ -92,12 +92,16 @@ Cases = tuple[tuple[World, str], ...]
 """(world, start name) pairs."""
 
 
-def training_cases(config: TrainConfig) -> Cases:
-    """(world, start) pairs to train on: every start of every listed and generated world."""
-    worlds = [load_world(w) for w in config.env.worlds]
-    worlds += [
-        generate_apartment(config.env.generated_seed, i) for i in range(config.env.generated)
-    ]
+def training_cases(config: TrainConfig, progress: bool = False) -> Cases:
+    """(world, start) pairs to train on: every start of every listed and generated world;
+    `progress` shows a bar while the apartments are generated (about 0.2 s each here)."""
+    from tqdm import tqdm
+
+    env = config.env
+    worlds = [load_world(w) for w in env.worlds]
+    numbers = tqdm(range(env.generated), desc="generating apartments", unit="apartment",
+                   disable=not progress, leave=False)  # fmt: skip
+    worlds += [generate_apartment(env.generated_seed, i) for i in numbers]
     return tuple((w, s) for w in worlds for s in w.starts)
 
 
@@ -109,17 +113,17 @@ def validation_cases(config: TrainConfig) -> Cases:
         worlds = [generate_apartment(env.generated_seed, env.generated + j)
                   for j in range(env.validation)]  # fmt: skip
         return tuple((w, next(iter(w.starts))) for w in worlds)
-    first = training_cases(config)[0][0]
+    first = load_world(env.worlds[0]) if env.worlds else generate_apartment(env.generated_seed, 0)
     return tuple((first, s) for s in first.starts)
 
 
-def open_run(config: TrainConfig, out: Path) -> tuple[Cases, Cases]:
-    """The run's training and validation cases, then its folder `out` (made if missing, a
-    killed run's temporaries removed). The worlds load first: a world that refuses the run
-    (WorldError) must leave no folder behind."""
-    cases, validation = training_cases(config), validation_cases(config)
+def open_run(config: TrainConfig, out: Path, progress: bool = False) -> tuple[Cases, Cases]:
+    """The run's training and validation cases (`progress`: see `training_cases`), then
+    its folder `out` (made if missing, a killed run's temporaries removed). The worlds
+    load first: a world that refuses the run (WorldError) must leave no folder behind."""
+    cases, validation = training_cases(config, progress), validation_cases(config)
     out.mkdir(parents=True, exist_ok=True)
-    for name in (CHECKPOINT, POLICY, METRICS, CURVE, RUN_RECORD):
+    for name in RUN_FILES:
         remove_temporaries(out / name)
     return cases, validation
 
@@ -243,7 +247,7 @@ class Trainer:
         self.config, self.out, self.progress = config, out, progress
         learn, run = config.learn, config.run
         torch.set_num_threads(run.threads)
-        cases, validation = open_run(config, out)
+        cases, validation = open_run(config, out, progress)
         actor_seq, replay_seq, net_seq = np.random.SeedSequence(run.seed).spawn(3)
         self.spec = EnvSpec(cases, config.env, config.reward, state_config(config),
                             config.env.envs)  # fmt: skip

@@ -541,3 +541,13 @@ def test_resume_to_no_more_steps_than_done_is_refused(
     assert _train("--resume", "--steps", "100", "--out", run) == 2
     err = capsys.readouterr().err
     assert "--steps 100: the run in" in err and "is at 100 steps already" in err
+
+
+def test_generating_many_apartments_shows_its_progress(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Apartments are generated before the first step, about 0.2 s each here: a run on
+    thousands of them says what it is doing instead of seeming to hang."""
+    args = ["--generated", "2", "--steps", "5", "--slam", "ground-truth", "--out", str(tmp_path)]
+    assert train.main(args) == 0
+    assert "generating apartments" in capsys.readouterr().err
