@@ -537,9 +537,13 @@ def _body(argv: Sequence[str]) -> int:
     parser = _table_parser() if table else _run_parser()
     args = parser.parse_args(argv[1:] if table else argv)
     planners = args.planners if table else [args.planner]
-    twice = sorted({p for p in planners if planners.count(p) > 1})  # only a table's can be
-    if twice:
-        raise UsageError(f"--planners: {twice[0]!r} is named twice")
+    seen: dict[str, str] = {}  # a built-in name, or a policy file resolved: ./p.pt is p.pt
+    for spec in planners:  # only a table's can repeat
+        key = spec if spec in BUILTIN_PLANNERS else str(Path(spec).resolve())
+        if key in seen:
+            same = "" if seen[key] == spec else f" (as {seen[key]!r})"
+            raise UsageError(f"--planners: {spec!r} is named twice{same}")
+        seen[key] = spec
     if "frontier" not in planners:
         refuse_ignored(parser, args, ("frontier_weights",), "only with the frontier planner")
     return _table(args) if table else _run(args)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from clitools import assert_one_line_error, run_cli
 
+SHIPPED = Path(__file__).resolve().parents[2] / "policies" / "env1-completeness.pt"
 EPISODE_KEYS = {"path_length_m", "completed", "completeness", "steps", "collisions", "wall_s"}
 
 TINY_WORLD = """\
@@ -191,6 +192,8 @@ def test_frontier_weights_reach_the_planner_and_bad_ones_are_one_line() -> None:
          "--frontier-weights: only with the frontier planner"),
         (("table", "--planners", "frontier", "random", "frontier"),
          "--planners: 'frontier' is named twice"),
+        (("table", "--planners", str(SHIPPED), f"{SHIPPED.parent}/../policies/{SHIPPED.name}"),
+         f"is named twice (as '{SHIPPED}')"),
     ],
 )  # fmt: skip
 def test_flags_the_run_would_ignore_are_refused(args: tuple[str, ...], fragment: str) -> None:
