@@ -303,7 +303,7 @@ def explore(
         path_length_m=round(path, 3),
         completed=trace.end == "completed",
         completeness=round(explorer.completeness if trace.poses else 0.0, 4),
-        steps=explorer.steps,
+        steps=len(trace.actions),  # a step whose robot read failed has no result
         collisions=explorer.collisions,
         wall_s=round(time.perf_counter() - began, 3),
         end=trace.end,

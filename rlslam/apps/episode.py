@@ -115,8 +115,8 @@ def run_loop(
                 break
     except lost as exc:
         trace.end, trace.error = "robot-lost", str(exc)
-    for sink in sinks:
-        sink.end(episode, explorer.steps, trace.end)
+    for sink in sinks:  # the steps with a result: a lost robot's last step has none
+        sink.end(episode, len(trace.actions), trace.end)
     return trace
 
 

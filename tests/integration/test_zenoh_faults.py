@@ -146,6 +146,7 @@ def test_a_lost_robot_stops_the_agent_within_a_second_saving_the_map(
     assert len(lines.lines) == 1 and "lost" in lines.lines[0][1], lines.lines
     doc = report(tmp_path / "run.json")
     assert doc["episodes"][0]["end"] == "robot-lost" and doc["episodes"][0]["steps"] >= 3
+    assert doc["episodes"][0]["steps"] == len(doc["actions"]), "the failed step has no result"
     assert (tmp_path / "map.png").stat().st_size > 0
 
 
