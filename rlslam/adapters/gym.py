@@ -125,6 +125,8 @@ class ExploreEnv(gymnasium.Env[npt.NDArray[np.float32], np.int64]):
         """Put the robot at its start with an empty map; reseed everything if `seed`."""
         if seed is None and not self._seeded:
             seed = self._seed
+        if seed is not None and not (isinstance(seed, int | np.integer) and seed >= 0):
+            raise ValueError(f"reset(seed=...) must be an integer >= 0, got {seed!r}")
         super().reset(seed=seed)
         if seed is not None:
             self._exploration.reseed(seed)
@@ -136,6 +138,8 @@ class ExploreEnv(gymnasium.Env[npt.NDArray[np.float32], np.int64]):
         self, action: np.int64 | int
     ) -> tuple[npt.NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         """One active-SLAM step (see `rlslam.domain.explorer.Explorer.step`)."""
+        if not self.action_space.contains(action):  # 1.5 is no action, nor is 4
+            raise ValueError(f"action {action!r} is not one of {self.action_space}'s")
         result = self.explorer.step(int(action))
         info = self._info(result.pose_estimate, result.completeness)
         return result.observation, result.reward, result.terminated, result.truncated, info

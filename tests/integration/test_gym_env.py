@@ -74,6 +74,19 @@ def test_make_builds_the_spaces_and_info() -> None:
     env.close()
 
 
+def test_an_action_or_seed_outside_the_spaces_is_refused_naming_it() -> None:
+    env = gymnasium.make(ENV_ID, world="env1", slam="ground-truth").unwrapped
+    with pytest.raises(ValueError, match=r"seed=\.\.\.\) must be an integer >= 0, got -1"):
+        env.reset(seed=-1)
+    env.reset(seed=0)
+    for action in (1.5, 4, -1):
+        with pytest.raises(ValueError, match=f"action {action!r} is not one of"):
+            env.step(action)
+    assert env.explorer.steps == 0  # nothing was stepped
+    env.step(np.int64(1))
+    env.close()
+
+
 @pytest.mark.parametrize("slam", ["ground-truth", "rbpf"])
 def test_same_seed_gives_the_same_episode_step_for_step(slam: SlamMode) -> None:
     actions = [int(a) for a in np.random.default_rng(1).integers(0, 4, 40)]
