@@ -374,8 +374,8 @@ def check_output_dir(path: Path | None, flag: str) -> None:
     """
     if path is None:
         return
-    existing = path.resolve()
-    while not existing.exists():
+    existing = path  # named as the user gave it: `runs/x`, not `/home/me/runs/x`
+    while not existing.exists() and existing != existing.parent:
         existing = existing.parent
     if not existing.is_dir():
         raise UsageError(f"{flag}: {str(existing)!r} is a file, not a folder")

@@ -532,3 +532,13 @@ def test_a_picture_must_be_named_png(tmp_path: Path) -> None:
     with pytest.raises(UsageError, match=r"--map: '.*m\.jpg' must end in \.png"):
         p.parse_args(["--map", str(tmp_path / "m.jpg")])
     assert p.parse_args(["--map", str(tmp_path / "m.PNG")]).map == tmp_path / "m.PNG"
+
+
+def test_check_output_dir_names_a_file_in_the_way_as_the_user_gave_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    Path("log.txt").write_text("x")
+    for where in ("log.txt", "log.txt/sub"):
+        with pytest.raises(UsageError, match=r"^--out: 'log\.txt' is a file, not a folder$"):
+            check_output_dir(Path(where), "--out")
