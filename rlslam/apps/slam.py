@@ -68,6 +68,7 @@ from rlslam.apps.monitoring import (
     open_sinks,
     settings_entries,
 )
+from rlslam.domain import libm
 from rlslam.domain.messages import LaserScan, MessageError, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe, trajectory_scale
 from rlslam.domain.slam import RBPF, GroundTruthMapper, Mapper, SlamConfig, memory_bytes
@@ -588,7 +589,8 @@ def _check_memory(
 def _far_pose(poses: np.ndarray) -> str:
     """Where the poses (K, 3) go far: the scan farthest from both of its neighbours (a
     corrupt line), or where there is none, the largest step between two scans."""
-    steps = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    dx, dy = np.diff(poses[:, :2], axis=0).T
+    steps = libm.hypot(dx, dy)
     if steps.size == 0:
         return "a single scan"
     nearer = np.minimum(np.append(steps, np.inf), np.insert(steps, 0, np.inf))

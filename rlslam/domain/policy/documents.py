@@ -11,7 +11,6 @@ adapters' business (`rlslam.adapters.checkpoints`).
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import msgspec
@@ -40,7 +39,7 @@ def check_document(doc: Any, expected: str, source: str) -> dict[str, Any]:
         raise DocumentError(f"{source}: not an rlslam policy or checkpoint file")
     if doc["format"] != expected:
         hint = (
-            f" (a planner is a run's {Path(source).with_name('policy.pt')})"
+            " (a planner is a run's policy.pt, not its checkpoint)"
             if (doc["format"], expected) == (CHECKPOINT_FORMAT, POLICY_FORMAT)
             else ""
         )
