@@ -59,6 +59,8 @@ from rlslam.adapters.checkpoints import read_document, write_document
 from rlslam.adapters.exploration import SimExploration
 from rlslam.adapters.files import remove_temporaries, write_atomic
 from rlslam.adapters.learners import LearnerProcess
+from rlslam.adapters.memory import gigabytes, machine_memory
+from rlslam.adapters.sim.robot import RobotConfig
 from rlslam.adapters.sinks import PortTee, RunSink, generator_state
 from rlslam.adapters.worlds import World, load_world
 from rlslam.adapters.worlds.generator import generate_apartment
@@ -77,6 +79,8 @@ from rlslam.domain.policy.documents import (
 )
 from rlslam.domain.policy.learner import Learner, epsilon
 from rlslam.domain.policy.replay import Batch, ReplayBuffer
+from rlslam.domain.slam import SlamConfig, memory_bytes
+from rlslam.domain.state import ACTIONS, state_size
 
 COLUMNS = ("kind", "env_steps", "episode", "env", "world", "completeness", "return", "steps",
            "path_length_m", "collisions", "epsilon", "loss", "wall_s")  # fmt: skip
@@ -120,12 +124,43 @@ def validation_cases(config: TrainConfig) -> Cases:
 def open_run(config: TrainConfig, out: Path, progress: bool = False) -> tuple[Cases, Cases]:
     """The run's training and validation cases (`progress`: see `training_cases`), then
     its folder `out` (made if missing, a killed run's temporaries removed). The worlds
-    load first: a world that refuses the run (WorldError) must leave no folder behind."""
+    load first: a world that refuses the run (WorldError), or a run that would not fit
+    in memory (`check_memory`), must leave no folder behind."""
     cases, validation = training_cases(config, progress), validation_cases(config)
+    check_memory(config, cases)
     out.mkdir(parents=True, exist_ok=True)
     for name in RUN_FILES:
         remove_temporaries(out / name)
     return cases, validation
+
+
+def check_memory(config: TrainConfig, cases: Cases) -> None:
+    """UsageError, before anything is allocated, if the run's big arrays would not fit
+    in this machine's memory: the replay buffer, the networks (online and target, with
+    their gradients and Adam's two moments: five copies of the weights) and, in RBPF
+    mode, every environment's particle maps over the largest training world. The line
+    names the setting that takes the most (a `hidden = 10000000` held 15 GB for 40 s
+    before torch gave up)."""
+    learn, env = config.learn, config.env
+    d = state_size(env.beams or RobotConfig().beams)  # None: every beam of the LiDAR
+    h = learn.hidden
+    weights = max(learn.effective_window * d * h, 4 * h * (d + h)) + h * h + ACTIONS * h
+    sizes = {
+        f"learn.buffer_size = {learn.buffer_size}": learn.buffer_size * (4 * d + 21),
+        f"learn.hidden = {h}": 5 * 4 * weights,
+    }
+    if env.slam == "rbpf":
+        boxes = [w.bounds() for w in {id(w): w for w, _ in cases}.values()]
+        side = max(max(b[2] - b[0], b[3] - b[1]) for b in boxes) + 2 * RobotConfig().range_max
+        slam = SlamConfig(particles=env.particles)
+        sizes[f"env.particles = {env.particles}"] = env.envs * memory_bytes(slam, side, side, 0)
+    needed, total = sum(sizes.values()), machine_memory()
+    if needed > total:
+        worst = max(sizes, key=lambda k: sizes[k])
+        raise UsageError(
+            f"{worst}: the run would need at least {gigabytes(needed)} of memory, "
+            f"this machine has {gigabytes(total)}"
+        )
 
 
 def rng_state(rng: np.random.Generator) -> dict[str, Any]:

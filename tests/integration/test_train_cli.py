@@ -74,17 +74,39 @@ def _train(*args: str | Path) -> int:
 def test_a_bad_config_is_one_line_naming_the_key_and_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str
 ) -> None:
+    err = _refused(tmp_path, capsys, text, "--slam", "ground-truth")
+    assert message in err and str(tmp_path / "bad.toml") in err
+
+
+def _refused(tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, *flags: str) -> str:
+    """The one line a 20-step run of config `text` is refused with (no run folder made)."""
     bad = tmp_path / "bad.toml"
     bad.write_text(text)
-    flags = ("--steps", "20", "--slam", "ground-truth")
-    assert _train("--config", bad, *flags, "--out", tmp_path / "run") == 2
+    assert _train("--config", bad, "--steps", "20", *flags, "--out", tmp_path / "run") == 2
     err = capsys.readouterr().err
     assert err.startswith("rlslam-train: error: ") and err.count("\n") == 1
-    assert message in err and str(bad) in err
     assert not (tmp_path / "run").exists()
+    return err
 
 
 ROLLOUT = Path(__file__).parents[2] / "policies" / "configs" / "map-rollout.toml"
+
+
+@pytest.mark.parametrize(
+    ("text", "field"),
+    [
+        ("[learn]\nbuffer_size = 100000000000\n", "learn.buffer_size = 100000000000"),
+        ("[learn]\nhidden = 10000000\n", "learn.hidden = 10000000"),
+        ('[env]\nslam = "rbpf"\nparticles = 100000000\n', "env.particles = 100000000"),
+    ],
+)
+def test_a_run_too_big_for_memory_is_refused_naming_the_setting_before_it_allocates(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, field: str
+) -> None:
+    """Before: numpy's MemoryError traceback, or torch holding 15 GB for 40 s first."""
+    err = _refused(tmp_path, capsys, text)
+    assert err.startswith(f"rlslam-train: error: {field}: the run would need at least ")
+    assert "this machine has" in err
 
 
 @pytest.mark.parametrize(
