@@ -155,8 +155,15 @@ def test_unknown_start_name_lists_the_valid_ones() -> None:
 
 def test_start_override_must_be_clear_of_walls() -> None:
     assert load_world("env1", start="2,2,0.5").start().theta == 0.5
-    with pytest.raises(WorldError, match="clearance"):
+    # the pose came from the flag, not from the shipped world's [starts] table
+    with pytest.raises(
+        WorldError, match=r"^--start: \(0\.1, 2\) in env1\.toml is inside or .*clearance"
+    ):
         load_world("env1", start="0.1,2,0")
+    with pytest.raises(
+        WorldError, match=r"^--start: \(100, 100\) in env1\.toml is outside the map"
+    ):
+        load_world("env1", start="100,100")
     with pytest.raises(WorldError, match="x,y,theta"):
         load_world("env1", start="two,2")
 

@@ -82,7 +82,9 @@ def check_geometry(world: World, source: str) -> None:
         raise WorldError(f"{source}: walls: the world has no walls, boxes or occupancy_map")
 
 
-def check_starts(world: World, raster: RasterWorld, source: str, clearance_m: float) -> None:
+def check_starts(
+    world: World, raster: RasterWorld, source: str, clearance_m: float, flag: str | None = None
+) -> None:
     """Each start is finite, on the map, enclosed by walls and clear of them.
 
     Args:
@@ -90,6 +92,8 @@ def check_starts(world: World, raster: RasterWorld, source: str, clearance_m: fl
         raster: its raster.
         source: file name for the messages.
         clearance_m: the least distance [m] from a start to the nearest wall.
+        flag: the flag the only start came from (`--start`), which the messages then
+            blame instead of the file's `[starts]` table.
     """
     if not world.starts:
         raise WorldError(f"{source}: starts: needs at least one named start pose [starts.NAME]")
@@ -97,35 +101,37 @@ def check_starts(world: World, raster: RasterWorld, source: str, clearance_m: fl
     h, w = raster.shape
     x1, y1 = x0 + w * raster.resolution, y0 + h * raster.resolution
     for name, pose in world.starts.items():
-        field = f"starts.{name}"
+        field = f"{source}: starts.{name}" if flag is None else f"{flag}"
         if not all(math.isfinite(v) for v in pose.as_tuple()):
-            raise WorldError(f"{source}: {field}: x, y, theta must be finite")
-        where = f"({pose.x:g}, {pose.y:g})"
+            raise WorldError(f"{field}: x, y, theta must be finite")
+        where = f"({pose.x:g}, {pose.y:g})" + ("" if flag is None else f" in {source}")
         if not (x0 <= pose.x < x1 and y0 <= pose.y < y1):
             raise WorldError(
-                f"{source}: {field}: {where} is outside the map; valid: x in"
+                f"{field}: {where} is outside the map; valid: x in"
                 f" [{x0:g}, {x1:g}), y in [{y0:g}, {y1:g}) m"
             )
         gap = raster.clearance(pose.x, pose.y, clearance_m)
         if gap < clearance_m:
             raise WorldError(
-                f"{source}: {field}: {where} is inside or {gap:.3f} m from a wall;"
+                f"{field}: {where} is inside or {gap:.3f} m from a wall;"
                 f" a start needs >= {clearance_m:g} m of clearance"
             )
         reach = raster.reachable(pose.x, pose.y)
         if reach[0].any() or reach[-1].any() or reach[:, 0].any() or reach[:, -1].any():
-            raise WorldError(
-                f"{source}: {field}: {where} is outside the map: walls do not enclose it"
-            )
+            raise WorldError(f"{field}: {where} is outside the map: walls do not enclose it")
 
 
 def check_world(
-    world: World, source: str, clearance_m: float = 0.2, need_start: bool = True
+    world: World,
+    source: str,
+    clearance_m: float = 0.2,
+    need_start: bool = True,
+    start_flag: str | None = None,
 ) -> RasterWorld:
     """Run every check on `world`; return its raster (0.05 m) for reuse.
 
     With `need_start` False a world without start poses passes (a map to draw);
-    start poses it has are still checked.
+    start poses it has are still checked. `start_flag`: see `check_starts`.
     """
     check_name(world, source)
     check_step_limit(world, source)
@@ -139,5 +145,5 @@ def check_world(
         field = "occupancy_map" if world.occupancy_map is not None else "walls"
         raise WorldError(f"{source}: {field}: {exc}") from exc
     if world.starts or need_start:
-        check_starts(world, raster, source, clearance_m)
+        check_starts(world, raster, source, clearance_m, start_flag)
     return raster

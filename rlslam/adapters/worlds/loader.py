@@ -181,5 +181,5 @@ def load_world(
             f"{source}: starts: the map has no start pose; pass --start x,y,theta"
             f" or write {side_file(path)}"
         )
-    check_world(world, source, clearance_m, need_start)
+    check_world(world, source, clearance_m, need_start, None if start is None else "--start")
     return world
