@@ -214,6 +214,14 @@ def test_no_robot_at_the_endpoint_is_one_line_and_exit_3(tmp_path: Path) -> None
             "--connect garbage: Endpoints must be of the form",
         ),
         (
+            [*OVER_ZENOH, "--connect", "tcp/127.0.0.1:99999"],
+            "--connect tcp/127.0.0.1:99999: the port must be a number from 1 to 65535",
+        ),
+        (
+            [*OVER_ZENOH, "--connect", "tcp/127.0.0.1:abc"],
+            "--connect tcp/127.0.0.1:abc: the port must be a number from 1 to 65535",
+        ),
+        (
             [*OVER_ZENOH, "--config", str(BINARY)],
             f"{BINARY}: not a zenoh JSON5 configuration",
         ),

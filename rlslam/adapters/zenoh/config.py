@@ -60,12 +60,31 @@ def session_config(
         where = f"{file}: " if file is not None else ""
         raise ConfigError(f"{where}bad zenoh configuration: {_message(exc)}") from exc
     for flag, endpoints in (("--listen", listen), ("--connect", connect)):
+        for endpoint in endpoints:
+            _check_port(flag, endpoint)
         try:
             if endpoints:
                 conf.insert_json5(f"{flag[2:]}/endpoints", json.dumps(list(endpoints)))
         except zenoh.ZError as exc:
             raise ConfigError(f"{flag} {' '.join(endpoints)}: {_message(exc)}") from exc
     return conf
+
+
+_PORTED = ("tcp", "udp", "tls", "quic", "ws")
+"""Link protocols whose endpoints end in a port (zenoh takes a bad one, then connects to
+nothing: the agent then says only that no robot was seen)."""
+
+
+def _check_port(flag: str, endpoint: str) -> None:
+    """ConfigError unless an IP endpoint's port is a port: 1-65535 (0 too to listen: any)."""
+    protocol, slash, rest = endpoint.partition("/")
+    if not slash or protocol not in _PORTED:
+        return  # zenoh's own check says what is wrong with the rest
+    address = rest.split("#")[0].split("?")[0]
+    port = address.rpartition(":")[2] if ":" in address else ""
+    low = 0 if flag == "--listen" else 1
+    if not (port.isdigit() and low <= int(port) <= 65535):
+        raise ConfigError(f"{flag} {endpoint}: the port must be a number from {low} to 65535")
 
 
 def _read_text(file: Path) -> str:
