@@ -561,8 +561,8 @@ def _check_memory(
     to: run = (scans, their poses, the log's poses they come from). UsageError, before
     the run, if `filters` filters' maps over it and their histories would not fit in
     this machine's memory. Where one map alone would not fit, the line blames the poses
-    (`what`: "odometry spans" or "reference poses span") and names the log's largest
-    jump between two scans (a corrupt line), not the particle count."""
+    (`what`: "odometry spans" or "reference poses span") and says where the log's poses
+    go far (`_far_pose`: a corrupt line), not the particle count."""
     scans, poses, source = run
     box = run_bounds(scans, poses, config.grid.max_free_range)
     width, height = box[2] - box[0], box[3] - box[1]
