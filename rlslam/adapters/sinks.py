@@ -52,6 +52,11 @@ class StepView:
     loss: float | None = None
 
 
+class SinkLost(RuntimeError):
+    """A sink's far end went away during the run (a viewer that died): what the sink
+    still owed it is lost, the run's own outputs are not. One line saying why."""
+
+
 class RunSink(Protocol):
     """An observer of a run; every call must be cheap next to a SLAM update."""
 
@@ -88,7 +93,7 @@ class RunSink(Protocol):
         ...
 
     def close(self) -> None:
-        """The run is over: write what is pending."""
+        """The run is over: write what is pending (SinkLost where its far end is gone)."""
         ...
 
 

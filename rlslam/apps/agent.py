@@ -77,7 +77,6 @@ from rlslam.adapters.worlds import (
 from rlslam.apps.cli import (
     EXIT_INTERRUPTED,
     Parser,
-    StopRequest,
     UsageError,
     bounded_int,
     output_path,
@@ -313,11 +312,6 @@ def explore(
     return Episode(report, trace.actions, track, grid, source, trace.error)
 
 
-def _why(stop: StopRequest) -> str | None:
-    """The reason to stop the episode now: "interrupted (SIGTERM)", or None."""
-    return None if stop.signal is None else f"interrupted ({stop.signal.name})"
-
-
 def _path_length(link: Link, poses: npt.NDArray[np.float64]) -> tuple[float, str]:
     """The true path length if the robot publishes it, else the estimate's [m].
 
@@ -395,7 +389,7 @@ def run(config: AgentConfig) -> int:
     )
     try:
         with stop_requests() as stop, monitors as sinks:
-            episode = explore(config, link, planner, world, start, sinks, lambda: _why(stop))
+            episode = explore(config, link, planner, world, start, sinks, lambda: stop.reason)
             if episode.report.end == "interrupted":
                 stop.acted_on()  # saved below, as a lost robot's run is
         dropped = link.dropped()

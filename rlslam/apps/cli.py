@@ -95,6 +95,11 @@ class StopRequest:
         """A stop was asked for: the work should end at its next consistent point."""
         return self.signal is not None
 
+    @property
+    def reason(self) -> str | None:
+        """ "interrupted (SIGTERM)", the start of the work's line, or None before a stop."""
+        return None if self.signal is None else f"interrupted ({self.signal.name})"
+
     def reached(self) -> None:
         """The work is at its consistent point and stops now: no notice of a wait."""
         if self.notice is not None:

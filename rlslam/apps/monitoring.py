@@ -22,7 +22,7 @@ import msgspec
 import numpy as np
 import numpy.typing as npt
 
-from rlslam.adapters.sinks import RunSink, StepView
+from rlslam.adapters.sinks import RunSink, SinkLost, StepView
 from rlslam.apps.cli import UsageError, output_path
 from rlslam.domain.explorer import Explorer
 from rlslam.domain.messages import LaserScan, Odometry
@@ -82,11 +82,9 @@ def open_sinks(
 def _close(tool: str, sink: RunSink) -> None:
     """Close `sink`; a viewer that went away during the run is a warning line, so that
     the run's own outputs (map, report, log) are still written."""
-    from rlslam.adapters.rerun.monitor import ViewerError
-
     try:
         sink.close()
-    except ViewerError as exc:
+    except SinkLost as exc:
         print(f"{tool}: warning: {exc}", file=sys.stderr)
 
 

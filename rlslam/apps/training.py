@@ -244,7 +244,7 @@ def stop_at_boundary(trainer: Any, stop: StopRequest) -> None:
     total = trainer.config.learn.steps
     more = "" if trainer.env_steps < total else f" --steps N (N > {total})"  # the last step
     raise Interrupted(
-        f"interrupted ({stop.signal.name}) at step {trainer.env_steps} of {total}; checkpoint "
+        f"{stop.reason} at step {trainer.env_steps} of {total}; checkpoint "
         f"{trainer.out / CHECKPOINT}; continue with rlslam-train --resume --out "
         f"{shlex.quote(str(trainer.out))}{more}"
     )

@@ -81,6 +81,16 @@ def test_monitoring_is_not_imported_unless_asked_for() -> None:
     assert out.stdout.strip() == "[]"
 
 
+def test_closing_a_recording_without_rerun_does_not_import_rerun(tmp_path: Path) -> None:
+    """Only a Rerun sink may raise what a dead viewer leaves (SinkLost lives with the
+    sinks' protocol): an MCAP-only run pays no Rerun import when it closes."""
+    code = ("import sys\nfrom pathlib import Path\nfrom rlslam.apps.monitoring import open_sinks\n"
+            f"with open_sinks('t', {{}}, record=Path({str(tmp_path / 'r.mcap')!r})):\n    pass\n"
+            "print('rerun' in sys.modules)")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False" and (tmp_path / "r.mcap").stat().st_size > 0
+
+
 def _chunks(path: Path, entity: str) -> list[pa.RecordBatch]:
     return [c.to_record_batch() for c in RrdReader(path).stream().to_chunks()
             if str(c.entity_path).lstrip("/") == entity]  # fmt: skip

@@ -37,7 +37,7 @@ import rerun as rr
 
 from rlslam.adapters.rerun import arrow, paths
 from rlslam.adapters.rerun.maps import grid_map_columns, grid_map_style
-from rlslam.adapters.sinks import StepView
+from rlslam.adapters.sinks import SinkLost, StepView
 from rlslam.domain import libm
 from rlslam.domain.explorer import Action
 from rlslam.domain.messages import LaserScan
@@ -134,7 +134,7 @@ class _Rows:
 
 
 class ViewerError(RuntimeError):
-    """The Rerun viewer could not be started or reached; one line saying why."""
+    """No Rerun viewer could be started; one line saying why."""
 
 
 def _first_line(exc: BaseException) -> str:
@@ -263,15 +263,15 @@ class RerunMonitor:
             self._send_train()
 
     def close(self) -> None:
-        """Send what is left and close the sinks. ViewerError where a spawned viewer
-        went away (a headless machine: it starts, then dies for want of a display); the
+        """Send what is left and close the sinks. SinkLost where a spawned viewer went
+        away (a headless machine: it starts, then dies for want of a display); the
         `.rrd` file is complete all the same."""
         self._send()
         self._send_train()
         try:
             self.rec.flush()
         except RuntimeError as exc:
-            raise ViewerError(f"the Rerun viewer got nothing ({_first_line(exc)})") from None
+            raise SinkLost(f"the Rerun viewer got nothing ({_first_line(exc)})") from None
         finally:
             self.rec.disconnect()
 

@@ -101,7 +101,7 @@ def check_starts(
     h, w = raster.shape
     x1, y1 = x0 + w * raster.resolution, y0 + h * raster.resolution
     for name, pose in world.starts.items():
-        field = f"{source}: starts.{name}" if flag is None else f"{flag}"
+        field = f"{source}: starts.{name}" if flag is None else flag
         if not all(math.isfinite(v) for v in pose.as_tuple()):
             raise WorldError(f"{field}: x, y, theta must be finite")
         where = f"({pose.x:g}, {pose.y:g})" + ("" if flag is None else f" in {source}")
