@@ -173,10 +173,21 @@ class Parser(argparse.ArgumentParser):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        self.given: set[str] = set()
+        """The dests of the flags the line gave, at their default value too (see
+        `refuse_ignored`)."""
         # argparse takes "-1,2" for a flag ("expected one argument"), where a converter
         # would say what is wrong with the value: every token that starts like a
         # negative number is a value, as "-1" and "-.5" already are
         self._negative_number_matcher = re.compile(r"^-\.?\d[\d.,eE+-]*$")
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        """argparse's, noting in `given` the flags the line gives (in groups too)."""
+        for action in self._actions:
+            action.__class__ = _noted(type(action))
+        return super().parse_known_args(args, namespace)
 
     def error(self, message: str) -> NoReturn:
         """Raise the message as a `UsageError`, without argparse's repeated flag name.
@@ -198,6 +209,31 @@ class Parser(argparse.ArgumentParser):
         parsed = super().parse_args(args, namespace)
         check_distinct_files(self, parsed)
         return parsed
+
+
+_NOTED: dict[type[argparse.Action], type[argparse.Action]] = {}
+
+
+def _noted(kind: type[argparse.Action]) -> type[argparse.Action]:
+    """`kind` that also notes its dest in its parser's `given` when the line gives it
+    (itself if it does already)."""
+    if getattr(kind, "_notes", False):
+        return kind
+    if kind not in _NOTED:
+
+        def __call__(
+            self: argparse.Action,
+            parser: argparse.ArgumentParser,
+            namespace: argparse.Namespace,
+            values: Any,
+            option_string: str | None = None,
+        ) -> None:
+            if isinstance(parser, Parser):
+                parser.given.add(self.dest)
+            kind.__call__(self, parser, namespace, values, option_string)
+
+        _NOTED[kind] = type(kind.__name__, (kind,), {"__call__": __call__, "_notes": True})
+    return _NOTED[kind]
 
 
 def _flag_name(action: argparse.Action) -> str:
@@ -295,10 +331,11 @@ def _written_as(flag: str, item: str | Path, path: Path) -> str:
 def refuse_ignored(
     parser: argparse.ArgumentParser, args: argparse.Namespace, dests: Sequence[str], rule: str
 ) -> None:
-    """UsageError naming the first flag of `dests` given (not at its default), which the
-    other flags make the tool ignore; `rule` says when the flag applies."""
+    """UsageError naming the first flag of `dests` given (at its default value too),
+    which the other flags make the tool ignore; `rule` says when the flag applies."""
+    given = parser.given if isinstance(parser, Parser) else set()
     for dest in dests:
-        if getattr(args, dest) != parser.get_default(dest):
+        if dest in given or getattr(args, dest) != parser.get_default(dest):
             raise UsageError(f"--{dest.replace('_', '-')}: {rule}")
 
 

@@ -476,7 +476,7 @@ def _run(args: argparse.Namespace) -> int:
             "start": config.start,
             "slam": config.slam,
             "sim": config.sim,
-            "frontier_weights": list(config.frontier_weights),
+            **_frontier_weights([config.planner], config.frontier_weights),
             "episodes": reports,
             "summary": summary,
         }
@@ -520,7 +520,7 @@ def _table(args: argparse.Namespace) -> int:
             "slam": args.slam,
             "sim": args.sim,
             "seed": args.seed,
-            "frontier_weights": list(args.frontier_weights),
+            **_frontier_weights(args.planners, args.frontier_weights),
             "cases": [{"title": t, "world": w, "start": s} for t, w, s in TABLE_CASES],
             "planners": {
                 name: [{"episodes": r, "summary": summarise(r)} for r in rows]
@@ -530,6 +530,12 @@ def _table(args: argparse.Namespace) -> int:
         }
         write_atomic(args.json, msgspec.json.format(msgspec.json.encode(doc)))
     return 0
+
+
+def _frontier_weights(planners: Sequence[str], weights: tuple[float, float]) -> dict[str, object]:
+    """The JSON's `frontier_weights` entry, where the frontier planner ran: the only
+    planner they weigh."""
+    return {"frontier_weights": list(weights)} if "frontier" in planners else {}
 
 
 def _body(argv: Sequence[str]) -> int:

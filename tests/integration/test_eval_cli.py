@@ -97,14 +97,17 @@ def test_frontier_completes_env1_with_the_particle_filter(tmp_path: Path) -> Non
     report = tmp_path / "env1.json"
     done = run_eval("--planner", "frontier", "--world", "env1", "--json", report)
     assert done.returncode == 0, done.stderr
-    (episode,) = json.loads(report.read_text())["episodes"]
+    doc = json.loads(report.read_text())
+    (episode,) = doc["episodes"]
     assert episode["completed"] is True and episode["collisions"] == 0
+    assert doc["frontier_weights"] == [3.0, 1.0]
 
 
 def test_not_completing_is_a_result_not_an_error(tiny_world: Path, tmp_path: Path) -> None:
     doc = random_ground_truth(tiny_world, tmp_path / "random.json", "--max-steps", "3")
     (episode,) = doc["episodes"]
     assert episode["completed"] is False and episode["steps"] == 3
+    assert "frontier_weights" not in doc  # they weigh only the frontier planner
 
 
 def test_start_pose_given_as_coordinates(tiny_world: Path, tmp_path: Path) -> None:
@@ -169,6 +172,7 @@ def test_table_has_the_papers_layout_and_numbers(tmp_path: Path) -> None:
     doc = json.loads(report.read_text())
     assert len(doc["planners"]["random"]) == 4
     assert set(doc["planners"]["random"][0]["episodes"][0]) >= EPISODE_KEYS
+    assert "frontier_weights" not in doc
 
 
 def test_frontier_weights_reach_the_planner_and_bad_ones_are_one_line() -> None:
@@ -190,6 +194,8 @@ def test_frontier_weights_reach_the_planner_and_bad_ones_are_one_line() -> None:
          "--frontier-weights: only with the frontier planner"),
         (("table", "--planners", "random", "--frontier-weights", "1,2"),
          "--frontier-weights: only with the frontier planner"),
+        (("--planner", "random", "--world", "env1", "--frontier-weights", "3,1"),
+         "--frontier-weights: only with the frontier planner"),  # the default, but given
         (("table", "--planners", "frontier", "random", "frontier"),
          "--planners: 'frontier' is named twice"),
         (("table", "--planners", str(SHIPPED), f"{SHIPPED.parent}/../policies/{SHIPPED.name}"),

@@ -345,6 +345,28 @@ def test_info_lists_channels_counts_versions_and_config(capsys: pytest.CaptureFi
     assert "/run/action" in out and "kind = explore" in out and "planner = frontier" in out
 
 
+def test_a_wall_clock_run_spans_its_own_time_not_the_years_since_1970(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The episode record comes before the robot's first message; it takes that
+    message's stamp, not log time 0 (which made a realtime log span 57 years)."""
+    from rlslam.domain.messages import Odometry
+
+    path = tmp_path / "realtime.mcap"
+    log = LogWriter(path, {"kind": "explore"})
+    log.record(ch.EPISODE, ch.EpisodeStart(episode=0, seed=0))
+    wall = 1_766_000_000 * 10**9  # December 2025, in nanoseconds since 1970
+    for k in range(3):
+        odom = Odometry(stamp_ns=wall + k * 10**9, frame_id="odom", x=0.0, y=0.0, theta=0.0)
+        log.write(ch.ODOMETRY, Odometry, msgspec.msgpack.encode(odom), odom.stamp_ns)
+    log.record(ch.EPISODE_END, ch.EpisodeEnd(episode=0, steps=2, end="completed"))
+    log.close()
+    times = {m.topic: m.log_time_ns for m in read_log(path).messages}
+    assert times[ch.EPISODE] == wall and times[ch.EPISODE_END] == wall + 2 * 10**9
+    assert main(["info", str(path)]) == 0
+    assert "duration: 2.000 s (log time)" in capsys.readouterr().out
+
+
 def test_repair_of_a_whole_log_keeps_every_message(tmp_path: Path) -> None:
     out = tmp_path / "copy.mcap"
     assert main(["repair", str(ENV1), str(out)]) == 0

@@ -28,6 +28,7 @@ from rlslam.apps.cli import (
     output_path,
     png_path,
     positive_float,
+    refuse_ignored,
     ros_map_prefix,
     run_tool,
     seed_int,
@@ -75,6 +76,22 @@ def usage_error(*argv: str) -> str:
 )
 def test_a_bad_flag_is_one_line_without_the_flag_named_twice(argv, message) -> None:
     assert usage_error(*argv) == message
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [("--steps", "1"), ("--steps=1",), ("--st", "1"), ("--steps", "5"), ("--group-flag", "x")],
+)
+def test_an_ignored_flag_is_refused_even_at_its_default_value(argv: tuple[str, ...]) -> None:
+    """`--steps 1` is the default, but the line gave it: a tool that ignores it says so
+    (abbreviated too, and in an argument group)."""
+    p = parser()
+    p.add_argument_group("grouped").add_argument("--group-flag", default="x")
+    args = p.parse_args(argv)
+    with pytest.raises(UsageError, match=r"^--(steps|group-flag): only with --rate$"):
+        refuse_ignored(p, args, ("steps", "group_flag"), "only with --rate")
+    p = parser()
+    refuse_ignored(p, p.parse_args(["--seed", "3"]), ("steps",), "only with --rate")  # not given
 
 
 def test_good_values_pass_through(tmp_path: Path) -> None:

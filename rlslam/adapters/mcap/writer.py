@@ -78,6 +78,8 @@ class LogWriter:
         self.messages = 0
         self._offset_ns = 0  # added to stamps: a new episode's clock may start again at 0
         self._rebase = False
+        # run records written before the robot's first message, which sets the clock
+        self._early: list[tuple[str, type[msgspec.Struct], bytes]] | None = []
         self._writer.flush()
 
     def write(self, topic: str, kind: type[msgspec.Struct], data: bytes, stamp_ns: int = 0) -> None:
@@ -86,13 +88,42 @@ class LogWriter:
         The log time is `stamp_ns` [ns] (shifted after `rebase`), or the latest log
         time so far if that is later: log times never decrease.
         """
-        channel = self._channels.get(topic)
-        if channel is None:
-            channel = self._register(topic, kind)
         if self._rebase and stamp_ns:
             self._offset_ns = max(self.time_ns - stamp_ns, 0)
             self._rebase = False
         self.time_ns = max(self.time_ns, stamp_ns + self._offset_ns)
+        self._write_early()
+        self._add(topic, kind, data)
+
+    def record(self, topic: str, record: msgspec.Struct) -> None:
+        """Add a run record (see `channels.RUN_TYPES`) at the current log time.
+
+        Records that come before the robot's first message wait for its stamp: a
+        robot on wall-clock time stamps in nanoseconds since 1970, and a first
+        record at log time 0 made the log span 57 years (in `rlslam-replay info`
+        and on Foxglove's timeline). They wait no longer than a chunk stays open,
+        so a kill loses no more than it would have.
+        """
+        data = _ENCODER.encode(record)
+        if self._early is None:
+            self._add(topic, type(record), data)
+            return
+        self._early.append((topic, type(record), data))
+        if len(self._early) >= self._flush_messages or (
+            time.monotonic() - self._flushed_at >= self._flush_seconds
+        ):
+            self._write_early()
+
+    def _write_early(self) -> None:
+        """Write the records that waited for the robot's clock, at the current log time."""
+        early, self._early = self._early or [], None
+        for record in early:
+            self._add(*record)
+
+    def _add(self, topic: str, kind: type[msgspec.Struct], data: bytes) -> None:
+        channel = self._channels.get(topic)
+        if channel is None:
+            channel = self._register(topic, kind)
         self._writer.add_message(
             channel, log_time=self.time_ns, data=data, publish_time=self.time_ns,
             sequence=self._sequence,
@@ -104,10 +135,6 @@ class LogWriter:
             time.monotonic() - self._flushed_at >= self._flush_seconds
         ):
             self.flush()
-
-    def record(self, topic: str, record: msgspec.Struct) -> None:
-        """Add a run record (see `channels.RUN_TYPES`) at the current log time."""
-        self.write(topic, type(record), _ENCODER.encode(record), self.time_ns)
 
     def add_config(self, config: Mapping[str, str]) -> None:
         """Add entries to the run's configuration (a further `rlslam.config` record)."""
@@ -128,6 +155,7 @@ class LogWriter:
         """Write the index and footer: the file becomes a complete, indexed MCAP."""
         if self._file.closed:
             return
+        self._write_early()
         self._writer.finish()
         self._file.close()
 
