@@ -166,6 +166,10 @@ def _sim_link(config: AgentConfig, world: World | None, start: StartPose | None)
     return Link(sim, sim, getattr(sim, "close", lambda: None))
 
 
+_UNCLOSED: list[object] = []
+"""Zenoh sessions left open for `console`'s quick exit (see `_zenoh_link`)."""
+
+
 def _zenoh_link(config: AgentConfig, world: World | None, start: StartPose | None) -> Link:
     from rlslam.adapters.zenoh.config import DEFAULT_ENDPOINT, open_session, session_config
     from rlslam.adapters.zenoh.link import ZenohRobot
@@ -181,8 +185,10 @@ def _zenoh_link(config: AgentConfig, world: World | None, start: StartPose | Non
 
     def close() -> None:
         robot.close()
-        if robot.alive:  # closing towards a frozen peer waits for it (10 s); exiting does not
+        if robot.alive:
             session.close()
+        else:  # closing towards a frozen peer waits for it (10 s), and so does dropping
+            _UNCLOSED.append(session)  # the session: kept to the exit, which does not
 
     try:
         robot.wait_for_robot(config.wait_s)

@@ -97,11 +97,14 @@ class Lines:
 
 
 def _drive_then(
-    sig: signal.Signals, tmp_path: Path, steps: int, *extra: str
-) -> tuple[float, Lines, int]:
-    """Start a robot and an agent, send `sig` to the robot once the agent is driving.
+    sig: signal.Signals, tmp_path: Path, steps: int, *extra: str, thaw: bool = True
+) -> tuple[float, Lines, int, float]:
+    """Start a robot and an agent, send `sig` to the robot once the agent is driving
+    (a SIGSTOP is undone half a second after the agent says it lost the robot, unless
+    not `thaw`).
 
-    Returns (time of the signal, the agent's stderr lines, the agent's exit status).
+    Returns (time of the signal, the agent's stderr lines, its exit status, the time
+    it exited).
     """
     port = free_port()
     with (
@@ -124,25 +127,31 @@ def _drive_then(
             watch.close()
             when = time.monotonic()
             os.kill(robot.pid, sig)
-            if sig == signal.SIGSTOP:
+            if sig == signal.SIGSTOP and thaw:
                 lines.first("lost", 10)
                 time.sleep(0.5)
                 os.kill(robot.pid, signal.SIGCONT)
             rc = proc.wait(timeout=60)
+            exited = time.monotonic()
         finally:
             proc.kill()
             proc.wait(timeout=10)
-    return when, lines, rc
+            if sig == signal.SIGSTOP:
+                os.kill(robot.pid, signal.SIGCONT)  # a frozen robot cannot be asked to stop
+    return when, lines, rc, exited
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSTOP])
 def test_a_lost_robot_stops_the_agent_within_a_second_saving_the_map(
     tmp_path: Path, sig: signal.Signals
 ) -> None:
-    when, lines, rc = _drive_then(sig, tmp_path, 500)  # SIGSTOP: seen when the 0.6 s lease runs out
+    # SIGSTOP: seen when the 0.6 s lease runs out; the robot stays frozen
+    when, lines, rc, exited = _drive_then(sig, tmp_path, 500, thaw=False)
     assert rc == 3
     seen = lines.first("stopped after", 5) - when
     assert seen < 1.5, f"the agent took {seen:.2f} s to stop"
+    # the map saved, it leaves: dropping a session towards a frozen peer took 10 s
+    assert exited - when < 4, f"the agent took {exited - when:.2f} s to exit"
     assert len(lines.lines) == 1 and "lost" in lines.lines[0][1], lines.lines
     doc = report(tmp_path / "run.json")
     assert doc["episodes"][0]["end"] == "robot-lost" and doc["episodes"][0]["steps"] >= 3
@@ -151,7 +160,7 @@ def test_a_lost_robot_stops_the_agent_within_a_second_saving_the_map(
 
 
 def test_with_reconnect_the_agent_waits_for_a_frozen_robot_and_goes_on(tmp_path: Path) -> None:
-    _, lines, rc = _drive_then(signal.SIGSTOP, tmp_path, 40, "--reconnect", "20")
+    _, lines, rc, _ = _drive_then(signal.SIGSTOP, tmp_path, 40, "--reconnect", "20")
     assert rc == 0, lines.lines
     lines.first("is back", 1)
     doc = report(tmp_path / "run.json")
