@@ -456,7 +456,9 @@ def _parser() -> Parser:
     p.add_argument(
         "--start",
         default=None,
-        help="start name or x,y[,theta] (with --world; theta 0 if left out)",
+        help="start name or x,y[,theta] (with --world; theta 0 if left out); over zenoh it"
+        " picks only the floor that counts toward completeness (the floor it reaches): the"
+        " robot starts where its own --start puts it",
     )
     p.add_argument("--slam", choices=SLAM_MODES, default="rbpf", help="SLAM back end")
     p.add_argument(

@@ -6,6 +6,7 @@ import json
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 from clitools import assert_one_line_error, run_cli
 
@@ -55,6 +56,25 @@ def test_a_ros_map_without_starts_is_drawn_but_not_exported(tmp_path: Path) -> N
     assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     again = cli("export", str(tmp_path / "env1.yaml"), "--out", str(tmp_path / "again"))
     assert_one_line_error(again, "rlslam-worlds", "the map has no start pose; pass --start")
+
+
+def test_a_campus_map_is_drawn_at_a_coarse_resolution(tmp_path: Path) -> None:
+    """A 4 km square at 2 m per pixel has no raster at 0.05 m that fits in memory
+    (6.4 G cells): loading it needs none, so `--resolution 2` draws it, and the
+    default resolution is refused in one line naming the flag."""
+    pixels = np.full((2000, 2000), 254, np.uint8)
+    pixels[[0, -1], :] = pixels[:, [0, -1]] = pixels[1000, 100:1900] = 0
+    (tmp_path / "campus.pgm").write_bytes(b"P5\n2000 2000\n255\n" + pixels.tobytes())
+    (tmp_path / "campus.yaml").write_text(
+        "image: campus.pgm\nresolution: 2.0\norigin: [0.0, 0.0, 0.0]\nnegate: 0\n"
+        "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
+    out = tmp_path / "campus.png"
+    drawn = cli("show", str(tmp_path / "campus.yaml"), "--out", str(out), "--resolution", "2")
+    assert drawn.returncode == 0, drawn.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    fine = cli("show", str(tmp_path / "campus.yaml"), "--out", str(tmp_path / "fine.png"))
+    assert_one_line_error(fine, "rlslam-worlds", "--resolution 0.05: a raster of world 'campus'")
 
 
 def test_an_exported_world_keeps_its_start_poses_and_evaluates_as_the_original(

@@ -127,11 +127,13 @@ def check_world(
     clearance_m: float = 0.2,
     need_start: bool = True,
     start_flag: str | None = None,
-) -> RasterWorld:
-    """Run every check on `world`; return its raster (0.05 m) for reuse.
+) -> None:
+    """Run every check on `world`.
 
-    With `need_start` False a world without start poses passes (a map to draw);
-    start poses it has are still checked. `start_flag`: see `check_starts`.
+    With `need_start` False a world without start poses passes (a map to draw, whose
+    raster is made at the resolution it is drawn at: a campus map at 1 m per pixel
+    has no raster at 0.05 m cells that fits in memory); start poses it has are still
+    checked, on its 0.05 m raster. `start_flag`: see `check_starts`.
     """
     check_name(world, source)
     check_step_limit(world, source)
@@ -139,11 +141,11 @@ def check_world(
     check_walls(world, source)
     check_boxes(world, source)
     check_geometry(world, source)
+    if not (world.starts or need_start):
+        return
     try:
         raster = world.raster()
     except RasterTooLarge as exc:
         field = "occupancy_map" if world.occupancy_map is not None else "walls"
         raise WorldError(f"{source}: {field}: {exc}") from exc
-    if world.starts or need_start:
-        check_starts(world, raster, source, clearance_m, start_flag)
-    return raster
+    check_starts(world, raster, source, clearance_m, start_flag)

@@ -118,8 +118,19 @@ def _from_ros_map(path: Path) -> World:
 
 def _steps_for(world: World) -> int:
     """The step limit of a map world without one: by its free cells' area, as a
-    generated apartment's, rounded up to a hundred."""
-    raster = world.raster()
+    generated apartment's, rounded up to a hundred.
+
+    The area is counted at 0.05 m cells, or, where that raster would not fit in
+    memory (a campus at 1 m per pixel), at the map's own pixels: such a map can still
+    be drawn or exported at a coarser `--resolution`.
+    """
+    try:
+        raster = world.raster()
+    except RasterTooLarge:
+        from rlslam.adapters.rosmap import load_ros_map
+
+        assert world.occupancy_map is not None, "only a map world has no step limit"
+        raster = world.raster(load_ros_map(world.occupancy_map).resolution)
     area = float(np.count_nonzero(~raster.occupied)) * raster.resolution**2
     # rounded first: 400 m² of cells sums to 400.00000000000006
     steps = math.ceil(round(area * ApartmentConfig().steps_per_m2, 6) / 100.0) * 100
