@@ -176,12 +176,15 @@ def _zenoh_link(config: AgentConfig, world: World | None, start: StartPose | Non
 
     connect = config.connect or (() if config.config else (DEFAULT_ENDPOINT,))
     session = open_session(session_config(connect=connect, file=config.config))
-    waiting = (
-        f"; waiting up to {config.reconnect_s:g} s (--reconnect)" if config.reconnect_s else ""
-    )
+    waiting = f"; waiting up to {config.reconnect_s:g} s (--reconnect)"
+
+    def on_link(line: str, alive: bool) -> None:
+        _say(line if alive else line + waiting)
+
     # without --reconnect a loss ends the run, and the run's last line says so
-    on_link = (lambda s: _say(s + waiting)) if config.reconnect_s > 0 else None
-    robot = ZenohRobot(session, config.robot_id, config.reconnect_s, on_link)
+    robot = ZenohRobot(
+        session, config.robot_id, config.reconnect_s, on_link if config.reconnect_s > 0 else None
+    )
 
     def close() -> None:
         robot.close()

@@ -163,6 +163,11 @@ def test_with_reconnect_the_agent_waits_for_a_frozen_robot_and_goes_on(tmp_path:
     _, lines, rc, _ = _drive_then(signal.SIGSTOP, tmp_path, 40, "--reconnect", "20")
     assert rc == 0, lines.lines
     lines.first("is back", 1)
+    said = [line for _, line in lines.lines]
+    assert any(
+        "lost" in line and line.endswith("waiting up to 20 s (--reconnect)") for line in said
+    )
+    assert "rlslam-agent: robot 'r1' is back" in said, said  # no more waiting once it is back
     doc = report(tmp_path / "run.json")
     assert doc["episodes"][0]["end"] in ("step-limit", "completed")
     assert doc["episodes"][0]["steps"] == len(doc["actions"]) > 3

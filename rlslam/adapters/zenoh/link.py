@@ -81,7 +81,8 @@ class ZenohRobot:
         robot_id: the robot's id in the key names.
         reconnect_s: how long a read waits for a lost robot to come back [s]; 0 raises
             `RobotLost` at once.
-        on_link: called with one line when the robot is lost or back (e.g. print).
+        on_link: called with one line and the robot's liveness when it is lost (False)
+            or back (True), e.g. to print the line.
     """
 
     def __init__(
@@ -89,14 +90,14 @@ class ZenohRobot:
         session: zenoh.Session,
         robot_id: str = "r1",
         reconnect_s: float = 0.0,
-        on_link: Callable[[str], None] | None = None,
+        on_link: Callable[[str, bool], None] | None = None,
     ) -> None:
         self.keys = keys(robot_id)
         self.robot_id = robot_id
         self.reconnect_s = reconnect_s
         self.rejects = Rejects()
         self.lost_count = 0
-        self._on_link = on_link or (lambda line: None)
+        self._on_link = on_link or (lambda line, alive: None)
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)  # the link's state: alive, closed
         self._reading = threading.Lock()  # held by the one thread that drains `_arrivals`
@@ -180,11 +181,12 @@ class ZenohRobot:
             self._cond.notify_all()
         self._arrivals.put(_WAKE)
         if alive and self.lost_count:
-            self._on_link(f"robot {self.robot_id!r} is back")
+            self._on_link(f"robot {self.robot_id!r} is back", True)
             if self._last is not None:
                 self._put(self._last)
         elif not alive:
-            self._on_link(f"robot {self.robot_id!r} lost (liveliness token {self.keys.alive} gone)")
+            line = f"robot {self.robot_id!r} lost (liveliness token {self.keys.alive} gone)"
+            self._on_link(line, False)
 
     # ports -----------------------------------------------------------------------------
     def send(self, command: VelocityCommand, timeout_s: float = 1.0) -> None:
