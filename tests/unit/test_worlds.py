@@ -148,6 +148,24 @@ def test_unknown_world_name_lists_the_shipped_worlds() -> None:
         load_world("env9")
 
 
+@pytest.mark.parametrize(
+    ("name", "said"),
+    [
+        ("gone.toml", "no world file '{d}/gone.toml'"),
+        ("folder", "'{d}/folder' is a folder, not a world"),
+        ("notes.txt", "'{d}/notes.txt' is a file of another kind, not a world"),
+        ("map.pgm", "'{d}/map.pgm' is an image (a ROS map is given by its .yaml), not a world"),
+    ],
+)
+def test_a_world_path_of_the_wrong_kind_says_what_it_is(tmp_path: Path, name, said) -> None:
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "notes.txt").write_text("hello")
+    (tmp_path / "map.pgm").write_bytes(b"P5\n1 1\n255\n\xfe")
+    with pytest.raises(WorldError) as info:
+        load_world(tmp_path / name)
+    assert str(info.value).startswith(said.format(d=tmp_path) + "; valid: a world .toml")
+
+
 def test_unknown_start_name_lists_the_valid_ones() -> None:
     with pytest.raises(WorldError, match="valid starts: top-left, bottom-right"):
         load_world("env3").start("middle")

@@ -96,6 +96,9 @@ def side_file_toml(world: World) -> str:
     return world_to_toml(msgspec.structs.replace(world, walls=(), boxes=()))
 
 
+_IMAGES = (".pgm", ".png", ".jpg", ".jpeg", ".bmp")  # what a ROS map's YAML may name
+
+
 def _from_ros_map(path: Path) -> World:
     side = side_file(path)
     meta = MapSideFile(starts={})
@@ -175,9 +178,13 @@ def load_world(
         world = _from_ros_map(path)
         source = str(path)
     elif path.suffix or os.sep in text:
+        what = "a folder" if path.is_dir() else "a file of another kind" if path.exists() else ""
+        if what and path.suffix.lower() in _IMAGES:
+            what = "an image (a ROS map is given by its .yaml)"
         raise WorldError(
-            f"no world file {text!r}; valid: a world .toml or ROS map .yaml file,"
-            f" or a shipped world: {', '.join(SHIPPED)}"
+            (f"{text!r} is {what}, not a world" if what else f"no world file {text!r}")
+            + f"; valid: a world .toml or ROS map .yaml file, or a shipped world: "
+            + ", ".join(SHIPPED)
         )
     else:
         raise WorldError(
