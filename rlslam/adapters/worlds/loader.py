@@ -183,7 +183,7 @@ def load_world(
             what = "an image (a ROS map is given by its .yaml)"
         raise WorldError(
             (f"{text!r} is {what}, not a world" if what else f"no world file {text!r}")
-            + f"; valid: a world .toml or ROS map .yaml file, or a shipped world: "
+            + "; valid: a world .toml or ROS map .yaml file, or a shipped world: "
             + ", ".join(SHIPPED)
         )
     else:
