@@ -81,7 +81,13 @@ def _parser() -> Parser:
                    "among frontier candidates)")  # fmt: skip
     p.add_argument("--slam", choices=("rbpf", "ground-truth"), default=None)
     p.add_argument("--collision", choices=("no-reset", "reset"), default=None)
-    p.add_argument("--steps", type=bounded_int(1, "--steps"), default=None, help="env steps")
+    p.add_argument(
+        "--steps",
+        type=bounded_int(1, "--steps"),
+        default=None,
+        help="env steps (--policy map trains whole episodes: it ends with the episode that"
+        " reaches them)",
+    )
     p.add_argument("--envs", type=bounded_int(1, "--envs"), default=None, help="parallel envs")
     p.add_argument("--seed", type=seed_int, default=None)
     p.add_argument("--out", type=output_dir("--out"), required=True, help="run folder")

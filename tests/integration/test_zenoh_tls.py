@@ -170,3 +170,18 @@ def test_robot_and_agent_through_the_plain_deployed_router(tmp_path: Path) -> No
     assert run.returncode == 0, run.stderr
     assert report(tmp_path / "a.json")["episodes"][0]["steps"] == 3
     assert "executed 3 command(s)" in summary
+
+
+def test_the_deployed_agent_without_its_router_says_where_it_looked(tmp_path: Path) -> None:
+    """The client config with the router down: one line naming the endpoint, without
+    zenoh's Rust source location."""
+    port = free_port()  # nothing listens there
+    (tmp_path / "agent.json5").write_text(deployed("agent.json5", tmp_path, port))
+    run = agent("--transport", "zenoh", "--config", str(tmp_path / "agent.json5"),
+                "--world", "env1", "--planner", "frontier")  # fmt: skip
+    assert run.returncode == 2
+    lines = run.stderr.strip().splitlines()
+    assert lines == [
+        f"rlslam-agent: error: cannot open a zenoh session: no router or peer answered at"
+        f" tcp/127.0.0.1:{port} (is it running there?)"
+    ], lines

@@ -108,4 +108,9 @@ def open_session(conf: zenoh.Config) -> zenoh.Session:
     try:
         return zenoh.open(conf)
     except zenoh.ZError as exc:
-        raise ConfigError(f"cannot open a zenoh session: {' '.join(str(exc).split())}") from exc
+        text = _message(exc)
+        found = re.fullmatch(r"Unable to connect to any of \[(?P<ends>.*)\]!?", text)
+        if found:  # a router or peer down, or its name unknown: say which, without Rust's words
+            ends = ", ".join(re.findall(r"Single\((?P<end>[^)]*)\)", found["ends"]))
+            text = f"no router or peer answered at {ends or found['ends']} (is it running there?)"
+        raise ConfigError(f"cannot open a zenoh session: {text}") from exc
