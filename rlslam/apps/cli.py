@@ -185,6 +185,7 @@ class Parser(argparse.ArgumentParser):
         self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
     ) -> tuple[argparse.Namespace, list[str]]:
         """argparse's, noting in `given` the flags the line gives (in groups too)."""
+        self.given = set()
         for action in self._actions:
             action.__class__ = _noted(type(action))
         return super().parse_known_args(args, namespace)

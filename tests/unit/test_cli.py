@@ -90,7 +90,6 @@ def test_an_ignored_flag_is_refused_even_at_its_default_value(argv: tuple[str, .
     args = p.parse_args(argv)
     with pytest.raises(UsageError, match=r"^--(steps|group-flag): only with --rate$"):
         refuse_ignored(p, args, ("steps", "group_flag"), "only with --rate")
-    p = parser()
     refuse_ignored(p, p.parse_args(["--seed", "3"]), ("steps",), "only with --rate")  # not given
 
 
