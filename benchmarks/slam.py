@@ -43,7 +43,7 @@ times count, and on a machine busy with other work a spinning thread holds a cor
 that the other thread needs (two threads ran 3-4x slower than one at load 6 on 2
 cores; passive: same CPU as one thread).
 
-    python benchmarks/slam.py [--logs intel aces freiburg-079] [--particles 50]
+    python benchmarks/slam.py [--logs intel aces freiburg-079] [--particles 40]
         [--seeds 0 1] [--threads 1 2] [--repeats 3] [--scans K]
         [--odom-noise 0.05,0.05,0.05,0.05] [--motion-noise ...] [--no-layouts]
         [--baseline REV] [--profile] [--omp-wait active|passive] [--slam KEY=VALUE ...]
@@ -84,7 +84,12 @@ from rlslam.adapters.carmen import (
 )
 from rlslam.adapters.files import write_atomic
 from rlslam.apps.cli import bounded_int, output_path, seed_int
-from rlslam.apps.slam import DEFAULT_MATCH_UNKNOWN_AS_FREE, DEFAULT_TRIES
+from rlslam.apps.slam import (
+    DEFAULT_FREE_FAN_GAP,
+    DEFAULT_MATCH_UNKNOWN_AS_FREE,
+    DEFAULT_PARTICLES,
+    DEFAULT_TRIES,
+)
 from rlslam.domain.grid import GridConfig
 from rlslam.domain.messages import LaserScan, Odometry
 from rlslam.domain.metrics import ate_rmse, rpe, trajectory_scale
@@ -105,7 +110,10 @@ LOST = 0.1  # a run is lost when its ATE exceeds this fraction of dead reckoning
 VARIANTS = ((361, 50.0), (360, 32.76))  # beams, no-return reading [m]
 Noise = tuple[float, float, float, float]
 Settings = dict[str, Any]  # `--slam`: SlamConfig fields to change, nested for `grid`
-LOG_SETTINGS: Settings = {"match_unknown_as_free": DEFAULT_MATCH_UNKNOWN_AS_FREE}  # rlslam-slam's
+LOG_SETTINGS: Settings = {  # rlslam-slam's
+    "match_unknown_as_free": DEFAULT_MATCH_UNKNOWN_AS_FREE,
+    "free_fan_gap": DEFAULT_FREE_FAN_GAP,
+}
 
 
 def slam_config(settings: Settings | None = None, **fields: Any) -> SlamConfig:
@@ -525,7 +533,8 @@ def _commit(revision: str) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--logs", nargs="+", default=list(BUNDLED), help="bundled names or paths")
-    parser.add_argument("--particles", type=bounded_int(1, "--particles"), nargs="+", default=[50])
+    parser.add_argument("--particles", type=bounded_int(1, "--particles"), nargs="+",
+                        default=[DEFAULT_PARTICLES])  # fmt: skip
     parser.add_argument("--seeds", type=seed_int, nargs="+", default=[0, 1])
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], choices=[1, 2])
     parser.add_argument("--scans", type=bounded_int(0, "--scans"), default=0,

@@ -1,8 +1,9 @@
 """`rlslam-slam`: run the particle filter over a CARMEN log and measure its accuracy.
 
-    rlslam-slam LOG [--particles 50] [--seed 0] [--odom-noise SRR,SRT,STR,STT]
+    rlslam-slam LOG [--particles 40] [--seed 0] [--odom-noise SRR,SRT,STR,STT]
                     [--motion-noise SRR,SRT,STR,STT] [--no-return METRES]
                     [--threads 2] [--tries 2] [--no-match-unknown-as-free]
+                    [--free-fan-gap 1]
                     [--map OUT.png] [--ros-map OUT_PREFIX] [--report OUT.json]
                     [--no-progress] [--ground-truth] [--log-odometry]
 
@@ -17,10 +18,12 @@ poses are the robot's own odometry and no reference: the filter runs on them as 
 are (no noise added, motion model 0.05 each unless `--motion-noise`), and the run
 reports no ATE. Either way the report gives the trajectory's map
 fit (`rlslam.domain.slam.map_fit`), a measure that needs no reference, and with one,
-the reference's own. By default the filter runs twice, side by side, and the run whose
-map fits best is kept (`--tries`), with gmapping's matching rule: over 200 seeds of the
-ACES log that loses 4 runs where one run with the known-free rule loses 15
-(docs/slam.md, session 22). Bad input gives one line on stderr and exit status 2.
+the reference's own. By default the filter runs twice, side by side, 40 particles each,
+and the run whose map fits best is kept (`--tries`), with gmapping's matching rule and
+every second free-marking beam near the robot (`--free-fan-gap`): over 200 seeds of the
+ACES log that loses 3 runs where one run of 50 particles with the known-free rule loses
+15, in 0.83-0.90x the time of two tries of 50 (docs/slam.md, sessions 22 and 26). Bad
+input gives one line on stderr and exit status 2.
 """
 
 from __future__ import annotations
@@ -85,6 +88,9 @@ any odometry, and short of the values that overflow the filter's arithmetic."""
 DEFAULT_THREADS = min(2, os.cpu_count() or 1)  # the 3 ms/scan target holds on two (docs/slam.md)
 DEFAULT_TRIES = 2  # side by side on two threads: 1.2-1.65x one run's wall time there
 DEFAULT_MATCH_UNKNOWN_AS_FREE = True  # for logs; the simulator's filter: SlamConfig's default
+DEFAULT_PARTICLES = 40  # per try: two tries of 40 lose as few ACES runs as two of 50, faster
+DEFAULT_FREE_FAN_GAP = 1.0  # for logs (SlamConfig.free_fan_gap); the simulator's filter: 0
+_MAX_FAN_GAP = 100.0  # [cells]: a fan of 5 m at 0.05 m cells, past any scanner's crowding
 Box = tuple[float, float, float, float]  # a world box (lo_x, lo_y, hi_x, hi_y) [m]
 _WARM_UP_SCANS = 10  # scans a throwaway mapper sees first, so numba compiles untimed
 
@@ -126,10 +132,13 @@ class RunConfig:
             the threads: the same trajectories as one after another, in 1.1-1.4x the
             time of one run on one thread (docs/slam.md, session 22). Above one,
             not with `record`, `rerun` or `rerun_save`, which show one run.
+        free_fan_gap: the filter's `SlamConfig.free_fan_gap`. 1 here, for logs: with
+            two tries of 40 particles it keeps the default under 3 ms per scan, and it
+            lost no more runs (docs/slam.md, session 26).
     """
 
     log: Path
-    particles: int = 50
+    particles: int = DEFAULT_PARTICLES
     seed: int = 0
     odom_noise: tuple[float, float, float, float] = DEFAULT_NOISE
     motion_noise: tuple[float, float, float, float] | None = None
@@ -149,6 +158,7 @@ class RunConfig:
     log_odometry: bool = False
     match_unknown_as_free: bool = DEFAULT_MATCH_UNKNOWN_AS_FREE
     tries: int = DEFAULT_TRIES
+    free_fan_gap: float = DEFAULT_FREE_FAN_GAP
 
 
 class Try(msgspec.Struct, frozen=True, kw_only=True):
@@ -171,6 +181,7 @@ class Report(msgspec.Struct, frozen=True, kw_only=True):
     odom_noise: tuple[float, float, float, float]
     motion_noise: tuple[float, float, float, float]
     match_unknown_as_free: bool
+    free_fan_gap: float
     no_return_m: float | None
     ate_rmse_m: float | None
     rpe_trans_m: float | None
@@ -203,6 +214,18 @@ def is_bag(path: Path) -> bool:
     return path.suffix.lower() == ".mcap"
 
 
+def _fan_gap(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0 <= value <= _MAX_FAN_GAP:
+        raise argparse.ArgumentTypeError(
+            f"--free-fan-gap must be a number of cells from 0 to {_MAX_FAN_GAP:g}, got {text!r}"
+        )
+    return value
+
+
 def _noise(text: str) -> tuple[float, float, float, float]:
     try:
         values = tuple(float(v) for v in text.split(","))
@@ -223,7 +246,12 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     p.add_argument("--scan-topic", default="/scan", help="a bag's sensor_msgs/msg/LaserScan")
     p.add_argument("--odom-topic", default="/odom", help="a bag's nav_msgs/msg/Odometry")
     p.add_argument("--reference-topic", default=None, help="a bag's reference poses (Odometry)")
-    p.add_argument("--particles", type=bounded_int(1, "--particles"), default=50)
+    p.add_argument(
+        "--particles",
+        type=bounded_int(1, "--particles"),
+        default=DEFAULT_PARTICLES,
+        help=f"particles of each try (default {DEFAULT_PARTICLES})",
+    )
     p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument(
         "--odom-noise",
@@ -270,6 +298,15 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         " not occupied, as in gmapping (default; --no-match-unknown-as-free: known free)",
     )
     p.add_argument(
+        "--free-fan-gap",
+        type=_fan_gap,
+        default=DEFAULT_FREE_FAN_GAP,
+        metavar="CELLS",
+        help="near the robot, where free-marking beams pass closer than this many cells,"
+        f" only every second one marks free space, and so on (default {DEFAULT_FREE_FAN_GAP:g};"
+        " 0: every beam marks its whole length)",
+    )
+    p.add_argument(
         "--log-odometry",
         action="store_true",
         help="a raw CARMEN log: its poses are the robot's odometry, used as they are "
@@ -296,7 +333,8 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         topics = ("scan_topic", "odom_topic", "reference_topic")
         refuse_ignored(p, a, topics, "only with a ROS 2 bag (.mcap), not a CARMEN log")
     if a.ground_truth:
-        filter_flags = ("particles", "motion_noise", "threads", "match_unknown_as_free", "tries")
+        filter_flags = ("particles", "motion_noise", "threads", "match_unknown_as_free", "tries",
+                        "free_fan_gap")  # fmt: skip
         refuse_ignored(p, a, filter_flags, "not with --ground-truth (no filter runs)")
     one_run = a.ground_truth or a.record or a.rerun or a.rerun_save  # `run` refuses tries then
     if a.log_odometry:
@@ -325,6 +363,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
         threads=a.threads,
         log_odometry=a.log_odometry,
         match_unknown_as_free=a.match_unknown_as_free,
+        free_fan_gap=a.free_fan_gap,
         tries=a.tries or (1 if one_run else DEFAULT_TRIES),
     )
 
@@ -357,7 +396,7 @@ def run(config: RunConfig) -> Report:
     motion_noise = config.motion_noise or config.odom_noise
     slam_config = SlamConfig(
         particles=config.particles, motion_noise=motion_noise, threads=config.threads,
-        match_unknown_as_free=config.match_unknown_as_free,
+        match_unknown_as_free=config.match_unknown_as_free, free_fan_gap=config.free_fan_gap,
     )  # fmt: skip
     mappers: list[Mapper]
     if config.ground_truth:
@@ -400,6 +439,7 @@ def run(config: RunConfig) -> Report:
         odom_noise=config.odom_noise,
         motion_noise=motion_noise,
         match_unknown_as_free=config.match_unknown_as_free,
+        free_fan_gap=config.free_fan_gap,
         no_return_m=no_return,
         ate_rmse_m=outcome.summary.ate_rmse_m,
         rpe_trans_m=rpe_trans,

@@ -116,6 +116,10 @@ def test_a_bad_line_names_the_log_as_typed_not_by_its_basename(tmp_path: Path) -
         ("--tries", "0"),
         ("--tries", "2", "--ground-truth"),
         ("--tries", "2", "--record", "run.mcap"),
+        ("--free-fan-gap", "-1"),
+        ("--free-fan-gap", "nan"),
+        ("--free-fan-gap", "1", "--ground-truth"),
+        ("--particles", "40", "--ground-truth"),  # the default, but given
     ],
 )
 def test_bad_flag_values(args: tuple[str, ...]) -> None:
@@ -318,7 +322,7 @@ def test_filter_beats_dead_reckoning_on_the_intel_log(tmp_path: Path) -> None:
     )
     assert result.returncode == 0, result.stderr
     report = json.loads(out.read_text())
-    assert report["mode"] == "rbpf" and report["particles"] == 50
+    assert report["mode"] == "rbpf" and report["particles"] == 40 and report["free_fan_gap"] == 1
     assert report["scans"] == 200
     assert report["ate_rmse_m"] < 0.5 * report["dead_reckoning_ate_rmse_m"], report
     assert report["mean_log_likelihood"] < 0
