@@ -1,9 +1,9 @@
 """`rlslam-slam`: run the particle filter over a CARMEN log and measure its accuracy.
 
-    rlslam-slam LOG [--particles 40] [--seed 0] [--odom-noise SRR,SRT,STR,STT]
+    rlslam-slam LOG [--particles 50] [--seed 0] [--odom-noise SRR,SRT,STR,STT]
                     [--motion-noise SRR,SRT,STR,STT] [--no-return METRES]
                     [--threads 2] [--tries 2] [--no-match-unknown-as-free]
-                    [--free-fan-gap 1]
+                    [--free-fan-gap 0]
                     [--map OUT.png] [--ros-map OUT_PREFIX] [--report OUT.json]
                     [--no-progress] [--ground-truth] [--log-odometry]
 
@@ -18,12 +18,10 @@ poses are the robot's own odometry and no reference: the filter runs on them as 
 are (no noise added, motion model 0.05 each unless `--motion-noise`), and the run
 reports no ATE. Either way the report gives the trajectory's map
 fit (`rlslam.domain.slam.map_fit`), a measure that needs no reference, and with one,
-the reference's own. By default the filter runs twice, side by side, 40 particles each,
-and the run whose map fits best is kept (`--tries`), with gmapping's matching rule and
-every second free-marking beam near the robot (`--free-fan-gap`): over 200 seeds of the
-ACES log that loses 3 runs where one run of 50 particles with the known-free rule loses
-15, in 0.83-0.90x the time of two tries of 50 (docs/slam.md, sessions 22 and 26). Bad
-input gives one line on stderr and exit status 2.
+the reference's own. By default the filter runs twice, side by side, and the run whose
+map fits best is kept (`--tries`), with gmapping's matching rule: over 200 seeds of the
+ACES log that loses 4 runs where one run with the known-free rule loses 15
+(docs/slam.md, session 22). Bad input gives one line on stderr and exit status 2.
 """
 
 from __future__ import annotations
@@ -88,8 +86,8 @@ any odometry, and short of the values that overflow the filter's arithmetic."""
 DEFAULT_THREADS = min(2, os.cpu_count() or 1)  # the 3 ms/scan target holds on two (docs/slam.md)
 DEFAULT_TRIES = 2  # side by side on two threads: 1.2-1.65x one run's wall time there
 DEFAULT_MATCH_UNKNOWN_AS_FREE = True  # for logs; the simulator's filter: SlamConfig's default
-DEFAULT_PARTICLES = 40  # per try: two tries of 40 lose as few ACES runs as two of 50, faster
-DEFAULT_FREE_FAN_GAP = 1.0  # for logs (SlamConfig.free_fan_gap); the simulator's filter: 0
+DEFAULT_PARTICLES = 50  # per try (two tries of 40 and a fan gap of 1: docs/slam.md, session 26)
+DEFAULT_FREE_FAN_GAP = 0.0  # SlamConfig.free_fan_gap: every free-marking beam its whole length
 _MAX_FAN_GAP = 100.0  # [cells]: a fan of 5 m at 0.05 m cells, past any scanner's crowding
 Box = tuple[float, float, float, float]  # a world box (lo_x, lo_y, hi_x, hi_y) [m]
 _WARM_UP_SCANS = 10  # scans a throwaway mapper sees first, so numba compiles untimed
@@ -132,9 +130,10 @@ class RunConfig:
             the threads: the same trajectories as one after another, in 1.1-1.4x the
             time of one run on one thread (docs/slam.md, session 22). Above one,
             not with `record`, `rerun` or `rerun_save`, which show one run.
-        free_fan_gap: the filter's `SlamConfig.free_fan_gap`. 1 here, for logs: with
-            two tries of 40 particles it keeps the default under 3 ms per scan, and it
-            lost no more runs (docs/slam.md, session 26).
+        free_fan_gap: the filter's `SlamConfig.free_fan_gap`, a speed knob: with 1 and
+            two tries of 40 particles a scan of ACES takes 0.84x the default's time, and
+            as few runs are lost at odometry noise 0.05, more at 0.1 (docs/slam.md,
+            session 26).
     """
 
     log: Path

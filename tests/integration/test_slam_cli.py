@@ -119,7 +119,7 @@ def test_a_bad_line_names_the_log_as_typed_not_by_its_basename(tmp_path: Path) -
         ("--free-fan-gap", "-1"),
         ("--free-fan-gap", "nan"),
         ("--free-fan-gap", "1", "--ground-truth"),
-        ("--particles", "40", "--ground-truth"),  # the default, but given
+        ("--particles", "50", "--ground-truth"),  # the default, but given
     ],
 )
 def test_bad_flag_values(args: tuple[str, ...]) -> None:
@@ -322,7 +322,7 @@ def test_filter_beats_dead_reckoning_on_the_intel_log(tmp_path: Path) -> None:
     )
     assert result.returncode == 0, result.stderr
     report = json.loads(out.read_text())
-    assert report["mode"] == "rbpf" and report["particles"] == 40 and report["free_fan_gap"] == 1
+    assert report["mode"] == "rbpf" and report["particles"] == 50 and report["free_fan_gap"] == 0
     assert report["scans"] == 200
     assert report["ate_rmse_m"] < 0.5 * report["dead_reckoning_ate_rmse_m"], report
     assert report["mean_log_likelihood"] < 0
@@ -435,3 +435,17 @@ def test_an_output_over_the_input_log_is_refused_and_the_log_kept(tmp_path: Path
     result = slam(log, "--no-progress", "--record", log)
     assert_one_line_error(result, "--record", "is the file LOG reads")
     assert log.read_bytes() == INTEL_200.read_bytes()
+
+
+def test_the_free_fan_gap_reaches_the_filter(tmp_path: Path) -> None:
+    """`--free-fan-gap 1` leaves free space near the robot to fewer beams: another map,
+    so another trajectory, and the report says which gap ran."""
+    reports = []
+    for gap in ("0", "1"):
+        out = tmp_path / f"gap{gap}.json"
+        result = slam(INTEL_200, "--no-progress", "--tries", "1", "--free-fan-gap", gap,
+                      "--report", out)  # fmt: skip
+        assert result.returncode == 0, result.stderr
+        reports.append(json.loads(out.read_text()))
+    assert [r["free_fan_gap"] for r in reports] == [0, 1]
+    assert reports[0]["trajectory"] != reports[1]["trajectory"]
