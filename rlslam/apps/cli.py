@@ -360,16 +360,35 @@ def seed_int(text: str) -> int:
     return bounded_int(0, "--seed")(text)
 
 
+def _number(text: str) -> float:
+    """`text` as a float; NaN, which no range holds, where it is no number."""
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
 def positive_float(flag: str) -> Callable[[str], float]:
     """A converter for `flag`: a finite number > 0."""
 
     def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
+        value = _number(text)
         if not (math.isfinite(value) and value > 0):
             raise argparse.ArgumentTypeError(f"{flag} must be a positive number, got {text!r}")
+        return value
+
+    return parse
+
+
+def float_in(low: float, high: float, flag: str, what: str = "a number") -> Callable[[str], float]:
+    """A converter for `flag`: a number from `low` to `high`; `what` names it in the line."""
+
+    def parse(text: str) -> float:
+        value = _number(text)
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(
+                f"{flag} must be {what} from {low:g} to {high:g}, got {text!r}"
+            )
         return value
 
     return parse

@@ -54,6 +54,7 @@ from rlslam.apps.cli import (
     UsageError,
     bounded_int,
     check_output,
+    float_in,
     output_path,
     png_path,
     positive_float,
@@ -213,18 +214,6 @@ def is_bag(path: Path) -> bool:
     return path.suffix.lower() == ".mcap"
 
 
-def _fan_gap(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not 0 <= value <= _MAX_FAN_GAP:
-        raise argparse.ArgumentTypeError(
-            f"--free-fan-gap must be a number of cells from 0 to {_MAX_FAN_GAP:g}, got {text!r}"
-        )
-    return value
-
-
 def _noise(text: str) -> tuple[float, float, float, float]:
     try:
         values = tuple(float(v) for v in text.split(","))
@@ -298,7 +287,7 @@ def parse_args(argv: Sequence[str] | None = None) -> RunConfig:
     )
     p.add_argument(
         "--free-fan-gap",
-        type=_fan_gap,
+        type=float_in(0.0, _MAX_FAN_GAP, "--free-fan-gap", "a number of cells"),
         default=DEFAULT_FREE_FAN_GAP,
         metavar="CELLS",
         help="near the robot, where free-marking beams pass closer than this many cells,"

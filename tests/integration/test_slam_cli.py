@@ -7,6 +7,7 @@ import json
 import subprocess
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import clitools
 import numpy as np
@@ -40,6 +41,17 @@ def slam(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProcess
 
 def assert_one_line_error(result: subprocess.CompletedProcess[str], *fragments: str) -> str:
     return clitools.assert_one_line_error(result, "rlslam-slam", *fragments)
+
+
+def intel_reports(tmp_path: Path, *runs: tuple[str, ...]) -> list[dict[str, Any]]:
+    """The JSON report of a run over the first 200 Intel scans with each of `runs`' flags."""
+    reports = []
+    for k, flags in enumerate(runs):
+        out = tmp_path / f"report{k}.json"
+        result = slam(INTEL_200, "--no-progress", *flags, "--report", out)
+        assert result.returncode == 0, result.stderr
+        reports.append(json.loads(out.read_text()))
+    return reports
 
 
 def test_missing_file(tmp_path: Path) -> None:
@@ -177,14 +189,8 @@ def test_a_log_without_hits_reports_no_map_fit_rather_than_nan(tmp_path: Path) -
 def test_motion_model_defaults_to_the_odometry_noise_and_is_its_own_setting(
     tmp_path: Path,
 ) -> None:
-    reports = []
-    for name, extra in [("same", ()), ("wide", ("--motion-noise", "0.2,0.2,0.2,0.2"))]:
-        out = tmp_path / f"{name}.json"
-        result = slam(INTEL_200, "--no-progress", "--particles", "5",
-                      "--report", out, *extra)  # fmt: skip
-        assert result.returncode == 0, result.stderr
-        reports.append(json.loads(out.read_text()))
-    same, wide = reports
+    few = ("--particles", "5")
+    same, wide = intel_reports(tmp_path, few, (*few, "--motion-noise", "0.2,0.2,0.2,0.2"))
     assert same["motion_noise"] == same["odom_noise"] == [0.05] * 4
     assert wide["motion_noise"] == [0.2] * 4 and wide["odom_noise"] == [0.05] * 4
     assert wide["dead_reckoning_ate_rmse_m"] == same["dead_reckoning_ate_rmse_m"]
@@ -192,13 +198,8 @@ def test_motion_model_defaults_to_the_odometry_noise_and_is_its_own_setting(
 
 
 def test_gmappings_matching_rule_is_the_default_and_said_in_the_report(tmp_path: Path) -> None:
-    reports = []
-    for name, extra in [("default", ()), ("known-free", ("--no-match-unknown-as-free",))]:
-        out = tmp_path / f"{name}.json"
-        result = slam(INTEL_200, "--no-progress", "--particles", "5", "--report", out, *extra)
-        assert result.returncode == 0, result.stderr
-        reports.append(json.loads(out.read_text()))
-    gmapping, known_free = reports
+    few = ("--particles", "5")
+    gmapping, known_free = intel_reports(tmp_path, few, (*few, "--no-match-unknown-as-free"))
     assert gmapping["match_unknown_as_free"] and not known_free["match_unknown_as_free"]
     assert gmapping["dead_reckoning_ate_rmse_m"] == known_free["dead_reckoning_ate_rmse_m"]
     assert gmapping["trajectory"] != known_free["trajectory"]
@@ -237,13 +238,9 @@ def test_ground_truth_mapping_writes_every_output(tmp_path: Path) -> None:
 
 
 def test_one_thread_or_two_give_the_same_trajectory(tmp_path: Path) -> None:
-    reports = []
-    for threads in ("1", "2"):
-        out = tmp_path / f"t{threads}.json"
-        result = slam(INTEL_200, "--no-progress", "--particles", "6", "--threads", threads,
-                      "--report", out)  # fmt: skip
-        assert result.returncode == 0, result.stderr
-        reports.append(json.loads(out.read_text()))
+    reports = intel_reports(
+        tmp_path, *(("--particles", "6", "--threads", threads) for threads in ("1", "2"))
+    )
     assert reports[0]["trajectory"] == reports[1]["trajectory"]
     assert len(reports[0]["trajectory"]) == 200
 
@@ -287,27 +284,12 @@ def test_two_tries_by_default_and_one_where_a_run_is_recorded(tmp_path: Path) ->
 
 
 def test_same_seed_same_report_and_noise_sets_dead_reckoning(tmp_path: Path) -> None:
-    reports = []
-    for name, seed, noise in [
-        ("a", "3", "0.05,0.05,0.05,0.05"),
-        ("b", "3", "0.05,0.05,0.05,0.05"),
-        ("c", "4", "0.05,0.05,0.05,0.05"),
-        ("d", "3", "0,0,0,0"),
-    ]:
-        out = tmp_path / f"{name}.json"
-        result = slam(
-            INTEL_200,
-            "--ground-truth",
-            "--no-progress",
-            "--seed",
-            seed,
-            "--odom-noise",
-            noise,
-            "--report",
-            out,
-        )
-        assert result.returncode == 0, result.stderr
-        reports.append(json.loads(out.read_text()))
+    reports = intel_reports(
+        tmp_path,
+        *(("--ground-truth", "--seed", seed, "--odom-noise", noise)
+          for seed, noise in [("3", "0.05,0.05,0.05,0.05"), ("3", "0.05,0.05,0.05,0.05"),
+                              ("4", "0.05,0.05,0.05,0.05"), ("3", "0,0,0,0")]),
+    )  # fmt: skip
     a, b, c, d = (r["dead_reckoning_ate_rmse_m"] for r in reports)
     assert a == b != c
     assert a > 1.0  # 0.05 noise drifts metres over 200 scans
@@ -440,12 +422,6 @@ def test_an_output_over_the_input_log_is_refused_and_the_log_kept(tmp_path: Path
 def test_the_free_fan_gap_reaches_the_filter(tmp_path: Path) -> None:
     """`--free-fan-gap 1` leaves free space near the robot to fewer beams: another map,
     so another trajectory, and the report says which gap ran."""
-    reports = []
-    for gap in ("0", "1"):
-        out = tmp_path / f"gap{gap}.json"
-        result = slam(INTEL_200, "--no-progress", "--tries", "1", "--free-fan-gap", gap,
-                      "--report", out)  # fmt: skip
-        assert result.returncode == 0, result.stderr
-        reports.append(json.loads(out.read_text()))
+    reports = intel_reports(tmp_path, *(("--tries", "1", "--free-fan-gap", gap) for gap in "01"))
     assert [r["free_fan_gap"] for r in reports] == [0, 1]
     assert reports[0]["trajectory"] != reports[1]["trajectory"]

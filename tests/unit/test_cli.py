@@ -23,6 +23,7 @@ from rlslam.apps.cli import (
     bounded_int,
     check_output,
     check_output_dir,
+    float_in,
     one_line,
     output_dir,
     output_path,
@@ -43,6 +44,7 @@ def parser() -> Parser:
     p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--steps", type=bounded_int(1, "--steps"), default=1)
     p.add_argument("-r", "--rate", type=positive_float("--rate"), default=1.0)
+    p.add_argument("--gap", type=float_in(0.0, 100.0, "--gap", "a number of cells"), default=0.0)
     p.add_argument("--json", type=output_path("--json"))
     p.add_argument("--out", type=output_dir("--out"))
     sub = p.add_subparsers(dest="command")
@@ -68,6 +70,9 @@ def usage_error(*argv: str) -> str:
         (("-r", "nan"), "--rate must be a positive number, got 'nan'"),
         (("--rate", "inf"), "--rate must be a positive number, got 'inf'"),
         (("--rate", "-2"), "--rate must be a positive number, got '-2'"),
+        (("--gap", "-1"), "--gap must be a number of cells from 0 to 100, got '-1'"),
+        (("--gap", "101"), "--gap must be a number of cells from 0 to 100, got '101'"),
+        (("--gap", "nan"), "--gap must be a number of cells from 0 to 100, got 'nan'"),
         (("--bogus",), "unrecognized arguments: --bogus"),
         (("--seed",), "argument --seed: expected one argument"),
         (("go",), "the following arguments are required: --count"),  # a subparser is a Parser
@@ -98,6 +103,7 @@ def test_good_values_pass_through(tmp_path: Path) -> None:
         ["--seed", "0", "--steps", "1", "--rate", "0.5", "--json", str(tmp_path / "a.json")]
     )
     assert (args.seed, args.steps, args.rate, args.json) == (0, 1, 0.5, tmp_path / "a.json")
+    assert [parser().parse_args(["--gap", g]).gap for g in ("0", "2.5", "100")] == [0, 2.5, 100]
     assert list(tmp_path.iterdir()) == []  # the writability probe leaves nothing behind
 
 
